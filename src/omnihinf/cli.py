@@ -1,0 +1,157 @@
+"""The ``omnihinf`` command line (click + rich).
+
+Contract (stable; scripts rely on it)::
+
+    omnihinf simulate --path NAME|FILE.csv [--params FILE.toml] [--model rigid|paper]
+                      [--plant rigid|paper] [--duration S] [--dt S] [--seed N]
+                      [--out DIR] [--plot] [--feedforward] [--saturate]
+    omnihinf reproduce [--out DIR] [--seed N]
+
+Bad input prints one line ``error: <message>`` on stderr and exits with code 2.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from .errors import OmniHinfError
+from .experiments import RunConfig, run
+from .io import atomic_write_json
+from .metrics import compute_metrics
+from .params import RobotParams
+
+console = Console(stderr=False)
+err_console = Console(stderr=True)
+
+
+def _fail(message: str) -> None:
+    err_console.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
+    sys.exit(2)
+
+
+def friendly_errors(fn):
+    """Turn omnihinf's typed errors into one line on stderr and exit code 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except OmniHinfError as exc:
+            _fail(str(exc))
+
+    return wrapper
+
+
+def make_progress() -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                    TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
+                    TimeRemainingColumn(), console=err_console, transient=False)
+
+
+def metrics_table(rows: dict[str, dict], title: str) -> Table:
+    tab = Table(title=title)
+    for col in ("case", "RMSE x (m)", "RMSE y (m)", "RMSE theta (rad)", "energy",
+                "peak |u| (N m)", "step median (us)"):
+        tab.add_column(col, justify="right")
+    for name, m in rows.items():
+        tab.add_row(name, f"{m['rmse']['x1']:.2e}", f"{m['rmse']['x3']:.2e}",
+                    f"{m['rmse']['x5']:.2e}", f"{m['energy']:.3g}", f"{m['peak_torque']:.3g}",
+                    f"{m['step_time_us']['median']:.0f}")
+    return tab
+
+
+@click.group()
+@click.version_option(package_name="omnihinf")
+def main() -> None:
+    """Nonlinear H-infinity control of four-wheel omnidirectional robots."""
+
+
+@main.command()
+@click.option("--path", "path", required=True, help="Built-in path (path1..6, setpoint1..6) "
+              "or a CSV file with header t,x,y,theta.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).")
+@click.option("--model", type=click.Choice(["rigid", "paper"]), default="rigid",
+              show_default=True, help="Controller's internal model form.")
+@click.option("--plant", type=click.Choice(["rigid", "paper"]), default="rigid",
+              show_default=True, help="Plant model form.")
+@click.option("--duration", type=float, default=None, help="Run length, s.")
+@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Write trajectory.csv and metrics.json here.")
+@click.option("--plot", is_flag=True, help="Write figures (into --out, or the current dir).")
+@click.option("--feedforward", is_flag=True, help="Add the model-inverse feed-forward "
+              "(beyond the paper).")
+@click.option("--saturate", is_flag=True, help="Clip the controller's torques at u_max.")
+@friendly_errors
+def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, feedforward,
+             saturate) -> None:
+    """Run one closed loop and report its metrics."""
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    if dt <= 0:
+        raise click.BadParameter("must be > 0", param_hint="--dt")
+    cfg = RunConfig(path=path, params=params, model=model, plant=plant, dt=dt,
+                    duration=duration, seed=seed, feedforward=feedforward, saturate=saturate)
+    from .trajectories import get_reference
+
+    ref = get_reference(path)
+    dur = duration if duration is not None else ref.duration
+    if dt >= dur:
+        raise click.BadParameter(f"{dt:g} s is not shorter than the run ({dur:g} s)",
+                                 param_hint="--dt")
+    with make_progress() as prog:
+        task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
+        res = run(cfg, reference=ref,
+                  progress=lambda k, K: prog.update(task, completed=k, total=K))
+    m = compute_metrics(res)
+    if out:
+        outp = Path(out)
+        res.to_csv(outp / "trajectory.csv")
+        atomic_write_json(outp / "metrics.json", m)
+    if plot:
+        from .plotting import plot_run
+
+        plot_run(res, Path(out) if out else Path("."), stem=ref.name)
+    console.print(metrics_table({ref.name: m}, "omnihinf simulate"))
+    if out:
+        console.print(f"wrote {Path(out) / 'trajectory.csv'} and metrics.json")
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@friendly_errors
+def reproduce(out, seed, no_plots) -> None:
+    """Reproduce the paper's Section 6 on the six paths and six setpoint runs."""
+    from .reproduce import reproduce as _reproduce
+    from .trajectories import BUILTIN
+
+    with make_progress() as prog:
+        overall = prog.add_task("cases", total=len(BUILTIN))
+        current = {"name": None, "task": None}
+
+        def cb(name, k, K):
+            if current["name"] != name:
+                if current["task"] is not None:
+                    prog.remove_task(current["task"])
+                current["name"], current["task"] = name, prog.add_task(name, total=K)
+            prog.update(current["task"], completed=k, total=K)
+            if k == K:
+                prog.advance(overall)
+
+        summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb)
+    console.print(metrics_table(summary, "omnihinf reproduce (state feedback)"))
+    console.print(f"tables and figures in {out}/")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

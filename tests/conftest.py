@@ -1,0 +1,21 @@
+import importlib.util
+
+import pytest
+
+
+def _has(mod: str) -> bool:
+    return importlib.util.find_spec(mod) is not None
+
+
+OPTIONAL = {"control": "slycot", "nmpc": "casadi", "mujoco": "mujoco", "numba": "numba",
+            "filterpy": "filterpy"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Skip tests whose optional dependency is missing, with the reason shown (-ra)."""
+    for item in items:
+        for marker, mod in OPTIONAL.items():
+            if marker in item.keywords and not _has(mod):
+                item.add_marker(pytest.mark.skip(
+                    reason=f"optional dependency {mod!r} not installed "
+                    f"(pip install 'omnihinf[{'fast' if marker == 'numba' else marker}]')"))
