@@ -4,3 +4,49 @@ from .base import Controller, check_controller
 from .hinf import HInfController, feedforward_torque
 
 __all__ = ["Controller", "HInfController", "check_controller", "feedforward_torque"]
+
+# --------------------------------------------------------------------------- registry
+# Baselines of ``omnihinf compare`` (issue 4). Every factory is called as
+# ``factory(model, dt, **opts)`` and returns a controller following ``base.Controller``.
+# The NMPC modules import CasADi only when a factory is called (optional extra 'nmpc').
+from .allocation import allocate, inverse_dynamics, wrench_matrix  # noqa: E402
+from .ctc import ComputedTorqueController  # noqa: E402
+from .lqr import LQRController  # noqa: E402
+from .pid import PIDController  # noqa: E402
+from .smc import SlidingModeController  # noqa: E402
+
+
+def _hinf(model, dt, **opts):
+    return HInfController(model, dt, **opts)
+
+
+def _hinf_ff(model, dt, **opts):
+    return HInfController(model, dt, feedforward=True, **opts)
+
+
+def _nmpc(solver):
+    def factory(model, dt, **opts):
+        from .nmpc import NMPCController
+
+        return NMPCController(model, dt, solver=solver, **opts)
+
+    factory.__name__ = f"nmpc_{solver}"
+    return factory
+
+
+#: name -> factory(model, dt, **opts)
+CONTROLLERS = {
+    "hinf": _hinf,
+    "hinf-ff": _hinf_ff,
+    "lqr": LQRController,
+    "ctc": ComputedTorqueController,
+    "smc": SlidingModeController,
+    "pid": PIDController,
+    "nmpc-ipopt": _nmpc("ipopt"),
+    "nmpc-sqp": _nmpc("sqp"),
+}
+
+__all__ += [
+    "CONTROLLERS", "ComputedTorqueController", "LQRController", "PIDController",
+    "SlidingModeController", "allocate", "inverse_dynamics", "wrench_matrix",
+]
