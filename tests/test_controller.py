@@ -55,7 +55,7 @@ def test_saturation_option():
 def test_fallback_to_last_good_gain_counted(monkeypatch):
     import omnihinf.controllers.hinf as hmod
 
-    c = HInfController(OmniModel())
+    c = HInfController(OmniModel(), backend="numpy")
     x = np.array([0.0, 0.1, 0.0, 0.0, 0.1, 0.0])
     c.step(0, x, np.zeros(6))
     P_good = c.P.copy()

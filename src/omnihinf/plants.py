@@ -12,6 +12,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from . import _kernels
 from .errors import ConfigError
 from .model import OmniModel
 
@@ -75,9 +76,14 @@ class AnalyticPlant:
     substeps : int
         RK4 substeps per control period.
     integrator : {"rk4", "adaptive"}
+    backend : {"auto", "numba", "numpy"}
+        RK4 implementation: the compiled :func:`omnihinf._kernels.rk4` or the numpy
+        :func:`integrate` (the reference); ``"auto"`` uses numba when it is importable
+        (``"adaptive"`` always runs scipy).
     """
 
-    def __init__(self, model: OmniModel, substeps: int = 4, integrator: str = "rk4") -> None:
+    def __init__(self, model: OmniModel, substeps: int = 4, integrator: str = "rk4",
+                 backend: str = "auto") -> None:
         if int(substeps) < 1:
             raise ConfigError(f"substeps: must be >= 1, got {substeps}")
         if integrator not in ("rk4", "adaptive"):
@@ -86,12 +92,32 @@ class AnalyticPlant:
         self.name = model.form
         self.x = np.zeros(6)
         self.disturbance = None
+        if backend not in ("auto", "numba", "numpy"):
+            raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'numba' or 'numpy'")
+        if backend == "numba" and not _kernels.HAVE_NUMBA:
+            raise ConfigError("backend='numba' needs numba: pip install 'omnihinf[fast]'")
+        fast = (backend != "numpy" and _kernels.HAVE_NUMBA and integrator == "rk4"
+                and isinstance(model, OmniModel))
+        self.backend = "numba" if fast else "numpy"
+        if fast:
+            self._p = _kernels.param_vector(model.params)
+            self._flags = _kernels.model_flags(model)
+            self._zero = np.zeros(6)
 
     def reset(self, x0) -> np.ndarray:
         self.x = np.array(x0, dtype=float)
         return self.x.copy()
 
     def advance(self, u, dt: float) -> np.ndarray:
+        if self.backend == "numba":
+            ext = self._zero if self.disturbance is None else \
+                np.ascontiguousarray(self.disturbance, dtype=float)
+            out = np.empty(6)
+            paper, smooth, eps = self._flags
+            _kernels.rk4(self.x, np.ascontiguousarray(u, dtype=float), self._p, paper, smooth,
+                         eps, ext, float(dt), self.substeps, out)
+            self.x = out
+            return out.copy()
         self.x = integrate(self.model, self.x, u, dt, self.substeps, self.integrator,
                            self.disturbance)
         return self.x.copy()

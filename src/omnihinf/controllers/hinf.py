@@ -20,6 +20,12 @@ Options beyond the paper (all off by default, so the default is the faithful law
 
 When a Riccati solve fails, the last good ``P`` is reused and the event counted in
 ``stats.fallbacks``.
+
+Backends (``backend=``): ``"numba"`` runs the whole step (linearisation, warm-started
+Newton-Kleinman, gain) in one compiled kernel (:func:`omnihinf._kernels.hinf_step`),
+with the Schur cold solve as its fallback; ``"numpy"`` is the readable reference
+path; ``"auto"`` (default) picks ``"numba"`` when numba is importable and
+``method="newton"``.
 """
 
 from __future__ import annotations
@@ -29,8 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _kernels
 from ..angles import state_error
-from ..errors import RiccatiError
+from ..errors import ConfigError, RiccatiError
 from ..linearisation import linearise
 from ..model import OmniModel
 from ..riccati import NewtonStats, solve_hinf_care
@@ -75,6 +82,9 @@ class HInfController:
         Options beyond the paper (see the module docstring).
     smooth_friction : bool
         Linearise the Coulomb terms through ``tanh`` instead of ``sign``.
+    backend : {"auto", "numba", "numpy"}
+        Implementation of the step (module docstring); ``"numba"`` needs
+        ``method="newton"`` and the ``fast`` extra.
     """
 
     name = "hinf"
@@ -88,11 +98,13 @@ class HInfController:
         feedforward: bool = False,
         saturate: bool = False,
         smooth_friction: bool = False,
+        backend: str = "auto",
     ) -> None:
         self.model = model if model is not None else OmniModel()
         self.lin_model = self.model.smooth() if smooth_friction else self.model
         self.dt = dt
-        self.weights = weights if weights is not None else tune(self.model.params, dt, self.model.form)
+        self.weights = (weights if weights is not None
+                        else tune(self.model.params, dt, self.model.form))
         self.method = method
         self.feedforward = feedforward
         self.saturate = saturate
@@ -100,6 +112,7 @@ class HInfController:
             self.name = "hinf-ff"
         if weights is not None:
             check_bandwidth(self.model, self.weights, dt)
+        self.backend = resolve_backend(backend, method)
         self.reset()
 
     def reset(self) -> None:
@@ -108,9 +121,15 @@ class HInfController:
         self.P = None
         self.K = None
         self.stats = ControllerStats()
+        if self.backend == "numba":
+            self._fast_setup()
 
     def gain(self, x_hat) -> np.ndarray:
         """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
+        if self.backend == "numba":
+            x_hat = np.ascontiguousarray(x_hat, dtype=float)
+            self._fast_solve(x_hat, x_hat, np.inf)
+            return self.K
         w = self.weights
         A, B = linearise(self.lin_model, x_hat, self.u_last)
         try:
@@ -127,6 +146,8 @@ class HInfController:
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
         """One control step; returns the motor torques (N m), shape ``(4,)``."""
+        if self.backend == "numba":
+            return self._fast_step(x_hat, x_ref, dx_ref)
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
         u = -K @ state_error(x_hat, x_ref)
@@ -145,3 +166,82 @@ class HInfController:
     def applied(self, u) -> None:
         """Tell the controller what the actuators applied (the next linearisation point)."""
         self.u_last = np.asarray(u, dtype=float)
+
+    # ------------------------------------------------------------ numba backend
+    # (additive: the compiled step of omnihinf._kernels; the numpy code above is the
+    # reference it is tested against)
+    def _fast_setup(self) -> None:
+        w = self.weights
+        paper, smooth, eps = _kernels.model_flags(self.lin_model)
+        self._p = _kernels.param_vector(self.lin_model.params)
+        self._Q = np.ascontiguousarray(w.Q, dtype=float)
+        self._cfg = _kernels.make_config(paper, smooth, eps, w.r, w.rho)
+        self._ulim = self.model.params.u_max if (self.saturate and not self.feedforward) \
+            else np.inf
+        self._work, self._iwork = _kernels.make_workspace()
+        self._iwork[_kernels.I_FACTORED] = -1  # no warm start yet
+        self._v = _kernels.views(self._work)
+
+    def _fast_solve(self, x_hat: np.ndarray, x_ref, ulim: float) -> np.ndarray:
+        """Compiled step; on a Newton failure the Schur cold solve, as the numpy path."""
+        cfg = self._cfg
+        cfg[_kernels.C_ULIM] = ulim
+        u_last = self.u_last if self.u_last.flags.c_contiguous else \
+            np.ascontiguousarray(self.u_last)
+        st = _kernels.hinf_step(x_hat, x_ref, u_last, self._p, cfg, self._Q, self._work,
+                                self._iwork)
+        ns = self.stats.newton
+        ns.calls += 1
+        v = self._v
+        if st == _kernels.OK:
+            ns.iterations += int(self._iwork[_kernels.I_ITERS])
+            self.P = v["P"].copy()
+            self.K = v["K"].copy()
+            return v["u"].copy()
+        ns.fallbacks += 1
+        w = self.weights
+        A, B = v["A"].copy(), v["B"].copy()
+        try:
+            P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method="schur")
+        except (RiccatiError, np.linalg.LinAlgError) as exc:
+            if self.P is None:
+                raise RiccatiError(f"first Riccati solve failed: {exc}") from exc
+            self.stats.fallbacks += 1
+            P = self.P
+        v["P"][:] = P
+        self._iwork[_kernels.I_FACTORED] = 0
+        self.P = P.copy()
+        self.K = (B.T @ P) / w.r
+        u = -self.K @ state_error(x_hat, x_ref)
+        return np.clip(u, -ulim, ulim)
+
+    def _fast_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
+        x_hat = np.ascontiguousarray(x_hat, dtype=float)
+        x_ref = np.ascontiguousarray(x_ref, dtype=float)
+        u = self._fast_solve(x_hat, x_ref, self._ulim)
+        if self.feedforward:
+            if dx_ref is None:
+                warnings.warn("feedforward needs dx_ref; skipped", stacklevel=3)
+            else:
+                u = u + feedforward_torque(self.model, x_ref, dx_ref)
+            if self.saturate:
+                lim = self.model.params.u_max
+                u = np.clip(u, -lim, lim)
+        self.stats.steps += 1
+        self.u_last = u
+        return u
+
+
+def resolve_backend(backend: str, method: str = "newton") -> str:
+    """``"numba"`` or ``"numpy"`` for a requested ``backend`` and Riccati ``method``."""
+    if backend == "auto":
+        return "numba" if (_kernels.HAVE_NUMBA and method == "newton") else "numpy"
+    if backend == "numba":
+        if not _kernels.HAVE_NUMBA:
+            raise ConfigError("backend='numba' needs numba: pip install 'omnihinf[fast]'")
+        if method != "newton":
+            raise ConfigError(f"backend='numba' runs method='newton' only, got {method!r}")
+        return "numba"
+    if backend == "numpy":
+        return "numpy"
+    raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'numba' or 'numpy'")
