@@ -153,5 +153,50 @@ def reproduce(out, seed, no_plots) -> None:
     console.print(f"tables and figures in {out}/")
 
 
+@main.command()
+@click.option("--paths", "paths", default=None,
+              help="Comma-separated paths (default path1..path6; CSV files allowed).")
+@click.option("--controllers", "controllers", default=None,
+              help="Comma-separated controllers (default all: hinf, hinf-ff, lqr, ctc, smc, "
+              "pid, nmpc-ipopt, nmpc-sqp).")
+@click.option("--scenarios", "scenarios", default=None,
+              help="Comma-separated scenarios (default all: nominal, bw+60, mj+30, mj-30, "
+              "noise, torque).")
+@click.option("--out", type=click.Path(file_okay=False), default="comparison",
+              show_default=True)
+@click.option("--dt", type=float, default=2e-3, show_default=True, help="Control period, s.")
+@click.option("--duration", type=float, default=6.0, show_default=True,
+              help="Run length per case, s.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--ipopt-scenarios", default="nominal", show_default=True,
+              help="Scenarios in which nmpc-ipopt runs ('all' for every one).")
+@friendly_errors
+def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenarios) -> None:
+    """Run every controller on the same plant, paths, limits and sensors (issue 4)."""
+    from .compare import SCENARIOS, CompareSettings, run_compare
+
+    def split(v):
+        return [p.strip() for p in v.split(",") if p.strip()] if v else None
+
+    if dt <= 0:
+        raise click.BadParameter("must be > 0", param_hint="--dt")
+    if duration <= dt:
+        raise click.BadParameter("must be longer than --dt", param_hint="--duration")
+    ipopt = tuple(SCENARIOS) if ipopt_scenarios == "all" else tuple(split(ipopt_scenarios) or ())
+    settings = CompareSettings(dt=dt, duration=duration, seed=seed, ipopt_scenarios=ipopt)
+    with make_progress() as prog:
+        task = prog.add_task("tuning PID/SMC on the training path", total=None)
+
+        def cb(label, done, total):
+            prog.update(task, description=label, completed=done, total=total)
+
+        rows = run_compare(out, split(controllers), split(scenarios), split(paths), settings,
+                           progress=cb)
+    bad = [r for r in rows if not r.get("tracks")]
+    console.print(Path(out, "comparison.md").read_text(), markup=False, highlight=False)
+    console.print(f"{len(rows)} cases ({len(bad)} above 1e-2 m or failed); wrote "
+                  f"{Path(out) / 'comparison.csv'}, comparison.md and fig_*.png")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
