@@ -30,7 +30,8 @@ class RunConfig:
     plant_params : RobotParams or None
         The plant's parameters (``None``: the same as ``params``).
     model, plant : {"rigid", "paper"}
-        Controller-model and plant forms.
+        Controller-model and plant forms (``plant`` also ``"mujoco"``: the MuJoCo robot
+        of :mod:`omnihinf.mujoco_plant`).
     dt : float
         Control period, s.
     duration : float or None
@@ -60,7 +61,8 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         check_form(self.model, "--model")
-        check_form(self.plant, "--plant")
+        if self.plant != "mujoco":  # "mujoco": the physics-engine plant (mujoco_plant.py)
+            check_form(self.plant, "--plant")
         as_positive(self.dt, "--dt")
         if self.duration is not None:
             as_positive(self.duration, "--duration")
@@ -72,7 +74,12 @@ def build(cfg: RunConfig, reference: Reference | None = None):
     ctrl = HInfController(OmniModel(cfg.params, cfg.model), dt=cfg.dt, method=cfg.method,
                           feedforward=cfg.feedforward, saturate=cfg.saturate)
     pp = cfg.plant_params if cfg.plant_params is not None else cfg.params
-    plant = AnalyticPlant(OmniModel(pp, cfg.plant), substeps=cfg.substeps)
+    if cfg.plant == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        plant = MujocoPlant(pp)
+    else:
+        plant = AnalyticPlant(OmniModel(pp, cfg.plant), substeps=cfg.substeps)
     return ref, ctrl, plant
 
 
