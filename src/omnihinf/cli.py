@@ -198,5 +198,28 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
                   f"{Path(out) / 'comparison.csv'}, comparison.md and fig_*.png")
 
 
+
+@main.command()
+@click.option("--json", "json_file", type=click.Path(dir_okay=False), default=None,
+              help="Write the results as JSON (keys in benchmarks/README.md).")
+@click.option("--quick", is_flag=True, help="Fewer reference steps and a smaller batch budget.")
+def bench(json_file, quick) -> None:
+    """Benchmark the controller, filter, closed loop and batch (ratios to references)."""
+    import os
+    import subprocess
+
+    from .bench import THREAD_ENV
+
+    # a fresh process, so single-threaded BLAS/OpenMP pools take effect before numpy loads
+    env = {**os.environ, **THREAD_ENV}
+    cmd = [sys.executable, "-m", "omnihinf.bench"] + (["--json", json_file] if json_file else [])
+    cmd += ["--quick"] if quick else []
+    rc = subprocess.call(cmd, env=env)
+    if rc:
+        _fail(f"bench: the benchmark process failed (exit code {rc})")
+    if json_file:
+        console.print(f"wrote {json_file}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

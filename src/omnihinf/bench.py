@@ -1,0 +1,284 @@
+"""Benchmarks behind ``omnihinf bench``: every figure is a ratio to a reference measured
+in the same process (see ``benchmarks/README.md``).
+
+Run ``python -m omnihinf.bench [--json FILE] [--quick]``; ``omnihinf bench`` starts it
+in a subprocess with single-threaded BLAS/OpenMP pools (``OPENBLAS_NUM_THREADS=1``,
+``OMP_NUM_THREADS=1``, ``MKL_NUM_THREADS=1``) so one small BLAS call never waits for a
+thread pool; the compiled kernels call no BLAS at all.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _pct(ts_s) -> dict:
+    import numpy as np
+
+    us = np.asarray(ts_s) * 1e6
+    return {"median": float(np.median(us)), "p95": float(np.percentile(us, 95)),
+            "p99": float(np.percentile(us, 99)), "n": int(us.size)}
+
+
+def _states(seconds: float = 2.0):
+    """A closed-loop state sequence (path1, fast backends) to replay through controllers."""
+    from .experiments import RunConfig, run
+
+    res = run(RunConfig(path="path1", duration=seconds))
+    return res.x, res.x_ref, res.u
+
+
+def _time_controller(ctrl, X, Xr, n: int) -> list[float]:
+    perf = time.perf_counter
+    ctrl.reset()
+    ts = []
+    for k in range(n):
+        t0 = perf()
+        ctrl.step(k * 1e-3, X[k], Xr[k])
+        ts.append(perf() - t0)
+    return ts[1:]  # the first step is the cold solve
+
+
+def bench_controller(quick: bool = False) -> dict:
+    """Controller step (linearise + Riccati + gain) on a recorded closed-loop sequence."""
+    from ._kernels import HAVE_NUMBA
+    from .controllers.hinf import HInfController
+    from .model import OmniModel
+
+    X, Xr, _ = _states(2.0)
+    n_fast = 2000
+    n_ref = 150 if quick else 400
+    out: dict = {}
+    m = OmniModel()
+    fast = HInfController(m, backend="numba" if HAVE_NUMBA else "numpy")
+    _time_controller(fast, X, Xr, 50)  # warm the kernels
+    out["fast"] = _pct(_time_controller(fast, X, Xr, n_fast))
+    out["fast"]["backend"] = fast.backend
+    out["numpy_newton"] = _pct(_time_controller(HInfController(m, backend="numpy"), X, Xr, n_ref))
+    out["scipy"] = _pct(_time_controller(HInfController(m, method="scipy"), X, Xr, n_ref))
+    try:
+        import slycot  # noqa: F401
+
+        out["slycot"] = _pct(_time_controller(HInfController(m, method="slycot"), X, Xr, n_ref))
+    except ImportError:
+        out["slycot"] = None
+        out["slycot_reason"] = "slycot not installed (pip install 'omnihinf[control]')"
+    return out
+
+
+def bench_filter() -> dict:
+    """H-infinity KF predict+update vs filterpy's HInfinityFilter (6 states, 3 outputs)."""
+    import numpy as np
+
+    from .model import OmniModel
+
+    out: dict = {}
+    X, _, U = _states(1.0)
+    from .sensors import C
+
+    try:
+        from .estimators import make_estimator
+    except ImportError as exc:
+        return {"omnihinf": None, "reason": f"omnihinf.estimators unavailable: {exc}"}
+    f = make_estimator("hinf", OmniModel(), 1e-3)
+    f.reset(X[0])
+    rng = np.random.default_rng(0)
+    Y = X[:, [0, 2, 4]] + 1e-3 * rng.standard_normal((len(X), 3))
+    perf = time.perf_counter
+    ts = []
+    for k in range(len(X)):
+        t0 = perf()
+        f.update(Y[k])
+        f.predict(U[k])
+        ts.append(perf() - t0)
+    out["omnihinf"] = _pct(ts[20:])
+    out["omnihinf"]["backend"] = getattr(f, "backend", "?")
+    try:
+        from filterpy.hinfinity import HInfinityFilter
+    except ImportError:
+        out["filterpy"] = None
+        out["filterpy_reason"] = "filterpy not installed (pip install 'omnihinf[filterpy]')"
+        return out
+    from .linearisation import linearise
+
+    A, B = linearise(OmniModel(), X[0], U[0])
+    hf = HInfinityFilter(dim_x=6, dim_z=3, dim_u=4, gamma=0.01)
+    hf.F = np.eye(6) + 1e-3 * A
+    hf.B = 1e-3 * B
+    hf.H = C.copy()
+    hf.P = np.eye(6) * 1e-3
+    hf.R = np.eye(3) * 1e-6
+    hf.Q = np.eye(6) * 1e-8
+    hf.x = X[0].reshape(6, 1).copy()
+    ts = []
+    for k in range(len(X)):
+        t0 = perf()
+        hf.predict(U[k].reshape(4, 1))
+        hf.update(Y[k].reshape(3, 1))
+        ts.append(perf() - t0)
+    out["filterpy"] = _pct(ts[20:])
+    return out
+
+
+def bench_closed_loop(seconds: float = 2.0) -> dict:
+    """One closed loop: RK4 plant + controller + H-infinity KF, 1 ms steps."""
+    from .controllers.hinf import HInfController
+    from .model import OmniModel
+    from .plants import AnalyticPlant
+    from .sensors import Sensor
+    from .simulation import simulate
+    from .trajectories import get_reference
+
+    ref = get_reference("path1")
+    est = None
+    try:
+        from .estimators import make_estimator
+
+        est = make_estimator("hinf", OmniModel(), 1e-3)
+    except ImportError:
+        pass
+    out = {}
+    for name, e in (("with_filter", est), ("no_filter", None)):
+        if name == "with_filter" and e is None:
+            out[name] = None
+            continue
+        ctrl, plant = HInfController(OmniModel()), AnalyticPlant(OmniModel())
+        sensor = Sensor(1e-3, 2e-3, seed=0) if e is not None else None
+        simulate(ref, ctrl, plant, duration=0.05, sensor=sensor, estimator=e)  # warm
+        t0 = time.perf_counter()
+        simulate(ref, ctrl, plant, duration=seconds, sensor=sensor, estimator=e)
+        wall = time.perf_counter() - t0
+        out[name] = {"sim_s": seconds, "wall_s": wall, "realtime_factor": seconds / wall}
+    return out
+
+
+def bench_batch(sizes=(1, 10, 100, 1000, 10000), quick: bool = False) -> dict:
+    """Batch throughput (plant + controller) against the number of robots."""
+    from ._kernels import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        return {"reason": "numba not installed (pip install 'omnihinf[fast]')"}
+    from .batch import simulate_batch
+    from .model import OmniModel
+    from .trajectories import get_reference
+
+    ref = get_reference("path1")
+    simulate_batch(ref, OmniModel(), n=2, duration=0.01, store=False)  # compile / load
+    budget = 2e5 if quick else 1e6
+    rows = {}
+    for n in sizes:
+        steps = int(max(20, min(3000, budget / n)))
+        r = simulate_batch(ref, OmniModel(), n=n, duration=steps * 1e-3, store=False)
+        rows[str(n)] = {"steps": steps, "wall_s": r.wall_s, "setup_s": r.info["setup_s"],
+                        "robot_steps_per_s": r.robot_steps_per_s,
+                        "us_per_robot_step": 1e6 / r.robot_steps_per_s,
+                        "threads": r.info["threads"]}
+    return rows
+
+
+def run_all(quick: bool = False) -> dict:
+    """Every benchmark; returns the JSON document of ``omnihinf bench``."""
+    import numpy as np
+
+    t0 = time.perf_counter()
+    c = bench_controller(quick)
+    f = bench_filter()
+    cl = bench_closed_loop(1.0 if quick else 2.0)
+    b = bench_batch(quick=quick)
+    fast_med = c["fast"]["median"]
+    doc: dict = {
+        "controller_step_us": {k: c["fast"][k] for k in ("median", "p95", "p99")},
+        "controller_backend": c["fast"]["backend"],
+        "controller_speedup_vs_scipy": c["scipy"]["median"] / fast_med,
+        "controller_speedup_vs_slycot": (c["slycot"]["median"] / fast_med
+                                         if c["slycot"] else None),
+        "controller_p99_over_median": c["fast"]["p99"] / fast_med,
+        "filter_step_us": ({k: f["omnihinf"][k] for k in ("median", "p95", "p99")}
+                           if f.get("omnihinf") else None),
+        "filter_speedup_vs_filterpy": (f["filterpy"]["median"] / f["omnihinf"]["median"]
+                                       if f.get("omnihinf") and f.get("filterpy") else None),
+        "realtime_factor": (cl["with_filter"] or cl["no_filter"])["realtime_factor"],
+        "realtime_factor_no_filter": cl["no_filter"]["realtime_factor"],
+        "batch_robot_steps_per_s": (max(v["robot_steps_per_s"] for v in b.values())
+                                    if "reason" not in b else None),
+        "batch_with_filter_robot_steps_per_s": None,
+        "batch_with_filter_reason": "the batch simulator runs state feedback (no filter yet)",
+        "details": {"controller": c, "filter": f, "closed_loop": cl, "batch": b},
+        "environment": {"python": sys.version.split()[0], "numpy": np.__version__,
+                        "cpus": os.cpu_count(),
+                        "threads_env": {k: os.environ.get(k) for k in THREAD_ENV}},
+        "total_s": None,
+    }
+    if f.get("reason"):
+        doc["filter_reason"] = f["reason"]
+    if "reason" in b:
+        doc["batch_reason"] = b["reason"]
+    doc["total_s"] = time.perf_counter() - t0
+    return doc
+
+
+def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
+    """``(benchmark, median, p95, p99, ratio)`` rows of the printed table."""
+    d = doc["details"]
+    c = d["controller"]
+
+    def fmt(s):
+        return ("-", "-", "-") if not s else tuple(f"{s[k]:.1f}" for k in ("median", "p95", "p99"))
+
+    rows = [("controller step, fast (us)", *fmt(c["fast"]), "1")]
+    for key, label in (("numpy_newton", "numpy Newton reference"), ("scipy", "scipy ARE per step"),
+                       ("slycot", "slycot sb02md per step")):
+        s = c.get(key)
+        ratio = f"{s['median'] / c['fast']['median']:.1f}x slower" if s else "n/a"
+        rows.append((f"controller step, {label} (us)", *fmt(s), ratio))
+    f = d["filter"]
+    rows.append(("H-inf KF predict+update (us)", *fmt(f.get("omnihinf")), "1"))
+    fp = f.get("filterpy")
+    rows.append(("filterpy HInfinityFilter (us)", *fmt(fp),
+                 f"{fp['median'] / f['omnihinf']['median']:.1f}x slower"
+                 if fp and f.get("omnihinf") else "n/a"))
+    for k, v in d["closed_loop"].items():
+        if v:
+            rows.append((f"closed loop {k.replace('_', ' ')} (x real time)",
+                         f"{v['realtime_factor']:.0f}", "", "", ""))
+    for n, v in d["batch"].items():
+        if n != "reason":
+            rows.append((f"batch N={n} (us per robot-step)", f"{v['us_per_robot_step']:.2f}", "",
+                         "", f"{v['robot_steps_per_s']:.3g} robot-steps/s"))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m omnihinf.bench [--json FILE] [--quick]``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="omnihinf bench")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args(argv)
+    doc = run_all(quick=a.quick)
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="omnihinf bench (ratios measured in this run)")
+    for col in ("benchmark", "median", "p95", "p99", "ratio"):
+        t.add_column(col, justify="left" if col == "benchmark" else "right")
+    for row in table_rows(doc):
+        t.add_row(*row)
+    Console().print(t)
+    if a.json:
+        from .io import atomic_write_text
+
+        atomic_write_text(a.json, json.dumps(doc, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    for _k, _v in THREAD_ENV.items():  # only effective before numpy is imported
+        os.environ.setdefault(_k, _v)
+    sys.exit(main())
