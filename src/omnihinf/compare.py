@@ -69,6 +69,7 @@ import hashlib
 import io
 import json
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -238,8 +239,12 @@ class CompareSettings:
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
 
     def key(self) -> str:
-        """Short hash of the settings; a case file with another key is recomputed."""
-        blob = json.dumps(asdict(self), sort_keys=True)
+        """Short hash of what determines a case's result; a case file with another key is
+        recomputed (``ipopt_scenarios`` only selects cases, so it is left out: a rerun
+        with more IPOPT scenarios runs only the missing cases)."""
+        d = asdict(self)
+        d.pop("ipopt_scenarios")
+        blob = json.dumps(d, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -467,9 +472,11 @@ def run_compare(out: str | Path = "comparison", controllers: Sequence[str] | Non
                 row = data["row"]
         if row is None:
             scen = SCENARIOS[sc]
+            t0 = time.perf_counter()
             try:
                 res, ctrl = simulate_case(c, scen, refs[p], settings, tuned)
                 row = case_metrics(c, scen, p, res, ctrl)
+                row["wall_s"] = time.perf_counter() - t0
             except OmniHinfError as exc:
                 row = {"controller": c, "scenario": sc, "path": p, "status": "failed",
                        "tracks": False, "note": str(exc)}
