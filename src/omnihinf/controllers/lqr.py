@@ -18,9 +18,10 @@ disturbance term (the H-infinity equation has ``2/r`` and the law ``1/r``, the p
 convention; LQR uses the textbook ``R = r I``).
 
 Known limitation (the point of this baseline): ``g(x)`` rotates with the heading. A
-gain computed at ``theta0`` mis-directs the traction force by ``theta - theta0``; the
-loop loses damping beyond about 60 degrees and pushes the wrong way beyond 90 degrees,
-so paths that turn the robot far from ``theta0`` are not tracked.
+gain computed at ``theta0`` mis-directs the traction force by ``theta - theta0``: the
+component of the corrective force along the error falls as ``cos(theta - theta0)`` and
+changes sign beyond 90 degrees, so paths that turn the robot far from ``theta0`` are
+not tracked (``path3`` spins the robot continuously).
 """
 
 from __future__ import annotations
