@@ -3,7 +3,7 @@
 Contract (stable; scripts rely on it)::
 
     omnihinf simulate --path NAME|FILE.csv [--params FILE.toml] [--model rigid|paper]
-                      [--plant rigid|paper] [--duration S] [--dt S] [--seed N]
+                      [--plant rigid|paper|mujoco] [--duration S] [--dt S] [--seed N]
                       [--out DIR] [--plot] [--feedforward] [--saturate]
     omnihinf reproduce [--out DIR] [--seed N]
 
@@ -80,8 +80,9 @@ def main() -> None:
               help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).")
 @click.option("--model", type=click.Choice(["rigid", "paper"]), default="rigid",
               show_default=True, help="Controller's internal model form.")
-@click.option("--plant", type=click.Choice(["rigid", "paper"]), default="rigid",
-              show_default=True, help="Plant model form.")
+@click.option("--plant", type=click.Choice(["rigid", "paper", "mujoco"]), default="rigid",
+              show_default=True, help="Plant model form, or the MuJoCo robot "
+              "(needs the 'mujoco' extra).")
 @click.option("--duration", type=float, default=None, help="Run length, s.")
 @click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -219,6 +220,38 @@ def bench(json_file, quick) -> None:
         _fail(f"bench: the benchmark process failed (exit code {rc})")
     if json_file:
         console.print(f"wrote {json_file}")
+
+
+@main.command()
+@click.argument("log", type=click.Path(dir_okay=False))
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML with the known r, d, I (and M, J unless --fit-inertia).")
+@click.option("--form", type=click.Choice(["rigid", "paper"]), default="rigid",
+              show_default=True, help="Model form whose equations are fitted.")
+@click.option("--fit-inertia", is_flag=True, help="Fit M and J as well.")
+@click.option("--smooth", type=int, default=0, show_default=True,
+              help="Savitzky-Golay window on the velocities (odd, samples; 0: none).")
+@click.option("--out", "out_file", type=click.Path(dir_okay=False), default=None,
+              help="Write the fitted parameters as TOML (loads back with --params).")
+@friendly_errors
+def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
+    """Fit Bv, Bvn, Bw, Cv, Cvn, Cw by least squares to a trajectory.csv-style LOG."""
+    from .identify import identify_log
+    from .io import atomic_write_text
+
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    fit = identify_log(log, params, form=form, fit_inertia=fit_inertia, smooth=smooth)
+    tab = Table(title=f"omnihinf identify {Path(log).name} ({form} form)")
+    for col in ("coefficient", "fitted", "std err", "nominal", "axis", "residual RMS", "samples"):
+        tab.add_column(col, justify="right")
+    for ax_name, ax in fit.axes.items():
+        for n, v, s in zip(ax.names, ax.values, ax.stderr, strict=True):
+            tab.add_row(n, f"{v:.5g}", f"{s:.2g}", f"{getattr(params, n):.5g}", ax_name,
+                        f"{ax.residual_rms:.3g}", str(ax.n))
+    console.print(tab)
+    if out_file:
+        atomic_write_text(out_file, fit.to_toml(params))
+        console.print(f"wrote {out_file}")
 
 
 if __name__ == "__main__":  # pragma: no cover
