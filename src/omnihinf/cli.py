@@ -5,6 +5,7 @@ Contract (stable; scripts rely on it)::
     omnihinf simulate --path NAME|FILE.csv [--params FILE.toml] [--model rigid|paper]
                       [--plant rigid|paper|mujoco] [--duration S] [--dt S] [--seed N]
                       [--out DIR] [--plot] [--feedforward] [--saturate]
+                      [--estimator none|hinf|ekf] [--noise POS_STD,HEADING_STD]
     omnihinf reproduce [--out DIR] [--seed N]
 
 Bad input prints one line ``error: <message>`` on stderr and exits with code 2.
@@ -67,6 +68,21 @@ def metrics_table(rows: dict[str, dict], title: str) -> Table:
     return tab
 
 
+def _parse_noise(text: str | None) -> tuple[float, float] | None:
+    """``"POS_STD,HEADING_STD"`` (m, rad) -> tuple; ``None`` stays ``None``."""
+    if text is None:
+        return None
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 2 or not all(v >= 0 and v == v and v != float("inf") for v in vals):
+        raise click.BadParameter(f"{text!r}: expected two numbers >= 0, POS_STD,HEADING_STD "
+                                 "in m and rad, e.g. 0.002,0.002", param_hint="--noise")
+    return vals
+
+
 @click.group()
 @click.version_option(package_name="omnihinf")
 def main() -> None:
@@ -92,15 +108,22 @@ def main() -> None:
 @click.option("--feedforward", is_flag=True, help="Add the model-inverse feed-forward "
               "(beyond the paper).")
 @click.option("--saturate", is_flag=True, help="Clip the controller's torques at u_max.")
+@click.option("--estimator", type=click.Choice(["none", "hinf", "ekf"]), default="none",
+              show_default=True, help="Act on a filter's estimate from noisy x, y, theta "
+              "(hinf: the paper's H-infinity Kalman filter; none: the true state).")
+@click.option("--noise", default=None, metavar="POS_STD,HEADING_STD",
+              help="Measurement noise std in m and rad (default 0.002,0.002 with an "
+              "estimator).")
 @friendly_errors
 def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, feedforward,
-             saturate) -> None:
+             saturate, estimator="none", noise=None) -> None:
     """Run one closed loop and report its metrics."""
     params = RobotParams.from_toml(params_file) if params_file else RobotParams()
     if dt <= 0:
         raise click.BadParameter("must be > 0", param_hint="--dt")
     cfg = RunConfig(path=path, params=params, model=model, plant=plant, dt=dt,
-                    duration=duration, seed=seed, feedforward=feedforward, saturate=saturate)
+                    duration=duration, seed=seed, feedforward=feedforward, saturate=saturate,
+                    estimator=estimator, noise=_parse_noise(noise))
     from .trajectories import get_reference
 
     ref = get_reference(path)

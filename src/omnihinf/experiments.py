@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 from ._validation import as_positive
 from .controllers import HInfController
+from .errors import ConfigError
 from .model import OmniModel, check_form
 from .params import RobotParams
 from .plants import AnalyticPlant
@@ -44,6 +45,15 @@ class RunConfig:
         Riccati backend of the controller.
     substeps : int
         RK4 substeps of the plant per period.
+    estimator : {"none", "hinf", "ekf"}
+        State estimator the controller acts on (``"none"``: the true state).
+    noise : (float, float) or None
+        Measurement noise ``(position std m, heading std rad)`` of the seeded sensor
+        (``None``: :data:`omnihinf.estimators.DEFAULT_NOISE` when an estimator is on).
+    theta : float or None
+        H-infinity filter ``theta`` (``None``: :data:`omnihinf.estimators.DEFAULT_THETA`).
+    filter_prediction : {"linear", "extended"}
+        State prediction of the filter (:mod:`omnihinf.estimators`).
     """
 
     path: str = "path1"
@@ -58,6 +68,10 @@ class RunConfig:
     saturate: bool = False
     method: str = "newton"
     substeps: int = 4
+    estimator: str = "none"
+    noise: tuple[float, float] | None = None
+    theta: float | None = None
+    filter_prediction: str = "linear"
 
     def __post_init__(self) -> None:
         check_form(self.model, "--model")
@@ -66,6 +80,52 @@ class RunConfig:
         as_positive(self.dt, "--dt")
         if self.duration is not None:
             as_positive(self.duration, "--duration")
+        if self.estimator not in ("none", "hinf", "ekf"):
+            raise ConfigError(f"--estimator: unknown estimator {self.estimator!r}; "
+                              "use none, hinf or ekf")
+        if self.noise is not None:
+            if len(self.noise) != 2:
+                raise ConfigError("--noise: expected POS_STD,HEADING_STD (m, rad)")
+            as_positive(self.noise[0], "--noise position std", allow_zero=True)
+            as_positive(self.noise[1], "--noise heading std", allow_zero=True)
+            if self.estimator == "none":
+                raise ConfigError("--noise: measurement noise needs an estimator; "
+                                  "add --estimator hinf or --estimator ekf")
+        if self.theta is not None:
+            as_positive(self.theta, "--theta", allow_zero=True)
+        if self.filter_prediction not in ("linear", "extended"):
+            raise ConfigError(f"filter_prediction: unknown option {self.filter_prediction!r};"
+                              " use 'linear' or 'extended'")
+
+    @property
+    def noise_levels(self) -> tuple[float, float]:
+        """The sensor's ``(position std m, heading std rad)`` actually used."""
+        from .estimators import DEFAULT_NOISE
+
+        return tuple(self.noise) if self.noise is not None else DEFAULT_NOISE
+
+
+def build_estimator(cfg: RunConfig):
+    """``(sensor, estimator)`` of a configuration (``(None, None)`` without estimator).
+
+    The filter uses the controller's nominal model and parameters and the default
+    tuning of :func:`omnihinf.estimators.default_filter_tuning` for the sensor's noise;
+    the sensor's seed is derived from ``cfg.seed`` (its own stream).
+    """
+    if cfg.estimator == "none":
+        return None, None
+    import numpy as np
+
+    from .estimators import DEFAULT_THETA, make_estimator
+    from .sensors import Sensor
+
+    noise = cfg.noise_levels
+    sensor_seed = int(np.random.SeedSequence([cfg.seed, 3]).generate_state(1)[0])
+    sensor = Sensor(noise[0], noise[1], seed=sensor_seed)
+    theta = DEFAULT_THETA if cfg.theta is None else cfg.theta
+    est = make_estimator(cfg.estimator, OmniModel(cfg.params, cfg.model), cfg.dt, noise,
+                         theta=theta, prediction=cfg.filter_prediction)
+    return sensor, est
 
 
 def build(cfg: RunConfig, reference: Reference | None = None):
@@ -87,8 +147,17 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
     """Run one configuration; returns a :class:`SimResult`."""
     ref, ctrl, plant = build(cfg, reference)
     pp = cfg.plant_params if cfg.plant_params is not None else cfg.params
+    sensor, est = build_estimator(cfg)
     res = simulate(ref, ctrl, plant, dt=cfg.dt, duration=cfg.duration,
-                   actuator_limit=pp.u_max, seed=cfg.seed, progress=progress)
+                   actuator_limit=pp.u_max, seed=cfg.seed, progress=progress,
+                   sensor=sensor, estimator=est)
+    if est is not None:
+        res.info.update({"noise_pos_std": sensor.pos_std,
+                         "noise_heading_std": sensor.heading_std,
+                         "filter_prediction": est.prediction,
+                         "filter_backend": est.backend,
+                         "filter_theta": float(getattr(est, "theta", 0.0)),
+                         "filter_theta_reductions": int(est.stats.theta_reductions)})
     res.info.update({"model": cfg.model, "feedforward": cfg.feedforward,
                      "rho": ctrl.weights.rho, "rho_min": ctrl.weights.rho_min,
                      "omega_c": ctrl.weights.omega_c, "r": ctrl.weights.r})
