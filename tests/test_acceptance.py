@@ -1,0 +1,51 @@
+"""Issue-2 acceptance: the faithful law on the six built-in paths, full length.
+
+State feedback, no noise, default parameters and tuning.
+"""
+
+import numpy as np
+import pytest
+
+from omnihinf import PATHS, PRESETS, CSVPath, RunConfig, run
+from omnihinf.metrics import compute_metrics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(PATHS))
+def test_faithful_law_tracks_builtin_paths(name):
+    m = compute_metrics(run(RunConfig(path=name)))
+    assert m["rmse"]["x1"] <= 1e-3 and m["rmse"]["x3"] <= 1e-3
+    assert m["rmse"]["x5"] <= 1e-3
+    assert m["peak_torque_cmd"] <= m["u_max"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(PATHS))
+def test_feedforward_tracks_to_1e4(name):
+    m = compute_metrics(run(RunConfig(path=name, feedforward=True)))
+    assert m["rmse"]["x1"] <= 1e-4 and m["rmse"]["x3"] <= 1e-4
+    assert m["peak_torque_cmd"] <= m["u_max"]
+
+
+def random_smooth_path(seed: int, duration: float = 12.0) -> CSVPath:
+    """A seeded smooth path of similar speed, never seen by the tuning."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, duration, 61)
+    ramp = np.clip(t / 3.0, 0, 1) ** 3
+    coords = []
+    for scale in (0.6, 0.6, 0.8):
+        w = rng.uniform(0.2, 0.5, size=2)
+        ph = rng.uniform(0, 2 * np.pi, size=2)
+        c = sum(scale * np.sin(wk * t + pk) - scale * np.sin(pk) for wk, pk in zip(w, ph))
+        coords.append(c * ramp)
+    return CSVPath(t, *coords, name=f"random{seed}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["light", "heavy"])
+@pytest.mark.parametrize("seed", [11, 12])
+def test_other_robots_and_user_paths_without_retuning(robot, seed):
+    ref = random_smooth_path(seed)
+    m = compute_metrics(run(RunConfig(path="user", params=PRESETS[robot]), reference=ref))
+    assert m["rmse"]["x1"] <= 1e-3 and m["rmse"]["x3"] <= 1e-3 and m["rmse"]["x5"] <= 1e-3
+    assert m["peak_torque_cmd"] <= m["u_max"]
