@@ -153,28 +153,31 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
 @click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@click.option("--jobs", type=click.IntRange(1, 64), default=None,
+              help="Worker processes (default min(2, CPUs)).")
 @friendly_errors
-def reproduce(out, seed, no_plots) -> None:
-    """Reproduce the paper's Section 6 on the six paths and six setpoint runs."""
-    from .reproduce import reproduce as _reproduce
-    from .trajectories import BUILTIN
+def reproduce(out, seed, no_plots, jobs=None) -> None:
+    """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
+    control on the six paths, six setpoint runs and the Bw robustness runs."""
+    import time as _time
 
+    from .reproduce import case_configs, write_tables
+    from .reproduce import reproduce as _reproduce
+
+    t0 = _time.perf_counter()
     with make_progress() as prog:
-        overall = prog.add_task("cases", total=len(BUILTIN))
-        current = {"name": None, "task": None}
+        overall = prog.add_task("reproduce (cases)", total=len(case_configs(seed)))
 
         def cb(name, k, K):
-            if current["name"] != name:
-                if current["task"] is not None:
-                    prog.remove_task(current["task"])
-                current["name"], current["task"] = name, prog.add_task(name, total=K)
-            prog.update(current["task"], completed=k, total=K)
-            if k == K:
-                prog.advance(overall)
+            prog.update(overall, completed=k, total=K, description=f"reproduce: {name}")
 
-        summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb)
-    console.print(metrics_table(summary, "omnihinf reproduce (state feedback)"))
-    console.print(f"tables and figures in {out}/")
+        summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb, jobs=jobs)
+    console.print(metrics_table({k: summary[k] for k in summary if "_bw" not in k},
+                                "omnihinf reproduce (estimation-based control, H-inf KF)"))
+    for check, v in write_tables(Path(out), summary).items():
+        console.print(f"{'PASS' if v['pass'] else 'FAIL'}  {check}: {v['value']}",
+                      markup=False, highlight=False)
+    console.print(f"tables and figures in {out}/ ({_time.perf_counter() - t0:.0f} s)")
 
 
 @main.command()

@@ -1,0 +1,75 @@
+"""omnihinf reproduce: cases on disk, resume, tables, settings (short runs)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from omnihinf import ConfigError
+from omnihinf.reproduce import (
+    BW_CHANGES,
+    PAPER_TABLE1,
+    PAPER_TABLE3,
+    TABLE2_PATH,
+    case_configs,
+    reproduce,
+    write_tables,
+)
+from omnihinf.trajectories import PATHS, SETPOINTS
+
+
+def test_case_list_covers_tables_and_figures():
+    cfgs = case_configs(seed=3)
+    assert set(PATHS) | set(SETPOINTS) <= set(cfgs)
+    for pct in BW_CHANGES[1:]:
+        c = cfgs[f"{TABLE2_PATH}_bw{pct}"]
+        assert c.plant_params.Bw == pytest.approx(c.params.Bw * (1 + pct / 100))
+        assert c.params.Bw == cfgs[TABLE2_PATH].params.Bw
+    assert all(c.estimator == "hinf" and c.seed == 3 for c in cfgs.values())
+
+
+def test_cases_written_resumed_and_deterministic(tmp_path):
+    calls = []
+    kw = dict(seed=1, duration=0.15, jobs=1, only=["path1", "setpoint2"])
+    a = reproduce(tmp_path / "a", plots=True, progress=lambda n, k, K: calls.append(n), **kw)
+    case = tmp_path / "a" / "cases" / "path1.json"
+    assert case.exists() and (tmp_path / "a" / "cases" / "setpoint2.json").exists()
+    assert "ekf_estimation_rmse" in a["path1"]
+    assert (tmp_path / "a" / "figures" / "setpoint2_states.png").exists()
+    settings = json.loads((tmp_path / "a" / "settings.json").read_text())
+    assert settings["noise_pos_std_m"] > 0 and settings["filter"]["theta"] > 0
+    mtime = case.stat().st_mtime_ns
+    b = reproduce(tmp_path / "a", plots=False, **kw)  # skipped: read back from disk
+    assert case.stat().st_mtime_ns == mtime
+    assert b["path1"]["rmse"] == a["path1"]["rmse"]
+    c = reproduce(tmp_path / "c", plots=False, **kw)  # fresh, same seed
+    assert c["path1"]["rmse"] == a["path1"]["rmse"]
+    assert c["path1"]["ekf_estimation_rmse"] == a["path1"]["ekf_estimation_rmse"]
+    with pytest.raises(ConfigError, match="--out"):
+        reproduce(tmp_path / "a", plots=False, **{**kw, "seed": 2})
+
+
+def _fake_summary():
+    rng = np.random.default_rng(0)
+    summ = {}
+    names = list(PATHS) + list(SETPOINTS) + [f"{TABLE2_PATH}_bw{p}" for p in BW_CHANGES[1:]]
+    for n in names:
+        d = {k: {f"x{i}": float(v) for i, v in enumerate(rng.uniform(1e-4, 1e-3, 6), 1)}
+             for k in ("rmse", "estimation_rmse", "ekf_estimation_rmse")}
+        d["noise_pos_std"] = 2e-3
+        summ[n] = d
+    return summ
+
+
+def test_tables_have_paper_values_beside_ours(tmp_path):
+    checks = write_tables(tmp_path, _fake_summary())
+    t1 = (tmp_path / "table1.md").read_text()
+    assert "path5 (paper)" in t1 and f"{PAPER_TABLE1['path5'][0]:.2e}" in t1
+    t3 = (tmp_path / "table3.csv").read_text().splitlines()
+    assert t3[0] == "path,source,x1,x2,x3,x4,x5,x6"
+    assert any(r.startswith("path6,ekf,") for r in t3)
+    assert any(r.startswith("path6,paper,") and f"{PAPER_TABLE3['path6'][0]:.6e}" in r
+               for r in t3)
+    t2 = (tmp_path / "table2.csv").read_text()
+    assert "60%,ours," in t2 and "60%,paper," in t2
+    assert all(v["pass"] for v in checks.values())
