@@ -56,11 +56,16 @@ class ControllerStats:
 
 
 def feedforward_torque(model: OmniModel, x_ref, dx_ref) -> np.ndarray:
-    """Minimum-norm torques with ``f(x_ref) + g(x_ref) u = dx_ref`` on rows 2, 4, 6."""
+    """Minimum-norm torques with ``f(x_ref) + g(x_ref) u = dx_ref`` on rows 2, 4, 6.
+
+    The three acceleration rows ``G`` of ``g`` are mutually orthogonal (squared norms
+    ``2 (I/(M r))^2``, ``2 (I/(M r))^2``, ``4 (d I/(J r))^2`` at any heading), so the
+    pseudo-inverse is ``G' diag(1/|G_i|^2)`` in closed form.
+    """
     rows = list(ACCEL_ROWS)
     need = np.asarray(dx_ref, dtype=float)[rows] - model.f(x_ref)[rows]
     G = model.g(x_ref)[rows, :]
-    return np.linalg.pinv(G) @ need
+    return G.T @ (need / np.einsum("ij,ij->i", G, G))
 
 
 class HInfController:
