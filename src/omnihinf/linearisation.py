@@ -57,8 +57,10 @@ def dg_dx(model: OmniModel, x) -> np.ndarray:
     c, s = np.cos(x[..., 4]), np.sin(x[..., 4])
     k = p.I / (p.M * p.r)
     D = np.zeros(x.shape[:-1] + (N_STATES, N_INPUTS, N_STATES))
-    D[..., 1, 0, 4], D[..., 1, 1, 4], D[..., 1, 2, 4], D[..., 1, 3, 4] = -k * c, k * s, k * c, -k * s
-    D[..., 3, 0, 4], D[..., 3, 1, 4], D[..., 3, 2, 4], D[..., 3, 3, 4] = -k * s, -k * c, k * s, k * c
+    row2 = np.stack([-k * c, k * s, k * c, -k * s], axis=-1)  # d g_2j / d x5
+    row4 = np.stack([-k * s, -k * c, k * s, k * c], axis=-1)  # d g_4j / d x5
+    D[..., 1, :, 4] = row2
+    D[..., 3, :, 4] = row4
     return D
 
 
