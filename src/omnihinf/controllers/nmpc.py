@@ -6,7 +6,9 @@ imported when a controller is built, never at package import.
 Optimal control problem solved at every control step
 -----------------------------------------------------
 Decision variables: shooting states ``X_0..X_N`` (6 each) and scaled inputs
-``U_0..U_{N-1}`` (4 each, ``u = u_bound * U``), on a uniform grid of ``N`` intervals
+``U_0..U_{N-1}`` (4 each, ``u = u_scale * U`` with ``u_scale = u_max`` of the model,
+whatever the bound, so the conditioning of the problem does not change with the
+bound), on a uniform grid of ``N`` intervals
 of ``h`` seconds (horizon ``T = N h``). With ``e_k = X_k - x_ref(t + k h)`` (the
 reference heading shifted by a multiple of ``2 pi`` to the branch nearest ``x_hat``),
 
@@ -137,7 +139,8 @@ class NMPCController:
     def __init__(self, model: OmniModel | None = None, dt: float = 2e-3,
                  solver: str = "ipopt", horizon: int = 10, h: float = 0.02,
                  weights: HInfWeights | None = None, u_bound: float | None = None,
-                 reference=None, sqp_iter: int = 2, ipopt_iter: int = 30) -> None:
+                 reference=None, sqp_iter: int = 2, ipopt_iter: int = 30,
+                 convexify: str = "regularize") -> None:
         ca = _casadi()
         if solver not in ("ipopt", "sqp"):
             raise ConfigError(f"solver: unknown NMPC solver {solver!r}; use 'ipopt' or 'sqp'")
@@ -150,9 +153,10 @@ class NMPCController:
         self.weights = weights if weights is not None else tune(self.model.params, dt,
                                                                 self.model.form)
         self.u_bound = float(u_bound) if u_bound is not None else self.model.params.u_max
+        self.u_scale = self.model.params.u_max
         self.reference = reference
         self.name = f"nmpc-{solver}"
-        N, h, ub = self.N, self.h, self.u_bound
+        N, h, ub = self.N, self.h, self.u_scale
         Q, r = self.weights.Q, self.weights.r
         # terminal cost: continuous LQR cost-to-go at rest with the same weights
         A, B = linearise(self.model, np.zeros(6), np.zeros(4))
@@ -190,8 +194,8 @@ class NMPCController:
         nw = int(w.numel())
         self.lbw = np.full(nw, -np.inf)
         self.ubw = np.full(nw, np.inf)
-        self.lbw[self.nx_w:] = -1.0
-        self.ubw[self.nx_w:] = 1.0
+        self.lbw[self.nx_w:] = -self.u_bound / self.u_scale
+        self.ubw[self.nx_w:] = self.u_bound / self.u_scale
         self.ng = int(nlp["g"].numel())
         if solver == "ipopt":
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
@@ -203,7 +207,7 @@ class NMPCController:
         else:
             opts = {"qpsol": "qrqp", "max_iter": int(sqp_iter), "print_time": False,
                     "print_header": False, "print_iteration": False, "print_status": False,
-                    "error_on_fail": False, "convexify_strategy": "regularize",
+                    "error_on_fail": False, "convexify_strategy": convexify,
                     "qpsol_options": {"print_iter": False, "print_header": False,
                                       "error_on_fail": False}}
             self.solver = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
@@ -241,7 +245,8 @@ class NMPCController:
         Xr, Ur = self.preview(t, x_hat, x_ref, dx_ref)
         par = np.concatenate([x_hat, Xr.ravel(), Ur.ravel()])
         if self.w0 is None:
-            self.w0 = np.concatenate([Xr.ravel(), np.clip(Ur / self.u_bound, -1, 1).ravel()])
+            ulim = self.u_bound / self.u_scale
+            self.w0 = np.concatenate([Xr.ravel(), np.clip(Ur / self.u_scale, -ulim, ulim).ravel()])
             self.w0[:6] = x_hat
             args = {}
         else:
@@ -260,7 +265,7 @@ class NMPCController:
         self.w0 = w
         self.lam_x = np.asarray(sol["lam_x"]).ravel()
         self.lam_g = np.asarray(sol["lam_g"]).ravel()
-        u = self.u_bound * w[self.nx_w:self.nx_w + 4]
+        u = self.u_scale * w[self.nx_w:self.nx_w + 4]
         self.u_last = u
         return u
 
