@@ -6,6 +6,9 @@ Contract (stable; scripts rely on it)::
                       [--plant rigid|paper|mujoco] [--duration S] [--dt S] [--seed N]
                       [--out DIR] [--plot] [--feedforward] [--saturate]
                       [--estimator none|hinf|ekf] [--noise POS_STD,HEADING_STD]
+                      [--theta T] [--rho RHO] [--r R] [--dropout P] [--outliers P]
+                      [--nonfinite P] [--delay K] [--jitter S] [--fault wheelN-off@T]
+                      [--fault-aware] [--saturation clip|heading] [--riccati-fail P]
     omnihinf reproduce [--out DIR] [--seed N]
 
 Bad input prints one line ``error: <message>`` on stderr and exits with code 2.
@@ -38,7 +41,8 @@ def _fail(message: str) -> None:
 
 
 def friendly_errors(fn):
-    """Turn omnihinf's typed errors into one line on stderr and exit code 2."""
+    """Turn omnihinf's typed errors (and click's parameter errors raised in a command)
+    into one line on stderr and exit code 2."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -46,8 +50,38 @@ def friendly_errors(fn):
             return fn(*args, **kwargs)
         except OmniHinfError as exc:
             _fail(str(exc))
+        except click.UsageError as exc:
+            _fail(_one_line(exc))
 
     return wrapper
+
+
+def _one_line(exc: click.ClickException) -> str:
+    """click's message of a usage error, on one line (``--opt: message``)."""
+    msg = exc.format_message() if isinstance(exc, click.BadParameter) else exc.message
+    return " ".join(str(msg).split())
+
+
+class OneLineErrors(click.Group):
+    """A group whose usage errors (bad option values found while parsing) print one
+    line ``error: <message>`` and exit with code 2, like :func:`friendly_errors`."""
+
+    def main(self, *args, **kwargs):  # noqa: D102 - click's entry point
+        if not kwargs.get("standalone_mode", True):
+            return super().main(*args, **kwargs)
+        kwargs["standalone_mode"] = False
+        try:
+            rv = super().main(*args, **kwargs)
+        except click.UsageError as exc:
+            _fail(_one_line(exc))
+        except click.ClickException as exc:
+            err_console.print(f"error: {_one_line(exc)}", markup=False, highlight=False,
+                              soft_wrap=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            err_console.print("aborted", markup=False, highlight=False)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
 
 
 def make_progress() -> Progress:
@@ -83,7 +117,21 @@ def _parse_noise(text: str | None) -> tuple[float, float] | None:
     return vals
 
 
-@click.group()
+def _precheck(cfg: RunConfig) -> None:
+    """Raise the configuration's errors before any output (weights, filter, faults)."""
+    from .controllers.hinf import check_rho
+    from .experiments import build_estimator
+    from .faults import check_faults
+    from .model import OmniModel
+
+    if cfg.weights is not None:
+        check_rho(OmniModel(cfg.params, cfg.model), cfg.weights)
+    _, est = build_estimator(cfg)
+    if cfg.faults is not None:
+        check_faults(cfg.faults, cfg.dt, est is not None)
+
+
+@click.group(cls=OneLineErrors)
 @click.version_option(package_name="omnihinf")
 def main() -> None:
     """Nonlinear H-infinity control of four-wheel omnidirectional robots."""
@@ -114,23 +162,70 @@ def main() -> None:
 @click.option("--noise", default=None, metavar="POS_STD,HEADING_STD",
               help="Measurement noise std in m and rad (default 0.002,0.002 with an "
               "estimator).")
+@click.option("--theta", type=float, default=None,
+              help="H-infinity filter theta (default 0.002; must be feasible).")
+@click.option("--rho", type=float, default=None,
+              help="Controller attenuation rho (> rho_min; default 2 rho_min).")
+@click.option("--r", "r_weight", type=float, default=None, help="Controller input weight r.")
+@click.option("--dropout", type=float, default=0.0, show_default=True,
+              help="Fault: fraction of measurements missing (predict-only steps).")
+@click.option("--outliers", type=float, default=0.0, show_default=True,
+              help="Fault: fraction of measurements with a gross error (gated).")
+@click.option("--nonfinite", type=float, default=0.0, show_default=True,
+              help="Fault: fraction of measurements with a NaN/inf component.")
+@click.option("--delay", type=int, default=0, show_default=True,
+              help="Fault: measurement delay, samples.")
+@click.option("--jitter", type=float, default=0.0, show_default=True,
+              help="Fault: sampling-instant jitter half-width, s (< dt/2).")
+@click.option("--fault", "wheel_faults", multiple=True, metavar="wheelN-off@T",
+              help="Fault: wheel N delivers no torque from T s on.")
+@click.option("--fault-aware", is_flag=True,
+              help="Tell the controller about the failed wheel (re-allocates to three).")
+@click.option("--saturation", type=click.Choice(["clip", "heading"]), default="clip",
+              show_default=True, help="Actuator limit: clip each wheel, or scale the "
+              "translation first to keep heading control.")
+@click.option("--riccati-fail", type=float, default=0.0, show_default=True,
+              help="Fault: fraction of steps whose Riccati solve fails (last good gain).")
 @friendly_errors
 def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, feedforward,
-             saturate, estimator="none", noise=None) -> None:
+             saturate, estimator="none", noise=None, theta=None, rho=None, r_weight=None,
+             dropout=0.0, outliers=0.0, nonfinite=0.0, delay=0, jitter=0.0,
+             wheel_faults=(), fault_aware=False, saturation="clip",
+             riccati_fail=0.0) -> None:
     """Run one closed loop and report its metrics."""
+    from .errors import ConfigError
+    from .faults import FaultConfig
+    from .tuning import controller_table, user_weights
+
     params = RobotParams.from_toml(params_file) if params_file else RobotParams()
-    if dt <= 0:
-        raise click.BadParameter("must be > 0", param_hint="--dt")
+    if not dt > 0:
+        raise ConfigError(f"--dt: must be > 0, got {dt:g}")
+    table = controller_table(params_file) if params_file else {}
+    weights = user_weights(params, dt, model, Q=table.get("Q"),
+                           r=r_weight if r_weight is not None else table.get("r"),
+                           rho=rho if rho is not None else table.get("rho"))
+    faults = FaultConfig(dropout=dropout, outliers=outliers, nonfinite=nonfinite,
+                         delay=delay, jitter=jitter, wheel_faults=tuple(wheel_faults),
+                         fault_aware=fault_aware, saturation=saturation,
+                         riccati_fail=riccati_fail)
+    if faults == FaultConfig():
+        faults = None
+    try:
+        noise_v = _parse_noise(noise)
+    except click.BadParameter as exc:
+        raise ConfigError(f"--noise: {exc.message}") from None
     cfg = RunConfig(path=path, params=params, model=model, plant=plant, dt=dt,
                     duration=duration, seed=seed, feedforward=feedforward, saturate=saturate,
-                    estimator=estimator, noise=_parse_noise(noise))
+                    estimator=estimator, noise=noise_v, theta=theta, faults=faults,
+                    weights=weights)
     from .trajectories import get_reference
 
     ref = get_reference(path)
     dur = duration if duration is not None else ref.duration
     if dt >= dur:
-        raise click.BadParameter(f"{dt:g} s is not shorter than the run ({dur:g} s)",
-                                 param_hint="--dt")
+        raise ConfigError(f"--dt: {dt:g} s is not shorter than the run ({dur:g} s); "
+                          "reduce --dt or lengthen --duration")
+    _precheck(cfg)
     with make_progress() as prog:
         task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
         res = run(cfg, reference=ref,
@@ -155,8 +250,10 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @click.option("--jobs", type=click.IntRange(1, 64), default=None,
               help="Worker processes (default min(2, CPUs)).")
+@click.option("--duration", type=float, default=None, hidden=True,
+              help="Shorten every case to this many seconds (tests).")
 @friendly_errors
-def reproduce(out, seed, no_plots, jobs=None) -> None:
+def reproduce(out, seed, no_plots, jobs=None, duration=None) -> None:
     """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
     control on the six paths, six setpoint runs and the Bw robustness runs."""
     import time as _time
@@ -171,7 +268,8 @@ def reproduce(out, seed, no_plots, jobs=None) -> None:
         def cb(name, k, K):
             prog.update(overall, completed=k, total=K, description=f"reproduce: {name}")
 
-        summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb, jobs=jobs)
+        summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb, jobs=jobs,
+                             duration=duration)
     console.print(metrics_table({k: summary[k] for k in summary if "_bw" not in k},
                                 "omnihinf reproduce (estimation-based control, H-inf KF)"))
     for check, v in write_tables(Path(out), summary).items():
@@ -230,6 +328,7 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
 @click.option("--json", "json_file", type=click.Path(dir_okay=False), default=None,
               help="Write the results as JSON (keys in benchmarks/README.md).")
 @click.option("--quick", is_flag=True, help="Fewer reference steps and a smaller batch budget.")
+@friendly_errors
 def bench(json_file, quick) -> None:
     """Benchmark the controller, filter, closed loop and batch (ratios to references)."""
     import os

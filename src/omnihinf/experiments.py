@@ -11,11 +11,13 @@ from dataclasses import dataclass, field
 from ._validation import as_positive
 from .controllers import HInfController
 from .errors import ConfigError
+from .faults import FaultConfig
 from .model import OmniModel, check_form
 from .params import RobotParams
 from .plants import AnalyticPlant
 from .simulation import simulate
 from .trajectories import Reference, get_reference
+from .tuning import HInfWeights
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,10 @@ class RunConfig:
         H-infinity filter ``theta`` (``None``: :data:`omnihinf.estimators.DEFAULT_THETA`).
     filter_prediction : {"linear", "extended"}
         State prediction of the filter (:mod:`omnihinf.estimators`).
+    faults : omnihinf.faults.FaultConfig or None
+        Faults injected during the run (:mod:`omnihinf.faults`).
+    weights : omnihinf.tuning.HInfWeights or None
+        The controller's ``Q``, ``r``, ``rho`` (``None``: the default tuning).
     """
 
     path: str = "path1"
@@ -72,6 +78,8 @@ class RunConfig:
     noise: tuple[float, float] | None = None
     theta: float | None = None
     filter_prediction: str = "linear"
+    faults: FaultConfig | None = None
+    weights: HInfWeights | None = None
 
     def __post_init__(self) -> None:
         check_form(self.model, "--model")
@@ -93,6 +101,10 @@ class RunConfig:
                                   "add --estimator hinf or --estimator ekf")
         if self.theta is not None:
             as_positive(self.theta, "--theta", allow_zero=True)
+        if self.faults is not None and not isinstance(self.faults, FaultConfig):
+            raise ConfigError(f"faults: expected a FaultConfig, got {type(self.faults).__name__}")
+        if self.weights is not None and not isinstance(self.weights, HInfWeights):
+            raise ConfigError(f"weights: expected HInfWeights, got {type(self.weights).__name__}")
         if self.filter_prediction not in ("linear", "extended"):
             raise ConfigError(f"filter_prediction: unknown option {self.filter_prediction!r};"
                               " use 'linear' or 'extended'")
@@ -125,6 +137,13 @@ def build_estimator(cfg: RunConfig):
     theta = DEFAULT_THETA if cfg.theta is None else cfg.theta
     est = make_estimator(cfg.estimator, OmniModel(cfg.params, cfg.model), cfg.dt, noise,
                          theta=theta, prediction=cfg.filter_prediction)
+    if theta > 0 and hasattr(est, "theta_bound"):
+        bound = est.theta_bound()
+        if theta >= bound:
+            raise ConfigError(f"--theta: {theta:g} is infeasible at the filter's start "
+                              f"(inv(P0) - theta W + C' inv(R) C must be positive definite; "
+                              f"largest feasible theta_max = {bound:.4g}); use a theta "
+                              f"well below it, e.g. the default {DEFAULT_THETA:g}")
     return sensor, est
 
 
@@ -132,7 +151,8 @@ def build(cfg: RunConfig, reference: Reference | None = None):
     """Reference, controller and plant of a configuration."""
     ref = reference if reference is not None else get_reference(cfg.path)
     ctrl = HInfController(OmniModel(cfg.params, cfg.model), dt=cfg.dt, method=cfg.method,
-                          feedforward=cfg.feedforward, saturate=cfg.saturate)
+                          feedforward=cfg.feedforward, saturate=cfg.saturate,
+                          weights=cfg.weights)
     pp = cfg.plant_params if cfg.plant_params is not None else cfg.params
     if cfg.plant == "mujoco":
         from .mujoco_plant import MujocoPlant
@@ -150,7 +170,7 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
     sensor, est = build_estimator(cfg)
     res = simulate(ref, ctrl, plant, dt=cfg.dt, duration=cfg.duration,
                    actuator_limit=pp.u_max, seed=cfg.seed, progress=progress,
-                   sensor=sensor, estimator=est)
+                   sensor=sensor, estimator=est, faults=cfg.faults)
     if est is not None:
         res.info.update({"noise_pos_std": sensor.pos_std,
                          "noise_heading_std": sensor.heading_std,

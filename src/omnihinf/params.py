@@ -129,7 +129,9 @@ class RobotParams:
         """Load from a TOML file with exactly the paper's key names.
 
         Keys may sit at the top level or in a ``[robot]`` table. Missing keys keep the
-        defaults; unknown keys are an error that names the nearest valid key.
+        defaults; unknown keys are an error that names the nearest valid key. A
+        ``[controller]`` table (``Q``, ``r``, ``rho``) is ignored here and read by
+        :func:`omnihinf.tuning.controller_table`.
         """
         path = Path(path)
         try:
@@ -139,6 +141,8 @@ class RobotParams:
             raise ConfigError(f"--params: file not found: {path}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"--params: {path} is not valid TOML ({exc})") from None
+        # a [controller] table holds Q, r, rho (omnihinf.tuning.controller_table)
+        data = {k: v for k, v in data.items() if k != "controller"}
         if "robot" in data and isinstance(data["robot"], dict):
             data = data["robot"]
         for k, v in data.items():

@@ -89,6 +89,7 @@ def simulate(
     disturbance_std=None,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    faults=None,
 ) -> SimResult:
     """Run one closed loop.
 
@@ -116,6 +117,9 @@ def simulate(
         Seed of the disturbance generator.
     progress : callable, optional
         ``progress(k, K)`` called every 1000 steps.
+    faults : omnihinf.faults.FaultConfig, optional
+        Faults injected during the run (:mod:`omnihinf.faults`); their counts go to
+        ``info["faults"]``.
     """
     dt = as_positive(dt, "dt")
     duration = reference.duration if duration is None else as_positive(duration, "duration")
@@ -130,6 +134,12 @@ def simulate(
     rng = np.random.default_rng(seed)
     dist = None if disturbance_std is None else as_array(disturbance_std, "disturbance_std", (3,))
     M = getattr(getattr(plant, "model", None), "params", None)
+    fr = None
+    if faults is not None:  # fault stages (omnihinf.faults)
+        from .faults import FaultRuntime
+
+        fr = FaultRuntime(faults, seed, dt)
+        controller, estimator = fr.wrap(controller, estimator)
 
     X = np.empty((K, 6))
     Xh = np.empty((K, 6))
@@ -147,23 +157,36 @@ def simulate(
     for k in range(K):
         X[k] = x
         if sensor is not None:
-            Y[k] = sensor.measure(x)
-        x_hat = estimator.update(Y[k]) if estimator is not None else x
+            Y[k] = y_k = sensor.measure(x)
+            if fr is not None:
+                y_k = fr.measure(y_k)
+                Y[k] = np.where(np.isfinite(y_k), y_k, np.nan)
+        x_hat = estimator.update(y_k if fr is not None else Y[k]) if estimator is not None \
+            else x
+        if fr is not None:
+            fr.before_control(t[k])
         t0 = perf()
         u_cmd = controller.step(t[k], x_hat, x_ref[k], dx_ref[k])
         T[k] = perf() - t0
         u = u_cmd
-        if actuator_limit is not None:
+        if fr is not None:
+            u = fr.act.limit(u_cmd, actuator_limit)
+            if np.any(u != u_cmd):
+                controller.applied(u)
+        elif actuator_limit is not None:
             u = np.clip(u_cmd, -actuator_limit, actuator_limit)
             if np.any(u != u_cmd):
                 controller.applied(u)
+        u_ctrl = u
+        if fr is not None:
+            u = fr.act.wheels(t[k], u)
         Xh[k], Uc[k], U[k] = x_hat, u_cmd, u
         if estimator is not None:
-            estimator.predict(u)
+            estimator.predict(u if fr is None or faults.fault_aware else u_ctrl)
         if dist is not None and M is not None:
             F = dist * rng.standard_normal(3)
             plant.disturbance = np.array([0, F[0] / M.M, 0, F[1] / M.M, 0, F[2] / M.J])
-        x = plant.advance(u, dt)
+        x = plant.advance(u, dt if fr is None else fr.period())
         if not np.all(np.isfinite(x)):
             raise ConfigError(f"simulation diverged at t = {t[k]:.3f} s (state not finite)")
         if progress is not None and (k % 1000 == 0 or k == K - 1):
@@ -180,5 +203,7 @@ def simulate(
     stats = getattr(controller, "stats", None)
     if stats is not None:
         info["controller_fallbacks"] = int(getattr(stats, "fallbacks", 0))
+    if fr is not None:
+        info["faults"] = fr.counts()
     u_max = actuator_limit if actuator_limit is not None else (M.u_max if M is not None else np.inf)
     return SimResult(t, X, x_ref, dx_ref, Xh, U, Uc, Y, T, x.copy(), dt, float(u_max), info)

@@ -36,7 +36,7 @@ from functools import lru_cache
 import numpy as np
 
 from ._validation import as_positive, check_psd
-from .errors import ConfigError
+from .errors import ConfigError, RiccatiError
 from .linearisation import linearise
 from .model import OmniModel
 from .params import RobotParams
@@ -179,3 +179,92 @@ def check_bandwidth(model: OmniModel, weights: HInfWeights, dt: float) -> float:
             stacklevel=3,
         )
     return prod
+
+
+#: Keys of the ``[controller]`` table of a params TOML.
+CONTROLLER_KEYS = ("Q", "r", "rho")
+
+
+def controller_table(path) -> dict:
+    """The ``[controller]`` table of a params TOML (``{}`` when absent).
+
+    Keys: ``Q`` (six diagonal values or a 6x6 list of lists), ``r``, ``rho``; unknown
+    keys are an error naming the nearest valid one.
+    """
+    import difflib
+    import sys
+    from pathlib import Path
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"--params: file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"--params: {path} is not valid TOML ({exc})") from None
+    table = data.get("controller", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: 'controller' must be a table [controller] with keys "
+                          f"{', '.join(CONTROLLER_KEYS)}")
+    for k in table:
+        if k not in CONTROLLER_KEYS:
+            near = difflib.get_close_matches(str(k), CONTROLLER_KEYS, n=1, cutoff=0.0)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ConfigError(f"{path}: [controller] unknown key {k!r}{hint} (valid keys: "
+                              f"{', '.join(CONTROLLER_KEYS)})")
+    return dict(table)
+
+
+def user_weights(params: RobotParams, dt: float, form: str = "rigid", Q=None,
+                 r: float | None = None, rho: float | None = None) -> HInfWeights | None:
+    """Weights with the user's ``Q`` (6 diagonal values or 6x6), ``r`` and ``rho``.
+
+    Entries left ``None`` keep the default tuning (:func:`tune`); when ``Q`` or ``r``
+    is given without ``rho``, ``rho = MARGIN * rho_min`` of the new ``Q``, ``r``.
+    Returns ``None`` when nothing is given. ``rho <= rho_min`` is refused by the
+    controller (:func:`omnihinf.controllers.hinf.check_rho`).
+
+    Raises
+    ------
+    ConfigError
+        ``Q`` not 6 values / 6x6, not symmetric positive semi-definite, ``r <= 0``,
+        ``rho <= 0``.
+    """
+    if Q is None and r is None and rho is None:
+        return None
+    base = tune(params, dt, form)
+    if Q is not None:
+        from ._validation import as_array
+
+        Qa = as_array(Q, "Q")
+        if Qa.shape == (6,):
+            if np.any(Qa < 0):
+                raise ConfigError("Q: diagonal entries must be >= 0 (positive "
+                                  "semi-definite); use non-negative weights")
+            Qa = np.diag(Qa)
+        elif Qa.shape != (6, 6):
+            raise ConfigError(f"Q: expected 6 diagonal values or a 6x6 matrix, got shape "
+                              f"{Qa.shape}")
+        Q = check_psd(Qa, "Q")
+    else:
+        Q = base.Q
+    r = base.r if r is None else as_positive(r, "r")
+    if rho is None:
+        if Q is base.Q and r == base.r:
+            rho = base.rho
+        else:
+            model = OmniModel(params, form, "sign")
+            A, B = linearise(model, np.zeros(6), np.zeros(4))
+            try:
+                rho = MARGIN * _rho_min(A, B, Q, r)
+            except RiccatiError as exc:  # nothing stabilises
+                raise ConfigError(f"Q, r: no feasible rho ({exc}); weight every state "
+                                  "in Q") from None
+    else:
+        rho = as_positive(rho, "rho")
+    return HInfWeights(Q, r, rho, source="user")

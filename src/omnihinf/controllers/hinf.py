@@ -41,6 +41,7 @@ from ..errors import ConfigError, RiccatiError
 from ..linearisation import linearise
 from ..model import OmniModel
 from ..riccati import NewtonStats, solve_hinf_care
+from ..riccati import rho_min as _rho_min
 from ..tuning import HInfWeights, check_bandwidth, tune
 
 ACCEL_ROWS = (1, 3, 5)
@@ -55,7 +56,7 @@ class ControllerStats:
     newton: NewtonStats = field(default_factory=NewtonStats)
 
 
-def feedforward_torque(model: OmniModel, x_ref, dx_ref) -> np.ndarray:
+def feedforward_torque(model: OmniModel, x_ref, dx_ref, mask=None) -> np.ndarray:
     """Minimum-norm torques with ``f(x_ref) + g(x_ref) u = dx_ref`` on rows 2, 4, 6.
 
     The three acceleration rows ``G`` of ``g`` are mutually orthogonal (squared norms
@@ -65,6 +66,8 @@ def feedforward_torque(model: OmniModel, x_ref, dx_ref) -> np.ndarray:
     rows = list(ACCEL_ROWS)
     need = np.asarray(dx_ref, dtype=float)[rows] - model.f(x_ref)[rows]
     G = model.g(x_ref)[rows, :]
+    if mask is not None:  # failed wheels (omnihinf.faults): pseudo-inverse of the rest
+        return np.linalg.pinv(G * mask) @ need
     return G.T @ (need / np.einsum("ij,ij->i", G, G))
 
 
@@ -93,6 +96,9 @@ class HInfController:
     """
 
     name = "hinf"
+    #: ``None`` (all wheels work) or a (4,) 0/1 array of working wheels
+    #: (:meth:`set_wheel_mask`).
+    wheel_mask = None
 
     def __init__(
         self,
@@ -116,6 +122,7 @@ class HInfController:
         if feedforward:
             self.name = "hinf-ff"
         if weights is not None:
+            check_rho(self.model, self.weights)
             check_bandwidth(self.model, self.weights, dt)
         self.backend = resolve_backend(backend, method)
         self.reset()
@@ -129,14 +136,30 @@ class HInfController:
         if self.backend == "numba":
             self._fast_setup()
 
+    def set_wheel_mask(self, mask) -> None:
+        """Declare failed wheels: ``mask[i] = 0`` removes wheel ``i + 1`` (column ``i`` of
+        ``B`` is zeroed in the linearisation, so the Riccati equation and the gain use
+        the remaining wheels). ``None`` or all ones: every wheel works. With a mask the
+        step runs on the NumPy reference path (the compiled kernel has no mask)."""
+        if mask is None:
+            self.wheel_mask = None
+            return
+        m = np.asarray(mask, dtype=float)
+        if m.shape != (4,) or not np.all((m == 0.0) | (m == 1.0)) or m.sum() < 3:
+            raise ConfigError(f"wheel_mask: expected four 0/1 entries with at least three "
+                              f"ones, got {mask!r}")
+        self.wheel_mask = None if m.min() == 1.0 else m
+
     def gain(self, x_hat) -> np.ndarray:
         """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
-        if self.backend == "numba":
+        if self.backend == "numba" and self.wheel_mask is None:
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
             self._fast_solve(x_hat, x_hat, np.inf)
             return self.K
         w = self.weights
         A, B = linearise(self.lin_model, x_hat, self.u_last)
+        if self.wheel_mask is not None:
+            B = B * self.wheel_mask
         try:
             P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method=self.method, P0=self.P,
                                 stats=self.stats.newton)
@@ -151,7 +174,7 @@ class HInfController:
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
         """One control step; returns the motor torques (N m), shape ``(4,)``."""
-        if self.backend == "numba":
+        if self.backend == "numba" and self.wheel_mask is None:
             return self._fast_step(x_hat, x_ref, dx_ref)
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
@@ -160,7 +183,8 @@ class HInfController:
             if dx_ref is None:
                 warnings.warn("feedforward needs dx_ref; skipped", stacklevel=2)
             else:
-                u = u + feedforward_torque(self.model, np.asarray(x_ref, float), dx_ref)
+                u = u + feedforward_torque(self.model, np.asarray(x_ref, float), dx_ref,
+                                           self.wheel_mask)
         if self.saturate:
             lim = self.model.params.u_max
             u = np.clip(u, -lim, lim)
@@ -235,6 +259,22 @@ class HInfController:
         self.stats.steps += 1
         self.u_last = u
         return u
+
+
+def check_rho(model: OmniModel, weights: HInfWeights) -> float:
+    """Raise :class:`ConfigError` when ``weights.rho`` is not above ``rho_min`` of
+    ``(Q, r)`` at the tuning point (the model at rest, Coulomb slope zero); return
+    ``rho_min``."""
+    A, B = linearise(OmniModel(model.params, model.form, "sign"), np.zeros(6), np.zeros(4))
+    try:
+        rmin = float(_rho_min(A, B, weights.Q, weights.r))
+    except RiccatiError as exc:
+        raise ConfigError(f"Q, r: no feasible rho ({exc}); weight every state in Q") from None
+    if weights.rho <= rmin:
+        raise ConfigError(f"rho: {weights.rho:.6g} is below the feasible minimum rho_min = "
+                          f"{rmin:.6g} for this Q and r; use rho > {rmin:.6g} "
+                          f"(the default is 2 rho_min = {2 * rmin:.6g})")
+    return rmin
 
 
 def resolve_backend(backend: str, method: str = "newton") -> str:
