@@ -263,11 +263,14 @@ class HInfController:
 
 def check_rho(model: OmniModel, weights: HInfWeights) -> float:
     """Raise :class:`ConfigError` when ``weights.rho`` is not above ``rho_min`` of
-    ``(Q, r)`` at the tuning point (the model at rest, Coulomb slope zero); return
-    ``rho_min``."""
-    A, B = linearise(OmniModel(model.params, model.form, "sign"), np.zeros(6), np.zeros(4))
+    ``(Q, r)`` at the tuning point (the model at rest, linearised with the Coulomb
+    slope zero as in :mod:`omnihinf.tuning` and through ``tanh`` as in
+    :func:`omnihinf.tuning.check_bandwidth`; the larger of the two); return ``rho_min``."""
+    rmin = 0.0
     try:
-        rmin = float(_rho_min(A, B, weights.Q, weights.r))
+        for lin in (OmniModel(model.params, model.form, "sign"), model.smooth()):
+            A, B = linearise(lin, np.zeros(6), np.zeros(4))
+            rmin = max(rmin, float(_rho_min(A, B, weights.Q, weights.r)))
     except RiccatiError as exc:
         raise ConfigError(f"Q, r: no feasible rho ({exc}); weight every state in Q") from None
     if weights.rho <= rmin:
