@@ -1,0 +1,130 @@
+"""Property-based tests (hypothesis) of the controller, the filter and the simulator
+over random states, parameters and references (issue 6, item 4): outputs finite,
+within ``u_max`` when saturating, and no exception but the documented typed errors."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from omnihinf import RobotParams
+from omnihinf.controllers import HInfController
+from omnihinf.errors import OmniHinfError
+from omnihinf.estimators import HInfKalmanFilter
+from omnihinf.faults import FaultConfig, saturate_heading
+from omnihinf.model import OmniModel
+from omnihinf.plants import AnalyticPlant
+from omnihinf.simulation import simulate
+from omnihinf.trajectories import CSVPath
+
+SETTINGS = settings(max_examples=30, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
+fin = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
+small = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
+state = st.lists(small, min_size=6, max_size=6).map(np.array)
+
+
+@st.composite
+def robots(draw):
+    """Robots within a factor of ~3 of the default, in every parameter."""
+    base = RobotParams()
+    f = {k: draw(st.floats(0.4, 2.5)) for k in ("M", "J", "r", "d", "I", "Bv", "Bw", "Cv",
+                                                 "u_max")}
+    return base.scaled(**f)
+
+
+@SETTINGS
+@given(p=robots(), x=state, xr=state, saturate=st.booleans(),
+       backend=st.sampled_from(["numba", "numpy"]))
+def test_controller_step_finite_and_bounded(p, x, xr, saturate, backend):
+    try:
+        c = HInfController(OmniModel(p), dt=1e-3, saturate=saturate, backend=backend)
+        for _ in range(3):
+            u = c.step(0.0, x, xr, np.zeros(6))
+            assert u.shape == (4,) and np.all(np.isfinite(u))
+            if saturate:
+                assert np.all(np.abs(u) <= p.u_max * (1 + 1e-12))
+            c.applied(u)
+    except OmniHinfError:
+        pass
+
+
+@SETTINGS
+@given(u=st.lists(fin, min_size=4, max_size=4).map(np.array),
+       lim=st.floats(1e-4, 10.0))
+def test_saturate_heading_bounded(u, lim):
+    v = saturate_heading(u, lim)
+    assert np.all(np.isfinite(v)) and np.all(np.abs(v) <= lim * (1 + 1e-12))
+
+
+@SETTINGS
+@given(x0=state, ys=st.lists(st.lists(st.one_of(small, st.just(np.nan)), min_size=3,
+                                      max_size=3), min_size=1, max_size=8),
+       us=st.lists(small, min_size=4, max_size=4).map(lambda v: 0.1 * np.array(v)),
+       theta=st.sampled_from([0.0, 0.002, 0.5, 5.0]))
+def test_filter_finite_or_typed_error(x0, ys, us, theta):
+    try:
+        f = HInfKalmanFilter(OmniModel(), 1e-3, theta=theta)
+        f.reset(x0)
+        for y in ys:
+            xp = f.update(np.array(y, dtype=float))
+            assert np.all(np.isfinite(xp))
+            xq = f.predict(us)
+            assert np.all(np.isfinite(xq)) and np.all(np.isfinite(f.P))
+    except OmniHinfError:
+        pass
+
+
+@st.composite
+def csv_refs(draw):
+    n = draw(st.integers(4, 7))
+    dts = draw(st.lists(st.floats(0.2, 1.0), min_size=n - 1, max_size=n - 1))
+    t = np.concatenate([[0.0], np.cumsum(dts)])
+    xs = [draw(st.lists(st.floats(-0.3, 0.3), min_size=n, max_size=n)) for _ in range(3)]
+    return CSVPath(t, *xs)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(ref=csv_refs(), p=robots(), seed=st.integers(0, 2**31 - 1),
+       dropout=st.sampled_from([0.0, 0.3]), outliers=st.sampled_from([0.0, 0.05]),
+       wheel=st.sampled_from([None, 1, 2, 3, 4]), aware=st.booleans(),
+       saturation=st.sampled_from(["clip", "heading"]), estimator=st.booleans())
+def test_simulator_finite_within_limit(ref, p, seed, dropout, outliers, wheel, aware,
+                                       saturation, estimator):
+    from omnihinf.experiments import RunConfig, build_estimator
+
+    faults = FaultConfig(dropout=dropout if estimator else 0.0,
+                         outliers=outliers if estimator else 0.0,
+                         wheel_faults=((f"wheel{wheel}-off@0.1",) if wheel else ()),
+                         fault_aware=aware and wheel is not None, saturation=saturation)
+    sensor = est = None
+    if estimator:
+        sensor, est = build_estimator(RunConfig(params=p, estimator="hinf", seed=seed))
+    try:
+        res = simulate(ref, HInfController(OmniModel(p), dt=2e-3), AnalyticPlant(OmniModel(p)),
+                       dt=2e-3, duration=0.3, sensor=sensor, estimator=est,
+                       actuator_limit=p.u_max, seed=seed, faults=faults)
+    except OmniHinfError:
+        return
+    assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.x_hat))
+    assert np.all(np.abs(res.u) <= p.u_max * (1 + 1e-12))
+    if wheel:
+        assert np.all(res.u[res.t >= 0.1, wheel - 1] == 0.0)
+    assert set(res.info["faults"]) >= {"dropouts", "wheel_off_steps", "riccati_failures"}
+
+
+@SETTINGS
+@given(ys=st.lists(st.lists(st.one_of(st.floats(-1e6, 1e6), st.just(np.nan),
+                                      st.just(np.inf), st.just(-np.inf)),
+                            min_size=3, max_size=3), min_size=1, max_size=10))
+def test_guarded_filter_survives_any_measurement(ys):
+    from omnihinf.faults import GuardedEstimator
+
+    g = GuardedEstimator(HInfKalmanFilter(OmniModel(), 1e-3))
+    g.reset(np.zeros(6))
+    for y in ys:
+        assert np.all(np.isfinite(g.update(np.array(y, dtype=float))))
+        assert np.all(np.isfinite(g.predict(np.zeros(4))))
+    c = g.counts
+    assert c["missing"] == sum(not np.all(np.isfinite(y)) for y in ys)
