@@ -127,11 +127,12 @@ def table_csv(rows: dict[str, list[float]], paper: dict[str, list[float]] | None
 
 def case_configs(seed: int = 0, dt: float = 1e-3, duration: float | None = None,
                  noise: tuple[float, float] = DEFAULT_NOISE,
-                 params: RobotParams | None = None) -> dict[str, RunConfig]:
-    """Every case of the reproduction, by name (see the module docstring)."""
+                 params: RobotParams | None = None, faults=None) -> dict[str, RunConfig]:
+    """Every case of the reproduction, by name (see the module docstring); ``faults``
+    (an :class:`omnihinf.faults.FaultConfig`) is injected in every case."""
     params = params if params is not None else RobotParams()
     base = RunConfig(params=params, dt=dt, duration=duration, seed=seed, estimator="hinf",
-                     noise=tuple(noise))
+                     noise=tuple(noise), faults=faults)
     cases = {name: replace(base, path=name) for name in list(PATHS) + list(SETPOINTS)}
     for pct in BW_CHANGES[1:]:
         pp = params.replace(Bw=params.Bw * (1 + pct / 100))
@@ -213,7 +214,7 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
               duration: float | None = None, plots: bool = True,
               progress: Callable[[str, int, int], None] | None = None,
               jobs: int | None = None, noise: tuple[float, float] = DEFAULT_NOISE,
-              only: list[str] | None = None) -> dict:
+              only: list[str] | None = None, faults=None) -> dict:
     """Run every case, write tables and figures into ``out``; return the summary.
 
     Parameters
@@ -237,6 +238,8 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
         Measurement noise std (m, rad).
     only : list of str, optional
         Run only these case names (tests); tables need all cases.
+    faults : omnihinf.faults.FaultConfig, optional
+        Faults injected in every case (recorded in ``settings.json``).
     """
     out = Path(out)
     cases_dir = out / "cases"
@@ -244,17 +247,19 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
     cases_dir.mkdir(parents=True, exist_ok=True)
     params = RobotParams()
     settings = settings_dict(seed, dt, duration, tuple(noise), params)
+    settings["faults"] = faults.as_dict() if faults is not None else None
     sfile = out / "settings.json"
     if sfile.exists():
         old = json.loads(sfile.read_text())
         old_core = {k: old.get(k) for k in ("seed", "dt", "duration", "noise_pos_std_m",
-                                            "noise_heading_std_rad", "filter", "params")}
+                                            "noise_heading_std_rad", "filter", "params",
+                                            "faults")}
         new_core = json.loads(json.dumps({k: settings[k] for k in old_core}))
         if old_core != new_core and any(cases_dir.glob("*.json")):
             raise ConfigError(f"--out: {out} holds cases run with other settings "
                               f"({sfile}); use another --out or delete {cases_dir}")
     atomic_write_json(sfile, settings)
-    configs = case_configs(seed, dt, duration, tuple(noise), params)
+    configs = case_configs(seed, dt, duration, tuple(noise), params, faults)
     if only is not None:
         configs = {n: c for n, c in configs.items() if n in only}
     summary: dict[str, dict] = {}
