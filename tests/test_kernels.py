@@ -192,7 +192,51 @@ def test_stabilisation_certificate_by_lyapunov_solve():
     K._care_residual(A2, S, Q2, P, R, SP)
     state = np.zeros(3, dtype=np.int64)
     st = K._accept(A2, S, Q2, P, R, SP, np.empty((6, 6)), np.empty((21, 21)),
-                   np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state)
+                   np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state, K.accept_scratch())
     eig = np.linalg.eigvals(A2 - S @ P).real.max()
     assert st == (K.OK if eig < 0 else K.NOT_STABILISING)
     assert state[2] == 1  # the Lyapunov solve ran
+
+
+@pytest.mark.parametrize("form,pred,disc", [("rigid", "linear", "zoh"),
+                                            ("paper", "extended", "zoh"),
+                                            ("rigid", "linear", "euler")])
+def test_lean_filter_kernels_equal_numpy_filter(form, pred, disc):
+    """hkf_update / hkf_predict against the NumPy H-infinity KF, with theta reductions."""
+    from omnihinf.batch import _filter_config, _filter_load, _Loop
+    from omnihinf.estimators import HInfKalmanFilter, default_filter_tuning
+
+    model = OmniModel(form=form)
+    Q, R = default_filter_tuning(model.params, 1e-3)
+    rng = np.random.default_rng(8)
+    x0 = np.array([0.0, 0.4, 0.0, -0.3, 1.0, 0.6])
+    for theta in (0.002, 0.5):  # 0.5 makes the reduction bite
+        f = HInfKalmanFilter(model, 1e-3, Q, R, theta=theta, backend="numpy", prediction=pred,
+                             discretisation=disc)
+        f.reset(x0)
+        lp = _Loop(1, 1, np.zeros((1, 6)), False, False, False, 4, 1e-3)
+        fc = _filter_config(f)
+        _filter_load(lp, 0, f)
+        fw, fi = lp.FW[0], lp.FI[0]
+        for _ in range(60):
+            y = x0[[0, 2, 4]] + rng.standard_normal(3) * 2e-3
+            u = rng.standard_normal(4) * 0.02
+            f.update(y)
+            K.hkf_update(fw, fc, y, fi)
+            np.testing.assert_allclose(fw[K.F_XPOST:K.F_PPOST], f.x_post, rtol=1e-10,
+                                       atol=1e-12)
+            np.testing.assert_allclose(fw[K.F_K:K.F_NU].reshape(6, 3), f.K, rtol=1e-8,
+                                       atol=1e-12)
+            assert fw[K.F_THU] == pytest.approx(f.theta_used, rel=1e-9)
+            f.predict(u)
+            K.hkf_predict(fw, fc, u, fi)
+            np.testing.assert_allclose(fw[K.F_X:K.F_P], f.x, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(fw[K.F_P:K.F_XPOST].reshape(6, 6), f.P, rtol=1e-8,
+                                       atol=1e-16)
+            np.testing.assert_allclose(fw[K.F_F:K.F_THU].reshape(6, 6), f.F, rtol=1e-12,
+                                       atol=1e-15)
+        assert fi[K.FI_RED] == f.stats.theta_reductions
+        assert (theta == 0.5) == (f.stats.theta_reductions > 0)
+        ws = np.empty(260)
+        bound = K.hkf_theta_bound(f.P, f.W, f.CtRiC, ws, np.empty(6, dtype=np.int64))
+        assert bound == pytest.approx(f.theta_bound(), rel=1e-9)

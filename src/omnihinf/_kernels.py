@@ -74,6 +74,8 @@ STATUS = ("ok", "no warm start", "Newton did not converge", "P not positive defi
           "residual too large", "A - S P not Hurwitz", "singular Lyapunov operator")
 
 _NU = 21  # symmetric unknowns of a 6x6 Lyapunov equation
+#: Scratch floats of :func:`newton_care` (129) and its certificate :func:`_accept` (129).
+NC_WS = 258
 PI = np.pi
 TWO_PI = 2.0 * np.pi
 
@@ -159,13 +161,21 @@ def rk4(x, u, p, paper, smooth, eps, ext, dt, substeps, out):
 
     .. math::
         x_{n+1} = x_n + \tfrac{h}{6}(k_1 + 2k_2 + 2k_3 + k_4)
+
+    Allocates its stages; :func:`rk4_ws` is the same arithmetic on a caller's scratch.
     """
+    rk4_ws(x, u, p, paper, smooth, eps, ext, dt, substeps, out, np.empty(30))
+
+
+@njit(cache=True)
+def rk4_ws(x, u, p, paper, smooth, eps, ext, dt, substeps, out, ws):
+    """:func:`rk4` with the stages ``k1..k4, xt`` in ``ws`` (30 floats); no allocation."""
     h = dt / substeps
-    k1 = np.empty(6)
-    k2 = np.empty(6)
-    k3 = np.empty(6)
-    k4 = np.empty(6)
-    xt = np.empty(6)
+    k1 = ws[0:6]
+    k2 = ws[6:12]
+    k3 = ws[12:18]
+    k4 = ws[18:24]
+    xt = ws[24:30]
     for i in range(6):
         out[i] = x[i]
     for _ in range(substeps):
@@ -296,10 +306,9 @@ def _lu_solve(M, piv, b) -> None:
 
 
 @njit(cache=True)
-def _is_posdef(X) -> bool:
-    """Cholesky test of a symmetric 6x6 matrix (no allocation of the factor's copy)."""
+def _is_posdef(X, L) -> bool:
+    """Cholesky test of a symmetric matrix; the factor goes to the scratch ``L`` (n, n)."""
     n = X.shape[0]
-    L = np.zeros((n, n))
     for j in range(n):
         acc = X[j, j]
         for k in range(j):
@@ -378,7 +387,20 @@ def riccati_S(B, r, rho, S) -> None:
 
 
 @njit(cache=True)
-def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res) -> int:
+def newton_scratch(ws):
+    """The scratch views of :func:`newton_care` on a (NC_WS,) array (reshaped once)."""
+    return (ws[0:21], ws[21:57].reshape(6, 6), ws[57:93].reshape(6, 6),
+            ws[93:129].reshape(6, 6), ws[129:165].reshape(6, 6), ws[165:186],
+            ws[186:222].reshape(6, 6), ws[222:258].reshape(6, 6))
+
+
+def accept_scratch() -> tuple:
+    """Fresh scratch ``(W, b, X, Lc)`` of :func:`_accept` (tests, callers in Python)."""
+    return np.empty((6, 6)), np.empty(_NU), np.empty((6, 6)), np.empty((6, 6))
+
+
+@njit(cache=True)
+def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
     r"""Warm-started Newton-Kleinman (with chord steps) for ``A'P + PA + Q - PSP = 0``.
 
     Parameters
@@ -401,6 +423,10 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res) -> int:
         Iterations (each a residual plus a 21x21 triangular solve) before giving up.
     rtol_res : float
         Residual tolerance of :func:`omnihinf.riccati.check_solution`.
+    nv : tuple
+        Scratch views ``(b, R, SP, Ac, W, b2, X, Lc)`` of :func:`newton_scratch`
+        (right-hand side, residual, ``SP``, ``A - SP``, certificate buffers); nothing
+        is allocated.
 
     Returns
     -------
@@ -415,10 +441,8 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res) -> int:
     step contracts by less than 1/5 or the first step is large.
     """
     idx = SYM_IDX
-    b = np.empty(_NU)
-    R = np.empty((6, 6))
-    SP = np.empty((6, 6))
-    Ac = np.empty((6, 6))
+    b, R, SP, Ac, W, b2, X, Lc = nv
+    av = (W, b2, X, Lc)
     prev = np.inf
     refactor = state[0] == 0
     state[1] = 0
@@ -453,14 +477,14 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res) -> int:
         done = step <= tol and ratio < 0.5
         if done:
             # certificate at P_k, where R and SP were computed (before the update)
-            status = _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state)
+            status = _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av)
         for i in range(6):
             for j in range(i, 6):
                 P[i, j] += b[idx[i, j]]
                 P[j, i] = P[i, j]
         if done:
             state[1] = it
-            if status == OK and not _is_posdef(P):
+            if status == OK and not _is_posdef(P, Lc):
                 status = NOT_POSDEF
             return status
         if it > 1 and step > 1e3:
@@ -474,7 +498,7 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res) -> int:
 
 
 @njit(cache=True)
-def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state) -> int:
+def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av) -> int:
     r"""Residual, definiteness and stabilisation checks at the last iterate ``P_k``.
 
     Called with ``R = R(P_k)`` and ``SP = S P_k`` when the Newton step ``D_k`` is below
@@ -487,15 +511,17 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state) -> int:
       ``(A - SP)'P + P(A - SP) = -(Q + PSP - R)``: if ``W = Q + PSP - R > 0`` it
       holds; otherwise ``(A - SP)'X + X(A - SP) = -I`` is solved (this renews ``L``)
       and ``X > 0`` is required.
+
+    ``av = (W, b, X, Lc)``: scratch ((6, 6), (21,), (6, 6), (6, 6); no allocation).
     """
+    W, b, X, Lc = av
     res = _maxabs(R)
     scale = max(_maxabs(P), 1e-300)
     ref = _maxabs(Q) + 2.0 * _maxabs(A) * scale + _maxabs(S) * scale * scale
     if not res <= rtol_res * max(ref, 1e-300) * 6.0:
         return RESIDUAL
-    if not _is_posdef(P):
+    if not _is_posdef(P, Lc):
         return NOT_POSDEF
-    W = np.empty((6, 6))
     for i in range(6):
         for j in range(i, 6):
             acc = Q[i, j] - R[i, j]
@@ -503,7 +529,7 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state) -> int:
                 acc += P[i, k] * SP[k, j]
             W[i, j] = acc
             W[j, i] = acc
-    if _is_posdef(W):
+    if _is_posdef(W, Lc):
         return OK
     for i in range(6):
         for j in range(6):
@@ -514,15 +540,15 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state) -> int:
     state[0] = 1 if ok else 0
     if not ok:
         return NOT_STABILISING
-    b = np.zeros(_NU)
+    for a in range(_NU):
+        b[a] = 0.0
     for i in range(6):
         b[idx[i, i]] = -1.0
     _lu_solve(L, piv, b)
-    X = np.empty((6, 6))
     for i in range(6):
         for j in range(i, 6):
             X[i, j] = X[j, i] = b[idx[i, j]]
-    if _is_posdef(X):
+    if _is_posdef(X, Lc):
         return OK
     return NOT_STABILISING
 
@@ -537,9 +563,11 @@ def wrap(a: float) -> float:
 
 
 @njit(cache=True)
-def gain_and_input(B, P, r, x, xref, ulim, K, u) -> None:
-    r"""``K = (1/r) B'P``, ``u = clip(-K e, -ulim, ulim)``, ``e = x - x_ref`` (e5 wrapped)."""
-    e = np.empty(6)
+def gain_and_input(B, P, r, x, xref, ulim, K, u, e) -> None:
+    r"""``K = (1/r) B'P``, ``u = clip(-K e, -ulim, ulim)``, ``e = x - x_ref`` (e5 wrapped).
+
+    ``e`` is a (6,) scratch that receives the error.
+    """
     for i in range(6):
         e[i] = x[i] - xref[i]
     e[4] = wrap(e[4])
@@ -559,10 +587,16 @@ def gain_and_input(B, P, r, x, xref, ulim, K, u) -> None:
         u[a] = ua
 
 
-#: Layout of the float workspace of :func:`hinf_step` (offsets into ``work``).
-W_P, W_A, W_B, W_K, W_U, W_L, W_END = 0, 36, 72, 96, 120, 124, 124 + _NU * _NU
-#: Layout of the int workspace: pivots, then status, iterations, factored, factorisations.
-I_PIV, I_STATUS, I_ITERS, I_FACTORED, I_NFACT, I_END = 0, 21, 22, 23, 24, 25
+#: Layout of the float workspace of :func:`hinf_step` (offsets into ``work``): the
+#: outputs ``P, A, B, K, u``, the LU factors ``L``, then scratch (``S``, the entry
+#: ``P``, the error, :func:`newton_care`'s buffers) so that no step allocates.
+W_P, W_A, W_B, W_K, W_U, W_L = 0, 36, 72, 96, 120, 124
+W_S = W_L + _NU * _NU
+W_P0, W_E, W_NC = W_S + 36, W_S + 72, W_S + 78
+W_END = W_NC + NC_WS
+#: Layout of the int workspace: pivots, then status, iterations, factored,
+#: factorisations, and the 3-entry Newton state (scratch).
+I_PIV, I_STATUS, I_ITERS, I_FACTORED, I_NFACT, I_STATE, I_END = 0, 21, 22, 23, 24, 25, 28
 #: Layout of the configuration vector ``cfg``.
 C_PAPER, C_SMOOTH, C_EPS, C_R, C_RHO, C_ULIM, C_TOL, C_MAXITER, C_RTOL, C_END = range(10)
 
@@ -606,12 +640,23 @@ def hinf_step(x, xref, ulast, p, cfg, Q, work, iwork) -> int:
     and the caller cold-solves. A status of ``NO_START`` means no warm start
     (``iwork[I_FACTORED] < 0`` marks an empty ``P``).
     """
-    P = work[W_P:W_A].reshape(6, 6)
-    A = work[W_A:W_B].reshape(6, 6)
-    B = work[W_B:W_K].reshape(6, 4)
-    K = work[W_K:W_U].reshape(4, 6)
-    u = work[W_U:W_L]
-    L = work[W_L:W_END].reshape(_NU, _NU)
+    return hinf_core(x, xref, ulast, p, cfg, Q, ctrl_views(work), iwork)
+
+
+@njit(cache=True)
+def ctrl_views(work):
+    """Views ``(P, A, B, K, u, L, S, P0, e, nv)`` of one controller's ``work`` (the
+    reshapes are done once; :func:`hinf_core` takes them)."""
+    return (work[W_P:W_A].reshape(6, 6), work[W_A:W_B].reshape(6, 6),
+            work[W_B:W_K].reshape(6, 4), work[W_K:W_U].reshape(4, 6), work[W_U:W_L],
+            work[W_L:W_S].reshape(_NU, _NU), work[W_S:W_P0].reshape(6, 6),
+            work[W_P0:W_E].reshape(6, 6), work[W_E:W_NC], newton_scratch(work[W_NC:W_END]))
+
+
+@njit(cache=True)
+def hinf_core(x, xref, ulast, p, cfg, Q, cv, iwork) -> int:
+    """:func:`hinf_step` on the views ``cv`` of :func:`ctrl_views` (same arithmetic)."""
+    P, A, B, K, u, L, S, P0, e, nv = cv
     paper = cfg[C_PAPER] != 0.0
     smooth = cfg[C_SMOOTH] != 0.0
     linearise(x, ulast, p, paper, smooth, cfg[C_EPS], A, B)
@@ -619,23 +664,405 @@ def hinf_step(x, xref, ulast, p, cfg, Q, work, iwork) -> int:
         iwork[I_STATUS] = NO_START
         iwork[I_ITERS] = 0
         return NO_START
-    S = np.empty((6, 6))
     riccati_S(B, cfg[C_R], cfg[C_RHO], S)
-    P0 = P.copy()
-    state = np.empty(3, dtype=np.int64)
+    for i in range(6):
+        for j in range(6):
+            P0[i, j] = P[i, j]
+    state = iwork[I_STATE:I_END]
     state[0] = iwork[I_FACTORED]
     status = newton_care(A, S, Q, P, L, iwork[I_PIV:I_STATUS], state, cfg[C_TOL],
-                         int(cfg[C_MAXITER]), cfg[C_RTOL])
+                         int(cfg[C_MAXITER]), cfg[C_RTOL], nv)
     iwork[I_ITERS] = state[1]
     iwork[I_NFACT] += state[2]
     iwork[I_STATUS] = status
     if status != OK:
-        P[:, :] = P0
+        for i in range(6):
+            for j in range(6):
+                P[i, j] = P0[i, j]
         iwork[I_FACTORED] = 0
         return status
     iwork[I_FACTORED] = state[0]
-    gain_and_input(B, P, cfg[C_R], x, xref, cfg[C_ULIM], K, u)
+    gain_and_input(B, P, cfg[C_R], x, xref, cfg[C_ULIM], K, u, e)
     return OK
+
+
+# ---------------------------------------------------------------------------- H-inf KF
+#: Float state of one H-infinity Kalman filter (:func:`hkf_update`, :func:`hkf_predict`):
+#: ``x, P`` (present estimate and covariance), the last update's ``x_post, P_post, K``,
+#: innovation ``nu`` and the prior ``P`` it started from, the last prediction's ``F``,
+#: ``theta_used``, then scratch.
+F_X, F_P, F_XPOST, F_PPOST, F_K, F_NU, F_PUPD, F_F, F_THU, F_S = (
+    0, 6, 42, 48, 84, 102, 105, 141, 177, 178)
+F_END = F_S + 320
+#: Configuration of one filter: ``Q, W, C' R^-1 C``, ``R^-1`` (3x3), the model's
+#: :func:`param_vector` and flags, ``theta``, ``dt``, ZOH / extended-prediction flags
+#: and the extended prediction's RK4 substeps.
+(G_Q, G_W, G_CRC, G_RINV, G_PV, G_PAPER, G_SMOOTH, G_EPS, G_THETA, G_DT, G_ZOH, G_EXT,
+ G_SUB) = (0, 36, 72, 108, 117, 128, 129, 130, 131, 132, 133, 134, 135)
+G_END = 136
+#: Int state of one filter: updates, predicts, theta reductions, then pivots (scratch).
+FI_UPD, FI_PRED, FI_RED, FI_PIV, FI_END = 0, 1, 2, 3, 9
+#: ``on_infeasible="reduce"`` margin (:data:`omnihinf.estimators.REDUCE_MARGIN`).
+REDUCE = 0.1
+#: Scaling-and-squaring Taylor order (:data:`omnihinf.estimators._TAYLOR_ORDER`).
+TAYLOR = 12
+
+
+def filter_config(Q, W, CtRiC, R_inv, model, theta: float, dt: float, zoh: bool = True,
+                  extended: bool = False, substeps: int = 4) -> np.ndarray:
+    """The ``fc`` vector of :func:`hkf_update` / :func:`hkf_predict` (``G_*`` layout)."""
+    fc = np.zeros(G_END)
+    fc[G_Q:G_W] = np.asarray(Q, float).ravel()
+    fc[G_W:G_CRC] = np.asarray(W, float).ravel()
+    fc[G_CRC:G_RINV] = np.asarray(CtRiC, float).ravel()
+    fc[G_RINV:G_PV] = np.asarray(R_inv, float).ravel()
+    fc[G_PV:G_PAPER] = param_vector(model.params)
+    paper, smooth, eps = model_flags(model)
+    fc[G_PAPER], fc[G_SMOOTH], fc[G_EPS] = float(paper), float(smooth), eps
+    fc[G_THETA], fc[G_DT] = theta, dt
+    fc[G_ZOH], fc[G_EXT], fc[G_SUB] = float(zoh), float(extended), float(substeps)
+    return fc
+
+
+@njit(cache=True)
+def _chol(X, L) -> bool:
+    """Lower Cholesky factor of a symmetric matrix into ``L``; False if not > 0."""
+    n = X.shape[0]
+    for j in range(n):
+        for i in range(j):
+            L[i, j] = 0.0
+        acc = X[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0.0:
+            return False
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, n):
+            t = X[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / L[j, j]
+    return True
+
+
+@njit(cache=True)
+def _solve_cols(X, B, Y, T, piv, col) -> bool:
+    """``Y = inv(X) B`` (6x6) by LU with partial pivoting (``T``, ``col``: scratch)."""
+    n = X.shape[0]
+    for i in range(n):
+        for j in range(n):
+            T[i, j] = X[i, j]
+    if not _lu_factor(T, piv):
+        return False
+    for j in range(n):
+        for i in range(n):
+            col[i] = B[i, j]
+        _lu_solve(T, piv, col)
+        for i in range(n):
+            Y[i, j] = col[i]
+    return True
+
+
+@njit(cache=True)
+def jacobi_max_eig(G, V) -> float:
+    """Largest eigenvalue of a symmetric matrix by cyclic Jacobi rotations.
+
+    ``V`` (same shape) is scratch. Converges quadratically; used only on the rare
+    steps where the filter's theta reduction bites.
+    """
+    n = G.shape[0]
+    for i in range(n):
+        for j in range(n):
+            V[i, j] = G[i, j]
+    for _sweep in range(50):
+        off = 0.0
+        diag = 0.0
+        for i in range(n):
+            diag += V[i, i] * V[i, i]
+            for j in range(i + 1, n):
+                off += V[i, j] * V[i, j]
+        if off <= 1e-34 * diag:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = V[p, q]
+                if apq == 0.0:
+                    continue
+                tau = (V[q, q] - V[p, p]) / (2.0 * apq)
+                t = (1.0 if tau >= 0.0 else -1.0) / (abs(tau) + np.sqrt(1.0 + tau * tau))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                s = t * c
+                for k in range(n):
+                    akp = V[k, p]
+                    akq = V[k, q]
+                    V[k, p] = c * akp - s * akq
+                    V[k, q] = s * akp + c * akq
+                for k in range(n):
+                    apk = V[p, k]
+                    aqk = V[q, k]
+                    V[p, k] = c * apk - s * aqk
+                    V[q, k] = s * apk + c * aqk
+    lam = V[0, 0]
+    for i in range(1, n):
+        if V[i, i] > lam:
+            lam = V[i, i]
+    return lam
+
+
+@njit(cache=True)
+def hkf_theta_bound(P, W, CtRiC, ws, piv) -> float:
+    r"""``theta_max = 1 / lambda_max(W, M)``, ``M = inv(P) + C' R^{-1} C`` (``inf`` if
+    ``lambda_max <= 0``), by Cholesky of ``M`` and Jacobi on ``L^{-1} W L^{-T}``.
+
+    ``ws``: 250 floats of scratch, ``piv``: 6 ints. Returns ``nan`` if ``P`` is
+    singular or ``M`` not positive definite.
+    """
+    Pinv = ws[0:36].reshape(6, 6)
+    Mi = ws[36:72].reshape(6, 6)
+    T = ws[72:108].reshape(6, 6)
+    L = ws[108:144].reshape(6, 6)
+    G = ws[144:180].reshape(6, 6)
+    V = ws[180:216].reshape(6, 6)
+    col = ws[216:222]
+    Ieye = ws[222:258].reshape(6, 6)
+    for i in range(6):
+        for j in range(6):
+            Ieye[i, j] = 1.0 if i == j else 0.0
+    if not _solve_cols(P, Ieye, Pinv, T, piv, col):
+        return np.nan
+    for i in range(6):
+        for j in range(6):
+            Mi[i, j] = Pinv[i, j] + CtRiC[i, j]
+    for i in range(6):
+        for j in range(i + 1, 6):
+            a = 0.5 * (Mi[i, j] + Mi[j, i])
+            Mi[i, j] = a
+            Mi[j, i] = a
+    if not _chol(Mi, L):
+        return np.nan
+    # T = L^{-1} W (forward substitution), then G = L^{-1} T' = L^{-1} W L^{-T}
+    for j in range(6):
+        for i in range(6):
+            acc = W[i, j]
+            for k in range(i):
+                acc -= L[i, k] * T[k, j]
+            T[i, j] = acc / L[i, i]
+    for j in range(6):
+        for i in range(6):
+            acc = T[j, i]
+            for k in range(i):
+                acc -= L[i, k] * G[k, j]
+            G[i, j] = acc / L[i, i]
+    for i in range(6):
+        for j in range(i + 1, 6):
+            a = 0.5 * (G[i, j] + G[j, i])
+            G[i, j] = a
+            G[j, i] = a
+    lam = jacobi_max_eig(G, V)
+    if lam <= 0.0:
+        return np.inf
+    return 1.0 / lam
+
+
+@njit(cache=True)
+def filter_views(fw, fc):
+    """Every view of one filter's state ``fw`` and configuration ``fc`` used by
+    :func:`hkf_update_core` / :func:`hkf_predict_core` (reshaped once)."""
+    ws = fw[F_S:F_END]
+    return (fw[F_X:F_P], fw[F_P:F_XPOST].reshape(6, 6), fw[F_XPOST:F_PPOST],
+            fw[F_PPOST:F_K].reshape(6, 6), fw[F_K:F_NU].reshape(6, 3), fw[F_NU:F_PUPD],
+            fw[F_PUPD:F_F].reshape(6, 6), fw[F_F:F_THU].reshape(6, 6), ws,
+            fc[G_W:G_CRC].reshape(6, 6), fc[G_CRC:G_RINV].reshape(6, 6),
+            fc[G_RINV:G_PV].reshape(3, 3), fc[G_Q:G_W].reshape(6, 6), fc[G_PV:G_PAPER],
+            ws[0:36].reshape(6, 6), ws[36:72].reshape(6, 6), ws[72:108].reshape(6, 6),
+            ws[108:144].reshape(6, 6), ws[216:252].reshape(6, 6),
+            ws[252:288].reshape(6, 6), ws[288:294],
+            ws[0:36].reshape(6, 6), ws[36:60].reshape(6, 4), ws[60:66], ws[66:72],
+            ws[72:114].reshape(6, 7), ws[114:156].reshape(6, 7), ws[156:198].reshape(6, 7),
+            ws[198:240].reshape(6, 7), ws[240:276].reshape(6, 6), ws[276:306], ws[306:312])
+
+
+@njit(cache=True)
+def hkf_update(fw, fc, y, fi) -> None:
+    """Measurement update of the H-infinity KF (see :func:`hkf_update_core`)."""
+    hkf_update_core(filter_views(fw, fc), fw, fc, y, fi)
+
+
+@njit(cache=True)
+def hkf_predict(fw, fc, u, fi) -> None:
+    """Time update of the filter (see :func:`hkf_predict_core`)."""
+    hkf_predict_core(filter_views(fw, fc), fw, fc, u, fi)
+
+
+@njit(cache=True)
+def hkf_update_core(fv, fw, fc, y, fi) -> None:
+    r"""Measurement update of the H-infinity KF (eqs. (64)-(65)) in place on ``fw``.
+
+    With ``M = inv(P^-) + C'R^{-1}C``, ``theta`` is reduced to ``0.1 / lambda_max(W, M)``
+    when ``M - 10 theta W`` is not positive definite (exactly the condition
+    ``theta > 0.1 theta_max`` of ``on_infeasible="reduce"``; the eigenvalue is only
+    computed then). Then ``D = [I - theta W P^- + C'R^{-1}C P^-]^{-1}``,
+    ``P = P^- D`` (symmetrised), ``K = P^- D C' R^{-1}``,
+    ``x = x^- + K wrap(y - C x^-)``; ``C`` selects ``x1, x3, x5``. No allocation.
+    """
+    (x, P, xpost, Ppost, K, nu, Pu, _F, ws, W, CRC, Rinv, _Q, _pv, Pinv, Mi, T, L, Mm, Z,
+     col) = fv[:21]
+    piv = fi[FI_PIV:FI_END]
+    for i in range(6):
+        for j in range(6):
+            Pu[i, j] = P[i, j]
+    theta = fc[G_THETA]
+    if theta > 0.0:
+        for i in range(6):
+            for j in range(6):
+                Z[i, j] = 1.0 if i == j else 0.0
+        if _solve_cols(P, Z, Pinv, T, piv, col):
+            for i in range(6):
+                for j in range(6):
+                    Mi[i, j] = 0.5 * (Pinv[i, j] + Pinv[j, i]) + CRC[i, j] \
+                        - (theta / REDUCE) * W[i, j]
+            feasible = _chol(Mi, L)
+        else:
+            feasible = False
+        if not feasible:
+            bound = hkf_theta_bound(P, W, CRC, ws, piv)
+            theta = REDUCE * bound
+            fi[FI_RED] += 1
+    fw[F_THU] = theta
+    # M = I - theta W P + C'R^-1C P, then P D = P inv(M): solve M' Z = P (P symmetric)
+    for i in range(6):
+        for j in range(6):
+            wp = 0.0
+            cp = 0.0
+            for k in range(6):
+                wp += W[i, k] * P[k, j]
+                cp += CRC[i, k] * P[k, j]
+            Mm[j, i] = ((1.0 if i == j else 0.0) - theta * wp) + cp
+    _solve_cols(Mm, P, Z, T, piv, col)
+    # Z = inv(M') P = (P inv(M))' = (P D)'
+    for a in range(3):
+        nu[a] = y[a] - x[2 * a]
+    nu[2] = wrap(nu[2])
+    for i in range(6):
+        xi = x[i]
+        for a in range(3):
+            acc = 0.0
+            for b in range(3):
+                acc += Z[2 * b, i] * Rinv[b, a]
+            K[i, a] = acc
+            xi += acc * nu[a]
+        xpost[i] = xi
+    for i in range(6):
+        for j in range(6):
+            Ppost[i, j] = 0.5 * (Z[j, i] + Z[i, j])
+    for i in range(6):
+        x[i] = xpost[i]
+        for j in range(6):
+            P[i, j] = Ppost[i, j]
+    fi[FI_UPD] += 1
+
+
+@njit(cache=True)
+def hkf_predict_core(fv, fw, fc, u, fi) -> None:
+    r"""Time update of the filters in place on ``fw``: ``F = e^{A dt}`` and the ZOH
+    increment from the 7x7 exponential of ``[[A, c], [0, 0]] dt`` (scaling and
+    squaring of the order-12 Taylor series, the algorithm of
+    :func:`omnihinf.estimators.expm_small`; the zero last row is never multiplied),
+    or Euler; ``x <- x + Gamma c`` (or RK4 of the model when extended);
+    ``P <- F P F' + Q`` (symmetrised). No allocation.
+    """
+    x, P, F, Q, pv = fv[0], fv[1], fv[7], fv[12], fv[13]
+    A, Bm, xd, zero, X, term, tmp, E, FP, rkw, xn = fv[21:]
+    paper = fc[G_PAPER] != 0.0
+    smooth = fc[G_SMOOTH] != 0.0
+    eps = fc[G_EPS]
+    dt = fc[G_DT]
+    for i in range(6):
+        zero[i] = 0.0
+    linearise(x, u, pv, paper, smooth, eps, A, Bm)
+    dynamics(x, u, pv, paper, smooth, eps, zero, xd)
+    if fc[G_ZOH] != 0.0:
+        norm = 0.0
+        for j in range(7):
+            acc = 0.0
+            for i in range(6):
+                X[i, j] = (A[i, j] if j < 6 else xd[i]) * dt
+                acc += abs(X[i, j])
+            if acc > norm:
+                norm = acc
+        s = 0
+        while norm > 0.5:
+            norm *= 0.5
+            s += 1
+        scale = 2.0 ** s
+        for i in range(6):
+            for j in range(7):
+                X[i, j] = X[i, j] / scale
+                term[i, j] = X[i, j]
+                E[i, j] = (1.0 if i == j else 0.0) + X[i, j]
+        big = 0.0
+        for i in range(6):
+            for j in range(7):
+                if abs(term[i, j]) > big:
+                    big = abs(term[i, j])
+        kk = 2
+        while big >= 1e-18 and kk <= TAYLOR:
+            big = 0.0
+            for i in range(6):
+                for j in range(7):
+                    acc = 0.0
+                    for l in range(6):
+                        acc += term[i, l] * X[l, j]
+                    tmp[i, j] = acc / kk
+            for i in range(6):
+                for j in range(7):
+                    term[i, j] = tmp[i, j]
+                    E[i, j] += tmp[i, j]
+                    if abs(tmp[i, j]) > big:
+                        big = abs(tmp[i, j])
+            kk += 1
+        for _ in range(s):
+            for i in range(6):
+                for j in range(7):
+                    acc = 0.0
+                    for l in range(6):
+                        acc += E[i, l] * E[l, j]
+                    if j == 6:
+                        acc += E[i, 6]
+                    tmp[i, j] = acc
+            for i in range(6):
+                for j in range(7):
+                    E[i, j] = tmp[i, j]
+        for i in range(6):
+            for j in range(6):
+                F[i, j] = E[i, j]
+            xn[i] = x[i] + E[i, 6]
+    else:
+        for i in range(6):
+            for j in range(6):
+                F[i, j] = (1.0 if i == j else 0.0) + A[i, j] * dt
+            xn[i] = x[i] + xd[i] * dt
+    if fc[G_EXT] != 0.0:
+        rk4_ws(x, u, pv, paper, smooth, eps, zero, dt, int(fc[G_SUB]), xn, rkw)
+    for i in range(6):
+        for j in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += F[i, k] * P[k, j]
+            FP[i, j] = acc
+    for i in range(6):
+        for j in range(i, 6):
+            a1 = 0.0
+            a2 = 0.0
+            for k in range(6):
+                a1 += FP[i, k] * F[j, k]
+                a2 += FP[j, k] * F[i, k]
+            v = 0.5 * ((a1 + Q[i, j]) + (a2 + Q[j, i]))
+            P[i, j] = v
+            P[j, i] = v
+    for i in range(6):
+        x[i] = xn[i]
+    fi[FI_PRED] += 1
 
 
 # ---------------------------------------------------------------------------- batch
@@ -657,3 +1084,200 @@ def batch_plant(X, U, Pv, Flags, Ext, dt, substeps, Xout) -> None:
     for n in prange(N):
         rk4(X[n], U[n], Pv[n], Flags[n, 0] != 0.0, Flags[n, 1] != 0.0, Flags[n, 2], Ext[n],
             dt, substeps, Xout[n])
+
+
+# ---------------------------------------------------------------------------- whole loop
+#: Robot status in :func:`loop_serial` / :func:`loop_parallel`: running, stopped for a
+#: cold Riccati solve (in Python), diverged, resuming after the cold solve with the
+#: input already written in ``Work[n, W_U:W_L]``.
+RUN, COLD, DIVERGED, RESUME = 0, 1, 2, 3
+#: Options vector of the loop kernels.
+O_DIST, O_SENSOR, O_FILTER, O_STORE_X, O_STORE_ALL, O_TIMING, O_SUBSTEPS, O_END = range(8)
+#: Per-robot scratch of the loop kernels: RK4 stages (30), the new state (6), the
+#: measurement (3) and the disturbance acceleration (6).
+SC_RK, SC_XN, SC_Y, SC_EXT, SC_END = 0, 30, 36, 39, 45
+
+if HAVE_NUMBA:
+    from llvmlite import ir as _ir
+    from numba.core import cgutils as _cgutils
+    from numba.core import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _readcyclecounter(typingctx):
+        """LLVM's ``readcyclecounter`` (the TSC on x86-64; 0 where there is none)."""
+        def codegen(context, builder, signature, args):
+            fnty = _ir.FunctionType(_ir.IntType(64), [])
+            fn = _cgutils.get_or_insert_function(builder.module, fnty,
+                                                 "llvm.readcyclecounter")
+            return builder.call(fn, [])
+        return _types.int64(), codegen
+else:  # pragma: no cover
+    def _readcyclecounter():
+        return 0
+
+
+@njit(cache=True)
+def cycles() -> int:
+    """The CPU cycle counter (see :func:`_readcyclecounter`); calibrate against a clock."""
+    return _readcyclecounter()
+
+
+@njit(cache=True)
+def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work, IWork,
+                 Pp, Flags, Lim, Ext0, Dist, DNoise, SStd, SNoise, FW, FC, FI, Scr, Kpos,
+                 Flag, Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc) -> None:
+    r"""Advance robot ``n`` from step ``Kpos[n]`` to ``k_end`` (see :func:`loop_serial`).
+
+    Per step ``k`` (the order of :func:`omnihinf.simulation.simulate`): log ``x_k``;
+    measure ``y = [x1, x3, x5] + std * noise`` (heading wrapped); filter update;
+    accumulate the squared tracking error; :func:`hinf_step` on the estimate (on a
+    non-``OK`` status stop with ``Flag[n] = COLD``: the caller cold-solves, writes the
+    input and sets ``RESUME``); clip to ``Lim[n]``; filter prediction; disturbance
+    acceleration ``[0, Fx/M, 0, Fy/M, 0, Tz/J]`` with ``F = Dist * noise``; RK4.
+    """
+    k = Kpos[n]
+    x = X[n]
+    xh = XH[n]
+    ul = Ulast[n]
+    work = Work[n]
+    iwork = IWork[n]
+    u = work[W_U:W_L]
+    scr = Scr[n]
+    rkw = scr[SC_RK:SC_XN]
+    xn = scr[SC_XN:SC_Y]
+    y = scr[SC_Y:SC_EXT]
+    ext = scr[SC_EXT:SC_END]
+    fw = FW[n]
+    fc = FC[n]
+    fi = FI[n]
+    lim = Lim[n]
+    pp = Pp[n]
+    mass = pp[0]
+    inertia = pp[1]
+    paper = Flags[n, 0] != 0.0
+    smooth = Flags[n, 1] != 0.0
+    eps = Flags[n, 2]
+    has_dist = opts[O_DIST] != 0
+    has_sensor = opts[O_SENSOR] != 0
+    has_filter = opts[O_FILTER] != 0
+    store_x = opts[O_STORE_X] != 0
+    store_all = opts[O_STORE_ALL] != 0
+    timing = opts[O_TIMING] != 0
+    substeps = opts[O_SUBSTEPS]
+    if not has_dist:
+        for i in range(6):
+            ext[i] = Ext0[n, i]
+    cv = ctrl_views(work)
+    fv = filter_views(fw, fc)
+    while k < k_end:
+        if Flag[n] != RESUME:
+            if store_x:
+                for i in range(6):
+                    Xs[n, k, i] = x[i]
+            if has_sensor:
+                j = k - k_noise
+                for a in range(3):
+                    y[a] = x[2 * a] + SStd[n, a] * SNoise[n, j, a]
+                y[2] = wrap(y[2])
+                if store_all:
+                    for a in range(3):
+                        Ys[n, k, a] = y[a]
+            if has_filter:
+                hkf_update_core(fv, fw, fc, y, fi)
+                for i in range(6):
+                    xh[i] = fw[F_XPOST + i]
+            else:
+                for i in range(6):
+                    xh[i] = x[i]
+            for i in range(6):
+                e = x[i] - Xref[k, i]
+                if i == 4:
+                    e = wrap(e)
+                Sq[n, i] += e * e
+            if timing:
+                c0 = cycles()
+                st = hinf_core(xh, Xref[k], ul, Pc[n], Cfg[n], Qs[n], cv, iwork)
+                Cyc[n, k] = cycles() - c0
+            else:
+                st = hinf_core(xh, Xref[k], ul, Pc[n], Cfg[n], Qs[n], cv, iwork)
+            if st != OK:
+                Flag[n] = COLD
+                Kpos[n] = k
+                return
+            Iters[n] += iwork[I_ITERS]
+        Flag[n] = RUN
+        for a in range(4):
+            ua = u[a]
+            if store_all:
+                Ucs[n, k, a] = ua
+            if ua > lim:
+                ua = lim
+            elif ua < -lim:
+                ua = -lim
+            ul[a] = ua
+            if store_x:
+                Us[n, k, a] = ua
+        if store_all:
+            for i in range(6):
+                Xhs[n, k, i] = xh[i]
+        if has_filter:
+            hkf_predict_core(fv, fw, fc, ul, fi)
+        if has_dist:
+            j = k - k_noise
+            ext[0] = 0.0
+            ext[1] = (Dist[n, 0] * DNoise[n, j, 0]) / mass
+            ext[2] = 0.0
+            ext[3] = (Dist[n, 1] * DNoise[n, j, 1]) / mass
+            ext[4] = 0.0
+            ext[5] = (Dist[n, 2] * DNoise[n, j, 2]) / inertia
+        rk4_ws(x, ul, pp, paper, smooth, eps, ext, dt, substeps, xn, rkw)
+        finite = True
+        for i in range(6):
+            x[i] = xn[i]
+            if not np.isfinite(xn[i]):
+                finite = False
+        if not finite:
+            Flag[n] = DIVERGED
+            Kpos[n] = k
+            return
+        k += 1
+    Kpos[n] = k
+
+
+@njit(cache=True)
+def loop_serial(k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work, IWork, Pp,
+                Flags, Lim, Ext0, Dist, DNoise, SStd, SNoise, FW, FC, FI, Scr, Kpos, Flag,
+                Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc) -> None:
+    r"""The whole closed-loop time loop of ``N`` robots, one after the other.
+
+    Every robot ``n`` runs from its step ``Kpos[n]`` until ``k_end`` or until it needs
+    a cold Riccati solve (``Flag[n] = COLD``) or diverges (``DIVERGED``); see
+    :func:`_robot_steps` for one step and :mod:`omnihinf.batch` for the driver.
+
+    Shapes (``N`` robots, ``K`` steps, ``m`` steps of noise from step ``k_noise``):
+    ``X, XH`` (N, 6) state and estimate (in/out), ``Ulast`` (N, 4), ``Xref`` (K, 6),
+    controller ``Pc`` (N, 11), ``Cfg`` (N, C_END), ``Qs`` (N, 6, 6), ``Work`` (N, W_END),
+    ``IWork`` (N, I_END); plant ``Pp`` (N, 11), ``Flags`` (N, 3) ``[paper, smooth,
+    eps]``, ``Lim`` (N,), ``Ext0`` (N, 6) constant disturbance, ``Dist`` (N, 3) force
+    stds, ``DNoise`` (N, m, 3); sensor ``SStd`` (N, 3), ``SNoise`` (N, m, 3); filter
+    ``FW`` (N, F_END), ``FC`` (N, G_END), ``FI`` (N, FI_END); ``Scr`` (N, SC_END);
+    ``Kpos, Flag, Iters`` (N,) int; ``Sq`` (N, 6) squared errors; logs ``Xs`` (N, K, 6),
+    ``Us`` (N, K, 4) (``opts[O_STORE_X]``), ``Xhs``, ``Ucs``, ``Ys``, ``Cyc`` (controller
+    cycles) (``opts[O_STORE_ALL]``); unused arrays may be empty. No allocation.
+    """
+    for n in range(X.shape[0]):
+        _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work,
+                     IWork, Pp, Flags, Lim, Ext0, Dist, DNoise, SStd, SNoise, FW, FC, FI,
+                     Scr, Kpos, Flag, Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc)
+
+
+@njit(cache=True, parallel=True)
+def loop_parallel(k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work, IWork,
+                  Pp, Flags, Lim, Ext0, Dist, DNoise, SStd, SNoise, FW, FC, FI, Scr, Kpos,
+                  Flag, Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc) -> None:
+    """:func:`loop_serial` with the robots spread over numba's threads (``prange``)."""
+    for n in prange(X.shape[0]):
+        _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work,
+                     IWork, Pp, Flags, Lim, Ext0, Dist, DNoise, SStd, SNoise, FW, FC, FI,
+                     Scr, Kpos, Flag, Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc)

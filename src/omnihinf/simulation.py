@@ -41,7 +41,8 @@ class SimResult:
     ----------
     t : (K,) s.  x, x_ref, dx_ref, x_hat : (K, 6).  u, u_cmd : (K, 4) N m (applied,
     commanded).  y : (K, 3) measurements or NaN.  step_time : (K,) s, wall time of each
-    ``controller.step`` call.  x_final : (6,) state at ``t_K``.
+    ``controller.step`` call (compiled loop: the controller kernel's time from the CPU
+    cycle counter, see :func:`omnihinf.batch.compiled_loop`).  x_final : (6,) state at ``t_K``.
     """
 
     t: np.ndarray
@@ -90,6 +91,7 @@ def simulate(
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
     faults=None,
+    loop: str = "auto",
 ) -> SimResult:
     """Run one closed loop.
 
@@ -120,6 +122,14 @@ def simulate(
     faults : omnihinf.faults.FaultConfig, optional
         Faults injected during the run (:mod:`omnihinf.faults`); their counts go to
         ``info["faults"]``.
+    loop : {"auto", "python", "compiled"}
+        ``"auto"``: the compiled whole-loop kernel (:func:`omnihinf.batch.compiled_loop`)
+        when the set-up allows it (analytic RK4 plant and H-infinity controller on the
+        numba backends, no feedforward, no faults, no estimator or the H-infinity KF on
+        its numba backend), else this Python loop; ``"compiled"`` requires the kernel.
+        Both give the same results (``tests/test_batch.py``); ``info["loop"]`` says
+        which ran, and in the compiled loop ``step_time`` is read from the CPU cycle
+        counter around the controller call (see ``compiled_loop``).
     """
     dt = as_positive(dt, "dt")
     duration = reference.duration if duration is None else as_positive(duration, "duration")
@@ -154,7 +164,20 @@ def simulate(
     if estimator is not None:
         estimator.reset(x.copy())
     perf = time.perf_counter
-    for k in range(K):
+    fast = None  # compiled whole loop (omnihinf.batch), additive
+    if loop not in ("auto", "python", "compiled"):
+        raise ConfigError(f"loop: unknown {loop!r}; use 'auto', 'python' or 'compiled'")
+    if loop != "python" and fr is None:
+        from .batch import compiled_loop
+
+        fast = compiled_loop(reference, controller, plant, dt, K, x_ref, x, sensor, estimator,
+                             actuator_limit, dist if M is not None else None, rng, progress)
+        if fast is not None:
+            X, Xh, U, Uc, Y, T, x = fast
+    if fast is None and loop == "compiled":
+        raise ConfigError("loop: 'compiled' needs the analytic plant and H-infinity "
+                          "controller on numba (see omnihinf.batch.compiled_loop)")
+    for k in range(K if fast is None else 0):
         X[k] = x
         if sensor is not None:
             Y[k] = y_k = sensor.measure(x)
@@ -199,6 +222,7 @@ def simulate(
         "dt": dt,
         "duration": duration,
         "seed": seed,
+        "loop": "python" if fast is None else "compiled",
     }
     stats = getattr(controller, "stats", None)
     if stats is not None:
