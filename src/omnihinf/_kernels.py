@@ -74,8 +74,11 @@ STATUS = ("ok", "no warm start", "Newton did not converge", "P not positive defi
           "residual too large", "A - S P not Hurwitz", "singular Lyapunov operator")
 
 _NU = 21  # symmetric unknowns of a 6x6 Lyapunov equation
-#: Scratch floats of :func:`newton_care` (129) and its certificate :func:`_accept` (129).
-NC_WS = 258
+#: Scratch floats of :func:`newton_care` (129), its certificate :func:`_accept` (129),
+#: a solution vector (21) and the explicit inverse of the LU-factored Lyapunov operator
+#: (transposed, 21 x 21), which turns each chord step's two triangular solves (a serial
+#: dependency chain) into one matrix-vector product.
+NC_WS = 258 + _NU + _NU * _NU
 PI = np.pi
 TWO_PI = 2.0 * np.pi
 
@@ -391,12 +394,42 @@ def newton_scratch(ws):
     """The scratch views of :func:`newton_care` on a (NC_WS,) array (reshaped once)."""
     return (ws[0:21], ws[21:57].reshape(6, 6), ws[57:93].reshape(6, 6),
             ws[93:129].reshape(6, 6), ws[129:165].reshape(6, 6), ws[165:186],
-            ws[186:222].reshape(6, 6), ws[222:258].reshape(6, 6))
+            ws[186:222].reshape(6, 6), ws[222:258].reshape(6, 6), ws[258:279],
+            ws[279:NC_WS].reshape(_NU, _NU))
 
 
 def accept_scratch() -> tuple:
-    """Fresh scratch ``(W, b, X, Lc)`` of :func:`_accept` (tests, callers in Python)."""
-    return np.empty((6, 6)), np.empty(_NU), np.empty((6, 6)), np.empty((6, 6))
+    """Fresh scratch ``(W, b, X, Lc, LiT)`` of :func:`_accept` (tests, Python callers)."""
+    return (np.empty((6, 6)), np.empty(_NU), np.empty((6, 6)), np.empty((6, 6)),
+            np.empty((_NU, _NU)))
+
+
+@njit(cache=True)
+def _lu_inverse_t(L, piv, LiT) -> None:
+    """``LiT[j] = inv(M) e_j`` (the transposed inverse) from :func:`_lu_factor`'s ``M``."""
+    n = L.shape[0]
+    for j in range(n):
+        col = LiT[j]
+        for i in range(n):
+            col[i] = 0.0
+        col[j] = 1.0
+        _lu_solve(L, piv, col)
+
+
+@njit(cache=True)
+def _apply_inv_t(LiT, b, y) -> None:
+    """``b <- inv(M) b`` with the transposed inverse ``LiT`` (``y``: scratch); the inner
+    loop runs over independent entries, so it pipelines and vectorises."""
+    n = b.shape[0]
+    for i in range(n):
+        y[i] = 0.0
+    for j in range(n):
+        bj = b[j]
+        row = LiT[j]
+        for i in range(n):
+            y[i] += row[i] * bj
+    for i in range(n):
+        b[i] = y[i]
 
 
 @njit(cache=True)
@@ -441,8 +474,8 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
     step contracts by less than 1/5 or the first step is large.
     """
     idx = SYM_IDX
-    b, R, SP, Ac, W, b2, X, Lc = nv
-    av = (W, b2, X, Lc)
+    b, R, SP, Ac, W, b2, X, Lc, y, LiT = nv
+    av = (W, b2, X, Lc, LiT)
     prev = np.inf
     refactor = state[0] == 0
     state[1] = 0
@@ -459,11 +492,12 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
                 state[0] = 0
                 state[1] = it
                 return SINGULAR
+            _lu_inverse_t(L, piv, LiT)
             state[0] = 1
         for i in range(6):
             for j in range(i, 6):
                 b[idx[i, j]] = -R[i, j]
-        _lu_solve(L, piv, b)
+        _apply_inv_t(LiT, b, y)
         step = 0.0
         for a in range(_NU):
             if not np.isfinite(b[a]):
@@ -512,9 +546,10 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av) -> int:
       holds; otherwise ``(A - SP)'X + X(A - SP) = -I`` is solved (this renews ``L``)
       and ``X > 0`` is required.
 
-    ``av = (W, b, X, Lc)``: scratch ((6, 6), (21,), (6, 6), (6, 6); no allocation).
+    ``av = (W, b, X, Lc, LiT)``: scratch ((6, 6), (21,), (6, 6), (6, 6), (21, 21); no
+    allocation); a renewed factorisation also renews ``LiT`` (:func:`_lu_inverse_t`).
     """
-    W, b, X, Lc = av
+    W, b, X, Lc, LiT = av
     res = _maxabs(R)
     scale = max(_maxabs(P), 1e-300)
     ref = _maxabs(Q) + 2.0 * _maxabs(A) * scale + _maxabs(S) * scale * scale
@@ -540,6 +575,7 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av) -> int:
     state[0] = 1 if ok else 0
     if not ok:
         return NOT_STABILISING
+    _lu_inverse_t(L, piv, LiT)
     for a in range(_NU):
         b[a] = 0.0
     for i in range(6):
