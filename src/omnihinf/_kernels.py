@@ -936,8 +936,9 @@ def hkf_update_core(fv, fw, fc, y, fi) -> None:
 
     With ``M = inv(P^-) + C'R^{-1}C``, ``theta`` is reduced to ``0.1 / lambda_max(W, M)``
     when ``M - 10 theta W`` is not positive definite (exactly the condition
-    ``theta > 0.1 theta_max`` of ``on_infeasible="reduce"``; the eigenvalue is only
-    computed then). Then ``D = [I - theta W P^- + C'R^{-1}C P^-]^{-1}``,
+    ``theta > 0.1 theta_max`` of ``on_infeasible="reduce"``), tested by Cholesky on the
+    congruent ``P^- + P^- (C'R^{-1}C - 10 theta W) P^-``; the eigenvalue is only
+    computed when the reduction bites. Then ``D = [I - theta W P^- + C'R^{-1}C P^-]^{-1}``,
     ``P = P^- D`` (symmetrised), ``K = P^- D C' R^{-1}``,
     ``x = x^- + K wrap(y - C x^-)``; ``C`` selects ``x1, x3, x5``. No allocation.
     """
@@ -949,17 +950,23 @@ def hkf_update_core(fv, fw, fc, y, fi) -> None:
             Pu[i, j] = P[i, j]
     theta = fc[G_THETA]
     if theta > 0.0:
+        # inv(P) + C'R^-1C - (theta/0.1) W > 0  <=>  (congruence with P > 0)
+        # P + P (C'R^-1C - (theta/0.1) W) P > 0: a Cholesky test, no inverse
         for i in range(6):
             for j in range(6):
-                Z[i, j] = 1.0 if i == j else 0.0
-        if _solve_cols(P, Z, Pinv, T, piv, col):
-            for i in range(6):
-                for j in range(6):
-                    Mi[i, j] = 0.5 * (Pinv[i, j] + Pinv[j, i]) + CRC[i, j] \
-                        - (theta / REDUCE) * W[i, j]
-            feasible = _chol(Mi, L)
-        else:
-            feasible = False
+                acc = 0.0
+                for k in range(6):
+                    acc += (CRC[i, k] - (theta / REDUCE) * W[i, k]) * P[k, j]
+                T[i, j] = acc
+        for i in range(6):
+            for j in range(i, 6):
+                acc = 0.0
+                for k in range(6):
+                    acc += P[i, k] * T[k, j]
+                v = P[i, j] + acc
+                Mi[i, j] = v
+                Mi[j, i] = v
+        feasible = _chol(Mi, L)
         if not feasible:
             bound = hkf_theta_bound(P, W, CRC, ws, piv)
             theta = REDUCE * bound
@@ -1317,3 +1324,12 @@ def loop_parallel(k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Wor
         _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work,
                      IWork, Pp, Flags, Lim, Ext0, Dist, DNoise, SStd, SNoise, FW, FC, FI,
                      Scr, Kpos, Flag, Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc)
+
+
+@njit(cache=True)
+def hkf_step(fw, fc, y, u, fi) -> None:
+    """One filter period as the compiled loop runs it: :func:`hkf_update` with ``y``, then
+    :func:`hkf_predict` with ``u`` (benchmarks; one kernel call)."""
+    fv = filter_views(fw, fc)
+    hkf_update_core(fv, fw, fc, y, fi)
+    hkf_predict_core(fv, fw, fc, u, fi)

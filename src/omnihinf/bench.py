@@ -96,8 +96,11 @@ def bench_filter() -> dict:
         f.update(Y[k])
         f.predict(U[k])
         ts.append(perf() - t0)
-    out["omnihinf"] = _pct(ts[20:])
-    out["omnihinf"]["backend"] = getattr(f, "backend", "?")
+    out["omnihinf_api"] = _pct(ts[20:])
+    out["omnihinf_api"]["backend"] = getattr(f, "backend", "?")
+    out["omnihinf"] = _filter_kernel(f, X, Y, U)
+    if out["omnihinf"] is None:
+        out["omnihinf"] = out["omnihinf_api"]
     try:
         from filterpy.hinfinity import HInfinityFilter
     except ImportError:
@@ -122,6 +125,40 @@ def bench_filter() -> dict:
         hf.update(Y[k].reshape(3, 1))
         ts.append(perf() - t0)
     out["filterpy"] = _pct(ts[20:])
+    return out
+
+
+def _filter_kernel(f, X, Y, U) -> dict | None:
+    """The compiled loop's filter period (:func:`omnihinf._kernels.hkf_step`: update +
+    predict in one kernel call) on the same data, timed per call from Python."""
+    import numpy as np
+
+    from . import _kernels as K
+
+    if not K.HAVE_NUMBA:
+        return None
+    from .batch import _filter_config, _filter_eligible, _filter_load, _Loop
+
+    if not _filter_eligible(f):
+        return None
+    f.reset(X[0])
+    lp = _Loop(1, 1, np.zeros((1, 6)), False, False, False, 4, f.dt)
+    fc = _filter_config(f)
+    _filter_load(lp, 0, f)
+    fw, fi = lp.FW[0], lp.FI[0]
+    Y = np.ascontiguousarray(Y)
+    U = np.ascontiguousarray(U)
+    step = K.hkf_step
+    step(fw, fc, Y[0], U[0], fi)  # compile / load
+    perf = time.perf_counter
+    ts = []
+    for k in range(len(X)):
+        y, u = Y[k], U[k]
+        t0 = perf()
+        step(fw, fc, y, u, fi)
+        ts.append(perf() - t0)
+    out = _pct(ts[20:])
+    out["backend"] = "numba kernel (hkf_step)"
     return out
 
 
@@ -150,15 +187,26 @@ def bench_closed_loop(seconds: float = 2.0) -> dict:
         ctrl, plant = HInfController(OmniModel()), AnalyticPlant(OmniModel())
         sensor = Sensor(1e-3, 2e-3, seed=0) if e is not None else None
         simulate(ref, ctrl, plant, duration=0.05, sensor=sensor, estimator=e)  # warm
-        t0 = time.perf_counter()
-        simulate(ref, ctrl, plant, duration=seconds, sensor=sensor, estimator=e)
-        wall = time.perf_counter() - t0
-        out[name] = {"sim_s": seconds, "wall_s": wall, "realtime_factor": seconds / wall}
+        rows = {}
+        for loop in ("python", "auto"):
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = simulate(ref, ctrl, plant, duration=seconds, sensor=sensor, estimator=e,
+                         loop=loop)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            rows[r.info["loop"]] = {"sim_s": seconds, "wall_s": wall, "cpu_s": cpu,
+                                    "realtime_factor": seconds / wall,
+                                    "realtime_factor_cpu": seconds / cpu if cpu > 0 else None}
+        best = rows.get("compiled", rows["python"])
+        out[name] = dict(best, loop="compiled" if "compiled" in rows else "python",
+                         python_loop=rows["python"])
     return out
 
 
-def bench_batch(sizes=(1, 10, 100, 1000, 10000), quick: bool = False) -> dict:
-    """Batch throughput (plant + controller) against the number of robots."""
+def bench_batch(sizes=(1, 10, 100, 1000, 10000), quick: bool = False,
+                estimator: str | None = None) -> dict:
+    """Batch throughput (plant + controller, or with ``estimator="hinf"`` also sensor and
+    H-infinity KF) against the number of robots; ``robot_steps_per_cpu_s`` divides by
+    the process CPU time (all threads), which a loaded machine does not inflate."""
     from ._kernels import HAVE_NUMBA
 
     if not HAVE_NUMBA:
@@ -168,16 +216,21 @@ def bench_batch(sizes=(1, 10, 100, 1000, 10000), quick: bool = False) -> dict:
     from .trajectories import get_reference
 
     ref = get_reference("path1")
-    simulate_batch(ref, OmniModel(), n=2, duration=0.01, store=False)  # compile / load
+    for n in (1, 8):  # compile / load the serial and the parallel kernel
+        simulate_batch(ref, OmniModel(), n=n, duration=0.01, store=False, estimator=estimator)
     budget = 2e5 if quick else 1e6
     rows = {}
     for n in sizes:
         steps = int(max(20, min(3000, budget / n)))
-        r = simulate_batch(ref, OmniModel(), n=n, duration=steps * 1e-3, store=False)
+        c0 = time.process_time()
+        r = simulate_batch(ref, OmniModel(), n=n, duration=steps * 1e-3, store=False,
+                           estimator=estimator)
+        cpu = time.process_time() - c0 - r.info["setup_s"]
         rows[str(n)] = {"steps": steps, "wall_s": r.wall_s, "setup_s": r.info["setup_s"],
                         "robot_steps_per_s": r.robot_steps_per_s,
+                        "robot_steps_per_cpu_s": n * steps / cpu if cpu > 0 else None,
                         "us_per_robot_step": 1e6 / r.robot_steps_per_s,
-                        "threads": r.info["threads"]}
+                        "threads": r.info["threads"], "parallel": r.info["parallel"]}
     return rows
 
 
@@ -190,6 +243,7 @@ def run_all(quick: bool = False) -> dict:
     f = bench_filter()
     cl = bench_closed_loop(1.0 if quick else 2.0)
     b = bench_batch(quick=quick)
+    bf = bench_batch(quick=True, estimator="hinf")
     fast_med = c["fast"]["median"]
     doc: dict = {
         "controller_step_us": {k: c["fast"][k] for k in ("median", "p95", "p99")},
@@ -202,13 +256,24 @@ def run_all(quick: bool = False) -> dict:
                            if f.get("omnihinf") else None),
         "filter_speedup_vs_filterpy": (f["filterpy"]["median"] / f["omnihinf"]["median"]
                                        if f.get("omnihinf") and f.get("filterpy") else None),
+        "filter_api_step_us": ({k: f["omnihinf_api"][k] for k in ("median", "p95", "p99")}
+                               if f.get("omnihinf_api") else None),
+        "filter_api_speedup_vs_filterpy": (
+            f["filterpy"]["median"] / f["omnihinf_api"]["median"]
+            if f.get("omnihinf_api") and f.get("filterpy") else None),
         "realtime_factor": (cl["with_filter"] or cl["no_filter"])["realtime_factor"],
+        "realtime_factor_cpu": (cl["with_filter"] or cl["no_filter"])["realtime_factor_cpu"],
         "realtime_factor_no_filter": cl["no_filter"]["realtime_factor"],
+        "realtime_factor_python_loop": (cl["with_filter"]
+                                        or cl["no_filter"])["python_loop"]["realtime_factor"],
         "batch_robot_steps_per_s": (max(v["robot_steps_per_s"] for v in b.values())
                                     if "reason" not in b else None),
-        "batch_with_filter_robot_steps_per_s": None,
-        "batch_with_filter_reason": "the batch simulator runs state feedback (no filter yet)",
-        "details": {"controller": c, "filter": f, "closed_loop": cl, "batch": b},
+        "batch_robot_steps_per_cpu_s": (max(v["robot_steps_per_cpu_s"] or 0 for v in b.values())
+                                        if "reason" not in b else None),
+        "batch_with_filter_robot_steps_per_s": (
+            max(v["robot_steps_per_s"] for v in bf.values()) if "reason" not in bf else None),
+        "details": {"controller": c, "filter": f, "closed_loop": cl, "batch": b,
+                    "batch_with_filter": bf},
         "environment": {"python": sys.version.split()[0], "numpy": np.__version__,
                         "cpus": os.cpu_count(),
                         "threads_env": {k: os.environ.get(k) for k in THREAD_ENV}},
@@ -237,19 +302,29 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
         ratio = f"{s['median'] / c['fast']['median']:.1f}x slower" if s else "n/a"
         rows.append((f"controller step, {label} (us)", *fmt(s), ratio))
     f = d["filter"]
-    rows.append(("H-inf KF predict+update (us)", *fmt(f.get("omnihinf")), "1"))
+    rows.append(("H-inf KF predict+update, kernel (us)", *fmt(f.get("omnihinf")), "1"))
+    api = f.get("omnihinf_api")
+    rows.append(("H-inf KF update()+predict() API (us)", *fmt(api),
+                 f"{api['median'] / f['omnihinf']['median']:.1f}x slower"
+                 if api and f.get("omnihinf") else "n/a"))
     fp = f.get("filterpy")
     rows.append(("filterpy HInfinityFilter (us)", *fmt(fp),
                  f"{fp['median'] / f['omnihinf']['median']:.1f}x slower"
                  if fp and f.get("omnihinf") else "n/a"))
     for k, v in d["closed_loop"].items():
         if v:
-            rows.append((f"closed loop {k.replace('_', ' ')} (x real time)",
-                         f"{v['realtime_factor']:.0f}", "", "", ""))
-    for n, v in d["batch"].items():
-        if n != "reason":
-            rows.append((f"batch N={n} (us per robot-step)", f"{v['us_per_robot_step']:.2f}", "",
-                         "", f"{v['robot_steps_per_s']:.3g} robot-steps/s"))
+            py = v["python_loop"]
+            rows.append((f"closed loop {k.replace('_', ' ')}, {v['loop']} (x real time)",
+                         f"{v['realtime_factor']:.0f}", "", "",
+                         f"cpu {v['realtime_factor_cpu']:.0f}x; python loop "
+                         f"{py['realtime_factor']:.0f}x"))
+    for key, label in (("batch", "batch"), ("batch_with_filter", "batch + KF")):
+        for n, v in d.get(key, {}).items():
+            if n != "reason":
+                rows.append((f"{label} N={n} (us per robot-step)",
+                             f"{v['us_per_robot_step']:.2f}", "", "",
+                             f"{v['robot_steps_per_s']:.3g}/s wall, "
+                             f"{v['robot_steps_per_cpu_s']:.3g}/cpu-s"))
     return rows
 
 
