@@ -87,3 +87,25 @@ def test_cli_compare_bad_controller(tmp_path):
                                     str(tmp_path)])
     assert res.exit_code == 2
     assert "unknown controller" in res.output
+
+
+def test_cli_compare_with_wheel_fault_changes_the_case_key(tmp_path):
+    """Faults are selectable in compare too; they enter the case key, so faulty and
+    nominal results never mix in one output folder."""
+    from omnihinf.compare import CompareSettings
+    from omnihinf.faults import FaultConfig, WheelFault
+
+    plain = CompareSettings()
+    faulty = CompareSettings(faults=FaultConfig(wheel_faults=(WheelFault(3, 0.05),),
+                                                fault_aware=True))
+    assert plain.key() != faulty.key()
+    res = CliRunner().invoke(main, ["compare", "--paths", "path1", "--controllers", "hinf",
+                                    "--scenarios", "nominal", "--duration", "0.1",
+                                    "--fault", "wheel3-off@0.05", "--fault-aware",
+                                    "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    import json
+
+    (case,) = (tmp_path / "cases").glob("*.json")
+    faults = json.loads(case.read_text())["row"]["faults"]
+    assert faults and json.dumps(faults).count("wheel") >= 1

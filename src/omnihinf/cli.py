@@ -131,6 +131,47 @@ def _precheck(cfg: RunConfig) -> None:
         check_faults(cfg.faults, cfg.dt, est is not None)
 
 
+def fault_options(fn):
+    """The fault options shared by ``simulate``, ``reproduce`` and ``compare``."""
+    opts = [
+        click.option("--dropout", type=float, default=0.0, show_default=True,
+                     help="Fault: fraction of measurements missing (predict-only steps)."),
+        click.option("--outliers", type=float, default=0.0, show_default=True,
+                     help="Fault: fraction of measurements with a gross error (gated)."),
+        click.option("--nonfinite", type=float, default=0.0, show_default=True,
+                     help="Fault: fraction of measurements with a NaN/inf component."),
+        click.option("--delay", type=int, default=0, show_default=True,
+                     help="Fault: measurement delay, samples."),
+        click.option("--jitter", type=float, default=0.0, show_default=True,
+                     help="Fault: sampling-instant jitter half-width, s (< dt/2)."),
+        click.option("--fault", "wheel_faults", multiple=True, metavar="wheelN-off@T",
+                     help="Fault: wheel N delivers no torque from T s on."),
+        click.option("--fault-aware", is_flag=True,
+                      help="Tell the controller about the failed wheel (re-allocates to three)."),
+        click.option("--saturation", type=click.Choice(["clip", "heading"]), default="clip",
+                     show_default=True, help="Actuator limit: clip each wheel, or scale the "
+                     "translation first to keep heading control."),
+        click.option("--riccati-fail", type=float, default=0.0, show_default=True,
+                     help="Fault: fraction of steps whose Riccati solve fails (last good gain)."),
+    ]
+    for opt in reversed(opts):
+        fn = opt(fn)
+    return fn
+
+
+def faults_from_options(dropout=0.0, outliers=0.0, nonfinite=0.0, delay=0, jitter=0.0,
+                        wheel_faults=(), fault_aware=False, saturation="clip",
+                        riccati_fail=0.0):
+    """A :class:`~omnihinf.faults.FaultConfig` from the CLI options (``None``: no fault)."""
+    from .faults import FaultConfig
+
+    faults = FaultConfig(dropout=dropout, outliers=outliers, nonfinite=nonfinite,
+                         delay=delay, jitter=jitter, wheel_faults=tuple(wheel_faults),
+                         fault_aware=fault_aware, saturation=saturation,
+                         riccati_fail=riccati_fail)
+    return None if faults == FaultConfig() else faults
+
+
 @click.group(cls=OneLineErrors)
 @click.version_option(package_name="omnihinf")
 def main() -> None:
@@ -167,25 +208,7 @@ def main() -> None:
 @click.option("--rho", type=float, default=None,
               help="Controller attenuation rho (> rho_min; default 2 rho_min).")
 @click.option("--r", "r_weight", type=float, default=None, help="Controller input weight r.")
-@click.option("--dropout", type=float, default=0.0, show_default=True,
-              help="Fault: fraction of measurements missing (predict-only steps).")
-@click.option("--outliers", type=float, default=0.0, show_default=True,
-              help="Fault: fraction of measurements with a gross error (gated).")
-@click.option("--nonfinite", type=float, default=0.0, show_default=True,
-              help="Fault: fraction of measurements with a NaN/inf component.")
-@click.option("--delay", type=int, default=0, show_default=True,
-              help="Fault: measurement delay, samples.")
-@click.option("--jitter", type=float, default=0.0, show_default=True,
-              help="Fault: sampling-instant jitter half-width, s (< dt/2).")
-@click.option("--fault", "wheel_faults", multiple=True, metavar="wheelN-off@T",
-              help="Fault: wheel N delivers no torque from T s on.")
-@click.option("--fault-aware", is_flag=True,
-              help="Tell the controller about the failed wheel (re-allocates to three).")
-@click.option("--saturation", type=click.Choice(["clip", "heading"]), default="clip",
-              show_default=True, help="Actuator limit: clip each wheel, or scale the "
-              "translation first to keep heading control.")
-@click.option("--riccati-fail", type=float, default=0.0, show_default=True,
-              help="Fault: fraction of steps whose Riccati solve fails (last good gain).")
+@fault_options
 @friendly_errors
 def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, feedforward,
              saturate, estimator="none", noise=None, theta=None, rho=None, r_weight=None,
@@ -194,7 +217,6 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
              riccati_fail=0.0) -> None:
     """Run one closed loop and report its metrics."""
     from .errors import ConfigError
-    from .faults import FaultConfig
     from .tuning import controller_table, user_weights
 
     params = RobotParams.from_toml(params_file) if params_file else RobotParams()
@@ -204,12 +226,8 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
     weights = user_weights(params, dt, model, Q=table.get("Q"),
                            r=r_weight if r_weight is not None else table.get("r"),
                            rho=rho if rho is not None else table.get("rho"))
-    faults = FaultConfig(dropout=dropout, outliers=outliers, nonfinite=nonfinite,
-                         delay=delay, jitter=jitter, wheel_faults=tuple(wheel_faults),
-                         fault_aware=fault_aware, saturation=saturation,
-                         riccati_fail=riccati_fail)
-    if faults == FaultConfig():
-        faults = None
+    faults = faults_from_options(dropout, outliers, nonfinite, delay, jitter, wheel_faults,
+                                 fault_aware, saturation, riccati_fail)
     try:
         noise_v = _parse_noise(noise)
     except click.BadParameter as exc:
@@ -252,8 +270,9 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
               help="Worker processes (default min(2, CPUs)).")
 @click.option("--duration", type=float, default=None, hidden=True,
               help="Shorten every case to this many seconds (tests).")
+@fault_options
 @friendly_errors
-def reproduce(out, seed, no_plots, jobs=None, duration=None) -> None:
+def reproduce(out, seed, no_plots, jobs=None, duration=None, **fault_kw) -> None:
     """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
     control on the six paths, six setpoint runs and the Bw robustness runs."""
     import time as _time
@@ -269,7 +288,7 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None) -> None:
             prog.update(overall, completed=k, total=K, description=f"reproduce: {name}")
 
         summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb, jobs=jobs,
-                             duration=duration)
+                             duration=duration, faults=faults_from_options(**fault_kw))
     console.print(metrics_table({k: summary[k] for k in summary if "_bw" not in k},
                                 "omnihinf reproduce (estimation-based control, H-inf KF)"))
     for check, v in write_tables(Path(out), summary).items():
@@ -295,8 +314,10 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None) -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--ipopt-scenarios", default="nominal", show_default=True,
               help="Scenarios in which nmpc-ipopt runs ('all' for every one).")
+@fault_options
 @friendly_errors
-def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenarios) -> None:
+def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenarios,
+            **fault_kw) -> None:
     """Run every controller on the same plant, paths, limits and sensors (issue 4)."""
     from .compare import SCENARIOS, CompareSettings, run_compare
 
@@ -308,7 +329,8 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
     if duration <= dt:
         raise click.BadParameter("must be longer than --dt", param_hint="--duration")
     ipopt = tuple(SCENARIOS) if ipopt_scenarios == "all" else tuple(split(ipopt_scenarios) or ())
-    settings = CompareSettings(dt=dt, duration=duration, seed=seed, ipopt_scenarios=ipopt)
+    settings = CompareSettings(dt=dt, duration=duration, seed=seed, ipopt_scenarios=ipopt,
+                               faults=faults_from_options(**fault_kw))
     with make_progress() as prog:
         task = prog.add_task("tuning PID/SMC on the training path", total=None)
 

@@ -229,6 +229,9 @@ class CompareSettings:
         Random draws per searched controller (PID, SMC).
     ipopt_scenarios : tuple of str
         Scenarios in which ``nmpc-ipopt`` runs.
+    faults : omnihinf.faults.FaultConfig or None
+        Faults injected in every case (``None``: none; then left out of the key, so
+        case files written before faults existed stay valid).
     """
 
     dt: float = DEFAULT_DT
@@ -237,6 +240,7 @@ class CompareSettings:
     n_search: int = 12
     ipopt_scenarios: tuple[str, ...] = IPOPT_SCENARIOS
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
+    faults: object = None
 
     def key(self) -> str:
         """Short hash of what determines a case's result; a case file with another key is
@@ -244,6 +248,9 @@ class CompareSettings:
         with more IPOPT scenarios runs only the missing cases)."""
         d = asdict(self)
         d.pop("ipopt_scenarios")
+        faults = d.pop("faults")
+        if faults is not None:
+            d["faults"] = self.faults.as_dict()
         blob = json.dumps(d, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
@@ -292,7 +299,7 @@ def simulate_case(controller: str, scenario: Scenario, reference: Reference,
     res = simulate(reference, ctrl, plant, dt=settings.dt,
                    duration=duration if duration is not None else settings.duration,
                    sensor=sensor, estimator=estimator, actuator_limit=limit,
-                   seed=settings.seed)
+                   seed=settings.seed, faults=settings.faults)
     return res, ctrl
 
 
@@ -310,6 +317,8 @@ def case_metrics(controller: str, scenario: Scenario, path: str, res, ctrl) -> d
         "max_abs_heading": float(np.abs(res.x[:, 4]).max()),
         "estimator": m.get("estimator", "none"),
     }
+    if "faults" in m:  # fault counts of an injected-fault run (omnihinf.faults)
+        row["faults"] = m["faults"]
     row["tracks"] = bool(row["rmse_pos"] <= TRACK_TOL)
     notes = []
     stats = getattr(ctrl, "stats", None)
