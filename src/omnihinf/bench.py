@@ -195,7 +195,8 @@ def bench_closed_loop(seconds: float = 2.0) -> dict:
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             rows[r.info["loop"]] = {"sim_s": seconds, "wall_s": wall, "cpu_s": cpu,
                                     "realtime_factor": seconds / wall,
-                                    "realtime_factor_cpu": seconds / cpu if cpu > 0 else None}
+                                    "realtime_factor_cpu": seconds / cpu if cpu > 0 else None,
+                                    "step_time_us": _pct(r.step_time[1:])}
         best = rows.get("compiled", rows["python"])
         out[name] = dict(best, loop="compiled" if "compiled" in rows else "python",
                          python_loop=rows["python"])
@@ -252,6 +253,10 @@ def run_all(quick: bool = False) -> dict:
         "controller_speedup_vs_slycot": (c["slycot"]["median"] / fast_med
                                          if c["slycot"] else None),
         "controller_p99_over_median": c["fast"]["p99"] / fast_med,
+        # the controller inside the compiled loop (CPU cycle counter, no Python call)
+        "controller_step_in_loop_us": ({k: cl["no_filter"]["step_time_us"][k]
+                                        for k in ("median", "p95", "p99")}
+                                       if cl["no_filter"]["loop"] == "compiled" else None),
         "filter_step_us": ({k: f["omnihinf"][k] for k in ("median", "p95", "p99")}
                            if f.get("omnihinf") else None),
         "filter_speedup_vs_filterpy": (f["filterpy"]["median"] / f["omnihinf"]["median"]
@@ -296,6 +301,9 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
         return ("-", "-", "-") if not s else tuple(f"{s[k]:.1f}" for k in ("median", "p95", "p99"))
 
     rows = [("controller step, fast (us)", *fmt(c["fast"]), "1")]
+    if doc.get("controller_step_in_loop_us"):
+        rows.append(("controller step in compiled loop (us)",
+                     *fmt(doc["controller_step_in_loop_us"]), "cycle counter"))
     for key, label in (("numpy_newton", "numpy Newton reference"), ("scipy", "scipy ARE per step"),
                        ("slycot", "slycot sb02md per step")):
         s = c.get(key)
