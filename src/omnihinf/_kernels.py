@@ -311,20 +311,7 @@ def _lu_solve(M, piv, b) -> None:
 @njit(cache=True)
 def _is_posdef(X, L) -> bool:
     """Cholesky test of a symmetric matrix; the factor goes to the scratch ``L`` (n, n)."""
-    n = X.shape[0]
-    for j in range(n):
-        acc = X[j, j]
-        for k in range(j):
-            acc -= L[j, k] * L[j, k]
-        if not acc > 0.0:
-            return False
-        L[j, j] = np.sqrt(acc)
-        for i in range(j + 1, n):
-            t = X[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / L[j, j]
-    return True
+    return _chol(X, L)
 
 
 @njit(cache=True)

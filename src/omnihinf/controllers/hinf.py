@@ -179,13 +179,17 @@ class HInfController:
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
         u = -K @ state_error(x_hat, x_ref)
+        return self._finish(u, x_ref, dx_ref, clip=self.saturate)
+
+    def _finish(self, u, x_ref, dx_ref, clip: bool) -> np.ndarray:
+        """Add the feed-forward (when on), clip at ``u_max`` (when ``clip``), count."""
         if self.feedforward:
             if dx_ref is None:
-                warnings.warn("feedforward needs dx_ref; skipped", stacklevel=2)
+                warnings.warn("feedforward needs dx_ref; skipped", stacklevel=3)
             else:
                 u = u + feedforward_torque(self.model, np.asarray(x_ref, float), dx_ref,
                                            self.wheel_mask)
-        if self.saturate:
+        if clip:
             lim = self.model.params.u_max
             u = np.clip(u, -lim, lim)
         self.stats.steps += 1
@@ -248,17 +252,8 @@ class HInfController:
         x_hat = np.ascontiguousarray(x_hat, dtype=float)
         x_ref = np.ascontiguousarray(x_ref, dtype=float)
         u = self._fast_solve(x_hat, x_ref, self._ulim)
-        if self.feedforward:
-            if dx_ref is None:
-                warnings.warn("feedforward needs dx_ref; skipped", stacklevel=3)
-            else:
-                u = u + feedforward_torque(self.model, x_ref, dx_ref)
-            if self.saturate:
-                lim = self.model.params.u_max
-                u = np.clip(u, -lim, lim)
-        self.stats.steps += 1
-        self.u_last = u
-        return u
+        # without feed-forward the kernel already clipped at _ulim
+        return self._finish(u, x_ref, dx_ref, clip=self.saturate and self.feedforward)
 
 
 def check_rho(model: OmniModel, weights: HInfWeights) -> float:
