@@ -240,3 +240,56 @@ def test_lean_filter_kernels_equal_numpy_filter(form, pred, disc):
         ws = np.empty(260)
         bound = K.hkf_theta_bound(f.P, f.W, f.CtRiC, ws, np.empty(6, dtype=np.int64))
         assert bound == pytest.approx(f.theta_bound(), rel=1e-9)
+
+
+@pytest.mark.parametrize("form,pred,disc", [("rigid", "linear", "zoh"),
+                                            ("paper", "extended", "zoh"),
+                                            ("rigid", "linear", "euler")])
+def test_filter_api_lean_path_equals_numpy_filter(form, pred, disc):
+    """HInfKalmanFilter.update()/predict() on the lean kernels (numba backend) keeps
+    every public attribute equal to the NumPy path, with skipped updates and theta
+    reductions."""
+    from omnihinf.estimators import HInfKalmanFilter, default_filter_tuning
+
+    model = OmniModel(form=form)
+    Q, R = default_filter_tuning(model.params, 1e-3)
+    rng = np.random.default_rng(9)
+    x0 = np.array([0.0, 0.4, 0.0, -0.3, 1.0, 0.6])
+    for theta in (0.0, 0.002, 0.5):
+        fs = [HInfKalmanFilter(model, 1e-3, Q, R, theta=theta, backend=b, prediction=pred,
+                               discretisation=disc) for b in ("numba", "numpy")]
+        assert fs[0]._lean() and not fs[1]._lean()
+        for f in fs:
+            f.reset(x0)
+        for k in range(60):
+            y = x0[[0, 2, 4]] + rng.standard_normal(3) * 2e-3
+            if k == 7:
+                y[1] = np.nan  # skipped update
+            u = rng.standard_normal(4) * 0.02
+            out = [f.update(y) for f in fs]
+            np.testing.assert_allclose(out[0], out[1], rtol=1e-10, atol=1e-12)
+            a, b = fs
+            for name in ("x", "x_prior", "x_post"):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10,
+                                           atol=1e-12)
+            for name in ("P", "P_prior", "P_post"):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-8,
+                                           atol=1e-16)
+            np.testing.assert_allclose(a.K, b.K, rtol=1e-8, atol=1e-12)
+            np.testing.assert_allclose(a.y, b.y, rtol=1e-10, atol=1e-15)
+            assert a.theta_used == pytest.approx(b.theta_used, rel=1e-9)
+            assert a.theta_max == pytest.approx(b.theta_max, rel=1e-9)
+            out = [f.predict(u) for f in fs]
+            np.testing.assert_allclose(out[0], out[1], rtol=1e-10, atol=1e-12)
+            for name in ("x", "x_prior"):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10,
+                                           atol=1e-12)
+            for name in ("P", "P_prior"):
+                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-8,
+                                           atol=1e-16)
+            np.testing.assert_allclose(a.F, b.F, rtol=1e-12, atol=1e-15)
+            assert a.x_prior is not a.x_post and a.P_prior is not a.P_post
+        assert fs[0].stats == fs[1].stats
+        assert (theta == 0.5) == (fs[0].stats.theta_reductions > 0)
+    raising = HInfKalmanFilter(model, 1e-3, Q, R, on_infeasible="raise", backend="numba")
+    assert not raising._lean()  # the kernel implements "reduce" only

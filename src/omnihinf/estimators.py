@@ -78,6 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from ._kernels import F_F, F_K, F_NU, F_P, F_PPOST, F_PUPD, F_THU, F_X, F_XPOST, FI_RED
 from ._validation import as_array, as_positive, check_psd
 from .angles import wrap
 from .errors import ConfigError, FilterError
@@ -441,6 +442,7 @@ class HInfKalmanFilter(_KalmanBase):
         self.theta = as_positive(theta, "theta", allow_zero=True)
         self.theta_used = self.theta
         self.theta_max = np.inf
+        self._lean_key = None
 
     def theta_bound(self, P_prior: np.ndarray | None = None) -> float:
         """``theta_max = 1 / lambda_max(W, M)``, ``M = inv(P^-) + C^T inv(R) C``: the
@@ -473,6 +475,96 @@ class HInfKalmanFilter(_KalmanBase):
         self.x_post, self.P_post, self.K = upd(P, self.x_prior, nu, float(theta), self.W,
                                                self.CtRiC, self.Ct, self.R_inv)
         self.y = nu
+
+    # ------------------------------------------------------------ lean kernel path
+    # (additive: update()/predict() through omnihinf._kernels.hkf_update/hkf_predict,
+    # the kernels of the compiled loop, when _lean() holds; the code above stays the
+    # reference they are tested equal to, and runs every other configuration)
+    _theta_P = None  # prior P whose theta_max is not computed yet (lean path)
+
+    @property
+    def theta_max(self) -> float:
+        """Last update's ``theta_max`` (computed on first read after a lean update)."""
+        if self._theta_P is not None:
+            self._theta_max = float(self.theta_bound(self._theta_P))
+            self._theta_P = None
+        return self._theta_max
+
+    @theta_max.setter
+    def theta_max(self, value: float) -> None:
+        self._theta_max = value
+        self._theta_P = None
+
+    def _lean(self) -> bool:
+        """Whether the lean kernels implement this filter's options: numba backend, the
+        default ``C`` with the heading wrapped, ``on_infeasible="reduce"``. Rebuilds the
+        kernel configuration when ``theta``, ``dt``, the options or the matrices
+        (replaced, not modified in place) change."""
+        key = (self.theta, self.dt, self.on_infeasible, self.wrap_index, self.backend,
+               self.discretisation, self.prediction, self.substeps, id(self.Q),
+               id(self.W), id(self.C), id(self.CtRiC), id(self.R_inv), id(self.model))
+        if key != self._lean_key:
+            from . import _kernels as _k
+
+            self._lean_key = key
+            self._lean_ok = (type(self) is HInfKalmanFilter and self.backend == "numba"
+                             and _k.HAVE_NUMBA and self.on_infeasible == "reduce"
+                             and self.wrap_index == 2 and isinstance(self.model, OmniModel)
+                             and self.C.shape == (3, 6) and bool(np.array_equal(self.C, C_MEAS)))
+            if self._lean_ok:
+                self._fc = _k.filter_config(self.Q, self.W, self.CtRiC, self.R_inv,
+                                            self.model, float(self.theta), self.dt,
+                                            self.discretisation == "zoh",
+                                            self.prediction == "extended", self.substeps)
+                self._fw = np.zeros(_k.F_END)
+                self._fi = np.zeros(_k.FI_END, dtype=np.int64)
+        return self._lean_ok
+
+    def update(self, y) -> np.ndarray:
+        if not self._lean():
+            return super().update(y)
+        z = self._measurement(y)
+        self.x_prior, self.P_prior = self.x, self.P
+        if z is None:
+            self.stats.skipped_updates += 1
+            self.x_post, self.P_post = self.x, self.P
+            return self.x_post.copy()
+        if not z.flags.c_contiguous:
+            z = np.ascontiguousarray(z)
+        fw, fi = self._fw, self._fi
+        fw[F_X:F_P] = self.x
+        fw[F_P:F_XPOST] = self.P.ravel()
+        fi[FI_RED] = 0
+        _hkf_update(fw, self._fc, z, fi)
+        self.stats.updates += 1
+        if fi[FI_RED]:
+            self.stats.theta_reductions += 1
+        if self.theta > 0:
+            self._theta_P = self.P
+        self.theta_used = float(fw[F_THU])
+        self.x_post = fw[F_XPOST:F_PPOST].copy()
+        self.P_post = fw[F_PPOST:F_K].reshape(6, 6).copy()
+        self.K = fw[F_K:F_NU].reshape(6, 3).copy()
+        self.y = fw[F_NU:F_PUPD].copy()
+        self.x, self.P = self.x_post, self.P_post
+        return self.x_post.copy()
+
+    def predict(self, u) -> np.ndarray:
+        if not self._lean():
+            return super().predict(u)
+        u = np.asarray(u, dtype=float)
+        if not u.flags.c_contiguous:
+            u = np.ascontiguousarray(u)
+        fw = self._fw
+        fw[0:6] = self.x
+        fw[F_P:F_XPOST] = self.P.ravel()
+        _hkf_predict(fw, self._fc, u, self._fi)
+        self.F = fw[F_F:F_THU].reshape(6, 6).copy()
+        self.x = fw[F_X:F_P].copy()
+        self.P = fw[F_P:F_XPOST].reshape(6, 6).copy()
+        self.x_prior, self.P_prior = self.x, self.P
+        self.stats.predicts += 1
+        return self.x_prior.copy()
 
 
 def steady_state_prior(filt: _KalmanBase, x=None) -> np.ndarray:
@@ -731,3 +823,6 @@ if _HAVE_NUMBA:  # pragma: no cover - compiled
     _nb_theta_bound = _jit(_py_theta_bound)
     _nb_hinf_update = _jit(_py_hinf_update)
     _nb_ekf_update = _jit(_py_ekf_update)
+    from ._kernels import hkf_predict as _hkf_predict
+    from ._kernels import hkf_update as _hkf_update
+
