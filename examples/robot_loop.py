@@ -27,5 +27,5 @@ for k in range(int(5.0 / dt)):
     log_ref.append(x_ref)
     x = plant.advance(u, dt)
 
-print("RMSE x1..x6:", np.array2string(rmse(np.array(log_x), np.array(log_ref)), precision=2))
+print("RMSE x1..x6:", " ".join(f"{v:.2e}" for v in rmse(np.array(log_x), np.array(log_ref))))
 print("Riccati fallbacks:", controller.stats.fallbacks)
