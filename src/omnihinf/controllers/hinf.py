@@ -45,6 +45,8 @@ from ..riccati import rho_min as _rho_min
 from ..tuning import HInfWeights, check_bandwidth, tune
 
 ACCEL_ROWS = (1, 3, 5)
+_F64 = np.dtype(np.float64)
+_C_ULIM = _kernels.C_ULIM
 
 
 @dataclass
@@ -126,6 +128,43 @@ class HInfController:
             check_bandwidth(self.model, self.weights, dt)
         self.backend = resolve_backend(backend, method)
         self.reset()
+
+    # P and K: plain attributes for the numpy path; the numba step leaves them in its
+    # workspace and copies them out on first read (one step's pair at a time)
+    _P = None
+    _K = None
+    _pk_pending = False
+
+    @property
+    def P(self):
+        """Last Riccati solution ``P`` (6, 6) (``None`` before the first step)."""
+        if self._pk_pending:
+            self._load_pk()
+        return self._P
+
+    @P.setter
+    def P(self, value) -> None:
+        if self._pk_pending:
+            self._load_pk()
+        self._P = value
+
+    @property
+    def K(self):
+        """Last gain ``K = (1/r) B'P`` (4, 6) (``None`` before the first step)."""
+        if self._pk_pending:
+            self._load_pk()
+        return self._K
+
+    @K.setter
+    def K(self, value) -> None:
+        if self._pk_pending:
+            self._load_pk()
+        self._K = value
+
+    def _load_pk(self) -> None:
+        self._pk_pending = False
+        self._P = self._vP.copy()
+        self._K = self._vK.copy()
 
     def reset(self) -> None:
         """Forget the last input and the warm start."""
@@ -214,23 +253,27 @@ class HInfController:
         self._work, self._iwork = _kernels.make_workspace()
         self._iwork[_kernels.I_FACTORED] = -1  # no warm start yet
         self._v = _kernels.views(self._work)
+        self._vP, self._vK, self._vu = self._v["P"], self._v["K"], self._v["u"]
+        self._ok = _kernels.OK
+        self._it = _kernels.I_ITERS
 
     def _fast_solve(self, x_hat: np.ndarray, x_ref, ulim: float) -> np.ndarray:
         """Compiled step; on a Newton failure the Schur cold solve, as the numpy path."""
         cfg = self._cfg
-        cfg[_kernels.C_ULIM] = ulim
-        u_last = self.u_last if self.u_last.flags.c_contiguous else \
-            np.ascontiguousarray(self.u_last)
-        st = _kernels.hinf_step(x_hat, x_ref, u_last, self._p, cfg, self._Q, self._work,
-                                self._iwork)
+        cfg[_C_ULIM] = ulim
+        u_last = self.u_last
+        if not u_last.flags.c_contiguous:
+            u_last = np.ascontiguousarray(u_last)
+        iwork = self._iwork
+        st = _kernels.hinf_step(x_hat, x_ref, u_last, self._p, cfg, self._Q, self._work, iwork)
         ns = self.stats.newton
         ns.calls += 1
+        if st == self._ok:
+            ns.iterations += int(iwork[self._it])
+            # P, K stay in the workspace until read (properties above); u is fresh
+            self._pk_pending = True
+            return self._vu.copy()
         v = self._v
-        if st == _kernels.OK:
-            ns.iterations += int(self._iwork[_kernels.I_ITERS])
-            self.P = v["P"].copy()
-            self.K = v["K"].copy()
-            return v["u"].copy()
         ns.fallbacks += 1
         w = self.weights
         A, B = v["A"].copy(), v["B"].copy()
@@ -249,8 +292,11 @@ class HInfController:
         return np.clip(u, -ulim, ulim)
 
     def _fast_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
-        x_hat = np.ascontiguousarray(x_hat, dtype=float)
-        x_ref = np.ascontiguousarray(x_ref, dtype=float)
+        # no conversion for inputs that are already contiguous float64 arrays
+        if not (type(x_hat) is np.ndarray and x_hat.dtype == _F64 and x_hat.flags.c_contiguous):
+            x_hat = np.ascontiguousarray(x_hat, dtype=float)
+        if not (type(x_ref) is np.ndarray and x_ref.dtype == _F64 and x_ref.flags.c_contiguous):
+            x_ref = np.ascontiguousarray(x_ref, dtype=float)
         u = self._fast_solve(x_hat, x_ref, self._ulim)
         # without feed-forward the kernel already clipped at _ulim
         return self._finish(u, x_ref, dx_ref, clip=self.saturate and self.feedforward)
