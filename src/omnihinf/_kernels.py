@@ -407,15 +407,14 @@ def _lu_inverse_t(L, piv, LiT) -> None:
 def _apply_inv_t(LiT, b, y) -> None:
     """``b <- inv(M) b`` with the transposed inverse ``LiT`` (``y``: scratch); the inner
     loop runs over independent entries, so it pipelines and vectorises."""
-    n = b.shape[0]
-    for i in range(n):
+    for i in range(_NU):  # the fixed size (21) lets the compiler unroll the loops
         y[i] = 0.0
-    for j in range(n):
+    for j in range(_NU):
         bj = b[j]
         row = LiT[j]
-        for i in range(n):
+        for i in range(_NU):
             y[i] += row[i] * bj
-    for i in range(n):
+    for i in range(_NU):
         b[i] = y[i]
 
 
@@ -770,19 +769,66 @@ def _chol(X, L) -> bool:
 
 @njit(cache=True)
 def _solve_cols(X, B, Y, T, piv, col) -> bool:
-    """``Y = inv(X) B`` (6x6) by LU with partial pivoting (``T``, ``col``: scratch)."""
-    n = X.shape[0]
-    for i in range(n):
-        for j in range(n):
+    """``Y = inv(X) B`` (6x6) by LU with partial pivoting (``T``: scratch; ``col`` unused).
+
+    The arithmetic of :func:`_lu_factor` and one :func:`_lu_solve` per column, in the
+    same order (bit-identical), written for the fixed size 6 with the six right-hand
+    sides swept together so that the compiler unrolls and vectorises it.
+    """
+    for i in range(6):
+        for j in range(6):
             T[i, j] = X[i, j]
-    if not _lu_factor(T, piv):
-        return False
-    for j in range(n):
-        for i in range(n):
-            col[i] = B[i, j]
-        _lu_solve(T, piv, col)
-        for i in range(n):
-            Y[i, j] = col[i]
+    big = 0.0
+    for i in range(6):
+        for j in range(6):
+            a = abs(T[i, j])
+            if a > big:
+                big = a
+    small = 1e-14 * big
+    for k in range(6):
+        p = k
+        a = abs(T[k, k])
+        for i in range(k + 1, 6):
+            b = abs(T[i, k])
+            if b > a:
+                a, p = b, i
+        piv[k] = p
+        if not a > small:
+            return False
+        if p != k:
+            for j in range(6):
+                t = T[k, j]
+                T[k, j] = T[p, j]
+                T[p, j] = t
+        inv = 1.0 / T[k, k]
+        for i in range(k + 1, 6):
+            f = T[i, k] * inv
+            T[i, k] = f
+            if f != 0.0:
+                for j in range(k + 1, 6):
+                    T[i, j] -= f * T[k, j]
+    for i in range(6):
+        for j in range(6):
+            Y[i, j] = B[i, j]
+    for k in range(6):
+        p = piv[k]
+        if p != k:
+            for j in range(6):
+                t = Y[k, j]
+                Y[k, j] = Y[p, j]
+                Y[p, j] = t
+    for i in range(1, 6):
+        for j in range(6):
+            acc = Y[i, j]
+            for m in range(i):
+                acc -= T[i, m] * Y[m, j]
+            Y[i, j] = acc
+    for i in range(5, -1, -1):
+        for j in range(6):
+            acc = Y[i, j]
+            for m in range(i + 1, 6):
+                acc -= T[i, m] * Y[m, j]
+            Y[i, j] = acc / T[i, i]
     return True
 
 
