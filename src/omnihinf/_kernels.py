@@ -1366,3 +1366,42 @@ def hkf_step(fw, fc, y, u, fi) -> None:
     fv = filter_views(fw, fc)
     hkf_update_core(fv, fw, fc, y, fi)
     hkf_predict_core(fv, fw, fc, u, fi)
+
+
+@njit(cache=True)
+def _hkf_load(fw, x, P) -> None:
+    for i in range(6):
+        fw[F_X + i] = x[i]
+        for j in range(6):
+            fw[F_P + 6 * i + j] = P[i, j]
+
+
+@njit(cache=True)
+def hkf_api_update(fw, fc, x, P, y, fi) -> int:
+    """:func:`hkf_update` from the estimate ``x`` and prior ``P`` (copied into ``fw``)
+    for :meth:`omnihinf.estimators.HInfKalmanFilter.update`, after checking ``y``: returns
+    0 (updated), 1 (a NaN: no update) or 2 (an infinity: no update). Resets the
+    reduction counter ``fi[FI_RED]`` first, so it says whether this update reduced."""
+    nan = False
+    inf = False
+    for a in range(3):
+        if np.isnan(y[a]):
+            nan = True
+        elif not np.isfinite(y[a]):
+            inf = True
+    if nan:
+        return 1
+    if inf:
+        return 2
+    _hkf_load(fw, x, P)
+    fi[FI_RED] = 0
+    hkf_update(fw, fc, y, fi)
+    return 0
+
+
+@njit(cache=True)
+def hkf_api_predict(fw, fc, x, P, u, fi) -> None:
+    """:func:`hkf_predict` from ``x``, ``P`` (copied into ``fw``) for
+    :meth:`omnihinf.estimators.HInfKalmanFilter.predict`."""
+    _hkf_load(fw, x, P)
+    hkf_predict(fw, fc, u, fi)

@@ -523,21 +523,24 @@ class HInfKalmanFilter(_KalmanBase):
     def update(self, y) -> np.ndarray:
         if not self._lean():
             return super().update(y)
-        z = self._measurement(y)
         self.x_prior, self.P_prior = self.x, self.P
-        if z is None:
+        st = 1
+        if y is not None:
+            z = np.asarray(y, dtype=float)
+            if z.shape != (3,) or not z.flags.c_contiguous:
+                z = self._measurement(z)  # raises on a wrong shape
+                z = None if z is None else np.ascontiguousarray(z)
+            if z is not None:
+                st = _hkf_api_update(self._fw, self._fc, self.x, self.P, z, self._fi)
+                if st == 2:
+                    self._measurement(z)  # raises (infinity)
+        if st:
             self.stats.skipped_updates += 1
             self.x_post, self.P_post = self.x, self.P
             return self.x_post.copy()
-        if not z.flags.c_contiguous:
-            z = np.ascontiguousarray(z)
-        fw, fi = self._fw, self._fi
-        fw[F_X:F_P] = self.x
-        fw[F_P:F_XPOST] = self.P.ravel()
-        fi[FI_RED] = 0
-        _hkf_update(fw, self._fc, z, fi)
+        fw = self._fw
         self.stats.updates += 1
-        if fi[FI_RED]:
+        if self._fi[FI_RED]:
             self.stats.theta_reductions += 1
         if self.theta > 0:
             self._theta_P = self.P
@@ -556,9 +559,7 @@ class HInfKalmanFilter(_KalmanBase):
         if not u.flags.c_contiguous:
             u = np.ascontiguousarray(u)
         fw = self._fw
-        fw[0:6] = self.x
-        fw[F_P:F_XPOST] = self.P.ravel()
-        _hkf_predict(fw, self._fc, u, self._fi)
+        _hkf_api_predict(fw, self._fc, self.x, self.P, u, self._fi)
         self.F = fw[F_F:F_THU].reshape(6, 6).copy()
         self.x = fw[F_X:F_P].copy()
         self.P = fw[F_P:F_XPOST].reshape(6, 6).copy()
@@ -823,6 +824,6 @@ if _HAVE_NUMBA:  # pragma: no cover - compiled
     _nb_theta_bound = _jit(_py_theta_bound)
     _nb_hinf_update = _jit(_py_hinf_update)
     _nb_ekf_update = _jit(_py_ekf_update)
-    from ._kernels import hkf_predict as _hkf_predict
-    from ._kernels import hkf_update as _hkf_update
+    from ._kernels import hkf_api_predict as _hkf_api_predict
+    from ._kernels import hkf_api_update as _hkf_api_update
 
