@@ -153,6 +153,7 @@ def test_fast_fallbacks_counted(monkeypatch):
     assert c.stats.newton.fallbacks == 1  # no warm start on the first step
     P_good = c.P.copy()
     monkeypatch.setattr(hmod._kernels, "hinf_step", lambda *a: K.NOT_CONVERGED)
+    monkeypatch.setattr(hmod._kernels, "hinf_step_packed", lambda *a: -K.NOT_CONVERGED)
     monkeypatch.setattr(hmod, "solve_hinf_care",
                         lambda *a, **k: (_ for _ in ()).throw(RiccatiError("forced")))
     u = c.step(0.001, x, np.zeros(6))

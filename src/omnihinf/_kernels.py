@@ -665,6 +665,36 @@ def hinf_step(x, xref, ulast, p, cfg, Q, work, iwork) -> int:
     return hinf_core(x, xref, ulast, p, cfg, Q, ctrl_views(work), iwork)
 
 
+#: Layout of the packed controller array of :func:`hinf_step_packed`: ``cfg``, the
+#: model's :func:`param_vector`, ``Q`` (row-major), then the ``work`` vector.
+PK_CFG, PK_P, PK_Q = 0, C_END, C_END + 11
+PK_W = PK_Q + 36
+PK_END = PK_W + W_END
+
+
+def make_packed(p, cfg, Q) -> np.ndarray:
+    """The packed array of :func:`hinf_step_packed` from ``p``, ``cfg`` and ``Q`` (its
+    ``work`` part zeroed; ``pk[PK_W:]`` is the ``work`` of :func:`hinf_step`)."""
+    pk = np.zeros(PK_END)
+    pk[PK_CFG:PK_P] = cfg
+    pk[PK_P:PK_Q] = p
+    pk[PK_Q:PK_W] = np.asarray(Q, dtype=np.float64).reshape(36)
+    return pk
+
+
+@njit(cache=True)
+def hinf_step_packed(x, xref, ulast, pk, iwork) -> int:
+    """:func:`hinf_step` with ``cfg``, ``p``, ``Q`` and ``work`` in one packed array
+    (:func:`make_packed`): five arguments for numba to dispatch instead of eight; the
+    same arithmetic. Returns the Newton iterations (``>= 0``) on ``OK``, otherwise
+    minus the status (so the caller reads no ``iwork`` entry on the common path)."""
+    st = hinf_core(x, xref, ulast, pk[PK_P:PK_Q], pk[PK_CFG:PK_P],
+                   pk[PK_Q:PK_W].reshape(6, 6), ctrl_views(pk[PK_W:PK_END]), iwork)
+    if st != OK:
+        return -st
+    return iwork[I_ITERS]
+
+
 @njit(cache=True)
 def ctrl_views(work):
     """Views ``(P, A, B, K, u, L, S, P0, e, nv)`` of one controller's ``work`` (the

@@ -22,7 +22,7 @@ When a Riccati solve fails, the last good ``P`` is reused and the event counted 
 ``stats.fallbacks``.
 
 Backends (``backend=``): ``"numba"`` runs the whole step (linearisation, warm-started
-Newton-Kleinman, gain) in one compiled kernel (:func:`omnihinf._kernels.hinf_step`),
+Newton-Kleinman, gain) in one compiled kernel (:func:`omnihinf._kernels.hinf_step_packed`),
 with the Schur cold solve as its fallback; ``"numpy"`` is the readable reference
 path; ``"auto"`` (default) picks ``"numba"`` when numba is importable and
 ``method="newton"``.
@@ -245,31 +245,35 @@ class HInfController:
     def _fast_setup(self) -> None:
         w = self.weights
         paper, smooth, eps = _kernels.model_flags(self.lin_model)
-        self._p = _kernels.param_vector(self.lin_model.params)
-        self._Q = np.ascontiguousarray(w.Q, dtype=float)
-        self._cfg = _kernels.make_config(paper, smooth, eps, w.r, w.rho)
+        # cfg, p, Q and the workspace in one packed array (fewer arguments to dispatch);
+        # _cfg, _p, _Q and _work are views into it
+        pk = _kernels.make_packed(_kernels.param_vector(self.lin_model.params),
+                                  _kernels.make_config(paper, smooth, eps, w.r, w.rho), w.Q)
+        self._pk = pk
+        self._cfg = pk[_kernels.PK_CFG:_kernels.PK_P]
+        self._p = pk[_kernels.PK_P:_kernels.PK_Q]
+        self._Q = pk[_kernels.PK_Q:_kernels.PK_W].reshape(6, 6)
+        self._work = pk[_kernels.PK_W:_kernels.PK_END]
         self._ulim = self.model.params.u_max if (self.saturate and not self.feedforward) \
             else np.inf
-        self._work, self._iwork = _kernels.make_workspace()
+        self._cfg[_C_ULIM] = self._ulim
+        self._iwork = _kernels.make_workspace()[1]
         self._iwork[_kernels.I_FACTORED] = -1  # no warm start yet
         self._v = _kernels.views(self._work)
         self._vP, self._vK, self._vu = self._v["P"], self._v["K"], self._v["u"]
-        self._ok = _kernels.OK
-        self._it = _kernels.I_ITERS
 
     def _fast_solve(self, x_hat: np.ndarray, x_ref, ulim: float) -> np.ndarray:
         """Compiled step; on a Newton failure the Schur cold solve, as the numpy path."""
-        cfg = self._cfg
-        cfg[_C_ULIM] = ulim
+        # cfg[C_ULIM] holds self._ulim (set in _fast_setup): the kernel's clip only
+        # shapes the returned u, which gain() (ulim = inf) does not use
         u_last = self.u_last
         if not u_last.flags.c_contiguous:
             u_last = np.ascontiguousarray(u_last)
-        iwork = self._iwork
-        st = _kernels.hinf_step(x_hat, x_ref, u_last, self._p, cfg, self._Q, self._work, iwork)
+        st = _kernels.hinf_step_packed(x_hat, x_ref, u_last, self._pk, self._iwork)
         ns = self.stats.newton
         ns.calls += 1
-        if st == self._ok:
-            ns.iterations += int(iwork[self._it])
+        if st >= 0:  # OK: st is the number of Newton iterations
+            ns.iterations += st
             # P, K stay in the workspace until read (properties above); u is fresh
             self._pk_pending = True
             return self._vu.copy()
@@ -293,12 +297,17 @@ class HInfController:
 
     def _fast_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
         # no conversion for inputs that are already contiguous float64 arrays
-        if not (type(x_hat) is np.ndarray and x_hat.dtype == _F64 and x_hat.flags.c_contiguous):
+        # (dtype identity: a False only costs the conversion)
+        if not (type(x_hat) is np.ndarray and x_hat.dtype is _F64 and x_hat.flags.c_contiguous):
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
-        if not (type(x_ref) is np.ndarray and x_ref.dtype == _F64 and x_ref.flags.c_contiguous):
+        if not (type(x_ref) is np.ndarray and x_ref.dtype is _F64 and x_ref.flags.c_contiguous):
             x_ref = np.ascontiguousarray(x_ref, dtype=float)
         u = self._fast_solve(x_hat, x_ref, self._ulim)
-        # without feed-forward the kernel already clipped at _ulim
+        # without feed-forward the kernel already clipped at _ulim (_finish's work inline)
+        if not self.feedforward:
+            self.stats.steps += 1
+            self.u_last = u
+            return u
         return self._finish(u, x_ref, dx_ref, clip=self.saturate and self.feedforward)
 
 
