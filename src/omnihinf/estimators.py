@@ -516,8 +516,13 @@ class HInfKalmanFilter(_KalmanBase):
                                             self.model, float(self.theta), self.dt,
                                             self.discretisation == "zoh",
                                             self.prediction == "extended", self.substeps)
-                self._fw = np.zeros(_k.F_END)
+                fw = self._fw = np.zeros(_k.F_END)
                 self._fi = np.zeros(_k.FI_END, dtype=np.int64)
+                # views of fw the API copies out, built once (not per call)
+                self._fv = (fw[F_XPOST:F_PPOST], fw[F_PPOST:F_K].reshape(6, 6),
+                            fw[F_K:F_NU].reshape(6, 3), fw[F_NU:F_PUPD],
+                            fw[F_F:F_THU].reshape(6, 6), fw[F_X:F_P],
+                            fw[F_P:F_XPOST].reshape(6, 6))
         return self._lean_ok
 
     def update(self, y) -> np.ndarray:
@@ -545,10 +550,11 @@ class HInfKalmanFilter(_KalmanBase):
         if self.theta > 0:
             self._theta_P = self.P
         self.theta_used = float(fw[F_THU])
-        self.x_post = fw[F_XPOST:F_PPOST].copy()
-        self.P_post = fw[F_PPOST:F_K].reshape(6, 6).copy()
-        self.K = fw[F_K:F_NU].reshape(6, 3).copy()
-        self.y = fw[F_NU:F_PUPD].copy()
+        v = self._fv
+        self.x_post = v[0].copy()
+        self.P_post = v[1].copy()
+        self.K = v[2].copy()
+        self.y = v[3].copy()
         self.x, self.P = self.x_post, self.P_post
         return self.x_post.copy()
 
@@ -558,11 +564,11 @@ class HInfKalmanFilter(_KalmanBase):
         u = np.asarray(u, dtype=float)
         if not u.flags.c_contiguous:
             u = np.ascontiguousarray(u)
-        fw = self._fw
-        _hkf_api_predict(fw, self._fc, self.x, self.P, u, self._fi)
-        self.F = fw[F_F:F_THU].reshape(6, 6).copy()
-        self.x = fw[F_X:F_P].copy()
-        self.P = fw[F_P:F_XPOST].reshape(6, 6).copy()
+        _hkf_api_predict(self._fw, self._fc, self.x, self.P, u, self._fi)
+        v = self._fv
+        self.F = v[4].copy()
+        self.x = v[5].copy()
+        self.P = v[6].copy()
         self.x_prior, self.P_prior = self.x, self.P
         self.stats.predicts += 1
         return self.x_prior.copy()
