@@ -982,6 +982,44 @@ def filter_views(fw, fc):
 
 
 @njit(cache=True)
+def _update_views(fw, fc):
+    """:func:`filter_views` with the entries :func:`hkf_update_core` reads (0-20); the
+    prediction's scratch entries (21-30) repeat entry 14 / entry 20 (same types, not
+    built): fewer views per lean API call."""
+    ws = fw[F_S:F_END]
+    a = ws[0:36].reshape(6, 6)
+    b = ws[36:72].reshape(6, 6)
+    c = ws[288:294]
+    return (fw[F_X:F_P], fw[F_P:F_XPOST].reshape(6, 6), fw[F_XPOST:F_PPOST],
+            fw[F_PPOST:F_K].reshape(6, 6), fw[F_K:F_NU].reshape(6, 3), fw[F_NU:F_PUPD],
+            fw[F_PUPD:F_F].reshape(6, 6), fw[F_F:F_THU].reshape(6, 6), ws,
+            fc[G_W:G_CRC].reshape(6, 6), fc[G_CRC:G_RINV].reshape(6, 6),
+            fc[G_RINV:G_PV].reshape(3, 3), fc[G_Q:G_W].reshape(6, 6), fc[G_PV:G_PAPER],
+            a, b, ws[72:108].reshape(6, 6),
+            ws[108:144].reshape(6, 6), ws[216:252].reshape(6, 6),
+            ws[252:288].reshape(6, 6), c,
+            a, ws[36:60].reshape(6, 4), c, c,
+            ws[72:114].reshape(6, 7), ws[72:114].reshape(6, 7), ws[72:114].reshape(6, 7),
+            ws[72:114].reshape(6, 7), a, ws[276:306], c)
+
+
+@njit(cache=True)
+def _predict_views(fw, fc):
+    """:func:`filter_views` with the entries :func:`hkf_predict_core` reads (0, 1, 7,
+    12, 13, 21-30); the update-only entries repeat one of the same type (not built)."""
+    ws = fw[F_S:F_END]
+    x = fw[F_X:F_P]
+    P = fw[F_P:F_XPOST].reshape(6, 6)
+    K36 = fw[F_K:F_NU].reshape(6, 3)
+    R = fc[G_RINV:G_PV].reshape(3, 3)
+    return (x, P, x, P, K36, x, P, fw[F_F:F_THU].reshape(6, 6), ws, P, P, R,
+            fc[G_Q:G_W].reshape(6, 6), fc[G_PV:G_PAPER], P, P, P, P, P, P, x,
+            ws[0:36].reshape(6, 6), ws[36:60].reshape(6, 4), ws[60:66], ws[66:72],
+            ws[72:114].reshape(6, 7), ws[114:156].reshape(6, 7), ws[156:198].reshape(6, 7),
+            ws[198:240].reshape(6, 7), ws[240:276].reshape(6, 6), ws[276:306], ws[306:312])
+
+
+@njit(cache=True)
 def hkf_update(fw, fc, y, fi) -> None:
     """Measurement update of the H-infinity KF (see :func:`hkf_update_core`)."""
     hkf_update_core(filter_views(fw, fc), fw, fc, y, fi)
@@ -1425,7 +1463,7 @@ def hkf_api_update(fw, fc, x, P, y, fi) -> int:
         return 2
     _hkf_load(fw, x, P)
     fi[FI_RED] = 0
-    hkf_update(fw, fc, y, fi)
+    hkf_update_core(_update_views(fw, fc), fw, fc, y, fi)
     return 0
 
 
@@ -1434,4 +1472,4 @@ def hkf_api_predict(fw, fc, x, P, u, fi) -> None:
     """:func:`hkf_predict` from ``x``, ``P`` (copied into ``fw``) for
     :meth:`omnihinf.estimators.HInfKalmanFilter.predict`."""
     _hkf_load(fw, x, P)
-    hkf_predict(fw, fc, u, fi)
+    hkf_predict_core(_predict_views(fw, fc), fw, fc, u, fi)
