@@ -134,13 +134,7 @@ class RobotParams:
         :func:`omnihinf.tuning.controller_table`.
         """
         path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ConfigError(f"--params: file not found: {path}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"--params: {path} is not valid TOML ({exc})") from None
+        data = read_toml(path)
         # a [controller] table holds Q, r, rho (omnihinf.tuning.controller_table)
         data = {k: v for k, v in data.items() if k != "controller"}
         if "robot" in data and isinstance(data["robot"], dict):
@@ -149,6 +143,18 @@ class RobotParams:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"{path}: key {k!r} must be a number, got {v!r}")
         return cls.from_mapping(data, source=str(path))
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse a ``--params`` TOML file; a missing or malformed file is a ConfigError."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"--params: file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"--params: {path} is not valid TOML ({exc})") from None
 
 
 def _check_keys(data: dict, source: str) -> None:

@@ -192,21 +192,12 @@ def controller_table(path) -> dict:
     keys are an error naming the nearest valid one.
     """
     import difflib
-    import sys
     from pathlib import Path
 
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
+    from .params import read_toml
+
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"--params: file not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"--params: {path} is not valid TOML ({exc})") from None
+    data = read_toml(path)
     table = data.get("controller", {})
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: 'controller' must be a table [controller] with keys "
