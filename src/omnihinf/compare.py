@@ -588,6 +588,15 @@ def comparison_markdown(rows: list[dict], settings: CompareSettings,
     return "\n".join(L) + "\n"
 
 
+def _save_chart(plt, fig, ax, path: Path) -> Path:
+    """Grid, layout, write at 120 dpi, close; returns ``path``."""
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def bar_charts(out: Path, rows: list[dict]) -> list[Path]:
     """Grouped bar charts: worst-path RMSE per scenario, step times, nominal energy."""
     import matplotlib
@@ -612,11 +621,7 @@ def bar_charts(out: Path, rows: list[dict]) -> list[Path]:
     ax.set_xticks(x, ctrls)
     ax.set_ylabel("worst-path position RMSE (m)")
     ax.legend(fontsize=7, ncol=4)
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    files.append(out / "fig_rmse.png")
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
+    files.append(_save_chart(plt, fig, ax, out / "fig_rmse.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for j, (key, lab) in enumerate((("step_us_median", "median"), ("step_us_p95", "p95"),
@@ -630,11 +635,7 @@ def bar_charts(out: Path, rows: list[dict]) -> list[Path]:
     ax.set_xticks(x, ctrls)
     ax.set_ylabel("controller step time (us)")
     ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    files.append(out / "fig_timing.png")
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
+    files.append(_save_chart(plt, fig, ax, out / "fig_timing.png"))
 
     fig, ax = plt.subplots(figsize=(8, 4))
     vals = []
@@ -645,11 +646,7 @@ def bar_charts(out: Path, rows: list[dict]) -> list[Path]:
     ax.bar(x, vals, 0.6)
     ax.set_xticks(x, ctrls)
     ax.set_ylabel("control energy, nominal mean (N^2 m^2 s)")
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    files.append(out / "fig_energy.png")
-    fig.savefig(files[-1], dpi=120)
-    plt.close(fig)
+    files.append(_save_chart(plt, fig, ax, out / "fig_energy.png"))
     return files
 
 

@@ -307,27 +307,33 @@ class GuardedEstimator:
                     return f.update(None)
                 self.counts["gate_resets"] += 1
             self.rejected_run = 0
-        x0, P0 = f.x.copy(), f.P.copy()
-        try:
-            out = f.update(y)
-            if np.all(np.isfinite(out)) and np.all(np.isfinite(f.P)):
-                return out
-        except (FilterError, np.linalg.LinAlgError, FloatingPointError):
-            pass
+        out, x0, P0 = self._attempt(f.update, y)
+        if out is not None:
+            return out
         self.counts["filter_failures"] += 1
         f.x, f.P = x0, P0
         return f.update(None)
 
-    def predict(self, u) -> np.ndarray:
-        """Time update; on a failure the estimate is kept (counted)."""
+    def _attempt(self, step, arg):
+        """Run ``step(arg)`` on the inner filter; return ``(out, x0, P0)`` with ``out``
+        None when it raised a numerical error or left a non-finite estimate (``x0``,
+        ``P0``: the estimate before the call, to restore)."""
         f = self.inner
         x0, P0 = f.x.copy(), f.P.copy()
         try:
-            out = f.predict(u)
+            out = step(arg)
             if np.all(np.isfinite(out)) and np.all(np.isfinite(f.P)):
-                return out
+                return out, x0, P0
         except (FilterError, np.linalg.LinAlgError, FloatingPointError):
             pass
+        return None, x0, P0
+
+    def predict(self, u) -> np.ndarray:
+        """Time update; on a failure the estimate is kept (counted)."""
+        f = self.inner
+        out, x0, P0 = self._attempt(f.predict, u)
+        if out is not None:
+            return out
         self.counts["predict_failures"] += 1
         f.x, f.P = x0, P0
         f.x_prior, f.P_prior = x0.copy(), P0.copy()
