@@ -193,7 +193,7 @@ def test_stabilisation_certificate_by_lyapunov_solve():
     K._care_residual(A2, S, Q2, P, R, SP)
     state = np.zeros(3, dtype=np.int64)
     st = K._accept(A2, S, Q2, P, R, SP, np.empty((6, 6)), np.empty((21, 21)),
-                   np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state, K.accept_scratch())
+                   np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state, *K.accept_scratch())
     eig = np.linalg.eigvals(A2 - S @ P).real.max()
     assert st == (K.OK if eig < 0 else K.NOT_STABILISING)
     assert state[2] == 1  # the Lyapunov solve ran
@@ -224,17 +224,16 @@ def test_lean_filter_kernels_equal_numpy_filter(form, pred, disc):
             u = rng.standard_normal(4) * 0.02
             f.update(y)
             K.hkf_update(fw, fc, y, fi)
-            np.testing.assert_allclose(fw[K.F_XPOST:K.F_PPOST], f.x_post, rtol=1e-10,
-                                       atol=1e-12)
-            np.testing.assert_allclose(fw[K.F_K:K.F_NU].reshape(6, 3), f.K, rtol=1e-8,
+            v = K.filter_views_py(fw)
+            np.testing.assert_allclose(v["x_post"], f.x_post, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(v["K"], f.K, rtol=1e-8,
                                        atol=1e-12)
             assert fw[K.F_THU] == pytest.approx(f.theta_used, rel=1e-9)
             f.predict(u)
             K.hkf_predict(fw, fc, u, fi)
-            np.testing.assert_allclose(fw[K.F_X:K.F_P], f.x, rtol=1e-10, atol=1e-12)
-            np.testing.assert_allclose(fw[K.F_P:K.F_XPOST].reshape(6, 6), f.P, rtol=1e-8,
-                                       atol=1e-16)
-            np.testing.assert_allclose(fw[K.F_F:K.F_THU].reshape(6, 6), f.F, rtol=1e-12,
+            np.testing.assert_allclose(v["x"], f.x, rtol=1e-10, atol=1e-12)
+            np.testing.assert_allclose(v["P"], f.P, rtol=1e-8, atol=1e-16)
+            np.testing.assert_allclose(v["F"], f.F, rtol=1e-12,
                                        atol=1e-15)
         assert fi[K.FI_RED] == f.stats.theta_reductions
         assert (theta == 0.5) == (f.stats.theta_reductions > 0)

@@ -74,11 +74,6 @@ STATUS = ("ok", "no warm start", "Newton did not converge", "P not positive defi
           "residual too large", "A - S P not Hurwitz", "singular Lyapunov operator")
 
 _NU = 21  # symmetric unknowns of a 6x6 Lyapunov equation
-#: Scratch floats of :func:`newton_care` (129), its certificate :func:`_accept` (129),
-#: a solution vector (21) and the explicit inverse of the LU-factored Lyapunov operator
-#: (transposed, 21 x 21), which turns each chord step's two triangular solves (a serial
-#: dependency chain) into one matrix-vector product.
-NC_WS = 258 + _NU + _NU * _NU
 PI = np.pi
 TWO_PI = 2.0 * np.pi
 
@@ -376,15 +371,6 @@ def riccati_S(B, r, rho, S) -> None:
         S[i, i] -= 1.0 / (rho * rho)
 
 
-@njit(cache=True)
-def newton_scratch(ws):
-    """The scratch views of :func:`newton_care` on a (NC_WS,) array (reshaped once)."""
-    return (ws[0:21], ws[21:57].reshape(6, 6), ws[57:93].reshape(6, 6),
-            ws[93:129].reshape(6, 6), ws[129:165].reshape(6, 6), ws[165:186],
-            ws[186:222].reshape(6, 6), ws[222:258].reshape(6, 6), ws[258:279],
-            ws[279:NC_WS].reshape(_NU, _NU))
-
-
 def accept_scratch() -> tuple:
     """Fresh scratch ``(W, b, X, Lc, LiT)`` of :func:`_accept` (tests, Python callers)."""
     return (np.empty((6, 6)), np.empty(_NU), np.empty((6, 6)), np.empty((6, 6)),
@@ -419,7 +405,7 @@ def _apply_inv_t(LiT, b, y) -> None:
 
 
 @njit(cache=True)
-def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
+def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec) -> int:
     r"""Warm-started Newton-Kleinman (with chord steps) for ``A'P + PA + Q - PSP = 0``.
 
     Parameters
@@ -442,8 +428,9 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
         Iterations (each a residual plus a 21x21 triangular solve) before giving up.
     rtol_res : float
         Residual tolerance of :func:`omnihinf.riccati.check_solution`.
-    nv : tuple
-        Scratch views ``(b, R, SP, Ac, W, b2, X, Lc)`` of :func:`newton_scratch`
+    blk, l2, vec : arrays
+        The controller's block regions (see ``W_*``): the residual, ``SP``, ``A - SP``
+        and certificate buffers, the transposed inverse ``l2[1]`` and the vectors
         (right-hand side, residual, ``SP``, ``A - SP``, certificate buffers); nothing
         is allocated.
 
@@ -460,8 +447,9 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
     step contracts by less than 1/5 or the first step is large.
     """
     idx = SYM_IDX
-    b, R, SP, Ac, W, b2, X, Lc, y, LiT = nv
-    av = (W, b2, X, Lc, LiT)
+    R, SP, Ac, Lc = blk[B_R], blk[B_SP], blk[B_AC], blk[B_LC]
+    b, y = vec[V_B], vec[V_Y]
+    LiT = l2[1]
     prev = np.inf
     refactor = state[0] == 0
     state[1] = 0
@@ -497,7 +485,8 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
         done = step <= tol and ratio < 0.5
         if done:
             # certificate at P_k, where R and SP were computed (before the update)
-            status = _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av)
+            status = _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, blk[B_W],
+                             vec[V_B2], blk[B_X], Lc, LiT)
         for i in range(6):
             for j in range(i, 6):
                 P[i, j] += b[idx[i, j]]
@@ -518,7 +507,7 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, nv) -> int:
 
 
 @njit(cache=True)
-def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av) -> int:
+def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, W, b, X, Lc, LiT) -> int:
     r"""Residual, definiteness and stabilisation checks at the last iterate ``P_k``.
 
     Called with ``R = R(P_k)`` and ``SP = S P_k`` when the Newton step ``D_k`` is below
@@ -532,10 +521,9 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, av) -> int:
       holds; otherwise ``(A - SP)'X + X(A - SP) = -I`` is solved (this renews ``L``)
       and ``X > 0`` is required.
 
-    ``av = (W, b, X, Lc, LiT)``: scratch ((6, 6), (21,), (6, 6), (6, 6), (21, 21); no
+    ``W, b, X, Lc, LiT``: scratch ((6, 6), (21,), (6, 6), (6, 6), (21, 21); no
     allocation); a renewed factorisation also renews ``LiT`` (:func:`_lu_inverse_t`).
     """
-    W, b, X, Lc, LiT = av
     res = _maxabs(R)
     scale = max(_maxabs(P), 1e-300)
     ref = _maxabs(Q) + 2.0 * _maxabs(A) * scale + _maxabs(S) * scale * scale
@@ -609,13 +597,20 @@ def gain_and_input(B, P, r, x, xref, ulim, K, u, e) -> None:
         u[a] = ua
 
 
-#: Layout of the float workspace of :func:`hinf_step` (offsets into ``work``): the
-#: outputs ``P, A, B, K, u``, the LU factors ``L``, then scratch (``S``, the entry
-#: ``P``, the error, :func:`newton_care`'s buffers) so that no step allocates.
-W_P, W_A, W_B, W_K, W_U, W_L = 0, 36, 72, 96, 120, 124
-W_S = W_L + _NU * _NU
-W_P0, W_E, W_NC = W_S + 36, W_S + 72, W_S + 78
-W_END = W_NC + NC_WS
+#: Layout of the float workspace ``work`` of :func:`hinf_step`. Three regions, each
+#: reshaped once per call (a reshape costs a C call in numba, an integer index does
+#: not): ``NB`` 6x6 blocks (``B_*``), the Lyapunov operator's LU factors and their
+#: transposed inverse (2, 21, 21), and ``NV`` vectors of 21 (``V_*``). ``B`` (6x4) and
+#: ``K`` (4x6) sit in 6x6 blocks (the extra columns / rows stay zero), ``u`` and the
+#: error ``e`` in the first entries of a vector. No step allocates.
+(B_P, B_A, B_B, B_K, B_S, B_P0, B_R, B_SP, B_AC, B_W, B_X, B_LC, B_Q, NB) = range(14)
+V_B, V_B2, V_Y, V_U, V_E, NV = range(6)
+W_L2 = 36 * NB
+W_V = W_L2 + 2 * _NU * _NU
+W_END = W_V + NV * _NU
+#: Flat offsets of the outputs (see :func:`views`).
+W_P, W_A, W_B, W_K, W_Q = 36 * B_P, 36 * B_A, 36 * B_B, 36 * B_K, 36 * B_Q
+W_U = W_V + V_U * _NU
 #: Layout of the int workspace: pivots, then status, iterations, factored,
 #: factorisations, and the 3-entry Newton state (scratch).
 I_PIV, I_STATUS, I_ITERS, I_FACTORED, I_NFACT, I_STATE, I_END = 0, 21, 22, 23, 24, 25, 28
@@ -639,9 +634,18 @@ def make_workspace(n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
 
 def views(work: np.ndarray) -> dict[str, np.ndarray]:
     """Named views ``P, A, B, K, u`` into one robot's ``work`` vector."""
-    return {"P": work[W_P:W_A].reshape(6, 6), "A": work[W_A:W_B].reshape(6, 6),
-            "B": work[W_B:W_K].reshape(6, 4), "K": work[W_K:W_U].reshape(4, 6),
-            "u": work[W_U:W_L]}
+    blk = work[:W_L2].reshape(NB, 6, 6)
+    return {"P": blk[B_P], "A": blk[B_A], "B": blk[B_B][:, :4], "K": blk[B_K][:4],
+            "u": work[W_U:W_U + 4]}
+
+
+@njit(cache=True)
+def ctrl_regions(work):
+    """``(blk, l2, vec)``: the 6x6 blocks, the two 21x21 matrices and the vectors of one
+    controller's ``work`` (three reshapes; the kernels index them, so no tuple of views
+    is built per step)."""
+    return (work[:W_L2].reshape(NB, 6, 6), work[W_L2:W_V].reshape(2, _NU, _NU),
+            work[W_V:W_END].reshape(NV, _NU))
 
 
 @njit(cache=True)
@@ -662,23 +666,24 @@ def hinf_step(x, xref, ulast, p, cfg, Q, work, iwork) -> int:
     and the caller cold-solves. A status of ``NO_START`` means no warm start
     (``iwork[I_FACTORED] < 0`` marks an empty ``P``).
     """
-    return hinf_core(x, xref, ulast, p, cfg, Q, ctrl_views(work), iwork)
+    blk, l2, vec = ctrl_regions(work)
+    return hinf_core(x, xref, ulast, p, cfg, Q, blk, l2, vec, iwork)
 
 
 #: Layout of the packed controller array of :func:`hinf_step_packed`: ``cfg``, the
-#: model's :func:`param_vector`, ``Q`` (row-major), then the ``work`` vector.
-PK_CFG, PK_P, PK_Q = 0, C_END, C_END + 11
-PK_W = PK_Q + 36
+#: model's :func:`param_vector`, then the ``work`` vector (``Q`` in its block ``B_Q``).
+PK_CFG, PK_P = 0, C_END
+PK_W = C_END + 11
 PK_END = PK_W + W_END
 
 
 def make_packed(p, cfg, Q) -> np.ndarray:
-    """The packed array of :func:`hinf_step_packed` from ``p``, ``cfg`` and ``Q`` (its
-    ``work`` part zeroed; ``pk[PK_W:]`` is the ``work`` of :func:`hinf_step`)."""
+    """The packed array of :func:`hinf_step_packed` from ``p``, ``cfg`` and ``Q``
+    (``pk[PK_W:]`` is the ``work`` of :func:`hinf_step`, zeroed but for ``Q``)."""
     pk = np.zeros(PK_END)
     pk[PK_CFG:PK_P] = cfg
-    pk[PK_P:PK_Q] = p
-    pk[PK_Q:PK_W] = np.asarray(Q, dtype=np.float64).reshape(36)
+    pk[PK_P:PK_W] = p
+    pk[PK_W + W_Q:PK_W + W_Q + 36] = np.asarray(Q, dtype=np.float64).reshape(36)
     return pk
 
 
@@ -688,27 +693,18 @@ def hinf_step_packed(x, xref, ulast, pk, iwork) -> int:
     (:func:`make_packed`): five arguments for numba to dispatch instead of eight; the
     same arithmetic. Returns the Newton iterations (``>= 0``) on ``OK``, otherwise
     minus the status (so the caller reads no ``iwork`` entry on the common path)."""
-    st = hinf_core(x, xref, ulast, pk[PK_P:PK_Q], pk[PK_CFG:PK_P],
-                   pk[PK_Q:PK_W].reshape(6, 6), ctrl_views(pk[PK_W:PK_END]), iwork)
+    blk, l2, vec = ctrl_regions(pk[PK_W:PK_END])
+    st = hinf_core(x, xref, ulast, pk[PK_P:PK_W], pk[PK_CFG:PK_P], blk[B_Q], blk, l2, vec,
+                   iwork)
     if st != OK:
         return -st
     return iwork[I_ITERS]
 
 
 @njit(cache=True)
-def ctrl_views(work):
-    """Views ``(P, A, B, K, u, L, S, P0, e, nv)`` of one controller's ``work`` (the
-    reshapes are done once; :func:`hinf_core` takes them)."""
-    return (work[W_P:W_A].reshape(6, 6), work[W_A:W_B].reshape(6, 6),
-            work[W_B:W_K].reshape(6, 4), work[W_K:W_U].reshape(4, 6), work[W_U:W_L],
-            work[W_L:W_S].reshape(_NU, _NU), work[W_S:W_P0].reshape(6, 6),
-            work[W_P0:W_E].reshape(6, 6), work[W_E:W_NC], newton_scratch(work[W_NC:W_END]))
-
-
-@njit(cache=True)
-def hinf_core(x, xref, ulast, p, cfg, Q, cv, iwork) -> int:
-    """:func:`hinf_step` on the views ``cv`` of :func:`ctrl_views` (same arithmetic)."""
-    P, A, B, K, u, L, S, P0, e, nv = cv
+def hinf_core(x, xref, ulast, p, cfg, Q, blk, l2, vec, iwork) -> int:
+    """:func:`hinf_step` on the regions of :func:`ctrl_regions` (same arithmetic)."""
+    P, A, B, K, S, P0 = blk[B_P], blk[B_A], blk[B_B], blk[B_K], blk[B_S], blk[B_P0]
     paper = cfg[C_PAPER] != 0.0
     smooth = cfg[C_SMOOTH] != 0.0
     linearise(x, ulast, p, paper, smooth, cfg[C_EPS], A, B)
@@ -722,8 +718,8 @@ def hinf_core(x, xref, ulast, p, cfg, Q, cv, iwork) -> int:
             P0[i, j] = P[i, j]
     state = iwork[I_STATE:I_END]
     state[0] = iwork[I_FACTORED]
-    status = newton_care(A, S, Q, P, L, iwork[I_PIV:I_STATUS], state, cfg[C_TOL],
-                         int(cfg[C_MAXITER]), cfg[C_RTOL], nv)
+    status = newton_care(A, S, Q, P, l2[0], iwork[I_PIV:I_STATUS], state, cfg[C_TOL],
+                         int(cfg[C_MAXITER]), cfg[C_RTOL], blk, l2, vec)
     iwork[I_ITERS] = state[1]
     iwork[I_NFACT] += state[2]
     iwork[I_STATUS] = status
@@ -734,30 +730,50 @@ def hinf_core(x, xref, ulast, p, cfg, Q, cv, iwork) -> int:
         iwork[I_FACTORED] = 0
         return status
     iwork[I_FACTORED] = state[0]
-    gain_and_input(B, P, cfg[C_R], x, xref, cfg[C_ULIM], K, u, e)
+    gain_and_input(B, P, cfg[C_R], x, xref, cfg[C_ULIM], K, vec[V_U], vec[V_E])
     return OK
 
 
 # ---------------------------------------------------------------------------- H-inf KF
-#: Float state of one H-infinity Kalman filter (:func:`hkf_update`, :func:`hkf_predict`):
-#: ``x, P`` (present estimate and covariance), the last update's ``x_post, P_post, K``,
-#: innovation ``nu`` and the prior ``P`` it started from, the last prediction's ``F``,
-#: ``theta_used``, then scratch.
-F_X, F_P, F_XPOST, F_PPOST, F_K, F_NU, F_PUPD, F_F, F_THU, F_S = (
-    0, 6, 42, 48, 84, 102, 105, 141, 177, 178)
-F_END = F_S + 320
-#: Configuration of one filter: ``Q, W, C' R^-1 C``, ``R^-1`` (3x3), the model's
-#: :func:`param_vector` and flags, ``theta``, ``dt``, ZOH / extended-prediction flags
-#: and the extended prediction's RK4 substeps.
+#: Float state ``fw`` of one H-infinity Kalman filter (:func:`hkf_update`,
+#: :func:`hkf_predict`), in regions that are reshaped once per call: ``NBF`` 6x6 blocks
+#: (``FB_*``: the present ``P``, the last update's ``P_post`` and the prior ``P`` it
+#: started from, the last prediction's ``F``, then scratch; ``B`` (6x4) sits in a 6x6
+#: block), four 6x7 blocks of the augmented exponential, the gain ``K`` (6x3), then
+#: flat vectors: ``x``, ``x_post``, the innovation ``nu``, ``theta_used``, scratch.
+(FB_P, FB_PPOST, FB_PUPD, FB_F, FB_A, FB_B, FB_WP, FB_CP, FB_T, FB_MI, FB_L, FB_MM, FB_Z,
+ FB_FP, NBF) = range(15)
+F_P, F_PPOST, F_PUPD, F_F = 36 * FB_P, 36 * FB_PPOST, 36 * FB_PUPD, 36 * FB_F
+F_X7 = 36 * NBF
+F_K = F_X7 + 4 * 42
+F_X = F_K + 18
+F_XPOST, F_NU, F_THU, F_XD, F_ZERO, F_XN, F_RK, F_TB = (F_X + 6, F_X + 12, F_X + 15,
+                                                         F_X + 16, F_X + 22, F_X + 28,
+                                                         F_X + 34, F_X + 64)
+F_END = F_TB + 258
+#: Configuration ``fc`` of one filter: ``Q, W, C' R^-1 C`` (three 6x6 blocks), ``R^-1``
+#: (3x3), the model's :func:`param_vector` and flags, ``theta``, ``dt``, ZOH /
+#: extended-prediction flags and the extended prediction's RK4 substeps.
 (G_Q, G_W, G_CRC, G_RINV, G_PV, G_PAPER, G_SMOOTH, G_EPS, G_THETA, G_DT, G_ZOH, G_EXT,
  G_SUB) = (0, 36, 72, 108, 117, 128, 129, 130, 131, 132, 133, 134, 135)
 G_END = 136
-#: Int state of one filter: updates, predicts, theta reductions, then pivots (scratch).
-FI_UPD, FI_PRED, FI_RED, FI_PIV, FI_END = 0, 1, 2, 3, 9
+#: Int state of one filter: updates, predicts, theta reductions, then scratch: pivots
+#: (6), and the nonzero pattern of the 6x7 exponent (a count per row, then the columns).
+FI_UPD, FI_PRED, FI_RED, FI_PIV, FI_NZN, FI_NZC = 0, 1, 2, 3, 9, 15
+FI_END = FI_NZC + 42
 #: ``on_infeasible="reduce"`` margin (:data:`omnihinf.estimators.REDUCE_MARGIN`).
 REDUCE = 0.1
 #: Scaling-and-squaring Taylor order (:data:`omnihinf.estimators._TAYLOR_ORDER`).
 TAYLOR = 12
+
+
+def filter_views_py(fw: np.ndarray) -> dict[str, np.ndarray]:
+    """Named views of one filter's ``fw`` for Python callers: ``x, P`` (present),
+    ``x_post, P_post, K, nu, P_prior`` (last update), ``F`` (last prediction)."""
+    fb = fw[:F_X7].reshape(NBF, 6, 6)
+    return {"x": fw[F_X:F_XPOST], "P": fb[FB_P], "x_post": fw[F_XPOST:F_NU],
+            "P_post": fb[FB_PPOST], "K": fw[F_K:F_X].reshape(6, 3), "nu": fw[F_NU:F_THU],
+            "P_prior": fb[FB_PUPD], "F": fb[FB_F]}
 
 
 def filter_config(Q, W, CtRiC, R_inv, model, theta: float, dt: float, zoh: bool = True,
@@ -964,75 +980,30 @@ def hkf_theta_bound(P, W, CtRiC, ws, piv) -> float:
 
 
 @njit(cache=True)
-def filter_views(fw, fc):
-    """Every view of one filter's state ``fw`` and configuration ``fc`` used by
-    :func:`hkf_update_core` / :func:`hkf_predict_core` (reshaped once)."""
-    ws = fw[F_S:F_END]
-    return (fw[F_X:F_P], fw[F_P:F_XPOST].reshape(6, 6), fw[F_XPOST:F_PPOST],
-            fw[F_PPOST:F_K].reshape(6, 6), fw[F_K:F_NU].reshape(6, 3), fw[F_NU:F_PUPD],
-            fw[F_PUPD:F_F].reshape(6, 6), fw[F_F:F_THU].reshape(6, 6), ws,
-            fc[G_W:G_CRC].reshape(6, 6), fc[G_CRC:G_RINV].reshape(6, 6),
-            fc[G_RINV:G_PV].reshape(3, 3), fc[G_Q:G_W].reshape(6, 6), fc[G_PV:G_PAPER],
-            ws[0:36].reshape(6, 6), ws[36:72].reshape(6, 6), ws[72:108].reshape(6, 6),
-            ws[108:144].reshape(6, 6), ws[216:252].reshape(6, 6),
-            ws[252:288].reshape(6, 6), ws[288:294],
-            ws[0:36].reshape(6, 6), ws[36:60].reshape(6, 4), ws[60:66], ws[66:72],
-            ws[72:114].reshape(6, 7), ws[114:156].reshape(6, 7), ws[156:198].reshape(6, 7),
-            ws[198:240].reshape(6, 7), ws[240:276].reshape(6, 6), ws[276:306], ws[306:312])
-
-
-@njit(cache=True)
-def _update_views(fw, fc):
-    """:func:`filter_views` with the entries :func:`hkf_update_core` reads (0-20); the
-    prediction's scratch entries (21-30) repeat entry 14 / entry 20 (same types, not
-    built): fewer views per lean API call."""
-    ws = fw[F_S:F_END]
-    a = ws[0:36].reshape(6, 6)
-    b = ws[36:72].reshape(6, 6)
-    c = ws[288:294]
-    return (fw[F_X:F_P], fw[F_P:F_XPOST].reshape(6, 6), fw[F_XPOST:F_PPOST],
-            fw[F_PPOST:F_K].reshape(6, 6), fw[F_K:F_NU].reshape(6, 3), fw[F_NU:F_PUPD],
-            fw[F_PUPD:F_F].reshape(6, 6), fw[F_F:F_THU].reshape(6, 6), ws,
-            fc[G_W:G_CRC].reshape(6, 6), fc[G_CRC:G_RINV].reshape(6, 6),
-            fc[G_RINV:G_PV].reshape(3, 3), fc[G_Q:G_W].reshape(6, 6), fc[G_PV:G_PAPER],
-            a, b, ws[72:108].reshape(6, 6),
-            ws[108:144].reshape(6, 6), ws[216:252].reshape(6, 6),
-            ws[252:288].reshape(6, 6), c,
-            a, ws[36:60].reshape(6, 4), c, c,
-            ws[72:114].reshape(6, 7), ws[72:114].reshape(6, 7), ws[72:114].reshape(6, 7),
-            ws[72:114].reshape(6, 7), a, ws[276:306], c)
-
-
-@njit(cache=True)
-def _predict_views(fw, fc):
-    """:func:`filter_views` with the entries :func:`hkf_predict_core` reads (0, 1, 7,
-    12, 13, 21-30); the update-only entries repeat one of the same type (not built)."""
-    ws = fw[F_S:F_END]
-    x = fw[F_X:F_P]
-    P = fw[F_P:F_XPOST].reshape(6, 6)
-    K36 = fw[F_K:F_NU].reshape(6, 3)
-    R = fc[G_RINV:G_PV].reshape(3, 3)
-    return (x, P, x, P, K36, x, P, fw[F_F:F_THU].reshape(6, 6), ws, P, P, R,
-            fc[G_Q:G_W].reshape(6, 6), fc[G_PV:G_PAPER], P, P, P, P, P, P, x,
-            ws[0:36].reshape(6, 6), ws[36:60].reshape(6, 4), ws[60:66], ws[66:72],
-            ws[72:114].reshape(6, 7), ws[114:156].reshape(6, 7), ws[156:198].reshape(6, 7),
-            ws[198:240].reshape(6, 7), ws[240:276].reshape(6, 6), ws[276:306], ws[306:312])
+def filter_regions(fw, fc):
+    """``(fb, f7, fK, fcb)``: the 6x6 blocks, the 6x7 blocks and ``K`` of one filter's
+    ``fw``, and the ``Q, W, C'R^-1C`` blocks of its ``fc`` (four reshapes; the cores
+    index them, so no tuple of views is built per call)."""
+    return (fw[:F_X7].reshape(NBF, 6, 6), fw[F_X7:F_K].reshape(4, 6, 7),
+            fw[F_K:F_X].reshape(6, 3), fc[G_Q:G_RINV].reshape(3, 6, 6))
 
 
 @njit(cache=True)
 def hkf_update(fw, fc, y, fi) -> None:
     """Measurement update of the H-infinity KF (see :func:`hkf_update_core`)."""
-    hkf_update_core(filter_views(fw, fc), fw, fc, y, fi)
+    fb, _f7, fK, fcb = filter_regions(fw, fc)
+    hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
 
 
 @njit(cache=True)
 def hkf_predict(fw, fc, u, fi) -> None:
     """Time update of the filter (see :func:`hkf_predict_core`)."""
-    hkf_predict_core(filter_views(fw, fc), fw, fc, u, fi)
+    fb, f7, _fK, fcb = filter_regions(fw, fc)
+    hkf_predict_core(fb, f7, fw, fcb, fc, u, fi)
 
 
 @njit(cache=True)
-def hkf_update_core(fv, fw, fc, y, fi) -> None:
+def hkf_update_core(fb, K, fw, fcb, fc, y, fi) -> None:
     r"""Measurement update of the H-infinity KF (eqs. (64)-(65)) in place on ``fw``.
 
     With ``M = inv(P^-) + C'R^{-1}C``, ``theta`` is reduced to ``0.1 / lambda_max(W, M)``
@@ -1041,48 +1012,59 @@ def hkf_update_core(fv, fw, fc, y, fi) -> None:
     congruent ``P^- + P^- (C'R^{-1}C - 10 theta W) P^-``; the eigenvalue is only
     computed when the reduction bites. Then ``D = [I - theta W P^- + C'R^{-1}C P^-]^{-1}``,
     ``P = P^- D`` (symmetrised), ``K = P^- D C' R^{-1}``,
-    ``x = x^- + K wrap(y - C x^-)``; ``C`` selects ``x1, x3, x5``. No allocation.
+    ``x = x^- + K wrap(y - C x^-)``. ``C`` selects ``x1, x3, x5`` (the lean paths check
+    it), so ``C'R^{-1}C P`` has only rows 0, 2, 4: ``R^{-1}`` times rows 0, 2, 4 of
+    ``P``. No allocation.
     """
-    (x, P, xpost, Ppost, K, nu, Pu, _F, ws, W, CRC, Rinv, _Q, _pv, Pinv, Mi, T, L, Mm, Z,
-     col) = fv[:21]
-    piv = fi[FI_PIV:FI_END]
+    P, Ppost, Pu, WP, CP, T, Mi, L, Mm, Z = (fb[FB_P], fb[FB_PPOST], fb[FB_PUPD], fb[FB_WP],
+                                             fb[FB_CP], fb[FB_T], fb[FB_MI], fb[FB_L],
+                                             fb[FB_MM], fb[FB_Z])
+    W = fcb[1]
+    x = fw[F_X:F_XPOST]
+    xpost = fw[F_XPOST:F_NU]
+    nu = fw[F_NU:F_THU]
+    piv = fi[FI_PIV:FI_NZN]
     for i in range(6):
         for j in range(6):
             Pu[i, j] = P[i, j]
+            CP[i, j] = 0.0
+    for a in range(3):  # CP = C'R^-1C P
+        for b in range(3):
+            r = fc[G_RINV + 3 * a + b]
+            for j in range(6):
+                CP[2 * a, j] += r * P[2 * b, j]
     theta = fc[G_THETA]
     if theta > 0.0:
+        _matmul6(W, P, WP)
         # inv(P) + C'R^-1C - (theta/0.1) W > 0  <=>  (congruence with P > 0)
         # P + P (C'R^-1C - (theta/0.1) W) P > 0: a Cholesky test, no inverse
+        c = theta / REDUCE
         for i in range(6):
             for j in range(6):
-                acc = 0.0
-                for k in range(6):
-                    acc += (CRC[i, k] - (theta / REDUCE) * W[i, k]) * P[k, j]
-                T[i, j] = acc
+                T[i, j] = CP[i, j] - c * WP[i, j]
         for i in range(6):
-            for j in range(i, 6):
-                acc = 0.0
-                for k in range(6):
-                    acc += P[i, k] * T[k, j]
-                v = P[i, j] + acc
-                Mi[i, j] = v
-                Mi[j, i] = v
-        feasible = _chol(Mi, L)
-        if not feasible:
-            bound = hkf_theta_bound(P, W, CRC, ws, piv)
-            theta = REDUCE * bound
-            fi[FI_RED] += 1
-    fw[F_THU] = theta
-    # M = I - theta W P + C'R^-1C P, then P D = P inv(M): solve M' Z = P (P symmetric)
-    for i in range(6):
-        for j in range(6):
-            wp = 0.0
-            cp = 0.0
+            for j in range(6):
+                Mi[i, j] = P[i, j]
             for k in range(6):
-                wp += W[i, k] * P[k, j]
-                cp += CRC[i, k] * P[k, j]
-            Mm[j, i] = ((1.0 if i == j else 0.0) - theta * wp) + cp
-    _solve_cols(Mm, P, Z, T, piv, col)
+                pik = P[i, k]
+                for j in range(6):
+                    Mi[i, j] += pik * T[k, j]
+        for i in range(6):
+            for j in range(i + 1, 6):
+                Mi[j, i] = Mi[i, j]
+        if not _chol(Mi, L):
+            theta = REDUCE * hkf_theta_bound(P, W, fcb[2], fw[F_TB:F_END], piv)
+            fi[FI_RED] += 1
+        # M = I - theta W P + C'R^-1C P, then P D = P inv(M): solve M' Z = P (P symmetric)
+        for i in range(6):
+            for j in range(6):
+                Mm[j, i] = ((1.0 if i == j else 0.0) - theta * WP[i, j]) + CP[i, j]
+    else:
+        for i in range(6):
+            for j in range(6):
+                Mm[j, i] = (1.0 if i == j else 0.0) + CP[i, j]
+    fw[F_THU] = theta
+    _solve_cols(Mm, P, Z, T, piv, nu)
     # Z = inv(M') P = (P inv(M))' = (P D)'
     for a in range(3):
         nu[a] = y[a] - x[2 * a]
@@ -1092,7 +1074,7 @@ def hkf_update_core(fv, fw, fc, y, fi) -> None:
         for a in range(3):
             acc = 0.0
             for b in range(3):
-                acc += Z[2 * b, i] * Rinv[b, a]
+                acc += Z[2 * b, i] * fc[G_RINV + 3 * b + a]
             K[i, a] = acc
             xi += acc * nu[a]
         xpost[i] = xi
@@ -1107,16 +1089,38 @@ def hkf_update_core(fv, fw, fc, y, fi) -> None:
 
 
 @njit(cache=True)
-def hkf_predict_core(fv, fw, fc, u, fi) -> None:
+def _matmul6(X, Y, Z) -> None:
+    """``Z = X Y`` (6x6), row by row: each entry sums over ``k`` in order, six entries
+    advance together (independent additions, no serial dependency chain)."""
+    for i in range(6):
+        for j in range(6):
+            Z[i, j] = 0.0
+        for k in range(6):
+            xik = X[i, k]
+            for j in range(6):
+                Z[i, j] += xik * Y[k, j]
+
+
+@njit(cache=True)
+def hkf_predict_core(fb, f7, fw, fcb, fc, u, fi) -> None:
     r"""Time update of the filters in place on ``fw``: ``F = e^{A dt}`` and the ZOH
     increment from the 7x7 exponential of ``[[A, c], [0, 0]] dt`` (scaling and
     squaring of the order-12 Taylor series, the algorithm of
-    :func:`omnihinf.estimators.expm_small`; the zero last row is never multiplied),
-    or Euler; ``x <- x + Gamma c`` (or RK4 of the model when extended);
-    ``P <- F P F' + Q`` (symmetrised). No allocation.
+    :func:`omnihinf.estimators.expm_small`; the zero last row is never multiplied and
+    the Taylor products skip the exponent's zero entries, whose pattern is found once
+    per call), or Euler; ``x <- x + Gamma c`` (or RK4 of the model when extended);
+    ``P <- F P F' + Q`` (symmetric: the upper triangle, mirrored). No allocation.
     """
-    x, P, F, Q, pv = fv[0], fv[1], fv[7], fv[12], fv[13]
-    A, Bm, xd, zero, X, term, tmp, E, FP, rkw, xn = fv[21:]
+    P, F, A, Bm, FP = fb[FB_P], fb[FB_F], fb[FB_A], fb[FB_B], fb[FB_FP]
+    X, term, tmp, E = f7[0], f7[1], f7[2], f7[3]
+    Q = fcb[0]
+    x = fw[F_X:F_XPOST]
+    xd = fw[F_XD:F_ZERO]
+    zero = fw[F_ZERO:F_XN]
+    xn = fw[F_XN:F_RK]
+    pv = fc[G_PV:G_PAPER]
+    nzn = fi[FI_NZN:FI_NZC]
+    nzc = fi[FI_NZC:FI_END]
     paper = fc[G_PAPER] != 0.0
     smooth = fc[G_SMOOTH] != 0.0
     eps = fc[G_EPS]
@@ -1138,32 +1142,46 @@ def hkf_predict_core(fv, fw, fc, u, fi) -> None:
         while norm > 0.5:
             norm *= 0.5
             s += 1
-        scale = 2.0 ** s
+        if s > 0:
+            scale = 2.0 ** s
+            for i in range(6):
+                for j in range(7):
+                    X[i, j] = X[i, j] / scale
         for i in range(6):
             for j in range(7):
-                X[i, j] = X[i, j] / scale
                 term[i, j] = X[i, j]
                 E[i, j] = (1.0 if i == j else 0.0) + X[i, j]
         big = 0.0
         for i in range(6):
+            n = 0
             for j in range(7):
                 if abs(term[i, j]) > big:
                     big = abs(term[i, j])
+                if X[i, j] != 0.0:
+                    nzc[7 * i + n] = j
+                    n += 1
+            nzn[i] = n
         kk = 2
         while big >= 1e-18 and kk <= TAYLOR:
+            # tmp = term X over the nonzero X[l, j] (each entry sums over l in order;
+            # the skipped products are exact zeros), then times 1/kk
+            for i in range(6):
+                for j in range(7):
+                    tmp[i, j] = 0.0
+                for l in range(6):
+                    t = term[i, l]
+                    for m in range(nzn[l]):
+                        j = nzc[7 * l + m]
+                        tmp[i, j] += t * X[l, j]
             big = 0.0
+            inv_k = 1.0 / kk
             for i in range(6):
                 for j in range(7):
-                    acc = 0.0
-                    for l in range(6):
-                        acc += term[i, l] * X[l, j]
-                    tmp[i, j] = acc / kk
-            for i in range(6):
-                for j in range(7):
-                    term[i, j] = tmp[i, j]
-                    E[i, j] += tmp[i, j]
-                    if abs(tmp[i, j]) > big:
-                        big = abs(tmp[i, j])
+                    v = tmp[i, j] * inv_k
+                    term[i, j] = v
+                    E[i, j] += v
+                    if abs(v) > big:
+                        big = abs(v)
             kk += 1
         for _ in range(s):
             for i in range(6):
@@ -1187,21 +1205,14 @@ def hkf_predict_core(fv, fw, fc, u, fi) -> None:
                 F[i, j] = (1.0 if i == j else 0.0) + A[i, j] * dt
             xn[i] = x[i] + xd[i] * dt
     if fc[G_EXT] != 0.0:
-        rk4_ws(x, u, pv, paper, smooth, eps, zero, dt, int(fc[G_SUB]), xn, rkw)
-    for i in range(6):
-        for j in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += F[i, k] * P[k, j]
-            FP[i, j] = acc
+        rk4_ws(x, u, pv, paper, smooth, eps, zero, dt, int(fc[G_SUB]), xn, fw[F_RK:F_TB])
+    _matmul6(F, P, FP)
     for i in range(6):
         for j in range(i, 6):
-            a1 = 0.0
-            a2 = 0.0
+            acc = 0.0
             for k in range(6):
-                a1 += FP[i, k] * F[j, k]
-                a2 += FP[j, k] * F[i, k]
-            v = 0.5 * ((a1 + Q[i, j]) + (a2 + Q[j, i]))
+                acc += FP[i, k] * F[j, k]
+            v = acc + Q[i, j]
             P[i, j] = v
             P[j, i] = v
     for i in range(6):
@@ -1233,7 +1244,7 @@ def batch_plant(X, U, Pv, Flags, Ext, dt, substeps, Xout) -> None:
 # ---------------------------------------------------------------------------- whole loop
 #: Robot status in :func:`loop_serial` / :func:`loop_parallel`: running, stopped for a
 #: cold Riccati solve (in Python), diverged, resuming after the cold solve with the
-#: input already written in ``Work[n, W_U:W_L]``.
+#: input already written in ``Work[n, W_U:W_U + 4]``.
 RUN, COLD, DIVERGED, RESUME = 0, 1, 2, 3
 #: Options vector of the loop kernels.
 O_DIST, O_SENSOR, O_FILTER, O_STORE_X, O_STORE_ALL, O_TIMING, O_SUBSTEPS, O_END = range(8)
@@ -1286,7 +1297,7 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
     ul = Ulast[n]
     work = Work[n]
     iwork = IWork[n]
-    u = work[W_U:W_L]
+    u = work[W_U:W_U + 4]
     scr = Scr[n]
     rkw = scr[SC_RK:SC_XN]
     xn = scr[SC_XN:SC_Y]
@@ -1312,8 +1323,8 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
     if not has_dist:
         for i in range(6):
             ext[i] = Ext0[n, i]
-    cv = ctrl_views(work)
-    fv = filter_views(fw, fc)
+    blk, l2, vec = ctrl_regions(work)
+    fb, f7, fK, fcb = filter_regions(fw, fc)
     while k < k_end:
         if Flag[n] != RESUME:
             if store_x:
@@ -1328,7 +1339,7 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
                     for a in range(3):
                         Ys[n, k, a] = y[a]
             if has_filter:
-                hkf_update_core(fv, fw, fc, y, fi)
+                hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
                 for i in range(6):
                     xh[i] = fw[F_XPOST + i]
             else:
@@ -1341,10 +1352,10 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
                 Sq[n, i] += e * e
             if timing:
                 c0 = cycles()
-                st = hinf_core(xh, Xref[k], ul, Pc[n], Cfg[n], Qs[n], cv, iwork)
+                st = hinf_core(xh, Xref[k], ul, Pc[n], Cfg[n], Qs[n], blk, l2, vec, iwork)
                 Cyc[n, k] = cycles() - c0
             else:
-                st = hinf_core(xh, Xref[k], ul, Pc[n], Cfg[n], Qs[n], cv, iwork)
+                st = hinf_core(xh, Xref[k], ul, Pc[n], Cfg[n], Qs[n], blk, l2, vec, iwork)
             if st != OK:
                 Flag[n] = COLD
                 Kpos[n] = k
@@ -1366,7 +1377,7 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
             for i in range(6):
                 Xhs[n, k, i] = xh[i]
         if has_filter:
-            hkf_predict_core(fv, fw, fc, ul, fi)
+            hkf_predict_core(fb, f7, fw, fcb, fc, ul, fi)
         if has_dist:
             j = k - k_noise
             ext[0] = 0.0
@@ -1431,9 +1442,9 @@ def loop_parallel(k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Wor
 def hkf_step(fw, fc, y, u, fi) -> None:
     """One filter period as the compiled loop runs it: :func:`hkf_update` with ``y``, then
     :func:`hkf_predict` with ``u`` (benchmarks; one kernel call)."""
-    fv = filter_views(fw, fc)
-    hkf_update_core(fv, fw, fc, y, fi)
-    hkf_predict_core(fv, fw, fc, u, fi)
+    fb, f7, fK, fcb = filter_regions(fw, fc)
+    hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
+    hkf_predict_core(fb, f7, fw, fcb, fc, u, fi)
 
 
 @njit(cache=True)
@@ -1463,7 +1474,8 @@ def hkf_api_update(fw, fc, x, P, y, fi) -> int:
         return 2
     _hkf_load(fw, x, P)
     fi[FI_RED] = 0
-    hkf_update_core(_update_views(fw, fc), fw, fc, y, fi)
+    fb, _f7, fK, fcb = filter_regions(fw, fc)
+    hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
     return 0
 
 
@@ -1472,4 +1484,5 @@ def hkf_api_predict(fw, fc, x, P, u, fi) -> None:
     """:func:`hkf_predict` from ``x``, ``P`` (copied into ``fw``) for
     :meth:`omnihinf.estimators.HInfKalmanFilter.predict`."""
     _hkf_load(fw, x, P)
-    hkf_predict_core(_predict_views(fw, fc), fw, fc, u, fi)
+    fb, f7, _fK, fcb = filter_regions(fw, fc)
+    hkf_predict_core(fb, f7, fw, fcb, fc, u, fi)

@@ -457,28 +457,30 @@ def _filter_config(f) -> np.ndarray:
 
 def _filter_load(lp: _Loop, i: int, f) -> None:
     """Copy filter ``f``'s present estimate and covariance into robot ``i``'s state."""
-    lp.FW[i, _k.F_X:_k.F_P] = f.x
-    lp.FW[i, _k.F_P:_k.F_XPOST] = np.asarray(f.P, float).ravel()
+    v = _k.filter_views_py(lp.FW[i])
+    v["x"][:] = f.x
+    v["P"][:] = np.asarray(f.P, float)
 
 
 def _filter_store(lp: _Loop, i: int, f) -> None:
     """Write robot ``i``'s filter state back into ``f`` (as after the Python loop)."""
     fw, fi = lp.FW[i], lp.FI[i]
-    f.x = fw[_k.F_X:_k.F_P].copy()
-    f.P = fw[_k.F_P:_k.F_XPOST].reshape(6, 6).copy()
+    v = _k.filter_views_py(fw)
+    f.x = v["x"].copy()
+    f.P = v["P"].copy()
     f.x_prior, f.P_prior = f.x, f.P
-    f.x_post = fw[_k.F_XPOST:_k.F_PPOST].copy()
-    f.P_post = fw[_k.F_PPOST:_k.F_K].reshape(6, 6).copy()
-    f.K = fw[_k.F_K:_k.F_NU].reshape(6, 3).copy()
-    f.y = fw[_k.F_NU:_k.F_PUPD].copy()
-    f.F = fw[_k.F_F:_k.F_THU].reshape(6, 6).copy()
+    f.x_post = v["x_post"].copy()
+    f.P_post = v["P_post"].copy()
+    f.K = v["K"].copy()
+    f.y = v["nu"].copy()
+    f.F = v["F"].copy()
     f.stats.updates += int(fi[_k.FI_UPD])
     f.stats.predicts += int(fi[_k.FI_PRED])
     f.stats.theta_reductions += int(fi[_k.FI_RED])
     if fi[_k.FI_UPD] > 0:
         f.theta_used = float(fw[_k.F_THU])
         if f.theta > 0:
-            f.theta_max = f.theta_bound(fw[_k.F_PUPD:_k.F_F].reshape(6, 6).copy())
+            f.theta_max = f.theta_bound(v["P_prior"].copy())
 
 
 # ------------------------------------------------------------------ one robot

@@ -78,7 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ._kernels import F_F, F_K, F_NU, F_P, F_PPOST, F_PUPD, F_THU, F_X, F_XPOST, FI_RED
+from ._kernels import F_THU, FI_RED
 from ._validation import as_array, as_positive, check_psd
 from .angles import wrap
 from .errors import ConfigError, FilterError
@@ -519,10 +519,9 @@ class HInfKalmanFilter(_KalmanBase):
                 fw = self._fw = np.zeros(_k.F_END)
                 self._fi = np.zeros(_k.FI_END, dtype=np.int64)
                 # views of fw the API copies out, built once (not per call)
-                self._fv = (fw[F_XPOST:F_PPOST], fw[F_PPOST:F_K].reshape(6, 6),
-                            fw[F_K:F_NU].reshape(6, 3), fw[F_NU:F_PUPD],
-                            fw[F_F:F_THU].reshape(6, 6), fw[F_X:F_P],
-                            fw[F_P:F_XPOST].reshape(6, 6))
+                v = _k.filter_views_py(fw)
+                self._fv = (v["x_post"], v["P_post"], v["K"], v["nu"], v["F"], v["x"],
+                            v["P"])
         return self._lean_ok
 
     def update(self, y) -> np.ndarray:

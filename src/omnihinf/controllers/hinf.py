@@ -251,8 +251,9 @@ class HInfController:
                                   _kernels.make_config(paper, smooth, eps, w.r, w.rho), w.Q)
         self._pk = pk
         self._cfg = pk[_kernels.PK_CFG:_kernels.PK_P]
-        self._p = pk[_kernels.PK_P:_kernels.PK_Q]
-        self._Q = pk[_kernels.PK_Q:_kernels.PK_W].reshape(6, 6)
+        self._p = pk[_kernels.PK_P:_kernels.PK_W]
+        q0 = _kernels.PK_W + _kernels.W_Q
+        self._Q = pk[q0:q0 + 36].reshape(6, 6)
         self._work = pk[_kernels.PK_W:_kernels.PK_END]
         self._ulim = self.model.params.u_max if (self.saturate and not self.feedforward) \
             else np.inf
