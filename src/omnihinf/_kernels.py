@@ -750,13 +750,18 @@ F_X = F_K + 18
 F_XPOST, F_NU, F_THU, F_XD, F_ZERO, F_XN, F_RK, F_TB = (F_X + 6, F_X + 12, F_X + 15,
                                                          F_X + 16, F_X + 22, F_X + 28,
                                                          F_X + 34, F_X + 64)
-F_END = F_TB + 258
+F_XPRI = F_TB + 258
+F_END = F_XPRI + 6
 #: Configuration ``fc`` of one filter: ``Q, W, C' R^-1 C`` (three 6x6 blocks), ``R^-1``
 #: (3x3), the model's :func:`param_vector` and flags, ``theta``, ``dt``, ZOH /
 #: extended-prediction flags and the extended prediction's RK4 substeps.
 (G_Q, G_W, G_CRC, G_RINV, G_PV, G_PAPER, G_SMOOTH, G_EPS, G_THETA, G_DT, G_ZOH, G_EXT,
  G_SUB) = (0, 36, 72, 108, 117, 128, 129, 130, 131, 132, 133, 134, 135)
 G_END = 136
+#: The packed filter array of the single-filter entries (:func:`hkf_step_packed`,
+#: :func:`hkf_api_update`, :func:`hkf_api_predict`): ``fw`` then ``fc``.
+FP_C = F_END
+FP_END = F_END + G_END
 #: Int state of one filter: updates, predicts, theta reductions, then scratch: pivots
 #: (6), and the nonzero pattern of the 6x7 exponent (a count per row, then the columns).
 FI_UPD, FI_PRED, FI_RED, FI_PIV, FI_NZN, FI_NZC = 0, 1, 2, 3, 9, 15
@@ -769,11 +774,13 @@ TAYLOR = 12
 
 def filter_views_py(fw: np.ndarray) -> dict[str, np.ndarray]:
     """Named views of one filter's ``fw`` for Python callers: ``x, P`` (present),
-    ``x_post, P_post, K, nu, P_prior`` (last update), ``F`` (last prediction)."""
+    ``x_post, P_post, K, nu`` and the prior ``x_prior, P_prior`` it started from (last
+    update; ``x_prior`` is written by :func:`hkf_api_update` only), ``F`` (last
+    prediction)."""
     fb = fw[:F_X7].reshape(NBF, 6, 6)
     return {"x": fw[F_X:F_XPOST], "P": fb[FB_P], "x_post": fw[F_XPOST:F_NU],
             "P_post": fb[FB_PPOST], "K": fw[F_K:F_X].reshape(6, 3), "nu": fw[F_NU:F_THU],
-            "P_prior": fb[FB_PUPD], "F": fb[FB_F]}
+            "x_prior": fw[F_XPRI:F_END], "P_prior": fb[FB_PUPD], "F": fb[FB_F]}
 
 
 def filter_config(Q, W, CtRiC, R_inv, model, theta: float, dt: float, zoh: bool = True,
@@ -1009,8 +1016,9 @@ def hkf_update_core(fb, K, fw, fcb, fc, y, fi) -> None:
     With ``M = inv(P^-) + C'R^{-1}C``, ``theta`` is reduced to ``0.1 / lambda_max(W, M)``
     when ``M - 10 theta W`` is not positive definite (exactly the condition
     ``theta > 0.1 theta_max`` of ``on_infeasible="reduce"``), tested by Cholesky on the
-    congruent ``P^- + P^- (C'R^{-1}C - 10 theta W) P^-``; the eigenvalue is only
-    computed when the reduction bites. Then ``D = [I - theta W P^- + C'R^{-1}C P^-]^{-1}``,
+    congruent ``P^- + P^- (C'R^{-1}C - 10 theta W) P^-`` unless the sufficient
+    ``10 theta |W P^-|_inf < 1`` already holds; the eigenvalue is only computed when
+    the reduction bites. Then ``D = [I - theta W P^- + C'R^{-1}C P^-]^{-1}``,
     ``P = P^- D`` (symmetrised), ``K = P^- D C' R^{-1}``,
     ``x = x^- + K wrap(y - C x^-)``. ``C`` selects ``x1, x3, x5`` (the lean paths check
     it), so ``C'R^{-1}C P`` has only rows 0, 2, 4: ``R^{-1}`` times rows 0, 2, 4 of
@@ -1036,25 +1044,35 @@ def hkf_update_core(fb, K, fw, fcb, fc, y, fi) -> None:
     theta = fc[G_THETA]
     if theta > 0.0:
         _matmul6(W, P, WP)
-        # inv(P) + C'R^-1C - (theta/0.1) W > 0  <=>  (congruence with P > 0)
-        # P + P (C'R^-1C - (theta/0.1) W) P > 0: a Cholesky test, no inverse
         c = theta / REDUCE
+        # sufficient: c |W P|_inf < 1 bounds the eigenvalues of P^1/2 W P^1/2 (similar
+        # to W P) below 1/c, so inv(P) - c W > 0 and, with C'R^-1C >= 0, M - c W > 0
+        nrm = 0.0
         for i in range(6):
+            acc = 0.0
             for j in range(6):
-                T[i, j] = CP[i, j] - c * WP[i, j]
-        for i in range(6):
-            for j in range(6):
-                Mi[i, j] = P[i, j]
-            for k in range(6):
-                pik = P[i, k]
+                acc += abs(WP[i, j])
+            if acc > nrm:
+                nrm = acc
+        if not c * nrm < 1.0:
+            # the exact test: inv(P) + C'R^-1C - c W > 0  <=>  (congruence with P > 0)
+            # P + P (C'R^-1C - c W) P > 0, by Cholesky (no inverse)
+            for i in range(6):
                 for j in range(6):
-                    Mi[i, j] += pik * T[k, j]
-        for i in range(6):
-            for j in range(i + 1, 6):
-                Mi[j, i] = Mi[i, j]
-        if not _chol(Mi, L):
-            theta = REDUCE * hkf_theta_bound(P, W, fcb[2], fw[F_TB:F_END], piv)
-            fi[FI_RED] += 1
+                    T[i, j] = CP[i, j] - c * WP[i, j]
+            for i in range(6):
+                for j in range(6):
+                    Mi[i, j] = P[i, j]
+                for k in range(6):
+                    pik = P[i, k]
+                    for j in range(6):
+                        Mi[i, j] += pik * T[k, j]
+            for i in range(6):
+                for j in range(i + 1, 6):
+                    Mi[j, i] = Mi[i, j]
+            if not _chol(Mi, L):
+                theta = REDUCE * hkf_theta_bound(P, W, fcb[2], fw[F_TB:F_END], piv)
+                fi[FI_RED] += 1
         # M = I - theta W P + C'R^-1C P, then P D = P inv(M): solve M' Z = P (P symmetric)
         for i in range(6):
             for j in range(6):
@@ -1438,29 +1456,35 @@ def loop_parallel(k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Wor
                      Scr, Kpos, Flag, Iters, Sq, Xs, Us, Xhs, Ucs, Ys, Cyc)
 
 
+def make_filter_packed(fc) -> np.ndarray:
+    """A zeroed packed filter array (``FP_*`` layout) with configuration ``fc``."""
+    fp = np.zeros(FP_END)
+    fp[FP_C:FP_END] = fc
+    return fp
+
+
 @njit(cache=True)
 def hkf_step(fw, fc, y, u, fi) -> None:
     """One filter period as the compiled loop runs it: :func:`hkf_update` with ``y``, then
-    :func:`hkf_predict` with ``u`` (benchmarks; one kernel call)."""
+    :func:`hkf_predict` with ``u``."""
     fb, f7, fK, fcb = filter_regions(fw, fc)
     hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
     hkf_predict_core(fb, f7, fw, fcb, fc, u, fi)
 
 
 @njit(cache=True)
-def _hkf_load(fw, x, P) -> None:
-    for i in range(6):
-        fw[F_X + i] = x[i]
-        for j in range(6):
-            fw[F_P + 6 * i + j] = P[i, j]
+def hkf_step_packed(fp, y, u, fi) -> None:
+    """:func:`hkf_step` on a packed filter array (:func:`make_filter_packed`): four
+    arguments to dispatch instead of five (benchmarks, single-filter callers)."""
+    hkf_step(fp[:FP_C], fp[FP_C:FP_END], y, u, fi)
 
 
 @njit(cache=True)
-def hkf_api_update(fw, fc, x, P, y, fi) -> int:
-    """:func:`hkf_update` from the estimate ``x`` and prior ``P`` (copied into ``fw``)
-    for :meth:`omnihinf.estimators.HInfKalmanFilter.update`, after checking ``y``: returns
-    0 (updated), 1 (a NaN: no update) or 2 (an infinity: no update). Resets the
-    reduction counter ``fi[FI_RED]`` first, so it says whether this update reduced."""
+def hkf_api_update(fp, y, fi) -> int:
+    """:func:`hkf_update` on a packed filter array for
+    :meth:`omnihinf.estimators.HInfKalmanFilter.update`, after checking ``y``: returns
+    0 (updated), 3 (updated, theta reduced), 1 (a NaN: no update) or 2 (an infinity:
+    no update). Keeps the prior estimate in ``fw[F_XPRI:]``."""
     nan = False
     inf = False
     for a in range(3):
@@ -1472,17 +1496,21 @@ def hkf_api_update(fw, fc, x, P, y, fi) -> int:
         return 1
     if inf:
         return 2
-    _hkf_load(fw, x, P)
-    fi[FI_RED] = 0
+    fw = fp[:FP_C]
+    fc = fp[FP_C:FP_END]
+    for i in range(6):
+        fw[F_XPRI + i] = fw[F_X + i]
+    red = fi[FI_RED]
     fb, _f7, fK, fcb = filter_regions(fw, fc)
     hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
-    return 0
+    return 3 if fi[FI_RED] != red else 0
 
 
 @njit(cache=True)
-def hkf_api_predict(fw, fc, x, P, u, fi) -> None:
-    """:func:`hkf_predict` from ``x``, ``P`` (copied into ``fw``) for
+def hkf_api_predict(fp, u, fi) -> None:
+    """:func:`hkf_predict` on a packed filter array for
     :meth:`omnihinf.estimators.HInfKalmanFilter.predict`."""
-    _hkf_load(fw, x, P)
+    fw = fp[:FP_C]
+    fc = fp[FP_C:FP_END]
     fb, f7, _fK, fcb = filter_regions(fw, fc)
     hkf_predict_core(fb, f7, fw, fcb, fc, u, fi)

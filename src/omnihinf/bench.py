@@ -129,8 +129,8 @@ def bench_filter() -> dict:
 
 
 def _filter_kernel(f, X, Y, U) -> dict | None:
-    """The compiled loop's filter period (:func:`omnihinf._kernels.hkf_step`: update +
-    predict in one kernel call) on the same data, timed per call from Python."""
+    """The compiled loop's filter period (:func:`omnihinf._kernels.hkf_step_packed`:
+    update + predict in one kernel call) on the same data, timed per call from Python."""
     import numpy as np
 
     from . import _kernels as K
@@ -143,22 +143,23 @@ def _filter_kernel(f, X, Y, U) -> dict | None:
         return None
     f.reset(X[0])
     lp = _Loop(1, 1, np.zeros((1, 6)), False, False, False, 4, f.dt)
-    fc = _filter_config(f)
     _filter_load(lp, 0, f)
-    fw, fi = lp.FW[0], lp.FI[0]
+    fp = K.make_filter_packed(_filter_config(f))
+    fp[:K.FP_C] = lp.FW[0]
+    fi = lp.FI[0]
     Y = np.ascontiguousarray(Y)
     U = np.ascontiguousarray(U)
-    step = K.hkf_step
-    step(fw, fc, Y[0], U[0], fi)  # compile / load
+    step = K.hkf_step_packed
+    step(fp, Y[0], U[0], fi)  # compile / load
     perf = time.perf_counter
     ts = []
     for k in range(len(X)):
         y, u = Y[k], U[k]
         t0 = perf()
-        step(fw, fc, y, u, fi)
+        step(fp, y, u, fi)
         ts.append(perf() - t0)
     out = _pct(ts[20:])
-    out["backend"] = "numba kernel (hkf_step)"
+    out["backend"] = "numba kernel (hkf_step_packed)"
     return out
 
 

@@ -78,7 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ._kernels import F_THU, FI_RED
+from ._kernels import F_THU
 from ._validation import as_array, as_positive, check_psd
 from .angles import wrap
 from .errors import ConfigError, FilterError
@@ -88,6 +88,7 @@ from .params import RobotParams
 from .plants import integrate
 from .sensors import C as C_MEAS
 
+_F64 = np.dtype(np.float64)
 #: Default measurement noise (position std in m, heading std in rad); see README.
 DEFAULT_NOISE = (2e-3, 2e-3)
 #: Default white-acceleration densities of the filters' process noise, as fractions
@@ -477,14 +478,24 @@ class HInfKalmanFilter(_KalmanBase):
         self.y = nu
 
     # ------------------------------------------------------------ lean kernel path
-    # (additive: update()/predict() through omnihinf._kernels.hkf_update/hkf_predict,
-    # the kernels of the compiled loop, when _lean() holds; the code above stays the
-    # reference they are tested equal to, and runs every other configuration)
+    # (additive: update()/predict() through omnihinf._kernels.hkf_api_update /
+    # hkf_api_predict, the kernels of the compiled loop, when _lean() holds; the code
+    # above stays the reference they are tested equal to, and runs every other
+    # configuration). After a lean call the public state (x, P, x_prior, P_prior,
+    # x_post, P_post, K, y, F, theta_used) stays in the kernel's array and is copied
+    # out on first read (the _lazy properties below); setting x or P marks them for
+    # loading into the kernel before its next call.
+    _pu = False  # the last lean update's outputs are still only in the kernel array
+    _pp = False  # the last lean prediction's outputs likewise
+    _last_u = False  # the last pending operation was an update (else a prediction)
+    _dirty = True  # x / P were set from Python: load them before the next kernel call
     _theta_P = None  # prior P whose theta_max is not computed yet (lean path)
 
     @property
     def theta_max(self) -> float:
         """Last update's ``theta_max`` (computed on first read after a lean update)."""
+        if self._pu or self._pp:
+            self._materialise()
         if self._theta_P is not None:
             self._theta_max = float(self.theta_bound(self._theta_P))
             self._theta_P = None
@@ -494,6 +505,29 @@ class HInfKalmanFilter(_KalmanBase):
     def theta_max(self, value: float) -> None:
         self._theta_max = value
         self._theta_P = None
+
+    def _materialise(self) -> None:
+        """Copy the pending lean outputs out of the kernel array into the attributes."""
+        v = self._fv
+        d = self.__dict__
+        if self._pu:
+            d["_v_x_post"] = v["x_post"].copy()
+            d["_v_P_post"] = v["P_post"].copy()
+            d["_v_K"] = v["K"].copy()
+            d["_v_y"] = v["nu"].copy()
+            d["_v_theta_used"] = float(self._fw[F_THU])
+            if self.theta > 0:
+                self._theta_P = v["P_prior"].copy()
+        if self._pp:
+            d["_v_F"] = v["F"].copy()
+        if self._last_u:
+            d["_v_x_prior"] = v["x_prior"].copy()
+            d["_v_P_prior"] = v["P_prior"].copy()
+            d["_v_x"], d["_v_P"] = d["_v_x_post"], d["_v_P_post"]
+        else:
+            d["_v_x"] = d["_v_x_prior"] = v["x"].copy()
+            d["_v_P"] = d["_v_P_prior"] = v["P"].copy()
+        self._pu = self._pp = False
 
     def _lean(self) -> bool:
         """Whether the lean kernels implement this filter's options: numba backend, the
@@ -506,71 +540,105 @@ class HInfKalmanFilter(_KalmanBase):
         if key != self._lean_key:
             from . import _kernels as _k
 
+            if self._pu or self._pp:
+                self._materialise()  # from the kernel array about to be replaced
             self._lean_key = key
             self._lean_ok = (type(self) is HInfKalmanFilter and self.backend == "numba"
                              and _k.HAVE_NUMBA and self.on_infeasible == "reduce"
                              and self.wrap_index == 2 and isinstance(self.model, OmniModel)
                              and self.C.shape == (3, 6) and bool(np.array_equal(self.C, C_MEAS)))
             if self._lean_ok:
-                self._fc = _k.filter_config(self.Q, self.W, self.CtRiC, self.R_inv,
-                                            self.model, float(self.theta), self.dt,
-                                            self.discretisation == "zoh",
-                                            self.prediction == "extended", self.substeps)
-                fw = self._fw = np.zeros(_k.F_END)
+                fc = _k.filter_config(self.Q, self.W, self.CtRiC, self.R_inv, self.model,
+                                      float(self.theta), self.dt,
+                                      self.discretisation == "zoh",
+                                      self.prediction == "extended", self.substeps)
+                self._fp = _k.make_filter_packed(fc)
+                self._fw = self._fp[:_k.FP_C]
                 self._fi = np.zeros(_k.FI_END, dtype=np.int64)
-                # views of fw the API copies out, built once (not per call)
-                v = _k.filter_views_py(fw)
-                self._fv = (v["x_post"], v["P_post"], v["K"], v["nu"], v["F"], v["x"],
-                            v["P"])
+                # views of the kernel array, built once (not per call)
+                self._fv = _k.filter_views_py(self._fw)
+                self._vx, self._vxpost = self._fv["x"], self._fv["x_post"]
+                self._dirty = True
         return self._lean_ok
+
+    def _load(self) -> None:
+        """Copy ``x``, ``P`` (set from Python) into the kernel array."""
+        d = self.__dict__
+        self._vx[:] = d["_v_x"]
+        self._fv["P"][:] = d["_v_P"]
+        self._dirty = False
 
     def update(self, y) -> np.ndarray:
         if not self._lean():
             return super().update(y)
-        self.x_prior, self.P_prior = self.x, self.P
         st = 1
-        if y is not None:
-            z = np.asarray(y, dtype=float)
-            if z.shape != (3,) or not z.flags.c_contiguous:
-                z = self._measurement(z)  # raises on a wrong shape
-                z = None if z is None else np.ascontiguousarray(z)
-            if z is not None:
-                st = _hkf_api_update(self._fw, self._fc, self.x, self.P, z, self._fi)
-                if st == 2:
-                    self._measurement(z)  # raises (infinity)
-        if st:
+        z = y
+        if not (type(y) is np.ndarray and y.dtype is _F64 and y.shape == (3,)
+                and y.flags.c_contiguous):
+            z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
+            z = None if z is None else np.ascontiguousarray(z)
+        if z is not None:
+            if self._dirty:
+                self._load()
+            st = _hkf_api_update(self._fp, z, self._fi)
+            if st == 2:
+                self._measurement(z)  # raises (infinity)
+        if st == 1:  # no update: prior and posterior are the present estimate
             self.stats.skipped_updates += 1
+            self.x_prior, self.P_prior = self.x, self.P
             self.x_post, self.P_post = self.x, self.P
             return self.x_post.copy()
-        fw = self._fw
+        self._pu = True
+        self._last_u = True
         self.stats.updates += 1
-        if self._fi[FI_RED]:
+        if st == 3:
             self.stats.theta_reductions += 1
-        if self.theta > 0:
-            self._theta_P = self.P
-        self.theta_used = float(fw[F_THU])
-        v = self._fv
-        self.x_post = v[0].copy()
-        self.P_post = v[1].copy()
-        self.K = v[2].copy()
-        self.y = v[3].copy()
-        self.x, self.P = self.x_post, self.P_post
-        return self.x_post.copy()
+        return self._vxpost.copy()
 
     def predict(self, u) -> np.ndarray:
         if not self._lean():
             return super().predict(u)
-        u = np.asarray(u, dtype=float)
-        if not u.flags.c_contiguous:
-            u = np.ascontiguousarray(u)
-        _hkf_api_predict(self._fw, self._fc, self.x, self.P, u, self._fi)
-        v = self._fv
-        self.F = v[4].copy()
-        self.x = v[5].copy()
-        self.P = v[6].copy()
-        self.x_prior, self.P_prior = self.x, self.P
+        if not (type(u) is np.ndarray and u.dtype is _F64 and u.flags.c_contiguous):
+            u = np.ascontiguousarray(u, dtype=float)
+        if u.shape != (4,):
+            raise ConfigError(f"u: expected shape (4,), got {u.shape}")
+        if self._dirty:
+            self._load()
+        _hkf_api_predict(self._fp, u, self._fi)
+        self._pp = True
+        self._last_u = False
         self.stats.predicts += 1
-        return self.x_prior.copy()
+        return self._vx.copy()
+
+
+def _lazy(name: str) -> property:
+    """A public filter attribute that the lean path keeps in the kernel array until read
+    (see :meth:`HInfKalmanFilter._materialise`)."""
+    key = "_v_" + name
+    load = name in ("x", "P")
+
+    def fget(self):
+        if self._pu or self._pp:
+            self._materialise()
+        try:
+            return self.__dict__[key]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def fset(self, value) -> None:
+        if self._pu or self._pp:
+            self._materialise()
+        self.__dict__[key] = value
+        if load:
+            self._dirty = True
+
+    return property(fget, fset, doc=f"``{name}`` (see the class docstring).")
+
+
+for _name in ("x", "P", "x_prior", "P_prior", "x_post", "P_post", "K", "y", "F",
+              "theta_used"):
+    setattr(HInfKalmanFilter, _name, _lazy(_name))
+del _name
 
 
 def steady_state_prior(filt: _KalmanBase, x=None) -> np.ndarray:
