@@ -183,16 +183,17 @@ def test_stabilisation_certificate_by_lyapunov_solve():
     A, B = linearise(m, x, np.zeros(4))
     P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method="schur")
     S = riccati_S(B, w.r, w.rho)
-    R, SP = np.empty((6, 6)), np.empty((6, 6))
-    K._care_residual(A, S, w.Q, P, R, SP)
+    R, SP, PSP, X = (np.empty((6, 6)) for _ in range(4))
+    K._care_residual(A, S, w.Q, P, R, SP, PSP, X)
     # a weight Q' = Q - 2 W0 with W0 = Q + PSP makes W = -(Q + PSP) < 0 while P solves
     # the equation with Q' and (A - SP) stays Hurwitz
     Q2 = w.Q - 2.0 * (w.Q + P @ S @ P)
     Q2 = 0.5 * (Q2 + Q2.T)
     A2 = A + np.linalg.solve(P, (w.Q + P @ S @ P))  # so that A2'P + PA2 + Q2 - PSP = 0
-    K._care_residual(A2, S, Q2, P, R, SP)
+    K._care_residual(A2, S, Q2, P, R, SP, PSP, X)
+    np.testing.assert_allclose(PSP, P @ S @ P, rtol=1e-12, atol=1e-12 * np.abs(PSP).max())
     state = np.zeros(3, dtype=np.int64)
-    st = K._accept(A2, S, Q2, P, R, SP, np.empty((6, 6)), np.empty((21, 21)),
+    st = K._accept(A2, S, Q2, P, R, SP, PSP, np.empty((6, 6)), np.empty((21, 21)),
                    np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state, *K.accept_scratch())
     eig = np.linalg.eigvals(A2 - S @ P).real.max()
     assert st == (K.OK if eig < 0 else K.NOT_STABILISING)

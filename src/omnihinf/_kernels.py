@@ -10,7 +10,7 @@ Without numba (the optional ``fast`` extra) :data:`HAVE_NUMBA` is ``False`` and 
 callers use the numpy path.
 
 Parameters travel as a flat vector (:func:`param_vector`)
-``p = [M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw]`` plus two flags, ``paper`` (model
+``p = [M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw, 1/M, 1/J, I/(M r), d I/(J r)]`` plus two flags, ``paper`` (model
 form) and ``smooth`` (``tanh`` friction of scale ``eps``).
 
 Kernels
@@ -79,9 +79,17 @@ TWO_PI = 2.0 * np.pi
 
 
 def param_vector(params) -> np.ndarray:
-    """``[M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw]`` of a :class:`RobotParams`."""
-    return np.array([params.M, params.J, params.r, params.d, params.I, params.Bv,
-                     params.Bvn, params.Bw, params.Cv, params.Cvn, params.Cw], dtype=float)
+    """``[M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw, 1/M, 1/J, I/(M r), d I/(J r)]`` of a
+    :class:`RobotParams` (:data:`NP` entries; the last four are derived once here so
+    that the kernels multiply instead of dividing)."""
+    M, J, r, d, I_ = params.M, params.J, params.r, params.d, params.I
+    return np.array([M, J, r, d, I_, params.Bv, params.Bvn, params.Bw, params.Cv,
+                     params.Cvn, params.Cw, 1.0 / M, 1.0 / J, I_ / (M * r),
+                     d * I_ / (J * r)], dtype=float)
+
+
+#: Length of :func:`param_vector`.
+NP = 15
 
 
 def model_flags(model) -> tuple[bool, bool, float]:
@@ -128,17 +136,15 @@ def dynamics(x, u, p, paper, smooth, eps, ext, out):
 
     written as drift plus the input matrix of :meth:`OmniModel.g`.
     """
-    M, J, r, d, I_ = p[0], p[1], p[2], p[3], p[4]
+    iM, iJ, k, kw = p[11], p[12], p[13], p[14]
     c, s = np.cos(x[4]), np.sin(x[4])
     v = c * x[1] + s * x[3]
     vn = -s * x[1] + c * x[3]
     Fv = -p[5] * v - p[8] * _sigma(v, smooth, eps)
     Fvn = -p[6] * vn - p[9] * _sigma(vn, smooth, eps)
     Tw = -p[7] * x[5] - p[10] * _sigma(x[5], smooth, eps)
-    k = I_ / (M * r)
-    kw = d * I_ / (J * r)
-    f1 = (c * Fv - s * Fvn) / M
-    f3 = (s * Fv + c * Fvn) / M
+    f1 = (c * Fv - s * Fvn) * iM
+    f3 = (s * Fv + c * Fvn) * iM
     if paper:
         f1 -= x[3] * x[5]
         f3 += x[1] * x[5]
@@ -150,7 +156,7 @@ def dynamics(x, u, p, paper, smooth, eps, ext, out):
     out[2] = x[3] + ext[2]
     out[3] = f3 + g3 + ext[3]
     out[4] = x[5] + ext[4]
-    out[5] = Tw / J + g5 + ext[5]
+    out[5] = Tw * iJ + g5 + ext[5]
 
 
 @njit(cache=True)
@@ -203,7 +209,7 @@ def linearise(x, u, p, paper, smooth, eps, A, B):
 
     and only ``x5`` enters ``g`` (see :mod:`omnihinf.linearisation`).
     """
-    M, J, r, d, I_ = p[0], p[1], p[2], p[3], p[4]
+    iM, iJ, k, kw = p[11], p[12], p[13], p[14]
     c, s = np.cos(x[4]), np.sin(x[4])
     v = c * x[1] + s * x[3]
     vn = -s * x[1] + c * x[3]
@@ -213,21 +219,19 @@ def linearise(x, u, p, paper, smooth, eps, A, B):
     kvn = p[6] + p[9] * _dsigma(vn, smooth, eps)
     dFv2, dFv4, dFv5 = -kv * c, -kv * s, -kv * vn
     dFn2, dFn4, dFn5 = kvn * s, -kvn * c, kvn * v
-    k = I_ / (M * r)
-    kw = d * I_ / (J * r)
     for i in range(6):
         for j in range(6):
             A[i, j] = 0.0
     A[0, 1] = 1.0
     A[2, 3] = 1.0
     A[4, 5] = 1.0
-    A[1, 1] = (c * dFv2 - s * dFn2) / M
-    A[1, 3] = (c * dFv4 - s * dFn4) / M
-    A[1, 4] = (-s * Fv - c * Fvn + c * dFv5 - s * dFn5) / M
-    A[3, 1] = (s * dFv2 + c * dFn2) / M
-    A[3, 3] = (s * dFv4 + c * dFn4) / M
-    A[3, 4] = (c * Fv - s * Fvn + s * dFv5 + c * dFn5) / M
-    A[5, 5] = -(p[7] + p[10] * _dsigma(x[5], smooth, eps)) / J
+    A[1, 1] = (c * dFv2 - s * dFn2) * iM
+    A[1, 3] = (c * dFv4 - s * dFn4) * iM
+    A[1, 4] = (-s * Fv - c * Fvn + c * dFv5 - s * dFn5) * iM
+    A[3, 1] = (s * dFv2 + c * dFn2) * iM
+    A[3, 3] = (s * dFv4 + c * dFn4) * iM
+    A[3, 4] = (c * Fv - s * Fvn + s * dFv5 + c * dFn5) * iM
+    A[5, 5] = -(p[7] + p[10] * _dsigma(x[5], smooth, eps)) * iJ
     if paper:
         A[1, 3] -= x[5]
         A[1, 5] -= x[3]
@@ -305,8 +309,25 @@ def _lu_solve(M, piv, b) -> None:
 
 @njit(cache=True)
 def _is_posdef(X, L) -> bool:
-    """Cholesky test of a symmetric matrix; the factor goes to the scratch ``L`` (n, n)."""
-    return _chol(X, L)
+    r"""Whether a symmetric matrix is positive definite, by ``X = L D L'`` (all
+    ``d_j > 0``): no square roots and one reciprocal per column (``L`` (n, n) is
+    scratch: ``L`` below the diagonal, ``D`` on it, ``L D`` above)."""
+    n = X.shape[0]
+    for j in range(n):
+        d = X[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[k, j]
+        if not d > 0.0:
+            return False
+        L[j, j] = d
+        inv = 1.0 / d
+        for i in range(j + 1, n):
+            t = X[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[k, j]
+            L[j, i] = t
+            L[i, j] = t * inv
+    return True
 
 
 @njit(cache=True)
@@ -327,24 +348,43 @@ def _lyap_operator(Ac, idx, L) -> None:
 
 
 @njit(cache=True)
-def _care_residual(A, S, Q, P, R, SP) -> float:
-    """``R = A'P + PA + Q - P S P`` (writes R and ``SP = S P``); returns ``max|R|``."""
+def _care_residual(A, S, Q, P, R, SP, PSP, X) -> float:
+    """``R = A'P + PA + Q - P S P`` (writes ``R``, ``SP = S P``, ``PSP = P S P`` and the
+    scratch ``X = A'P``); returns ``max|R|``.
+
+    ``S P`` and ``A'P`` skip the exact zeros of ``S`` and ``A`` (their pattern is the
+    same every step, so the branches predict); each entry still sums over ``k`` in
+    order. ``R`` and ``PSP`` are symmetric: the upper triangle, mirrored.
+    """
     for i in range(6):
         for j in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += S[i, k] * P[k, j]
-            SP[i, j] = acc
+            SP[i, j] = 0.0
+            X[i, j] = 0.0
+    for i in range(6):
+        for k in range(6):
+            s = S[i, k]
+            if s != 0.0:
+                for j in range(6):
+                    SP[i, j] += s * P[k, j]
+    for k in range(6):
+        for i in range(6):
+            a = A[k, i]
+            if a != 0.0:
+                for j in range(6):
+                    X[i, j] += a * P[k, j]
     big = 0.0
     for i in range(6):
         for j in range(i, 6):
-            acc = Q[i, j]
+            acc = 0.0
             for k in range(6):
-                acc += A[k, i] * P[k, j] + P[i, k] * A[k, j] - P[i, k] * SP[k, j]
-            R[i, j] = acc
-            R[j, i] = acc
-            if abs(acc) > big:
-                big = abs(acc)
+                acc += P[i, k] * SP[k, j]
+            PSP[i, j] = acc
+            PSP[j, i] = acc
+            v = ((Q[i, j] + X[i, j]) + X[j, i]) - acc
+            R[i, j] = v
+            R[j, i] = v
+            if abs(v) > big:
+                big = abs(v)
     return big
 
 
@@ -447,7 +487,8 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
     step contracts by less than 1/5 or the first step is large.
     """
     idx = SYM_IDX
-    R, SP, Ac, Lc = blk[B_R], blk[B_SP], blk[B_AC], blk[B_LC]
+    R, SP, Ac, Lc, PSP, XT = (blk[B_R], blk[B_SP], blk[B_AC], blk[B_LC], blk[B_PSP],
+                              blk[B_XT])
     b, y = vec[V_B], vec[V_Y]
     LiT = l2[1]
     prev = np.inf
@@ -455,7 +496,7 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
     state[1] = 0
     state[2] = 0
     for it in range(1, maxiter + 1):
-        _care_residual(A, S, Q, P, R, SP)
+        _care_residual(A, S, Q, P, R, SP, PSP, XT)
         if refactor:
             for i in range(6):
                 for j in range(6):
@@ -485,8 +526,8 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
         done = step <= tol and ratio < 0.5
         if done:
             # certificate at P_k, where R and SP were computed (before the update)
-            status = _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, blk[B_W],
-                             vec[V_B2], blk[B_X], Lc, LiT)
+            status = _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state,
+                             blk[B_W], vec[V_B2], blk[B_X], Lc, LiT)
         for i in range(6):
             for j in range(i, 6):
                 P[i, j] += b[idx[i, j]]
@@ -507,10 +548,11 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
 
 
 @njit(cache=True)
-def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, W, b, X, Lc, LiT) -> int:
+def _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state, W, b, X, Lc,
+            LiT) -> int:
     r"""Residual, definiteness and stabilisation checks at the last iterate ``P_k``.
 
-    Called with ``R = R(P_k)`` and ``SP = S P_k`` when the Newton step ``D_k`` is below
+    Called with ``R = R(P_k)``, ``SP = S P_k`` and ``PSP = P_k S P_k`` when the Newton step ``D_k`` is below
     ``tol |P|``; the caller returns ``P_k + D_k`` (whose residual is smaller still).
 
     - residual: ``max|R| <= rtol_res * 6 * (max|Q| + 2 max|A| max|P| + max|S| max|P|^2)``
@@ -532,12 +574,8 @@ def _accept(A, S, Q, P, R, SP, Ac, L, piv, rtol_res, idx, state, W, b, X, Lc, Li
     if not _is_posdef(P, Lc):
         return NOT_POSDEF
     for i in range(6):
-        for j in range(i, 6):
-            acc = Q[i, j] - R[i, j]
-            for k in range(6):
-                acc += P[i, k] * SP[k, j]
-            W[i, j] = acc
-            W[j, i] = acc
+        for j in range(6):
+            W[i, j] = (Q[i, j] - R[i, j]) + PSP[i, j]
     if _is_posdef(W, Lc):
         return OK
     for i in range(6):
@@ -603,7 +641,8 @@ def gain_and_input(B, P, r, x, xref, ulim, K, u, e) -> None:
 #: transposed inverse (2, 21, 21), and ``NV`` vectors of 21 (``V_*``). ``B`` (6x4) and
 #: ``K`` (4x6) sit in 6x6 blocks (the extra columns / rows stay zero), ``u`` and the
 #: error ``e`` in the first entries of a vector. No step allocates.
-(B_P, B_A, B_B, B_K, B_S, B_P0, B_R, B_SP, B_AC, B_W, B_X, B_LC, B_Q, NB) = range(14)
+(B_P, B_A, B_B, B_K, B_S, B_P0, B_R, B_SP, B_AC, B_W, B_X, B_LC, B_Q, B_PSP, B_XT,
+ NB) = range(16)
 V_B, V_B2, V_Y, V_U, V_E, NV = range(6)
 W_L2 = 36 * NB
 W_V = W_L2 + 2 * _NU * _NU
@@ -673,7 +712,7 @@ def hinf_step(x, xref, ulast, p, cfg, Q, work, iwork) -> int:
 #: Layout of the packed controller array of :func:`hinf_step_packed`: ``cfg``, the
 #: model's :func:`param_vector`, then the ``work`` vector (``Q`` in its block ``B_Q``).
 PK_CFG, PK_P = 0, C_END
-PK_W = C_END + 11
+PK_W = C_END + NP
 PK_END = PK_W + W_END
 
 
@@ -755,17 +794,15 @@ F_END = F_XPRI + 6
 #: Configuration ``fc`` of one filter: ``Q, W, C' R^-1 C`` (three 6x6 blocks), ``R^-1``
 #: (3x3), the model's :func:`param_vector` and flags, ``theta``, ``dt``, ZOH /
 #: extended-prediction flags and the extended prediction's RK4 substeps.
-(G_Q, G_W, G_CRC, G_RINV, G_PV, G_PAPER, G_SMOOTH, G_EPS, G_THETA, G_DT, G_ZOH, G_EXT,
- G_SUB) = (0, 36, 72, 108, 117, 128, 129, 130, 131, 132, 133, 134, 135)
-G_END = 136
+G_Q, G_W, G_CRC, G_RINV, G_PV = 0, 36, 72, 108, 117
+(G_PAPER, G_SMOOTH, G_EPS, G_THETA, G_DT, G_ZOH, G_EXT, G_SUB,
+ G_END) = range(G_PV + NP, G_PV + NP + 9)
 #: The packed filter array of the single-filter entries (:func:`hkf_step_packed`,
 #: :func:`hkf_api_update`, :func:`hkf_api_predict`): ``fw`` then ``fc``.
 FP_C = F_END
 FP_END = F_END + G_END
-#: Int state of one filter: updates, predicts, theta reductions, then scratch: pivots
-#: (6), and the nonzero pattern of the 6x7 exponent (a count per row, then the columns).
-FI_UPD, FI_PRED, FI_RED, FI_PIV, FI_NZN, FI_NZC = 0, 1, 2, 3, 9, 15
-FI_END = FI_NZC + 42
+#: Int state of one filter: updates, predicts, theta reductions, then pivots (scratch).
+FI_UPD, FI_PRED, FI_RED, FI_PIV, FI_END = 0, 1, 2, 3, 9
 #: ``on_infeasible="reduce"`` margin (:data:`omnihinf.estimators.REDUCE_MARGIN`).
 REDUCE = 0.1
 #: Scaling-and-squaring Taylor order (:data:`omnihinf.estimators._TAYLOR_ORDER`).
@@ -824,9 +861,10 @@ def _chol(X, L) -> bool:
 def _solve_cols(X, B, Y, T, piv, col) -> bool:
     """``Y = inv(X) B`` (6x6) by LU with partial pivoting (``T``: scratch; ``col`` unused).
 
-    The arithmetic of :func:`_lu_factor` and one :func:`_lu_solve` per column, in the
-    same order (bit-identical), written for the fixed size 6 with the six right-hand
-    sides swept together so that the compiler unrolls and vectorises it.
+    The algorithm of :func:`_lu_factor` and one :func:`_lu_solve` per column, written
+    for the fixed size 6 with the six right-hand sides swept together so that the
+    compiler unrolls it, and the back substitution multiplying by one reciprocal of
+    each pivot (6 divisions instead of 36).
     """
     for i in range(6):
         for j in range(6):
@@ -877,11 +915,12 @@ def _solve_cols(X, B, Y, T, piv, col) -> bool:
                 acc -= T[i, m] * Y[m, j]
             Y[i, j] = acc
     for i in range(5, -1, -1):
+        inv = 1.0 / T[i, i]
         for j in range(6):
             acc = Y[i, j]
             for m in range(i + 1, 6):
                 acc -= T[i, m] * Y[m, j]
-            Y[i, j] = acc / T[i, i]
+            Y[i, j] = acc * inv
     return True
 
 
@@ -1031,7 +1070,7 @@ def hkf_update_core(fb, K, fw, fcb, fc, y, fi) -> None:
     x = fw[F_X:F_XPOST]
     xpost = fw[F_XPOST:F_NU]
     nu = fw[F_NU:F_THU]
-    piv = fi[FI_PIV:FI_NZN]
+    piv = fi[FI_PIV:FI_END]
     for i in range(6):
         for j in range(6):
             Pu[i, j] = P[i, j]
@@ -1070,7 +1109,7 @@ def hkf_update_core(fb, K, fw, fcb, fc, y, fi) -> None:
             for i in range(6):
                 for j in range(i + 1, 6):
                     Mi[j, i] = Mi[i, j]
-            if not _chol(Mi, L):
+            if not _is_posdef(Mi, L):
                 theta = REDUCE * hkf_theta_bound(P, W, fcb[2], fw[F_TB:F_END], piv)
                 fi[FI_RED] += 1
         # M = I - theta W P + C'R^-1C P, then P D = P inv(M): solve M' Z = P (P symmetric)
@@ -1125,8 +1164,7 @@ def hkf_predict_core(fb, f7, fw, fcb, fc, u, fi) -> None:
     increment from the 7x7 exponential of ``[[A, c], [0, 0]] dt`` (scaling and
     squaring of the order-12 Taylor series, the algorithm of
     :func:`omnihinf.estimators.expm_small`; the zero last row is never multiplied and
-    the Taylor products skip the exponent's zero entries, whose pattern is found once
-    per call), or Euler; ``x <- x + Gamma c`` (or RK4 of the model when extended);
+    the Taylor products skip the exponent's zero entries), or Euler; ``x <- x + Gamma c`` (or RK4 of the model when extended);
     ``P <- F P F' + Q`` (symmetric: the upper triangle, mirrored). No allocation.
     """
     P, F, A, Bm, FP = fb[FB_P], fb[FB_F], fb[FB_A], fb[FB_B], fb[FB_FP]
@@ -1137,8 +1175,6 @@ def hkf_predict_core(fb, f7, fw, fcb, fc, u, fi) -> None:
     zero = fw[F_ZERO:F_XN]
     xn = fw[F_XN:F_RK]
     pv = fc[G_PV:G_PAPER]
-    nzn = fi[FI_NZN:FI_NZC]
-    nzc = fi[FI_NZC:FI_END]
     paper = fc[G_PAPER] != 0.0
     smooth = fc[G_SMOOTH] != 0.0
     eps = fc[G_EPS]
@@ -1171,26 +1207,22 @@ def hkf_predict_core(fb, f7, fw, fcb, fc, u, fi) -> None:
                 E[i, j] = (1.0 if i == j else 0.0) + X[i, j]
         big = 0.0
         for i in range(6):
-            n = 0
             for j in range(7):
                 if abs(term[i, j]) > big:
                     big = abs(term[i, j])
-                if X[i, j] != 0.0:
-                    nzc[7 * i + n] = j
-                    n += 1
-            nzn[i] = n
         kk = 2
         while big >= 1e-18 and kk <= TAYLOR:
-            # tmp = term X over the nonzero X[l, j] (each entry sums over l in order;
-            # the skipped products are exact zeros), then times 1/kk
+            # tmp = term X over the nonzero X[l, j] (a pattern fixed by the model, so
+            # the branches predict; each entry still sums over l in order), then 1/kk
             for i in range(6):
                 for j in range(7):
                     tmp[i, j] = 0.0
-                for l in range(6):
-                    t = term[i, l]
-                    for m in range(nzn[l]):
-                        j = nzc[7 * l + m]
-                        tmp[i, j] += t * X[l, j]
+            for l in range(6):
+                for j in range(7):
+                    xlj = X[l, j]
+                    if xlj != 0.0:
+                        for i in range(6):
+                            tmp[i, j] += term[i, l] * xlj
             big = 0.0
             inv_k = 1.0 / kk
             for i in range(6):
@@ -1430,8 +1462,8 @@ def loop_serial(k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, Work,
 
     Shapes (``N`` robots, ``K`` steps, ``m`` steps of noise from step ``k_noise``):
     ``X, XH`` (N, 6) state and estimate (in/out), ``Ulast`` (N, 4), ``Xref`` (K, 6),
-    controller ``Pc`` (N, 11), ``Cfg`` (N, C_END), ``Qs`` (N, 6, 6), ``Work`` (N, W_END),
-    ``IWork`` (N, I_END); plant ``Pp`` (N, 11), ``Flags`` (N, 3) ``[paper, smooth,
+    controller ``Pc`` (N, NP), ``Cfg`` (N, C_END), ``Qs`` (N, 6, 6), ``Work`` (N, W_END),
+    ``IWork`` (N, I_END); plant ``Pp`` (N, NP), ``Flags`` (N, 3) ``[paper, smooth,
     eps]``, ``Lim`` (N,), ``Ext0`` (N, 6) constant disturbance, ``Dist`` (N, 3) force
     stds, ``DNoise`` (N, m, 3); sensor ``SStd`` (N, 3), ``SNoise`` (N, m, 3); filter
     ``FW`` (N, F_END), ``FC`` (N, G_END), ``FI`` (N, FI_END); ``Scr`` (N, SC_END);

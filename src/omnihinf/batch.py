@@ -105,7 +105,7 @@ class _Loop:
         self.X = np.zeros((n, 6))
         self.XH = np.zeros((n, 6))
         self.Ulast = np.zeros((n, 4))
-        self.Pp = np.zeros((n, 11))
+        self.Pp = np.zeros((n, _k.NP))
         self.Flags = np.zeros((n, 3))
         self.Lim = np.full(n, np.inf)
         self.Ext0 = np.zeros((n, 6))
