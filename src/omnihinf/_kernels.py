@@ -10,8 +10,8 @@ Without numba (the optional ``fast`` extra) :data:`HAVE_NUMBA` is ``False`` and 
 callers use the numpy path.
 
 Parameters travel as a flat vector (:func:`param_vector`)
-``p = [M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw, 1/M, 1/J, I/(M r), d I/(J r)]`` plus two flags, ``paper`` (model
-form) and ``smooth`` (``tanh`` friction of scale ``eps``).
+``p = [M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw, 1/M, 1/J, I/(M r), d I/(J r)]`` plus two
+flags, ``paper`` (model form) and ``smooth`` (``tanh`` friction of scale ``eps``).
 
 Kernels
 -------
@@ -552,8 +552,8 @@ def _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state, W, b, X, L
             LiT) -> int:
     r"""Residual, definiteness and stabilisation checks at the last iterate ``P_k``.
 
-    Called with ``R = R(P_k)``, ``SP = S P_k`` and ``PSP = P_k S P_k`` when the Newton step ``D_k`` is below
-    ``tol |P|``; the caller returns ``P_k + D_k`` (whose residual is smaller still).
+    Called with ``R = R(P_k)``, ``SP = S P_k`` and ``PSP = P_k S P_k`` when the Newton
+    step ``D_k`` is below ``tol |P|``; the caller returns ``P_k + D_k`` (whose residual is smaller still).
 
     - residual: ``max|R| <= rtol_res * 6 * (max|Q| + 2 max|A| max|P| + max|S| max|P|^2)``
       (the test of :func:`omnihinf.riccati.check_solution`);
@@ -1164,7 +1164,8 @@ def hkf_predict_core(fb, f7, fw, fcb, fc, u, fi) -> None:
     increment from the 7x7 exponential of ``[[A, c], [0, 0]] dt`` (scaling and
     squaring of the order-12 Taylor series, the algorithm of
     :func:`omnihinf.estimators.expm_small`; the zero last row is never multiplied and
-    the Taylor products skip the exponent's zero entries), or Euler; ``x <- x + Gamma c`` (or RK4 of the model when extended);
+    the Taylor products skip the exponent's zero entries), or Euler;
+    ``x <- x + Gamma c`` (or RK4 of the model when extended);
     ``P <- F P F' + Q`` (symmetric: the upper triangle, mirrored). No allocation.
     """
     P, F, A, Bm, FP = fb[FB_P], fb[FB_F], fb[FB_A], fb[FB_B], fb[FB_FP]

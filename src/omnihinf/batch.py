@@ -70,6 +70,9 @@ class BatchResult:
         Wall time of the stepping loop, s (setup excluded, see ``info``).
     robot_steps_per_s : float
         ``N K / wall_s``.
+    diverged_at : (N,) int
+        Step at which each robot's state stopped being finite, -1 if it did not
+        (``on_diverge="record"``; such a robot's ``rmse`` row is NaN).
     """
 
     t: np.ndarray
@@ -84,6 +87,7 @@ class BatchResult:
     robot_steps_per_s: float
     info: dict = field(default_factory=dict)
     x_hat: np.ndarray | None = None
+    diverged_at: np.ndarray | None = None
 
 
 def _per_robot(value, n: int, name: str) -> list:
@@ -159,10 +163,13 @@ def _chunk_ends(K: int, chunk: int) -> list[int]:
 
 def _drive(lp: _Loop, ends: Sequence[int], draw: Callable[[int, int], None],
            cold: Callable[[int, int], None], parallel: bool,
-           after: Callable[[int, float], None] | None = None) -> None:
+           after: Callable[[int, float], None] | None = None,
+           diverged: np.ndarray | None = None) -> None:
     """Run the kernel over the chunks ``[previous end, end)``; ``draw(k0, m)`` fills the
     noise of the chunk, ``cold(i, k)`` solves robot ``i`` at step ``k`` (and sets its
-    input), ``after(end, wall)`` runs after each chunk."""
+    input), ``after(end, wall)`` runs after each chunk. A robot whose state stops being
+    finite raises :class:`_Diverged`, or, with ``diverged`` (an (N,) int array, -1 for
+    running), gets its step recorded there and is not advanced any further."""
     k0 = 0
     perf = time.perf_counter
     for k1 in ends:
@@ -175,8 +182,12 @@ def _drive(lp: _Loop, ends: Sequence[int], draw: Callable[[int, int], None],
                 break
             div = np.flatnonzero(flag == _k.DIVERGED)
             if div.size:
-                k = int(lp.Kpos[div[0]])
-                raise _Diverged(div, k)
+                if diverged is None:
+                    raise _Diverged(div, int(lp.Kpos[div[0]]))
+                diverged[div] = lp.Kpos[div]
+                lp.Kpos[div] = ends[-1]  # the kernel skips a robot at the last step
+                lp.Flag[div] = _k.RUN
+                continue
             for i in np.flatnonzero(flag == _k.COLD):
                 cold(int(i), int(lp.Kpos[i]))
                 lp.Flag[i] = _k.RESUME
@@ -245,6 +256,7 @@ def simulate_batch(
     noise=None,
     sensor_seeds=None,
     theta: float | None = None,
+    on_diverge: str = "raise",
 ) -> BatchResult:
     """Run ``N`` closed loops together; robot ``n`` equals ``simulate`` of its set-up.
 
@@ -289,6 +301,10 @@ def simulate_batch(
         Sensor generator seeds (default ``1000 + n``).
     theta : float, optional
         Filter ``theta`` (default :data:`omnihinf.estimators.DEFAULT_THETA`).
+    on_diverge : {"raise", "record"}
+        A robot whose state stops being finite: raise :class:`ConfigError`, or record
+        it (``BatchResult.diverged_at``, its ``rmse`` row NaN) and go on with the others
+        (Monte-Carlo studies, :mod:`omnihinf.montecarlo`).
 
     Returns
     -------
@@ -296,6 +312,8 @@ def simulate_batch(
     """
     if not _k.HAVE_NUMBA:
         raise ConfigError("simulate_batch needs numba: pip install 'omnihinf[fast]'")
+    if on_diverge not in ("raise", "record"):
+        raise ConfigError(f"on_diverge: unknown {on_diverge!r}; use 'raise' or 'record'")
     if isinstance(plant_models, OmniModel):
         if n is None:
             raise ConfigError("simulate_batch: give n, or one plant model per robot")
@@ -412,21 +430,27 @@ def simulate_batch(
     setup_s = time.perf_counter() - t_setup
     parallel = n >= PARALLEL_MIN and _threads() > 1
     t0 = time.perf_counter()
+    div_at = np.full(n, -1, dtype=np.int64) if on_diverge == "record" else None
     try:
-        _drive(lp, _chunk_ends(K, chunk), draw, cold, parallel)
+        _drive(lp, _chunk_ends(K, chunk), draw, cold, parallel, diverged=div_at)
     except _Diverged as d:
         raise ConfigError(f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
                           f"{d.robots[:5].tolist()} (state not finite)") from None
     wall = time.perf_counter() - t0
+    rmse = np.sqrt(lp.Sq / K)
+    if div_at is None:
+        div_at = np.full(n, -1, dtype=np.int64)
+    rmse[div_at >= 0] = np.nan
     return BatchResult(
         t=t, x=lp.Xs if store else None, u=lp.Us if store else None,
-        x_final=lp.X.copy(), rmse=np.sqrt(lp.Sq / K), newton_iterations=lp.Iters.copy(),
+        x_final=lp.X.copy(), rmse=rmse, newton_iterations=lp.Iters.copy(),
         newton_fallbacks=n_nfb, fallbacks=n_fb, wall_s=wall,
         robot_steps_per_s=n * K / wall if wall > 0 else float("inf"),
         info={"n": n, "steps": K, "dt": dt, "setup_s": setup_s, "reference": reference.name,
               "threads": _threads(), "parallel": parallel, "chunk": chunk,
               "estimator": "hinf" if use_filter else "none"},
         x_hat=lp.Xhs if (store and use_filter) else None,
+        diverged_at=div_at,
     )
 
 

@@ -347,6 +347,48 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
 
 
 @main.command()
+@click.option("--path", "path", default="path3", show_default=True,
+              help="Built-in path (path1..6, setpoint1..6) or a CSV file.")
+@click.option("--robots", type=int, default=1000, show_default=True,
+              help="Number of robots (parameter samples).")
+@click.option("--spread", type=float, default=0.2, show_default=True,
+              help="Uniform half-width of the M, J and friction draws, fraction of nominal.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--estimator", type=click.Choice(["hinf", "none"]), default="hinf",
+              show_default=True, help="Control on the H-inf KF estimate, or the true state.")
+@click.option("--chunk", type=int, default=250, show_default=True,
+              help="Robots per batch and per resumable chunk file.")
+@click.option("--duration", type=float, default=None,
+              help="Run length, s (default: the path's own duration).")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file with the nominal robot parameters.")
+@click.option("--out", type=click.Path(file_okay=False), default="montecarlo",
+              show_default=True)
+@friendly_errors
+def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_file,
+               out) -> None:
+    """Monte-Carlo robustness study on the batch simulator: nominal controller and
+    filter, each plant with M, J and friction drawn within +-spread (resumable)."""
+    from .montecarlo import check_inputs, monte_carlo
+    from .trajectories import get_reference
+
+    check_inputs(robots, spread, chunk, duration, estimator)  # before the progress bar
+    get_reference(path)
+    nominal = RobotParams.from_toml(params_file) if params_file else None
+    with make_progress() as prog:
+        task = prog.add_task("montecarlo (robots)", total=robots)
+        s = monte_carlo(path, robots, spread, seed, out, chunk, duration=duration,
+                        estimator=estimator, nominal=nominal,
+                        progress=lambda k, n: prog.update(task, completed=k, total=n))
+    pos, head = s["rmse_position_m"], s["rmse_heading_rad"]
+    console.print(f"{s['robots']} robots, {s['diverged']} diverged; position RMSE "
+                  f"median {pos['p50']:.3g} m, p99 {pos['p99']:.3g} m, max "
+                  f"{pos['p100']:.3g} m; heading RMSE median {head['p50']:.3g} rad, "
+                  f"max {head['p100']:.3g} rad", markup=False, highlight=False)
+    console.print(f"robots.csv and summary.json in {out}/ ({s['wall_s_last_run']:.1f} s)")
+
+
+@main.command()
 @click.option("--json", "json_file", type=click.Path(dir_okay=False), default=None,
               help="Write the results as JSON (keys in benchmarks/README.md).")
 @click.option("--quick", is_flag=True, help="Fewer reference steps and a smaller batch budget.")

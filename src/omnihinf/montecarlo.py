@@ -1,0 +1,191 @@
+"""``omnihinf montecarlo``: robust-control Monte-Carlo study on the batch simulator.
+
+``N`` robots follow one path. The controller (and filter) keep the nominal model; each
+plant draws its mass, yaw inertia and the six friction coefficients independently and
+uniformly within ``±spread`` of the nominal values (the wheel geometry and motors are
+taken as known). Robot ``i``'s draws come from its own generator,
+``numpy.random.default_rng([seed, i])``, and so do its sensor-noise seed, so a robot's
+numbers do not depend on ``N`` or on how the study is cut into chunks.
+
+The robots run in chunks of :func:`omnihinf.batch.simulate_batch` (``on_diverge=
+"record"``: a diverged robot is recorded, not fatal). Each finished chunk is written
+to ``<out>/chunks/chunk_<k>.csv`` at once (atomically); a rerun skips the chunks on disk,
+so an interrupted study resumes. ``settings.json`` records the settings (a rerun with
+other settings into the same directory is refused); ``robots.csv`` (one row per robot:
+the drawn parameters, RMSE of x1..x6, the step it diverged at or -1) and
+``summary.json`` (percentiles) are written at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ConfigError
+from .io import atomic_write_json, atomic_write_text
+from .model import OmniModel
+from .params import RobotParams
+
+#: The parameters each plant draws (uniform within ``±spread`` of nominal).
+VARIED = ("M", "J", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw")
+#: Percentiles of ``summary.json``.
+PERCENTILES = (50, 90, 99, 100)
+
+
+def draw_params(nominal: RobotParams, spread: float, seed: int, i: int) -> RobotParams:
+    """Robot ``i``'s plant parameters: each of :data:`VARIED` times ``1 + spread * U``,
+    ``U`` uniform on [-1, 1] from ``default_rng([seed, i])`` (first eight draws)."""
+    rng = np.random.default_rng([seed, i])
+    f = 1.0 + spread * rng.uniform(-1.0, 1.0, len(VARIED))
+    return nominal.replace(**{k: getattr(nominal, k) * float(v) for k, v in zip(VARIED, f)})
+
+
+def sensor_seed(seed: int, i: int) -> int:
+    """Robot ``i``'s sensor-noise seed (the ninth draw of its generator)."""
+    rng = np.random.default_rng([seed, i])
+    rng.uniform(-1.0, 1.0, len(VARIED))
+    return int(rng.integers(0, 2**31 - 1))
+
+
+def check_inputs(robots: int, spread: float, chunk: int, duration: float | None,
+                 estimator: str) -> None:
+    """Raise :class:`ConfigError` naming the field for an impossible setting."""
+    if not (isinstance(robots, (int, np.integer)) and robots >= 1):
+        raise ConfigError(f"robots: need a whole number >= 1, got {robots!r}")
+    if not (math.isfinite(spread) and 0.0 <= spread < 1.0):
+        raise ConfigError(f"spread: need 0 <= spread < 1 (a fraction of the nominal "
+                          f"value), got {spread!r}")
+    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
+        raise ConfigError(f"chunk: need a whole number >= 1, got {chunk!r}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration: need a positive number of seconds, got {duration!r}")
+    if estimator not in ("none", "hinf"):
+        raise ConfigError(f"estimator: unknown {estimator!r}; use 'none' or 'hinf'")
+
+
+def _chunk_rows(ref, nominal: RobotParams, lo: int, hi: int, seed: int, spread: float,
+                dt: float, duration: float | None, estimator: str) -> list[list]:
+    """Run robots ``lo..hi-1`` in one batch; their CSV rows."""
+    from .batch import simulate_batch
+
+    params = [draw_params(nominal, spread, seed, i) for i in range(lo, hi)]
+    plants = [OmniModel(p) for p in params]
+    kw = {}
+    if estimator == "hinf":
+        kw = {"estimator": "hinf",
+              "sensor_seeds": [sensor_seed(seed, i) for i in range(lo, hi)]}
+    res = simulate_batch(ref, plants, OmniModel(nominal), dt=dt, duration=duration,
+                         store=False, on_diverge="record", **kw)
+    rows = []
+    for j, i in enumerate(range(lo, hi)):
+        p = params[j]
+        rows.append([i] + [repr(float(getattr(p, k))) for k in VARIED]
+                    + [repr(float(v)) for v in res.rmse[j]] + [int(res.diverged_at[j])])
+    return rows
+
+
+HEADER = ["robot"] + list(VARIED) + [f"rmse_x{i}" for i in range(1, 7)] + ["diverged_at"]
+
+
+def _csv_text(rows) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HEADER)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
+                seed: int = 0, out: str | Path = "montecarlo", chunk: int = 250,
+                dt: float = 1e-3, duration: float | None = None, estimator: str = "hinf",
+                nominal: RobotParams | None = None,
+                progress: Callable[[int, int], None] | None = None) -> dict:
+    """Run (or resume) the study; write ``robots.csv`` and ``summary.json``; return the
+    summary.
+
+    Parameters
+    ----------
+    path : str
+        Built-in path name or CSV file (:func:`omnihinf.trajectories.get_reference`).
+    robots : int
+        Number of robots ``N``.
+    spread : float
+        Half-width of the uniform parameter draws, a fraction of nominal (0 <= spread < 1).
+    seed : int
+        Seed of every draw (parameters and sensor noise).
+    out : path
+        Output directory.
+    chunk : int
+        Robots per batch (and per chunk file); results do not depend on it.
+    dt, duration : float
+        Control period and run length, s (``None``: the path's own duration).
+    estimator : {"hinf", "none"}
+        Control on the H-infinity KF estimate from noisy x, y, heading (default noise),
+        or on the true state.
+    nominal : RobotParams, optional
+        The nominal robot (default :class:`RobotParams()`).
+    progress : callable, optional
+        ``progress(done_robots, robots)`` after each chunk.
+    """
+    from .trajectories import get_reference
+
+    check_inputs(robots, spread, chunk, duration, estimator)
+    nominal = nominal if nominal is not None else RobotParams()
+    ref = get_reference(path)
+    out = Path(out)
+    cdir = out / "chunks"
+    cdir.mkdir(parents=True, exist_ok=True)
+    settings = {"path": path, "robots": int(robots), "spread": float(spread),
+                "seed": int(seed), "chunk": int(chunk), "dt": float(dt),
+                "duration": duration, "estimator": estimator, "varied": list(VARIED),
+                "nominal": nominal.as_dict()}
+    sfile = out / "settings.json"
+    if sfile.exists() and any(cdir.glob("chunk_*.csv")):
+        old = json.loads(sfile.read_text())
+        if old != json.loads(json.dumps(settings)):
+            raise ConfigError(f"--out: {out} holds a study run with other settings "
+                              f"({sfile}); use another --out or delete {cdir}")
+    atomic_write_json(sfile, settings)
+    t0 = time.perf_counter()
+    rows: list[list] = []
+    ran = 0
+    for k, lo in enumerate(range(0, robots, chunk)):
+        hi = min(robots, lo + chunk)
+        f = cdir / f"chunk_{k:05d}.csv"
+        if not f.exists():
+            atomic_write_text(f, _csv_text(_chunk_rows(ref, nominal, lo, hi, seed, spread,
+                                                       dt, duration, estimator)))
+            ran += hi - lo
+        with open(f, newline="") as fh:
+            rows.extend(list(csv.reader(fh))[1:])
+        if progress:
+            progress(hi, robots)
+    atomic_write_text(out / "robots.csv", _csv_text(rows))
+    summary = summarise(rows)
+    summary["wall_s_last_run"] = time.perf_counter() - t0
+    summary["robots_run_in_last_run"] = ran
+    atomic_write_json(out / "summary.json", summary)
+    return summary
+
+
+def summarise(rows: list[list]) -> dict:
+    """Percentiles of the position RMSE (``hypot`` of x1, x3) and heading RMSE (x5) over
+    the robots that did not diverge, and the number that did."""
+    a = np.array([[float(v) for v in r[1 + len(VARIED):1 + len(VARIED) + 6]] for r in rows])
+    div = np.array([int(r[-1]) for r in rows]) >= 0
+    ok = a[~div] if a.size else a
+    pos = np.hypot(ok[:, 0], ok[:, 2]) if ok.size else np.array([])
+    head = ok[:, 4] if ok.size else np.array([])
+
+    def pct(v):
+        return {f"p{q}": (float(np.percentile(v, q)) if v.size else None) for q in PERCENTILES}
+
+    return {"robots": len(rows), "diverged": int(div.sum()),
+            "rmse_position_m": pct(pos), "rmse_heading_rad": pct(head)}
