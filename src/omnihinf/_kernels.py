@@ -553,7 +553,8 @@ def _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state, W, b, X, L
     r"""Residual, definiteness and stabilisation checks at the last iterate ``P_k``.
 
     Called with ``R = R(P_k)``, ``SP = S P_k`` and ``PSP = P_k S P_k`` when the Newton
-    step ``D_k`` is below ``tol |P|``; the caller returns ``P_k + D_k`` (whose residual is smaller still).
+    step ``D_k`` is below ``tol |P|``; the caller returns ``P_k + D_k`` (whose residual
+    is smaller still).
 
     - residual: ``max|R| <= rtol_res * 6 * (max|Q| + 2 max|A| max|P| + max|S| max|P|^2)``
       (the test of :func:`omnihinf.riccati.check_solution`);
