@@ -189,12 +189,17 @@ def bench_closed_loop(seconds: float = 2.0) -> dict:
         sensor = Sensor(1e-3, 2e-3, seed=0) if e is not None else None
         simulate(ref, ctrl, plant, duration=0.05, sensor=sensor, estimator=e)  # warm
         rows = {}
-        for loop in ("python", "auto"):
-            t0, c0 = time.perf_counter(), time.process_time()
-            r = simulate(ref, ctrl, plant, duration=seconds, sensor=sensor, estimator=e,
-                         loop=loop)
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        for loop, reps in (("python", 1), ("auto", 3)):
+            runs = []
+            for _ in range(reps):  # the median run of the compiled loop (3 runs)
+                t0, c0 = time.perf_counter(), time.process_time()
+                r = simulate(ref, ctrl, plant, duration=seconds, sensor=sensor,
+                             estimator=e, loop=loop)
+                runs.append((time.perf_counter() - t0, time.process_time() - c0, r))
+            runs.sort(key=lambda w: w[0])
+            wall, cpu, r = runs[len(runs) // 2]
             rows[r.info["loop"]] = {"sim_s": seconds, "wall_s": wall, "cpu_s": cpu,
+                                    "runs": len(runs),
                                     "realtime_factor": seconds / wall,
                                     "realtime_factor_cpu": seconds / cpu if cpu > 0 else None,
                                     "step_time_us": _pct(r.step_time[1:])}
@@ -285,12 +290,30 @@ def run_all(quick: bool = False) -> dict:
                         "threads_env": {k: os.environ.get(k) for k in THREAD_ENV}},
         "total_s": None,
     }
+    doc["reference_anchors"] = _anchors(c, f)
     if f.get("reason"):
         doc["filter_reason"] = f["reason"]
     if "reason" in b:
         doc["batch_reason"] = b["reason"]
     doc["total_s"] = time.perf_counter() - t0
     return doc
+
+
+#: The issue's reference timings on a 2-core machine of this kind (us): scipy's CARE per
+#: step 450-500, filterpy's HInfinityFilter predict+update about 20.
+ANCHORS_US = {"scipy_are_per_step": 475.0, "filterpy": 20.0}
+
+
+def _anchors(c: dict, f: dict) -> dict:
+    """The references as measured in this run against :data:`ANCHORS_US`: a
+    ``slowdown`` above 1 says this machine ran slower than the anchor machine during the
+    run (shared machines vary), which scales every absolute time in the table."""
+    out = {}
+    for key, meas in (("scipy_are_per_step", (c.get("scipy") or {}).get("median")),
+                      ("filterpy", (f.get("filterpy") or {}).get("median"))):
+        out[key] = {"measured_us": meas, "anchor_us": ANCHORS_US[key],
+                    "slowdown": meas / ANCHORS_US[key] if meas else None}
+    return out
 
 
 def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
@@ -327,6 +350,10 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
                          f"{v['realtime_factor']:.0f}", "", "",
                          f"cpu {v['realtime_factor_cpu']:.0f}x; python loop "
                          f"{py['realtime_factor']:.0f}x"))
+    for key, v in doc.get("reference_anchors", {}).items():
+        if v["measured_us"]:
+            rows.append((f"anchor: {key.replace('_', ' ')} (us)", f"{v['measured_us']:.1f}",
+                         "", "", f"{v['slowdown']:.2f}x the issue's {v['anchor_us']:.0f} us"))
     for key, label in (("batch", "batch"), ("batch_with_filter", "batch + KF")):
         for n, v in d.get(key, {}).items():
             if n != "reason":
