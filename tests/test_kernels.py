@@ -294,3 +294,31 @@ def test_filter_api_lean_path_equals_numpy_filter(form, pred, disc):
         assert (theta == 0.5) == (fs[0].stats.theta_reductions > 0)
     raising = HInfKalmanFilter(model, 1e-3, Q, R, on_infeasible="raise", backend="numba")
     assert not raising._lean()  # the kernel implements "reduce" only
+
+
+def test_warm_newton_on_noisy_estimates_matches_cold_schur():
+    """On the jittery estimate sequence of estimation-based control (where the stopping
+    rule's contraction estimate matters most) every step stays within 1e-9 of the cold
+    Schur solve, in about two chord iterations."""
+    from omnihinf.estimators import make_estimator
+    from omnihinf.plants import AnalyticPlant
+    from omnihinf.sensors import Sensor
+    from omnihinf.simulation import simulate
+    from omnihinf.trajectories import get_reference
+
+    m = OmniModel()
+    r = simulate(get_reference("path1"), HInfController(m), AnalyticPlant(m), duration=0.6,
+                 sensor=Sensor(1e-3, 2e-3, seed=0), estimator=make_estimator("hinf", m, 1e-3))
+    c = HInfController(m, backend="numba")
+    c.step(0.0, r.x_hat[0], r.x_ref[0])
+    iters = 0
+    for k in range(1, r.t.size):
+        c.u_last = r.u[k - 1].copy()
+        c.step(k * 1e-3, r.x_hat[k], r.x_ref[k])
+        iters += int(c._iwork[K.I_ITERS])
+        if k % 50 == 0:
+            A, B = linearise(m, r.x_hat[k], r.u[k - 1])
+            P_cold = solve_hinf_care(A, B, c.weights.Q, c.weights.r, c.weights.rho,
+                                     method="schur")
+            assert np.abs(c.P - P_cold).max() <= 1e-9 * np.abs(P_cold).max(), k
+    assert iters / (r.t.size - 1) < 2.5

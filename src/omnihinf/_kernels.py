@@ -31,8 +31,9 @@ Kernels
     symmetric unknowns by a dense LU factorisation (partial pivoting). Once the step is
     small the factorisation of the previous iterate is reused (chord steps: linear
     convergence at a rate ``~ |D|``, no refactorisation). Accepted when
-    ``|D| <= tol |P|`` with a contraction ratio below 1/2, ``P`` positive definite
-    (Cholesky), the residual within the check of :func:`omnihinf.riccati.check_solution`
+    the estimated error of the returned iterate (from the observed contraction of
+    consecutive steps, see :func:`newton_care`) is below ``tol |P|``, ``P`` positive
+    definite (``L D L'``), the residual within the check of :func:`omnihinf.riccati.check_solution`
     and ``A - S P`` certified Hurwitz by Lyapunov's theorem: ``P > 0`` and
     ``W = Q + P S P > 0`` (then ``(A-SP)'P + P(A-SP) = -W``), else by a solve of
     ``(A-SP)'X + X(A-SP) = -I`` with ``X > 0``. Anything else returns a failure code
@@ -462,8 +463,11 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
         ``[factored, iterations, factorisations]``: ``factored`` says whether ``L``
         holds valid factors (in/out); the other two are written.
     tol : float
-        Accept when ``max|D| <= tol max|P|`` (and the contraction ratio < 1/2, so
-        the remaining error is below the last step).
+        Accept ``P_k + D_k`` when its estimated error is below ``tol max|P|``: at the
+        first iteration when ``max|D_1| <= tol max|P|``; later, with the observed
+        contraction ``c = |D_k| / |D_{k-1}| < 1/2``, when ``c/(1-c) |D_k| <= tol |P|``
+        (the error bound of a linearly convergent iteration) and ``|D_k| <= 10^3 tol
+        |P|``.
     maxiter : int
         Iterations (each a residual plus a 21x21 triangular solve) before giving up.
     rtol_res : float
@@ -522,8 +526,14 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
             if abs(b[a]) > step:
                 step = abs(b[a])
         step /= max(_maxabs(P), 1e-300)
-        ratio = step / prev if prev < np.inf else 0.0
-        done = step <= tol and ratio < 0.5
+        if prev < np.inf:
+            # linear (chord) convergence at the observed ratio: the error left after
+            # P_k + D_k is about ratio / (1 - ratio) |D_k|
+            ratio = step / prev
+            done = ratio < 0.5 and step <= 1e3 * tol and ratio * step <= (1.0 - ratio) * tol
+        else:
+            ratio = 0.0
+            done = step <= tol
         if done:
             # certificate at P_k, where R and SP were computed (before the update)
             status = _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state,
