@@ -194,7 +194,8 @@ def test_stabilisation_certificate_by_lyapunov_solve():
     np.testing.assert_allclose(PSP, P @ S @ P, rtol=1e-12, atol=1e-12 * np.abs(PSP).max())
     state = np.zeros(3, dtype=np.int64)
     st = K._accept(A2, S, Q2, P, R, SP, PSP, np.empty((6, 6)), np.empty((21, 21)),
-                   np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state, *K.accept_scratch())
+                   np.empty(21, dtype=np.int64), 1e-6, K.SYM_IDX, state, *K.accept_scratch(),
+                   np.abs(R).max(), np.abs(P).max())
     eig = np.linalg.eigvals(A2 - S @ P).real.max()
     assert st == (K.OK if eig < 0 else K.NOT_STABILISING)
     assert state[2] == 1  # the Lyapunov solve ran

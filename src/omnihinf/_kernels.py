@@ -384,20 +384,20 @@ def _care_residual(A, S, Q, P, R, SP, PSP, X) -> float:
             v = ((Q[i, j] + X[i, j]) + X[j, i]) - acc
             R[i, j] = v
             R[j, i] = v
-            if abs(v) > big:
-                big = abs(v)
+            big = max(big, abs(v))
     return big
 
 
 @njit(cache=True)
 def _maxabs(X) -> float:
-    m = 0.0
-    for i in range(X.shape[0]):
-        for j in range(X.shape[1]):
-            a = abs(X[i, j])
-            if a > m:
-                m = a
-    return m
+    """``max |X_ij|`` of a 6x6 matrix (two independent running maxima, no branches)."""
+    m0 = 0.0
+    m1 = 0.0
+    for i in range(6):
+        for j in range(0, 6, 2):
+            m0 = max(m0, abs(X[i, j]))
+            m1 = max(m1, abs(X[i, j + 1]))
+    return max(m0, m1)
 
 
 @njit(cache=True)
@@ -500,7 +500,7 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
     state[1] = 0
     state[2] = 0
     for it in range(1, maxiter + 1):
-        _care_residual(A, S, Q, P, R, SP, PSP, XT)
+        res = _care_residual(A, S, Q, P, R, SP, PSP, XT)
         if refactor:
             for i in range(6):
                 for j in range(6):
@@ -518,14 +518,16 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
                 b[idx[i, j]] = -R[i, j]
         _apply_inv_t(LiT, b, y)
         step = 0.0
+        tot = 0.0
         for a in range(_NU):
-            if not np.isfinite(b[a]):
-                state[0] = 0
-                state[1] = it
-                return NOT_CONVERGED
-            if abs(b[a]) > step:
-                step = abs(b[a])
-        step /= max(_maxabs(P), 1e-300)
+            step = max(step, abs(b[a]))
+            tot += b[a]  # not finite if any entry is not
+        if not np.isfinite(tot):
+            state[0] = 0
+            state[1] = it
+            return NOT_CONVERGED
+        pmax = max(_maxabs(P), 1e-300)
+        step /= pmax
         if prev < np.inf:
             # linear (chord) convergence at the observed ratio: the error left after
             # P_k + D_k is about ratio / (1 - ratio) |D_k|
@@ -537,7 +539,7 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
         if done:
             # certificate at P_k, where R and SP were computed (before the update)
             status = _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state,
-                             blk[B_W], vec[V_B2], blk[B_X], Lc, LiT)
+                             blk[B_W], vec[V_B2], blk[B_X], Lc, LiT, res, pmax)
         for i in range(6):
             for j in range(i, 6):
                 P[i, j] += b[idx[i, j]]
@@ -559,7 +561,7 @@ def newton_care(A, S, Q, P, L, piv, state, tol, maxiter, rtol_res, blk, l2, vec)
 
 @njit(cache=True)
 def _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state, W, b, X, Lc,
-            LiT) -> int:
+            LiT, res, scale) -> int:
     r"""Residual, definiteness and stabilisation checks at the last iterate ``P_k``.
 
     Called with ``R = R(P_k)``, ``SP = S P_k`` and ``PSP = P_k S P_k`` when the Newton
@@ -576,9 +578,8 @@ def _accept(A, S, Q, P, R, SP, PSP, Ac, L, piv, rtol_res, idx, state, W, b, X, L
 
     ``W, b, X, Lc, LiT``: scratch ((6, 6), (21,), (6, 6), (6, 6), (21, 21); no
     allocation); a renewed factorisation also renews ``LiT`` (:func:`_lu_inverse_t`).
+    ``res = max|R|`` and ``scale = max(max|P_k|, 1e-300)`` as the caller computed them.
     """
-    res = _maxabs(R)
-    scale = max(_maxabs(P), 1e-300)
     ref = _maxabs(Q) + 2.0 * _maxabs(A) * scale + _maxabs(S) * scale * scale
     if not res <= rtol_res * max(ref, 1e-300) * 6.0:
         return RESIDUAL
