@@ -43,6 +43,12 @@ Kernels
     ``u = -K e`` with the heading error wrapped to (-pi, pi], optional clipping.
 :func:`rk4`
     ``substeps`` classical RK4 steps with ``u`` held (zero-order hold).
+:func:`hkf_update`, :func:`hkf_predict`
+    The H-infinity KF's measurement and time update (eqs. (64)-(65), exact ZOH);
+    :func:`hkf_api_update` / :func:`hkf_api_predict` / :func:`hkf_step_packed` are
+    their single-filter entries on one packed array.
+:func:`loop_serial`, :func:`loop_parallel`
+    The whole closed loop (sensor, filter, controller, clip, RK4) of ``N`` robots.
 :func:`batch_control`, :func:`batch_plant`
     The same kernels over ``N`` independent robots (``prange``; bit-identical to
     the one-robot kernels, see :mod:`omnihinf.batch`).
