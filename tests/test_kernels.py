@@ -323,3 +323,30 @@ def test_warm_newton_on_noisy_estimates_matches_cold_schur():
                                      method="schur")
             assert np.abs(c.P - P_cold).max() <= 1e-9 * np.abs(P_cold).max(), k
     assert iters / (r.t.size - 1) < 2.5
+
+
+def test_wheel_mask_fast_equals_numpy():
+    """A failed wheel (mask) on the compiled step gives the NumPy path's torques (that
+    wheel's exactly zero) along a closed-loop sequence, also when the mask is set
+    mid-run and when it is cleared again."""
+    m = OmniModel()
+    X, U = _states(1, seed=5)
+    xr = np.zeros(6)
+    cs = [HInfController(m, backend=b) for b in ("numba", "numpy")]
+    for c in cs:
+        c.reset()
+    x = X[0]
+    rng = np.random.default_rng(6)
+    for k in range(40):
+        if k == 10:
+            for c in cs:
+                c.set_wheel_mask([1, 1, 0, 1])
+        if k == 30:
+            for c in cs:
+                c.set_wheel_mask(None)
+        x = x + 1e-3 * rng.normal(size=6)
+        u = [c.step(k * 1e-3, x, xr) for c in cs]
+        np.testing.assert_allclose(u[0], u[1], rtol=1e-7, atol=1e-10)
+        if 10 <= k < 30:
+            assert u[0][2] == 0.0
+    assert cs[0].backend == "numba"

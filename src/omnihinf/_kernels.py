@@ -672,15 +672,19 @@ W_U = W_V + V_U * _NU
 #: factorisations, and the 3-entry Newton state (scratch).
 I_PIV, I_STATUS, I_ITERS, I_FACTORED, I_NFACT, I_STATE, I_END = 0, 21, 22, 23, 24, 25, 28
 #: Layout of the configuration vector ``cfg``.
-C_PAPER, C_SMOOTH, C_EPS, C_R, C_RHO, C_ULIM, C_TOL, C_MAXITER, C_RTOL, C_END = range(10)
+#: ``C_MASK``: four wheel weights (1 works, 0 failed) applied to the columns of ``B``.
+C_PAPER, C_SMOOTH, C_EPS, C_R, C_RHO, C_ULIM, C_TOL, C_MAXITER, C_RTOL, C_MASK = range(10)
+C_END = C_MASK + 4
 
 
 def make_config(paper: bool, smooth: bool, eps: float, r: float, rho: float,
                 ulim: float = np.inf, tol: float = 1e-11, maxiter: int = 12,
-                rtol_res: float = 1e-8) -> np.ndarray:
-    """The ``cfg`` vector of :func:`hinf_step` (see ``C_*`` for the layout)."""
+                rtol_res: float = 1e-8, mask=None) -> np.ndarray:
+    """The ``cfg`` vector of :func:`hinf_step` (see ``C_*`` for the layout); ``mask``:
+    the wheels' 0/1 weights (default all working)."""
+    m = np.ones(4) if mask is None else np.asarray(mask, dtype=float)
     return np.array([float(paper), float(smooth), eps, r, rho, ulim, tol, float(maxiter),
-                     rtol_res])
+                     rtol_res, *m])
 
 
 def make_workspace(n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -709,7 +713,8 @@ def ctrl_regions(work):
 def hinf_step(x, xref, ulast, p, cfg, Q, work, iwork) -> int:
     r"""One control step of the H-infinity controller (outputs written into ``work``).
 
-    1. ``A, B`` of eqs. (32)-(33) at ``(x, u_last)``;
+    1. ``A, B`` of eqs. (32)-(33) at ``(x, u_last)``, ``B``'s columns weighted by the
+       wheel mask ``cfg[C_MASK:]``;
     2. warm-started Newton-Kleinman (:func:`newton_care`) from the ``P`` held in
        ``work`` on
 
@@ -765,6 +770,11 @@ def hinf_core(x, xref, ulast, p, cfg, Q, blk, l2, vec, iwork) -> int:
     paper = cfg[C_PAPER] != 0.0
     smooth = cfg[C_SMOOTH] != 0.0
     linearise(x, ulast, p, paper, smooth, cfg[C_EPS], A, B)
+    for j in range(4):  # a failed wheel's column of B (fault-aware control)
+        mj = cfg[C_MASK + j]
+        if mj != 1.0:
+            for i in range(6):
+                B[i, j] *= mj
     if iwork[I_FACTORED] < 0:
         iwork[I_STATUS] = NO_START
         iwork[I_ITERS] = 0

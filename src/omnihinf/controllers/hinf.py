@@ -178,20 +178,23 @@ class HInfController:
     def set_wheel_mask(self, mask) -> None:
         """Declare failed wheels: ``mask[i] = 0`` removes wheel ``i + 1`` (column ``i`` of
         ``B`` is zeroed in the linearisation, so the Riccati equation and the gain use
-        the remaining wheels). ``None`` or all ones: every wheel works. With a mask the
-        step runs on the NumPy reference path (the compiled kernel has no mask)."""
+        the remaining wheels). ``None`` or all ones: every wheel works. The compiled
+        step applies the same mask (``cfg[C_MASK:]`` of :func:`omnihinf._kernels.hinf_core`)."""
         if mask is None:
-            self.wheel_mask = None
-            return
-        m = np.asarray(mask, dtype=float)
-        if m.shape != (4,) or not np.all((m == 0.0) | (m == 1.0)) or m.sum() < 3:
-            raise ConfigError(f"wheel_mask: expected four 0/1 entries with at least three "
-                              f"ones, got {mask!r}")
-        self.wheel_mask = None if m.min() == 1.0 else m
+            m = None
+        else:
+            m = np.asarray(mask, dtype=float)
+            if m.shape != (4,) or not np.all((m == 0.0) | (m == 1.0)) or m.sum() < 3:
+                raise ConfigError(f"wheel_mask: expected four 0/1 entries with at least "
+                                  f"three ones, got {mask!r}")
+        self.wheel_mask = None if m is None or m.min() == 1.0 else m
+        if self.backend == "numba" and getattr(self, "_cfg", None) is not None:
+            self._cfg[_kernels.C_MASK:_kernels.C_MASK + 4] = (
+                1.0 if self.wheel_mask is None else self.wheel_mask)
 
     def gain(self, x_hat) -> np.ndarray:
         """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
-        if self.backend == "numba" and self.wheel_mask is None:
+        if self.backend == "numba":
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
             self._fast_solve(x_hat, x_hat, np.inf)
             return self.K
@@ -213,7 +216,7 @@ class HInfController:
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
         """One control step; returns the motor torques (N m), shape ``(4,)``."""
-        if self.backend == "numba" and self.wheel_mask is None:
+        if self.backend == "numba":
             return self._fast_step(x_hat, x_ref, dx_ref)
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
@@ -248,7 +251,8 @@ class HInfController:
         # cfg, p, Q and the workspace in one packed array (fewer arguments to dispatch);
         # _cfg, _p, _Q and _work are views into it
         pk = _kernels.make_packed(_kernels.param_vector(self.lin_model.params),
-                                  _kernels.make_config(paper, smooth, eps, w.r, w.rho), w.Q)
+                                  _kernels.make_config(paper, smooth, eps, w.r, w.rho,
+                                                       mask=self.wheel_mask), w.Q)
         self._pk = pk
         self._cfg = pk[_kernels.PK_CFG:_kernels.PK_P]
         self._p = pk[_kernels.PK_P:_kernels.PK_W]
