@@ -769,7 +769,10 @@ def hinf_core(x, xref, ulast, p, cfg, Q, blk, l2, vec, iwork) -> int:
     P, A, B, K, S, P0 = blk[B_P], blk[B_A], blk[B_B], blk[B_K], blk[B_S], blk[B_P0]
     paper = cfg[C_PAPER] != 0.0
     smooth = cfg[C_SMOOTH] != 0.0
-    linearise(x, ulast, p, paper, smooth, cfg[C_EPS], A, B)
+    if not paper and not smooth:  # literal flags: a specialised copy (see _robot_steps)
+        linearise(x, ulast, p, False, False, cfg[C_EPS], A, B)
+    else:
+        linearise(x, ulast, p, paper, smooth, cfg[C_EPS], A, B)
     for j in range(4):  # a failed wheel's column of B (fault-aware control)
         mj = cfg[C_MASK + j]
         if mj != 1.0:
@@ -1210,8 +1213,12 @@ def hkf_predict_core(fb, f7, fw, fcb, fc, u, fi) -> None:
     dt = fc[G_DT]
     for i in range(6):
         zero[i] = 0.0
-    linearise(x, u, pv, paper, smooth, eps, A, Bm)
-    dynamics(x, u, pv, paper, smooth, eps, zero, xd)
+    if not paper and not smooth:  # literal flags: a specialised copy (see _robot_steps)
+        linearise(x, u, pv, False, False, eps, A, Bm)
+        dynamics(x, u, pv, False, False, eps, zero, xd)
+    else:
+        linearise(x, u, pv, paper, smooth, eps, A, Bm)
+        dynamics(x, u, pv, paper, smooth, eps, zero, xd)
     if fc[G_ZOH] != 0.0:
         norm = 0.0
         for j in range(7):
@@ -1399,6 +1406,7 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
     store_all = opts[O_STORE_ALL] != 0
     timing = opts[O_TIMING] != 0
     substeps = opts[O_SUBSTEPS]
+    default_plant = (not paper) and (not smooth) and substeps == 4
     if not has_dist:
         for i in range(6):
             ext[i] = Ext0[n, i]
@@ -1465,7 +1473,13 @@ def _robot_steps(n, k_end, k_noise, opts, dt, X, XH, Ulast, Xref, Pc, Cfg, Qs, W
             ext[3] = (Dist[n, 1] * DNoise[n, j, 1]) / mass
             ext[4] = 0.0
             ext[5] = (Dist[n, 2] * DNoise[n, j, 2]) / inertia
-        rk4_ws(x, ul, pp, paper, smooth, eps, ext, dt, substeps, xn, rkw)
+        if default_plant:
+            # the default plant (rigid form, sign friction, 4 substeps) with literal
+            # flags: the compiler specialises the inlined RK4 and dynamics (measured
+            # ~20 % of the whole step); the same arithmetic, bit for bit
+            rk4_ws(x, ul, pp, False, False, eps, ext, dt, 4, xn, rkw)
+        else:
+            rk4_ws(x, ul, pp, paper, smooth, eps, ext, dt, substeps, xn, rkw)
         finite = True
         for i in range(6):
             x[i] = xn[i]
