@@ -72,15 +72,17 @@ def bench_controller(quick: bool = False) -> dict:
 
 
 def bench_filter() -> dict:
-    """H-infinity KF predict+update vs filterpy's HInfinityFilter (6 states, 3 outputs)."""
+    """H-infinity KF predict+update vs filterpy's HInfinityFilter (6 states, 3 outputs).
+
+    The three filters (our kernel call, our public API, filterpy) advance together,
+    one period of each in turn, every period timed on its own: a change of machine
+    speed during the run then hits all three alike and the ratios stay honest."""
     import numpy as np
 
     from .model import OmniModel
 
     out: dict = {}
     X, _, U = _states(1.0)
-    from .sensors import C
-
     try:
         from .estimators import make_estimator
     except ImportError as exc:
@@ -88,26 +90,48 @@ def bench_filter() -> dict:
     f = make_estimator("hinf", OmniModel(), 1e-3)
     f.reset(X[0])
     rng = np.random.default_rng(0)
-    Y = X[:, [0, 2, 4]] + 1e-3 * rng.standard_normal((len(X), 3))
+    Y = np.ascontiguousarray(X[:, [0, 2, 4]] + 1e-3 * rng.standard_normal((len(X), 3)))
+    U = np.ascontiguousarray(U)
+    steps = {"omnihinf_api": lambda k: (f.update(Y[k]), f.predict(U[k]))}
+    kern = _filter_kernel(f)
+    if kern is not None:
+        steps["omnihinf"] = kern(Y, U)
+    hf = _filterpy_filter(X, U)
+    if hf is not None:
+        Uc, Yc = U.reshape(-1, 4, 1).copy(), Y.reshape(-1, 3, 1).copy()
+        steps["filterpy"] = lambda k: (hf.predict(Uc[k]), hf.update(Yc[k]))
+    else:
+        out["filterpy"] = None
+        out["filterpy_reason"] = "filterpy not installed (pip install 'omnihinf[filterpy]')"
     perf = time.perf_counter
-    ts = []
+    ts: dict = {name: [] for name in steps}
     for k in range(len(X)):
-        t0 = perf()
-        f.update(Y[k])
-        f.predict(U[k])
-        ts.append(perf() - t0)
-    out["omnihinf_api"] = _pct(ts[20:])
+        for name, step in steps.items():
+            t0 = perf()
+            step(k)
+            ts[name].append(perf() - t0)
+    for name, t in ts.items():
+        out[name] = _pct(t[20:])
     out["omnihinf_api"]["backend"] = getattr(f, "backend", "?")
-    out["omnihinf"] = _filter_kernel(f, X, Y, U)
-    if out["omnihinf"] is None:
+    if "omnihinf" in out:
+        out["omnihinf"]["backend"] = "numba kernel (hkf_step_packed)"
+    else:
         out["omnihinf"] = out["omnihinf_api"]
+    out["interleaved"] = True
+    return out
+
+
+def _filterpy_filter(X, U):
+    """filterpy's HInfinityFilter on the model linearised at the first state, or None."""
+    import numpy as np
+
     try:
         from filterpy.hinfinity import HInfinityFilter
     except ImportError:
-        out["filterpy"] = None
-        out["filterpy_reason"] = "filterpy not installed (pip install 'omnihinf[filterpy]')"
-        return out
+        return None
     from .linearisation import linearise
+    from .model import OmniModel
+    from .sensors import C
 
     A, B = linearise(OmniModel(), X[0], U[0])
     hf = HInfinityFilter(dim_x=6, dim_z=3, dim_u=4, gamma=0.01)
@@ -118,49 +142,38 @@ def bench_filter() -> dict:
     hf.R = np.eye(3) * 1e-6
     hf.Q = np.eye(6) * 1e-8
     hf.x = X[0].reshape(6, 1).copy()
-    ts = []
-    for k in range(len(X)):
-        t0 = perf()
-        hf.predict(U[k].reshape(4, 1))
-        hf.update(Y[k].reshape(3, 1))
-        ts.append(perf() - t0)
-    out["filterpy"] = _pct(ts[20:])
-    return out
+    return hf
 
 
-def _filter_kernel(f, X, Y, U) -> dict | None:
-    """The compiled loop's filter period (:func:`omnihinf._kernels.hkf_step_packed`:
-    update + predict in one kernel call) on the same data, timed per call from Python."""
-    import numpy as np
-
+def _filter_kernel(f):
+    """A step function ``(Y, U) -> step(k)`` of the compiled loop's filter period
+    (:func:`omnihinf._kernels.hkf_step_packed`: update + predict in one kernel call)
+    started from filter ``f``'s state, or None without numba / for a filter the kernel
+    does not run."""
     from . import _kernels as K
 
     if not K.HAVE_NUMBA:
         return None
+    import numpy as np
+
     from .batch import _filter_config, _filter_eligible, _filter_load, _Loop
 
     if not _filter_eligible(f):
         return None
-    f.reset(X[0])
     lp = _Loop(1, 1, np.zeros((1, 6)), False, False, False, 4, f.dt)
     _filter_load(lp, 0, f)
     fp = K.make_filter_packed(_filter_config(f))
     fp[:K.FP_C] = lp.FW[0]
     fi = lp.FI[0]
-    Y = np.ascontiguousarray(Y)
-    U = np.ascontiguousarray(U)
-    step = K.hkf_step_packed
-    step(fp, Y[0], U[0], fi)  # compile / load
-    perf = time.perf_counter
-    ts = []
-    for k in range(len(X)):
-        y, u = Y[k], U[k]
-        t0 = perf()
-        step(fp, y, u, fi)
-        ts.append(perf() - t0)
-    out = _pct(ts[20:])
-    out["backend"] = "numba kernel (hkf_step_packed)"
-    return out
+    kstep = K.hkf_step_packed
+
+    def make(Y, U):
+        kstep(fp.copy(), Y[0], U[0], fi.copy())  # compile / load
+
+        def step(k):
+            kstep(fp, Y[k], U[k], fi)
+        return step
+    return make
 
 
 def bench_closed_loop(seconds: float = 2.0) -> dict:
