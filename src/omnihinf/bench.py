@@ -133,8 +133,13 @@ def _filterpy_filter(X, U):
     from .model import OmniModel
     from .sensors import C
 
+    import warnings
+
     A, B = linearise(OmniModel(), X[0], U[0])
-    hf = HInfinityFilter(dim_x=6, dim_z=3, dim_u=4, gamma=0.01)
+    with warnings.catch_warnings():  # its author marks it incorrect; timed only
+        warnings.filterwarnings("ignore", "This code is likely incorrect",
+                                DeprecationWarning)
+        hf = HInfinityFilter(dim_x=6, dim_z=3, dim_u=4, gamma=0.01)
     hf.F = np.eye(6) + 1e-3 * A
     hf.B = 1e-3 * B
     hf.H = C.copy()
