@@ -129,11 +129,11 @@ def _filterpy_filter(X, U):
         from filterpy.hinfinity import HInfinityFilter
     except ImportError:
         return None
+    import warnings
+
     from .linearisation import linearise
     from .model import OmniModel
     from .sensors import C
-
-    import warnings
 
     A, B = linearise(OmniModel(), X[0], U[0])
     with warnings.catch_warnings():  # its author marks it incorrect; timed only
