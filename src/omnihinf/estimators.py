@@ -108,10 +108,19 @@ def expm_small(M: np.ndarray) -> np.ndarray:
     After scaling ``M / 2^s`` to 1-norm <= 0.5 the truncation error is below
     ``0.5^13 / 13! ~ 2e-14`` (relative); the series stops early once a term is below
     1e-18 (at ``dt = 1 ms`` the 7x7 ZOH matrix has norm ~1e-3, so 5 terms suffice).
+    Written in loops numba can compile: the numba backend runs this same function.
     """
     n = M.shape[0]
-    norm = float(np.max(np.sum(np.abs(M), axis=0)))
-    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    norm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(n):
+            col += abs(M[i, j])
+        norm = max(norm, col)
+    s = 0
+    while norm > 0.5:
+        norm *= 0.5
+        s += 1
     X = M / (2.0**s)
     E = np.eye(n)
     term = np.eye(n)
@@ -745,31 +754,6 @@ def _py_sig(v, tanh_law, eps):
     return float(np.sign(v)), 0.0
 
 
-def _py_expm(Mx):
-    n = Mx.shape[0]
-    norm = 0.0
-    for j in range(n):
-        col = 0.0
-        for i in range(n):
-            col += abs(Mx[i, j])
-        norm = max(norm, col)
-    s = 0
-    while norm > 0.5:
-        norm *= 0.5
-        s += 1
-    X = Mx / (2.0**s)
-    E = np.eye(n)
-    term = np.eye(n)
-    for k in range(1, _TAYLOR_ORDER + 1):
-        term = term @ X / k
-        E = E + term
-        if np.max(np.abs(term)) < 1e-18:
-            break
-    for _ in range(s):
-        E = E @ E
-    return E
-
-
 def _py_theta_bound(P, W, CtRiC):
     Mi = np.linalg.inv(P) + CtRiC
     L = np.linalg.cholesky(0.5 * (Mi + Mi.T))
@@ -883,14 +867,14 @@ def _k_predict(x, u, P, Q, pv, dt, zoh, extended, substeps):
 
 
 _k_sig = _py_sig
-_k_expm = _py_expm
+_k_expm = expm_small
 
 if _HAVE_NUMBA:  # pragma: no cover - compiled
     # module-level functions (no closures), so that numba's on-disk cache works; the
     # globals are rebound before the first (lazy) compilation
     _jit = _nb.njit(cache=True)
     _k_sig = _jit(_py_sig)
-    _k_expm = _jit(_py_expm)
+    _k_expm = _jit(expm_small)
     _k_fA = _jit(_k_fA)
     _k_predict = _jit(_k_predict)
     _nb_predict = _k_predict
