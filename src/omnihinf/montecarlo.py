@@ -39,19 +39,20 @@ VARIED = ("M", "J", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw")
 PERCENTILES = (50, 90, 99, 100)
 
 
-def draw_params(nominal: RobotParams, spread: float, seed: int, i: int) -> RobotParams:
-    """Robot ``i``'s plant parameters: each of :data:`VARIED` times ``1 + spread * U``,
-    ``U`` uniform on [-1, 1] from ``default_rng([seed, i])`` (first eight draws)."""
+def robot_draws(nominal: RobotParams, spread: float, seed: int,
+                i: int) -> tuple[RobotParams, int]:
+    """Robot ``i``'s plant parameters and sensor-noise seed, from its own generator
+    ``default_rng([seed, i])``: each of :data:`VARIED` times ``1 + spread * U`` with the
+    first eight draws ``U`` uniform on [-1, 1], then the seed (the ninth draw)."""
     rng = np.random.default_rng([seed, i])
     f = 1.0 + spread * rng.uniform(-1.0, 1.0, len(VARIED))
-    return nominal.replace(**{k: getattr(nominal, k) * float(v) for k, v in zip(VARIED, f)})
+    p = nominal.replace(**{k: getattr(nominal, k) * float(v) for k, v in zip(VARIED, f)})
+    return p, int(rng.integers(0, 2**31 - 1))
 
 
-def sensor_seed(seed: int, i: int) -> int:
-    """Robot ``i``'s sensor-noise seed (the ninth draw of its generator)."""
-    rng = np.random.default_rng([seed, i])
-    rng.uniform(-1.0, 1.0, len(VARIED))
-    return int(rng.integers(0, 2**31 - 1))
+def draw_params(nominal: RobotParams, spread: float, seed: int, i: int) -> RobotParams:
+    """Robot ``i``'s plant parameters (see :func:`robot_draws`)."""
+    return robot_draws(nominal, spread, seed, i)[0]
 
 
 def check_inputs(robots: int, spread: float, chunk: int, duration: float | None,
@@ -75,12 +76,11 @@ def _chunk_rows(ref, nominal: RobotParams, lo: int, hi: int, seed: int, spread: 
     """Run robots ``lo..hi-1`` in one batch; their CSV rows."""
     from .batch import simulate_batch
 
-    params = [draw_params(nominal, spread, seed, i) for i in range(lo, hi)]
+    params, seeds = zip(*(robot_draws(nominal, spread, seed, i) for i in range(lo, hi)))
     plants = [OmniModel(p) for p in params]
     kw = {}
     if estimator == "hinf":
-        kw = {"estimator": "hinf",
-              "sensor_seeds": [sensor_seed(seed, i) for i in range(lo, hi)]}
+        kw = {"estimator": "hinf", "sensor_seeds": list(seeds)}
     res = simulate_batch(ref, plants, OmniModel(nominal), dt=dt, duration=duration,
                          store=False, on_diverge="record", **kw)
     rows = []
