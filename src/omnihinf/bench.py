@@ -93,9 +93,9 @@ def bench_filter() -> dict:
     Y = np.ascontiguousarray(X[:, [0, 2, 4]] + 1e-3 * rng.standard_normal((len(X), 3)))
     U = np.ascontiguousarray(U)
     steps = {"omnihinf_api": lambda k: (f.update(Y[k]), f.predict(U[k]))}
-    kern = _filter_kernel(f)
+    kern = _filter_kernel(f, Y, U)
     if kern is not None:
-        steps["omnihinf"] = kern(Y, U)
+        steps["omnihinf"] = kern
     hf = _filterpy_filter(X, U)
     if hf is not None:
         Uc, Yc = U.reshape(-1, 4, 1).copy(), Y.reshape(-1, 3, 1).copy()
@@ -150,11 +150,11 @@ def _filterpy_filter(X, U):
     return hf
 
 
-def _filter_kernel(f):
-    """A step function ``(Y, U) -> step(k)`` of the compiled loop's filter period
-    (:func:`omnihinf._kernels.hkf_step_packed`: update + predict in one kernel call)
-    started from filter ``f``'s state, or None without numba / for a filter the kernel
-    does not run."""
+def _filter_kernel(f, Y, U):
+    """``step(k)``: one period of the compiled loop's filter
+    (:func:`omnihinf._kernels.hkf_step_packed`: update with ``Y[k]`` + predict with
+    ``U[k]`` in one kernel call) started from filter ``f``'s state, or None without
+    numba / for a filter the kernel does not run."""
     from . import _kernels as K
 
     if not K.HAVE_NUMBA:
@@ -171,14 +171,11 @@ def _filter_kernel(f):
     fp[:K.FP_C] = lp.FW[0]
     fi = lp.FI[0]
     kstep = K.hkf_step_packed
+    kstep(fp.copy(), Y[0], U[0], fi.copy())  # compile / load
 
-    def make(Y, U):
-        kstep(fp.copy(), Y[0], U[0], fi.copy())  # compile / load
-
-        def step(k):
-            kstep(fp, Y[k], U[k], fi)
-        return step
-    return make
+    def step(k):
+        kstep(fp, Y[k], U[k], fi)
+    return step
 
 
 def bench_closed_loop(seconds: float = 2.0) -> dict:
