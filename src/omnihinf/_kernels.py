@@ -1571,13 +1571,10 @@ def hkf_api_update(fp, y, fi) -> int:
         return 1
     if inf:
         return 2
-    fw = fp[:FP_C]
-    fc = fp[FP_C:FP_END]
     for i in range(6):
-        fw[F_XPRI + i] = fw[F_X + i]
+        fp[F_XPRI + i] = fp[F_X + i]
     red = fi[FI_RED]
-    fb, _f7, fK, fcb = filter_regions(fw, fc)
-    hkf_update_core(fb, fK, fw, fcb, fc, y, fi)
+    hkf_update(fp[:FP_C], fp[FP_C:FP_END], y, fi)
     return 3 if fi[FI_RED] != red else 0
 
 
@@ -1585,7 +1582,4 @@ def hkf_api_update(fp, y, fi) -> int:
 def hkf_api_predict(fp, u, fi) -> None:
     """:func:`hkf_predict` on a packed filter array for
     :meth:`omnihinf.estimators.HInfKalmanFilter.predict`."""
-    fw = fp[:FP_C]
-    fc = fp[FP_C:FP_END]
-    fb, f7, _fK, fcb = filter_regions(fw, fc)
-    hkf_predict_core(fb, f7, fw, fcb, fc, u, fi)
+    hkf_predict(fp[:FP_C], fp[FP_C:FP_END], u, fi)
