@@ -56,6 +56,31 @@ def friendly_errors(fn):
     return wrapper
 
 
+def stoppable(fn):
+    """Ctrl-C (``SIGINT``) and ``SIGTERM`` stop a study command promptly: its worker
+    processes are stopped, the results already written are kept, one line on stderr and
+    exit status ``128 + signal number`` (:mod:`omnihinf.workers`)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from .workers import exit_status, remove_partial, stop_signals
+
+        try:
+            with stop_signals():
+                return fn(*args, **kwargs)
+        except KeyboardInterrupt as exc:
+            out = kwargs.get("out")
+            if out:
+                remove_partial(out)
+            where = f" in {out}/" if out else ""
+            err_console.print(f"interrupted: the results already finished are kept{where}; "
+                              "run the same command again to resume", markup=False,
+                              highlight=False, soft_wrap=True)
+            sys.exit(exit_status(exc))
+
+    return wrapper
+
+
 def _one_line(exc: click.ClickException) -> str:
     """click's message of a usage error, on one line (``--opt: message``)."""
     msg = exc.format_message() if isinstance(exc, click.BadParameter) else exc.message
@@ -271,6 +296,7 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
 @click.option("--duration", type=float, default=None, hidden=True,
               help="Shorten every case to this many seconds (tests).")
 @fault_options
+@stoppable
 @friendly_errors
 def reproduce(out, seed, no_plots, jobs=None, duration=None, **fault_kw) -> None:
     """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
@@ -315,6 +341,7 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None, **fault_kw) -> None
 @click.option("--ipopt-scenarios", default="nominal", show_default=True,
               help="Scenarios in which nmpc-ipopt runs ('all' for every one).")
 @fault_options
+@stoppable
 @friendly_errors
 def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenarios,
             **fault_kw) -> None:
@@ -364,6 +391,7 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
               help="TOML file with the nominal robot parameters.")
 @click.option("--out", type=click.Path(file_okay=False), default="montecarlo",
               show_default=True)
+@stoppable
 @friendly_errors
 def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_file,
                out) -> None:

@@ -78,7 +78,7 @@ import numpy as np
 
 from .controllers import CONTROLLERS
 from .errors import ConfigError, OmniHinfError
-from .io import atomic_write_json, atomic_write_text
+from .io import atomic_savefig, atomic_write_json, atomic_write_text
 from .metrics import compute_metrics
 from .model import OmniModel
 from .params import RobotParams
@@ -592,7 +592,7 @@ def _save_chart(plt, fig, ax, path: Path) -> Path:
     """Grid, layout, write at 120 dpi, close; returns ``path``."""
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    atomic_savefig(fig, path, dpi=120)
     plt.close(fig)
     return path
 

@@ -12,6 +12,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from .io import atomic_savefig  # noqa: E402
+
 REF, REAL, EST = "tab:red", "tab:blue", "tab:green"
 
 
@@ -29,7 +31,7 @@ def plot_xy(res, path: str | Path, title: str = "", show_estimate: bool = True) 
     ax.legend(loc="best", fontsize=8)
     ax.set_title(title or f"{res.info.get('reference', '')}: xy tracking")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -49,7 +51,7 @@ def plot_states(res, path: str | Path, title: str = "") -> None:
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(title or f"{res.info.get('reference', '')}: states")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -64,7 +66,7 @@ def plot_inputs(res, path: str | Path, title: str = "") -> None:
     ax.legend(loc="best", fontsize=8, ncol=4)
     ax.set_title(title or f"{res.info.get('reference', '')}: control inputs")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
 
 

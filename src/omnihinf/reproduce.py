@@ -34,7 +34,7 @@ import json
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import replace
 from pathlib import Path
 
@@ -55,6 +55,7 @@ from .metrics import compute_metrics
 from .model import OmniModel
 from .params import RobotParams
 from .trajectories import PATHS, SETPOINTS
+from .workers import WorkerPool
 
 #: Paper, Table 1 (RMSE of x1..x6 per path), as printed.
 PAPER_TABLE1 = {
@@ -281,7 +282,7 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
             if progress:
                 progress(item[0], len(summary), total)
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        with WorkerPool(jobs) as pool:  # workers exit with this process
             futs = {pool.submit(_run_case, *item): item[0] for item in todo}
             for fut in as_completed(futs):
                 name = futs[fut]
