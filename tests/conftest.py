@@ -8,7 +8,7 @@ def _has(mod: str) -> bool:
 
 
 OPTIONAL = {"control": "slycot", "nmpc": "casadi", "mujoco": "mujoco", "numba": "numba",
-            "filterpy": "filterpy"}
+            "filterpy": "filterpy", "gym": "gymnasium"}
 
 
 def pytest_collection_modifyitems(config, items):
