@@ -21,11 +21,13 @@ Options beyond the paper (all off by default, so the default is the faithful law
 When a Riccati solve fails, the last good ``P`` is reused and the event counted in
 ``stats.fallbacks``.
 
-Backends (``backend=``): ``"numba"`` runs the whole step (linearisation, warm-started
-Newton-Kleinman, gain) in one compiled kernel (:func:`omnihinf._kernels.hinf_step_packed`),
-with the Schur cold solve as its fallback; ``"numpy"`` is the readable reference
-path; ``"auto"`` (default) picks ``"numba"`` when numba is importable and
-``method="newton"``.
+Backends (``backend=``): ``"c"`` runs the whole step (linearisation, warm-started
+Newton-Kleinman, its LAPACK-free cold solve, gain, clip) in the compiled core
+(:mod:`omnihinf.core`, ``oh_ctrl_step``); ``"numpy"`` is the readable reference path;
+``"auto"`` (default) picks ``"c"`` when the core is built and ``method="newton"``.
+On both backends the public attributes (``weights``, ``P``, ``K``, ``u_last``,
+``wheel_mask``) are the controller's state: reading them reads the core's, setting
+them takes effect at the next step.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import _kernels
+from .. import core as _c
 from ..angles import state_error
 from ..errors import ConfigError, RiccatiError
 from ..linearisation import linearise
@@ -46,7 +48,6 @@ from ..tuning import HInfWeights, check_bandwidth, tune
 
 ACCEL_ROWS = (1, 3, 5)
 _F64 = np.dtype(np.float64)
-_C_ULIM = _kernels.C_ULIM
 
 
 @dataclass
@@ -92,9 +93,9 @@ class HInfController:
         Options beyond the paper (see the module docstring).
     smooth_friction : bool
         Linearise the Coulomb terms through ``tanh`` instead of ``sign``.
-    backend : {"auto", "numba", "numpy"}
-        Implementation of the step (module docstring); ``"numba"`` needs
-        ``method="newton"`` and the ``fast`` extra.
+    backend : {"auto", "c", "numpy"}
+        Implementation of the step (module docstring); ``"c"`` needs
+        ``method="newton"`` and the compiled core.
     """
 
     name = "hinf"
@@ -116,70 +117,102 @@ class HInfController:
         self.model = model if model is not None else OmniModel()
         self.lin_model = self.model.smooth() if smooth_friction else self.model
         self.dt = dt
-        self.weights = (weights if weights is not None
-                        else tune(self.model.params, dt, self.model.form))
         self.method = method
         self.feedforward = feedforward
         self.saturate = saturate
         if feedforward:
             self.name = "hinf-ff"
+        self.backend = resolve_backend(backend, method)
+        self._cb = _c.CtrlBuffer() if self.backend == "c" else None
+        self.weights = (weights if weights is not None
+                        else tune(self.model.params, dt, self.model.form))
         if weights is not None:
             check_rho(self.model, self.weights)
             check_bandwidth(self.model, self.weights, dt)
-        self.backend = resolve_backend(backend, method)
         self.reset()
 
-    # P and K: plain attributes for the numpy path; the numba step leaves them in its
-    # workspace and copies them out on first read (one step's pair at a time)
-    _P = None
-    _K = None
-    _pk_pending = False
+    # ---------------------------------------------------------------- state
+    @property
+    def weights(self) -> HInfWeights:
+        """``Q``, ``r``, ``rho`` in use; assigning new weights takes effect at the next
+        step (on the C backend they are written into the core's configuration)."""
+        return self._weights
+
+    @weights.setter
+    def weights(self, value: HInfWeights) -> None:
+        self._weights = value
+        if self._cb is not None:
+            self._cb.configure(self.lin_model, value.Q, value.r, value.rho, self._ulim())
+
+    def _ulim(self) -> float:
+        """The clip the core applies: ``u_max`` when saturating without feed-forward
+        (with feed-forward the clip comes after the feed-forward, in Python)."""
+        return self.model.params.u_max if (self.saturate and not self.feedforward) \
+            else np.inf
 
     @property
     def P(self):
         """Last Riccati solution ``P`` (6, 6) (``None`` before the first step)."""
-        if self._pk_pending:
-            self._load_pk()
+        if self._cb is not None:
+            return None if int(self._cb.factored) < 0 else self._cb.P.copy()
         return self._P
 
     @P.setter
     def P(self, value) -> None:
-        if self._pk_pending:
-            self._load_pk()
+        if self._cb is not None:
+            if value is None:
+                self._cb.factored[()] = -1
+            else:
+                self._cb.P[:] = np.asarray(value, dtype=float)
+                self._cb.factored[()] = 0
+            return
         self._P = value
 
     @property
     def K(self):
         """Last gain ``K = (1/r) B'P`` (4, 6) (``None`` before the first step)."""
-        if self._pk_pending:
-            self._load_pk()
+        if self._cb is not None:
+            return None if int(self._cb.factored) < 0 else self._cb.K.copy()
         return self._K
 
     @K.setter
     def K(self, value) -> None:
-        if self._pk_pending:
-            self._load_pk()
+        if self._cb is not None:
+            if value is not None:
+                self._cb.K[:] = value
+            return
         self._K = value
 
-    def _load_pk(self) -> None:
-        self._pk_pending = False
-        self._P = self._vP.copy()
-        self._K = self._vK.copy()
+    @property
+    def u_last(self) -> np.ndarray:
+        """The last applied input (the next linearisation point), N m."""
+        if self._cb is not None:
+            return self._cb.u_last.copy()
+        return self._u_last
+
+    @u_last.setter
+    def u_last(self, value) -> None:
+        if self._cb is not None:
+            self._cb.u_last[:] = value
+        else:
+            self._u_last = np.asarray(value, dtype=float)
 
     def reset(self) -> None:
         """Forget the last input and the warm start."""
+        if self._cb is not None:
+            _c._core.ctrl_reset(self._cb.buf)
+            self._cb.set_ulim(self._ulim())
         self.u_last = np.zeros(4)
         self.P = None
         self.K = None
         self.stats = ControllerStats()
-        if self.backend == "numba":
-            self._fast_setup()
+        self._cold_seen = 0
 
     def set_wheel_mask(self, mask) -> None:
         """Declare failed wheels: ``mask[i] = 0`` removes wheel ``i + 1`` (column ``i`` of
         ``B`` is zeroed in the linearisation, so the Riccati equation and the gain use
-        the remaining wheels). ``None`` or all ones: every wheel works. The compiled
-        step applies the same mask (``cfg[C_MASK:]`` of :func:`omnihinf._kernels.hinf_core`)."""
+        the remaining wheels). ``None`` or all ones: every wheel works. The C step
+        applies the same mask (``cfg.mask`` of ``oh_ctrl``)."""
         if mask is None:
             m = None
         else:
@@ -188,16 +221,15 @@ class HInfController:
                 raise ConfigError(f"wheel_mask: expected four 0/1 entries with at least "
                                   f"three ones, got {mask!r}")
         self.wheel_mask = None if m is None or m.min() == 1.0 else m
-        if self.backend == "numba" and getattr(self, "_cfg", None) is not None:
-            self._cfg[_kernels.C_MASK:_kernels.C_MASK + 4] = (
-                1.0 if self.wheel_mask is None else self.wheel_mask)
+        if self._cb is not None:
+            self._cb.mask[:] = 1.0 if self.wheel_mask is None else self.wheel_mask
 
     def gain(self, x_hat) -> np.ndarray:
         """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
-        if self.backend == "numba":
+        if self._cb is not None:
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
-            self._fast_solve(x_hat, x_hat, np.inf)
-            return self.K
+            self._check(_c._core.ctrl_gain(self._cb.buf, x_hat), x_hat)
+            return self._cb.K.copy()
         w = self.weights
         A, B = linearise(self.lin_model, x_hat, self.u_last)
         if self.wheel_mask is not None:
@@ -216,8 +248,8 @@ class HInfController:
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
         """One control step; returns the motor torques (N m), shape ``(4,)``."""
-        if self.backend == "numba":
-            return self._fast_step(x_hat, x_ref, dx_ref)
+        if self._cb is not None:
+            return self._c_step(x_hat, x_ref, dx_ref)
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
         u = -K @ state_error(x_hat, x_ref)
@@ -242,78 +274,40 @@ class HInfController:
         """Tell the controller what the actuators applied (the next linearisation point)."""
         self.u_last = np.asarray(u, dtype=float)
 
-    # ------------------------------------------------------------ numba backend
-    # (additive: the compiled step of omnihinf._kernels; the numpy code above is the
-    # reference it is tested against)
-    def _fast_setup(self) -> None:
-        w = self.weights
-        paper, smooth, eps = _kernels.model_flags(self.lin_model)
-        # cfg, p, Q and the workspace in one packed array (fewer arguments to dispatch);
-        # _cfg, _p, _Q and _work are views into it
-        pk = _kernels.make_packed(_kernels.param_vector(self.lin_model.params),
-                                  _kernels.make_config(paper, smooth, eps, w.r, w.rho,
-                                                       mask=self.wheel_mask), w.Q)
-        self._pk = pk
-        self._cfg = pk[_kernels.PK_CFG:_kernels.PK_P]
-        self._p = pk[_kernels.PK_P:_kernels.PK_W]
-        q0 = _kernels.PK_W + _kernels.W_Q
-        self._Q = pk[q0:q0 + 36].reshape(6, 6)
-        self._work = pk[_kernels.PK_W:_kernels.PK_END]
-        self._ulim = self.model.params.u_max if (self.saturate and not self.feedforward) \
-            else np.inf
-        self._cfg[_C_ULIM] = self._ulim
-        self._iwork = _kernels.make_workspace()[1]
-        self._iwork[_kernels.I_FACTORED] = -1  # no warm start yet
-        self._v = _kernels.views(self._work)
-        self._vP, self._vK, self._vu = self._v["P"], self._v["K"], self._v["u"]
-
-    def _fast_solve(self, x_hat: np.ndarray, x_ref, ulim: float) -> np.ndarray:
-        """Compiled step; on a Newton failure the Schur cold solve, as the numpy path."""
-        # cfg[C_ULIM] holds self._ulim (set in _fast_setup): the kernel's clip only
-        # shapes the returned u, which gain() (ulim = inf) does not use
-        u_last = self.u_last
-        if not u_last.flags.c_contiguous:
-            u_last = np.ascontiguousarray(u_last)
-        st = _kernels.hinf_step_packed(x_hat, x_ref, u_last, self._pk, self._iwork)
+    # ------------------------------------------------------------ C backend
+    def _check(self, st: int, x_hat) -> None:
+        """Book-keeping of one core solve (the counters of the NumPy path)."""
+        cb = self._cb
         ns = self.stats.newton
         ns.calls += 1
-        if st >= 0:  # OK: st is the number of Newton iterations
-            ns.iterations += st
-            # P, K stay in the workspace until read (properties above); u is fresh
-            self._pk_pending = True
-            return self._vu.copy()
-        v = self._v
-        ns.fallbacks += 1
-        w = self.weights
-        A, B = v["A"].copy(), v["B"].copy()
-        try:
-            P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method="schur")
-        except (RiccatiError, np.linalg.LinAlgError) as exc:
-            if self.P is None:
-                raise RiccatiError(f"first Riccati solve failed: {exc}") from exc
+        if st == _c.ERR_NONFINITE:
+            raise ConfigError(f"x_hat, x_ref: not finite ({x_hat!r})")
+        cold = cb.counter("cold_solves")
+        if cold != self._cold_seen:
+            ns.fallbacks += cold - self._cold_seen
+            self._cold_seen = cold
+        else:
+            ns.iterations += cb.counter("last_iters")
+        if st == _c.ERR_NO_GAIN:
+            raise RiccatiError("first Riccati solve failed: no stabilising solution "
+                               "(rho below its feasible minimum?)")
+        if st != _c.OK:
             self.stats.fallbacks += 1
-            P = self.P
-        v["P"][:] = P
-        self._iwork[_kernels.I_FACTORED] = 0
-        self.P = P.copy()
-        self.K = (B.T @ P) / w.r
-        u = -self.K @ state_error(x_hat, x_ref)
-        return np.clip(u, -ulim, ulim)
 
-    def _fast_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
-        # no conversion for inputs that are already contiguous float64 arrays
-        # (dtype identity: a False only costs the conversion)
+    _cold_seen = 0
+
+    def _c_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
         if not (type(x_hat) is np.ndarray and x_hat.dtype is _F64 and x_hat.flags.c_contiguous):
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
         if not (type(x_ref) is np.ndarray and x_ref.dtype is _F64 and x_ref.flags.c_contiguous):
             x_ref = np.ascontiguousarray(x_ref, dtype=float)
-        u = self._fast_solve(x_hat, x_ref, self._ulim)
-        # without feed-forward the kernel already clipped at _ulim (_finish's work inline)
+        cb = self._cb
+        u = np.empty(4)
+        self._check(_c._core.ctrl_step(cb.buf, x_hat, x_ref, u), x_hat)
         if not self.feedforward:
             self.stats.steps += 1
-            self.u_last = u
             return u
-        return self._finish(u, x_ref, dx_ref, clip=self.saturate and self.feedforward)
+        return self._finish(u, x_ref, dx_ref, clip=self.saturate)
 
 
 def check_rho(model: OmniModel, weights: HInfWeights) -> float:
@@ -336,15 +330,16 @@ def check_rho(model: OmniModel, weights: HInfWeights) -> float:
 
 
 def resolve_backend(backend: str, method: str = "newton") -> str:
-    """``"numba"`` or ``"numpy"`` for a requested ``backend`` and Riccati ``method``."""
+    """``"c"`` or ``"numpy"`` for a requested ``backend`` and Riccati ``method``."""
     if backend == "auto":
-        return "numba" if (_kernels.HAVE_NUMBA and method == "newton") else "numpy"
-    if backend == "numba":
-        if not _kernels.HAVE_NUMBA:
-            raise ConfigError("backend='numba' needs numba: pip install 'omnihinf[fast]'")
+        return "c" if (_c.HAVE_CORE and method == "newton") else "numpy"
+    if backend == "c":
+        if not _c.HAVE_CORE:
+            raise ConfigError("backend: 'c' needs the compiled core (omnihinf._core), which "
+                              "is not built here; use 'numpy'")
         if method != "newton":
-            raise ConfigError(f"backend='numba' runs method='newton' only, got {method!r}")
-        return "numba"
+            raise ConfigError(f"backend: 'c' runs method='newton' only, got {method!r}")
+        return "c"
     if backend == "numpy":
         return "numpy"
-    raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'numba' or 'numpy'")
+    raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'c' or 'numpy'")

@@ -1,0 +1,520 @@
+/* omnihinf._core: the Python binding of the C core (buffer protocol, no NumPy headers).
+ *
+ * Every object (controller, filter, robot) lives in a caller-owned float64 array of
+ * layout()["<kind>_size"] bytes; the functions take such arrays and float64 vectors. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "oh_core.h"
+#include "oh_loop.h"
+
+typedef struct {
+    Py_buffer view;
+    int held;
+} buf_t;
+
+static void release(buf_t *b, int n)
+{
+    int i;
+    for (i = 0; i < n; i++)
+        if (b[i].held) {
+            PyBuffer_Release(&b[i].view);
+            b[i].held = 0;
+        }
+}
+
+/* Take a C-contiguous float64 (or, for kind 'q', int64) buffer of at least need bytes. */
+static void *take(PyObject *o, buf_t *b, Py_ssize_t need, int writable, char kind,
+                  const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    char f;
+    if (PyObject_GetBuffer(o, &b->view, flags) < 0) {
+        PyErr_Format(PyExc_TypeError, "%s: expected a C-contiguous%s float64 array", name,
+                     writable ? " writable" : "");
+        return NULL;
+    }
+    b->held = 1;
+    f = b->view.format ? b->view.format[0] : 'B';
+    if (f == '<' || f == '=' || f == '@')
+        f = b->view.format[1];
+    if (kind == 'd' && !(f == 'd' && b->view.itemsize == 8)) {
+        PyErr_Format(PyExc_TypeError, "%s: expected float64 data", name);
+        return NULL;
+    }
+    if (kind == 'q' && !((f == 'q' || f == 'l') && b->view.itemsize == 8)) {
+        PyErr_Format(PyExc_TypeError, "%s: expected int64 data", name);
+        return NULL;
+    }
+    if (b->view.len < need) {
+        PyErr_Format(PyExc_ValueError, "%s: need %zd bytes, got %zd", name, need,
+                     b->view.len);
+        return NULL;
+    }
+    return b->view.buf;
+}
+
+#define NEED(n) ((Py_ssize_t)((n) * sizeof(oh_real)))
+#define ARGC(n)                                                                         \
+    if (nargs != (n)) {                                                                 \
+        PyErr_Format(PyExc_TypeError, "expected %d arguments, got %zd", (n), nargs);   \
+        return NULL;                                                                    \
+    }
+
+static PyObject *py_model_derive(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    oh_model *m;
+    (void)self;
+    ARGC(1);
+    m = take(args[0], &b[0], sizeof(oh_model), 1, 'd', "model");
+    if (!m)
+        goto fail;
+    oh_model_derive(m);
+    release(b, 1);
+    Py_RETURN_NONE;
+fail:
+    release(b, 1);
+    return NULL;
+}
+
+static PyObject *py_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[5];
+    memset(b, 0, sizeof b);
+    oh_model *m;
+    oh_real *x, *u, *ext = NULL, *out;
+    (void)self;
+    ARGC(5);
+    if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
+        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")))
+        goto fail;
+    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(6), 0, 'd', "ext")))
+        goto fail;
+    if (!(out = take(args[4], &b[4], NEED(6), 1, 'd', "out")))
+        goto fail;
+    oh_dynamics(m, x, u, ext, out);
+    release(b, 5);
+    Py_RETURN_NONE;
+fail:
+    release(b, 5);
+    return NULL;
+}
+
+static PyObject *py_linearise(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[5];
+    memset(b, 0, sizeof b);
+    oh_model *m;
+    oh_real *x, *u, *A, *B;
+    (void)self;
+    ARGC(5);
+    if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
+        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")) ||
+        !(A = take(args[3], &b[3], NEED(36), 1, 'd', "A")) ||
+        !(B = take(args[4], &b[4], NEED(24), 1, 'd', "B")))
+        goto fail;
+    oh_linearise(m, x, u, A, B);
+    release(b, 5);
+    Py_RETURN_NONE;
+fail:
+    release(b, 5);
+    return NULL;
+}
+
+static PyObject *py_rk4(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[5];
+    memset(b, 0, sizeof b);
+    oh_model *m;
+    oh_real *x, *u, *ext = NULL, *out, ws[30];
+    double dt;
+    long sub;
+    (void)self;
+    ARGC(7);
+    dt = PyFloat_AsDouble(args[4]);
+    sub = PyLong_AsLong(args[5]);
+    if (PyErr_Occurred())
+        return NULL;
+    if (sub < 1) {
+        PyErr_SetString(PyExc_ValueError, "substeps: must be >= 1");
+        return NULL;
+    }
+    if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
+        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")))
+        goto fail;
+    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(6), 0, 'd', "ext")))
+        goto fail;
+    if (!(out = take(args[6], &b[4], NEED(6), 1, 'd', "out")))
+        goto fail;
+    oh_rk4(m, x, u, ext, (oh_real)dt, (int)sub, out, ws);
+    release(b, 5);
+    Py_RETURN_NONE;
+fail:
+    release(b, 5);
+    return NULL;
+}
+
+static PyObject *py_ctrl_reset(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    oh_ctrl *c;
+    (void)self;
+    ARGC(1);
+    if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")))
+        goto fail;
+    oh_ctrl_reset(c);
+    release(b, 1);
+    Py_RETURN_NONE;
+fail:
+    release(b, 1);
+    return NULL;
+}
+
+static PyObject *py_ctrl_defaults(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    oh_ctrl *c;
+    (void)self;
+    ARGC(1);
+    if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")))
+        goto fail;
+    oh_ctrl_cfg_defaults(&c->cfg);
+    release(b, 1);
+    Py_RETURN_NONE;
+fail:
+    release(b, 1);
+    return NULL;
+}
+
+static PyObject *py_ctrl_step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[4];
+    memset(b, 0, sizeof b);
+    oh_ctrl *c;
+    oh_real *x, *xr, *u;
+    int st;
+    (void)self;
+    ARGC(4);
+    if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
+        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x_hat")) ||
+        !(xr = take(args[2], &b[2], NEED(6), 0, 'd', "x_ref")) ||
+        !(u = take(args[3], &b[3], NEED(4), 1, 'd', "u")))
+        goto fail;
+    st = oh_ctrl_step(c, x, xr, u);
+    release(b, 4);
+    return PyLong_FromLong(st);
+fail:
+    release(b, 4);
+    return NULL;
+}
+
+static PyObject *py_ctrl_gain(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    oh_ctrl *c;
+    oh_real *x;
+    int st;
+    (void)self;
+    ARGC(2);
+    if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
+        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x_hat")))
+        goto fail;
+    st = oh_ctrl_gain(c, x);
+    release(b, 2);
+    return PyLong_FromLong(st);
+fail:
+    release(b, 2);
+    return NULL;
+}
+
+static PyObject *py_ctrl_applied(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    oh_ctrl *c;
+    oh_real *u;
+    (void)self;
+    ARGC(2);
+    if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
+        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        goto fail;
+    oh_ctrl_applied(c, u);
+    release(b, 2);
+    Py_RETURN_NONE;
+fail:
+    release(b, 2);
+    return NULL;
+}
+
+/* care(ctrl, which): solve at the ctrl's A, S (which: 0 = warm/cold as a step does,
+ * 1 = cold only, 2 = Newton only). */
+static PyObject *py_care(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    oh_ctrl *c;
+    long which;
+    int st;
+    (void)self;
+    ARGC(2);
+    which = PyLong_AsLong(args[1]);
+    if (PyErr_Occurred())
+        return NULL;
+    if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")))
+        goto fail;
+    st = which == 1 ? oh_care_cold(c) : which == 2 ? oh_care_newton(c) : oh_ctrl_solve(c);
+    release(b, 1);
+    return PyLong_FromLong(st);
+fail:
+    release(b, 1);
+    return NULL;
+}
+
+static PyObject *py_filter_update(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    oh_filter *f;
+    oh_real *y;
+    int st;
+    (void)self;
+    ARGC(2);
+    if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
+        !(y = take(args[1], &b[1], NEED(3), 0, 'd', "y")))
+        goto fail;
+    st = oh_filter_update(f, y);
+    release(b, 2);
+    return PyLong_FromLong(st);
+fail:
+    release(b, 2);
+    return NULL;
+}
+
+static PyObject *py_filter_predict(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    oh_filter *f;
+    oh_real *u;
+    int st;
+    (void)self;
+    ARGC(2);
+    if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
+        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        goto fail;
+    st = oh_filter_predict(f, u);
+    release(b, 2);
+    return PyLong_FromLong(st);
+fail:
+    release(b, 2);
+    return NULL;
+}
+
+static PyObject *py_filter_theta_bound(PyObject *self, PyObject *const *args,
+                                       Py_ssize_t nargs)
+{
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    oh_filter *f;
+    oh_real *P, v;
+    (void)self;
+    ARGC(2);
+    if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
+        !(P = take(args[1], &b[1], NEED(36), 0, 'd', "P")))
+        goto fail;
+    v = oh_filter_theta_bound(f, P);
+    release(b, 2);
+    return PyFloat_FromDouble((double)v);
+fail:
+    release(b, 2);
+    return NULL;
+}
+
+/* loop(robots, n_total, i0, i1, k_end, k_noise, m_noise, opts, dt, xref, K, dnoise,
+ *      snoise, Xs, Us, Xhs, Ucs, Ys, Ts): oh_loop with the GIL released. */
+static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[11];
+    memset(b, 0, sizeof b);
+    long nt, i0, i1, k_end, k_noise, m_noise, K;
+    double dt;
+    oh_robot *rb;
+    long long *opts;
+    oh_real *xref, *dn, *sn, *Xs, *Us, *Xhs, *Ucs, *Ys, *Ts;
+    (void)self;
+    ARGC(19);
+    nt = PyLong_AsLong(args[1]);
+    i0 = PyLong_AsLong(args[2]);
+    i1 = PyLong_AsLong(args[3]);
+    k_end = PyLong_AsLong(args[4]);
+    k_noise = PyLong_AsLong(args[5]);
+    m_noise = PyLong_AsLong(args[6]);
+    dt = PyFloat_AsDouble(args[8]);
+    K = PyLong_AsLong(args[10]);
+    if (PyErr_Occurred())
+        return NULL;
+    if (i0 < 0 || i1 > nt || i0 > i1 || k_end > K) {
+        PyErr_SetString(PyExc_ValueError, "loop: robot or step range out of bounds");
+        return NULL;
+    }
+    if (!(rb = take(args[0], &b[0], (Py_ssize_t)(nt * sizeof(oh_robot)), 1, 'd', "robots")) ||
+        !(opts = take(args[7], &b[1], (Py_ssize_t)(OH_OPT_END * 8), 0, 'q', "opts")) ||
+        !(xref = take(args[9], &b[2], NEED(K * 6), 0, 'd', "xref")))
+        goto fail;
+    {
+        int st_x = opts[OH_OPT_STORE_X] != 0, st_a = opts[OH_OPT_STORE_ALL] != 0;
+        int tim = opts[OH_OPT_TIMING] != 0;
+        Py_ssize_t nk = (Py_ssize_t)nt * K, nm = (Py_ssize_t)nt * m_noise * 3;
+        Py_ssize_t need_n = (k_end > 0 && i1 > i0) ? nm : 0;
+        if (!(dn = take(args[11], &b[3], opts[OH_OPT_DIST] ? NEED(need_n) : 0, 0, 'd',
+                        "dnoise")) ||
+            !(sn = take(args[12], &b[4], opts[OH_OPT_SENSOR] ? NEED(need_n) : 0, 0, 'd',
+                        "snoise")) ||
+            !(Xs = take(args[13], &b[5], st_x ? NEED(nk * 6) : 0, 1, 'd', "Xs")) ||
+            !(Us = take(args[14], &b[6], st_x ? NEED(nk * 4) : 0, 1, 'd', "Us")) ||
+            !(Xhs = take(args[15], &b[7], st_a ? NEED(nk * 6) : 0, 1, 'd', "Xhs")) ||
+            !(Ucs = take(args[16], &b[8], st_a ? NEED(nk * 4) : 0, 1, 'd', "Ucs")) ||
+            !(Ys = take(args[17], &b[9], st_a ? NEED(nk * 3) : 0, 1, 'd', "Ys")))
+            goto fail;
+        if (!(Ts = take(args[18], &b[10], tim ? NEED(nk) : 0, 1, 'd', "Ts")))
+            goto fail;
+        Py_BEGIN_ALLOW_THREADS
+        oh_loop(rb, i0, i1, k_end, k_noise, m_noise, opts, (oh_real)dt, xref, K, dn, sn, Xs,
+                Us, Xhs, Ucs, Ys, Ts);
+        Py_END_ALLOW_THREADS
+    }
+    release(b, 11);
+    Py_RETURN_NONE;
+fail:
+    release(b, 11);
+    return NULL;
+}
+
+#define OFF(type, field) PyLong_FromSsize_t((Py_ssize_t)offsetof(type, field))
+
+static int put(PyObject *d, const char *k, PyObject *v)
+{
+    int r;
+    if (!v)
+        return -1;
+    r = PyDict_SetItemString(d, k, v);
+    Py_DECREF(v);
+    return r;
+}
+
+static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    PyObject *d = PyDict_New();
+    (void)self;
+    (void)args;
+    ARGC(0);
+    if (!d)
+        return NULL;
+#define P(k, v)                    \
+    if (put(d, k, v) < 0) {        \
+        Py_DECREF(d);              \
+        return NULL;               \
+    }
+    P("real_size", PyLong_FromSize_t(sizeof(oh_real)));
+    P("model_size", PyLong_FromSize_t(sizeof(oh_model)));
+    P("ctrl_size", PyLong_FromSize_t(sizeof(oh_ctrl)));
+    P("filter_size", PyLong_FromSize_t(sizeof(oh_filter)));
+    P("robot_size", PyLong_FromSize_t(sizeof(oh_robot)));
+    /* model */
+    P("model.M", OFF(oh_model, M));
+    P("model.eps", OFF(oh_model, eps));
+    P("model.paper", OFF(oh_model, paper));
+    P("model.smooth", OFF(oh_model, smooth));
+    /* controller */
+    P("ctrl.model", OFF(oh_ctrl, cfg.model));
+    P("ctrl.Q", OFF(oh_ctrl, cfg.Q));
+    P("ctrl.r", OFF(oh_ctrl, cfg.r));
+    P("ctrl.rho", OFF(oh_ctrl, cfg.rho));
+    P("ctrl.ulim", OFF(oh_ctrl, cfg.ulim));
+    P("ctrl.mask", OFF(oh_ctrl, cfg.mask));
+    P("ctrl.tol", OFF(oh_ctrl, cfg.tol));
+    P("ctrl.rtol_res", OFF(oh_ctrl, cfg.rtol_res));
+    P("ctrl.maxiter", OFF(oh_ctrl, cfg.maxiter));
+    P("ctrl.sign_maxiter", OFF(oh_ctrl, cfg.sign_maxiter));
+    P("ctrl.P", OFF(oh_ctrl, ws.P));
+    P("ctrl.K", OFF(oh_ctrl, ws.K));
+    P("ctrl.u", OFF(oh_ctrl, ws.u));
+    P("ctrl.u_last", OFF(oh_ctrl, ws.u_last));
+    P("ctrl.A", OFF(oh_ctrl, ws.A));
+    P("ctrl.B", OFF(oh_ctrl, ws.B));
+    P("ctrl.S", OFF(oh_ctrl, ws.S));
+    P("ctrl.counters", OFF(oh_ctrl, ws.steps)); /* steps, calls, iterations,
+                                                   factorisations, cold_solves,
+                                                   fallbacks, last_iters, last_status */
+    P("ctrl.factored", OFF(oh_ctrl, ws.factored));
+    /* filter */
+    P("filter.model", OFF(oh_filter, cfg.model));
+    P("filter.Q", OFF(oh_filter, cfg.Q));
+    P("filter.W", OFF(oh_filter, cfg.W));
+    P("filter.CtRiC", OFF(oh_filter, cfg.CtRiC));
+    P("filter.Rinv", OFF(oh_filter, cfg.Rinv));
+    P("filter.theta", OFF(oh_filter, cfg.theta)); /* theta, dt, zoh, extended, substeps */
+    P("filter.x", OFF(oh_filter, ws.x));
+    P("filter.P", OFF(oh_filter, ws.P));
+    P("filter.x_prior", OFF(oh_filter, ws.x_prior));
+    P("filter.P_prior", OFF(oh_filter, ws.P_prior));
+    P("filter.x_post", OFF(oh_filter, ws.x_post));
+    P("filter.P_post", OFF(oh_filter, ws.P_post));
+    P("filter.F", OFF(oh_filter, ws.F));
+    P("filter.K", OFF(oh_filter, ws.K));
+    P("filter.nu", OFF(oh_filter, ws.nu));
+    P("filter.theta_used", OFF(oh_filter, ws.theta_used));
+    P("filter.counters", OFF(oh_filter, ws.updates)); /* updates, predicts, reductions */
+    /* robot */
+    P("robot.ctrl", OFF(oh_robot, ctrl));
+    P("robot.filter", OFF(oh_robot, filt));
+    P("robot.plant", OFF(oh_robot, plant));
+    P("robot.x", OFF(oh_robot, x));
+    P("robot.xh", OFF(oh_robot, xh));
+    P("robot.lim", OFF(oh_robot, lim));
+    P("robot.ext0", OFF(oh_robot, ext0));
+    P("robot.dist", OFF(oh_robot, dist));
+    P("robot.sstd", OFF(oh_robot, sstd));
+    P("robot.sq", OFF(oh_robot, sq));
+    P("robot.ext", OFF(oh_robot, ext));
+    P("robot.kpos", OFF(oh_robot, kpos)); /* kpos, status, iters */
+#undef P
+    return d;
+}
+
+static PyMethodDef methods[] = {
+    {"layout", (PyCFunction)(void (*)(void))py_layout, METH_FASTCALL, "Sizes and byte offsets."},
+    {"model_derive", (PyCFunction)(void (*)(void))py_model_derive, METH_FASTCALL, "oh_model_derive."},
+    {"dynamics", (PyCFunction)(void (*)(void))py_dynamics, METH_FASTCALL, "oh_dynamics."},
+    {"linearise", (PyCFunction)(void (*)(void))py_linearise, METH_FASTCALL, "oh_linearise."},
+    {"rk4", (PyCFunction)(void (*)(void))py_rk4, METH_FASTCALL, "oh_rk4."},
+    {"ctrl_defaults", (PyCFunction)(void (*)(void))py_ctrl_defaults, METH_FASTCALL, "oh_ctrl_cfg_defaults."},
+    {"ctrl_reset", (PyCFunction)(void (*)(void))py_ctrl_reset, METH_FASTCALL, "oh_ctrl_reset."},
+    {"ctrl_step", (PyCFunction)(void (*)(void))py_ctrl_step, METH_FASTCALL, "oh_ctrl_step."},
+    {"ctrl_gain", (PyCFunction)(void (*)(void))py_ctrl_gain, METH_FASTCALL, "oh_ctrl_gain."},
+    {"ctrl_applied", (PyCFunction)(void (*)(void))py_ctrl_applied, METH_FASTCALL, "oh_ctrl_applied."},
+    {"care", (PyCFunction)(void (*)(void))py_care, METH_FASTCALL, "Riccati solve at the ctrl's A, S."},
+    {"filter_update", (PyCFunction)(void (*)(void))py_filter_update, METH_FASTCALL, "oh_filter_update."},
+    {"filter_predict", (PyCFunction)(void (*)(void))py_filter_predict, METH_FASTCALL, "oh_filter_predict."},
+    {"filter_theta_bound", (PyCFunction)(void (*)(void))py_filter_theta_bound, METH_FASTCALL, "oh_filter_theta_bound."},
+    {"loop", (PyCFunction)(void (*)(void))py_loop, METH_FASTCALL, "oh_loop (GIL released)."},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef moddef = {PyModuleDef_HEAD_INIT, "_core",
+                                    "The omnihinf C core (see csrc/oh_core.h).", -1, methods,
+                                    NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__core(void)
+{
+    return PyModule_Create(&moddef);
+}

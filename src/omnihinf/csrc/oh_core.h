@@ -1,0 +1,227 @@
+/*
+ * omnihinf core: the nonlinear H-infinity controller, the H-infinity Kalman filter and
+ * the RK4 plant of a four-wheel omnidirectional robot, in C99.
+ *
+ * Fixed sizes (6 states [x, xdot, y, ydot, theta, thetadot], 4 motor torques, 3
+ * measurements [x, y, theta]); no heap allocation, no mutable globals, no dependency
+ * beyond libm. Every iteration is capped, so one call has a bounded worst case.
+ *
+ * Real type: double, or float when OMNIHINF_FLOAT32 is defined.
+ *
+ * Status codes (return values; negative = error):
+ *   OH_OK              0  success
+ *   OH_ERR_NONFINITE  -1  an input was NaN or infinite: nothing was updated, the
+ *                         controller's u is the last good torque
+ *   OH_ERR_MAXITER    -2  the Riccati iteration hit its cap and the cold solve failed:
+ *                         the last good P is reused for the gain
+ *   OH_ERR_NOT_POSDEF -3  the Riccati solution was not positive definite (last good P
+ *                         reused)
+ *   OH_ERR_RESIDUAL   -4  the Riccati residual check failed (last good P reused)
+ *   OH_ERR_UNSTABLE   -5  A - S P was not certified Hurwitz (last good P reused)
+ *   OH_ERR_SINGULAR   -6  a linear system was singular (last good P reused; for the
+ *                         filter: no update)
+ *   OH_ERR_NO_GAIN    -7  no Riccati solution has ever been found: u = 0 (the last
+ *                         good torque of a fresh controller)
+ *   OH_ERR_INFEASIBLE -8  filter: inv(P-) - theta W + C'R^-1C could not be made
+ *                         positive definite (no update)
+ *   OH_WARN_THETA      1  filter: theta was reduced for this update (the update ran)
+ */
+#ifndef OMNIHINF_OH_CORE_H
+#define OMNIHINF_OH_CORE_H
+
+#include <stddef.h>
+
+#ifdef OMNIHINF_FLOAT32
+typedef float oh_real;
+#define OH_R(x) x##f
+#define OH_SIN sinf
+#define OH_COS cosf
+#define OH_TANH tanhf
+#define OH_SQRT sqrtf
+#define OH_FABS fabsf
+#define OH_FMOD fmodf
+#define OH_LOG logf
+#define OH_EXP expf
+#define OH_TINY 1e-30f
+#define OH_EPSILON 1.1920929e-07f
+#else
+typedef double oh_real;
+#define OH_R(x) x
+#define OH_SIN sin
+#define OH_COS cos
+#define OH_TANH tanh
+#define OH_SQRT sqrt
+#define OH_FABS fabs
+#define OH_FMOD fmod
+#define OH_LOG log
+#define OH_EXP exp
+#define OH_TINY 1e-300
+#define OH_EPSILON 2.220446049250313e-16
+#endif
+
+#define OH_NX 6
+#define OH_NU 4
+#define OH_NY 3
+#define OH_NSYM 21 /* symmetric unknowns of a 6x6 Lyapunov equation */
+#define OH_NH 12   /* Hamiltonian size */
+
+enum {
+    OH_OK = 0,
+    OH_ERR_NONFINITE = -1,
+    OH_ERR_MAXITER = -2,
+    OH_ERR_NOT_POSDEF = -3,
+    OH_ERR_RESIDUAL = -4,
+    OH_ERR_UNSTABLE = -5,
+    OH_ERR_SINGULAR = -6,
+    OH_ERR_NO_GAIN = -7,
+    OH_ERR_INFEASIBLE = -8,
+    OH_WARN_THETA = 1
+};
+
+/* ------------------------------------------------------------------ model */
+/* The robot's parameters (SI units) and model form; set with oh_model_init. The flags
+ * are reals so that every configuration block is one array of oh_real. */
+typedef struct {
+    oh_real M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw; /* kg, kg m^2, m, m, -, ... */
+    oh_real iM, iJ, k, kw; /* derived: 1/M, 1/J, I/(M r), d I/(J r) */
+    oh_real eps;           /* velocity scale of the tanh friction law */
+    oh_real paper;         /* 1: the paper's form, 0: rigid body */
+    oh_real smooth;        /* 1: tanh(v/eps) Coulomb law, 0: sign(v) */
+} oh_model;
+
+/* Fill the derived entries of m from its physical ones. */
+void oh_model_derive(oh_model *m);
+/* xdot = f(x) + g(x) u + ext (ext may be NULL). */
+void oh_dynamics(const oh_model *m, const oh_real x[6], const oh_real u[4],
+                 const oh_real *ext, oh_real out[6]);
+/* A = df/dx + sum_i dg_i/dx u_i (row-major 6x6), B = g(x) (row-major 6x4). */
+void oh_linearise(const oh_model *m, const oh_real x[6], const oh_real u[4],
+                  oh_real A[36], oh_real B[24]);
+/* substeps classical RK4 steps of h = dt/substeps with u held; out may alias x;
+ * ws: 30 reals of scratch. */
+void oh_rk4(const oh_model *m, const oh_real x[6], const oh_real u[4], const oh_real *ext,
+            oh_real dt, int substeps, oh_real out[6], oh_real ws[30]);
+/* Angle wrapped to (-pi, pi]. */
+oh_real oh_wrap(oh_real a);
+
+/* ------------------------------------------------------------------ controller */
+typedef struct {
+    oh_model model;   /* internal (linearisation) model */
+    oh_real Q[36];    /* state weight */
+    oh_real r, rho;   /* input weight, attenuation level */
+    oh_real ulim;     /* |u_i| clip of the returned torque (a huge value: none) */
+    oh_real mask[4];  /* wheel weights on the columns of B (1 works, 0 failed) */
+    oh_real tol;      /* Newton acceptance: estimated relative error of P */
+    oh_real rtol_res; /* residual check tolerance */
+    oh_real maxiter;  /* Newton iteration cap per solve */
+    oh_real sign_maxiter; /* cold solve: sign-function iteration cap */
+} oh_ctrl_cfg;
+
+typedef struct {
+    /* outputs and state */
+    oh_real P[36];    /* last good Riccati solution */
+    oh_real K[24];    /* gain (1/r) B'P, row-major 4x6 */
+    oh_real u[4];     /* last returned torque */
+    oh_real u_last[4];/* linearisation input (the last applied torque) */
+    oh_real A[36], B[24], S[36];
+    /* scratch */
+    oh_real P0[36], R[36], SP[36], AC[36], W[36], X[36], LC[36], PSP[36], XT[36];
+    oh_real L[OH_NSYM * OH_NSYM], LiT[OH_NSYM * OH_NSYM];
+    oh_real b[OH_NSYM], b2[OH_NSYM], y[OH_NSYM], e[6];
+    oh_real H[OH_NH * OH_NH], Z[OH_NH * OH_NH], Zi[OH_NH * OH_NH], HT[OH_NH * OH_NH];
+    oh_real q12[OH_NH * 12];
+    /* counters (reals: one array type) */
+    oh_real steps, calls, iterations, factorisations, cold_solves, fallbacks;
+    oh_real last_iters, last_status;
+    int piv[OH_NSYM];
+    int piv12[OH_NH];
+    int factored; /* -1: no P yet, 0: P valid (no LU), 1: P and LU valid */
+    int pad;
+} oh_ctrl_ws;
+
+typedef struct {
+    oh_ctrl_cfg cfg;
+    oh_ctrl_ws ws;
+} oh_ctrl;
+
+/* Defaults for the solver settings of cfg (tol, rtol_res, caps, mask, ulim). */
+void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg);
+/* Forget the warm start, the last input and the counters. */
+void oh_ctrl_reset(oh_ctrl *c);
+/* Riccati solve at the ws->A, ws->B, ws->S already set: warm Newton from ws->P when
+ * there is one, else (or when it fails) the cold solve. Returns a status; on failure
+ * ws->P keeps the last good solution. */
+int oh_ctrl_solve(oh_ctrl *c);
+/* One control step: linearise at (x_hat, u_last), solve, K = (1/r) B'P,
+ * u = clip(-K e) with e = x_hat - x_ref (heading wrapped). Returns a status; u is
+ * always finite (see the status table). */
+/* Linearise at (x_hat, u_last), solve, K = (1/r) B'P; u and u_last untouched. */
+int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6]);
+int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[6], const oh_real x_ref[6],
+                 oh_real u[4]);
+/* The torque the actuators applied (the next linearisation input). */
+void oh_ctrl_applied(oh_ctrl *c, const oh_real u[4]);
+
+/* Cold solve of A'P + PA + Q - P S P = 0 without a warm start: matrix sign function
+ * of the Hamiltonian [[A, -S], [-Q, -A']] (determinant-scaled Newton iteration, at most
+ * cfg->sign_maxiter iterations), P from the stable invariant subspace by Householder
+ * least squares, then Newton-Kleinman polishing and the acceptance checks. */
+int oh_care_cold(oh_ctrl *c);
+/* Warm-started Newton-Kleinman with chord steps from ws->P (see oh_ctrl.c). */
+int oh_care_newton(oh_ctrl *c);
+
+/* ------------------------------------------------------------------ filter */
+typedef struct {
+    oh_model model;   /* the filter's model */
+    oh_real Q[36];    /* process noise per period */
+    oh_real W[36];    /* H-infinity weight */
+    oh_real CtRiC[36];/* C' R^-1 C */
+    oh_real Rinv[9];  /* R^-1 */
+    oh_real theta;    /* attenuation parameter (>= 0) */
+    oh_real dt;       /* period, s */
+    oh_real zoh;      /* 1: exact ZOH discretisation, 0: Euler */
+    oh_real extended; /* 1: RK4 state prediction */
+    oh_real substeps; /* RK4 substeps of the extended prediction */
+} oh_filter_cfg;
+
+typedef struct {
+    oh_real x[6], P[36];            /* present estimate and covariance */
+    oh_real x_prior[6], P_prior[36];/* the last update's prior */
+    oh_real x_post[6], P_post[36];  /* the last update's posterior */
+    oh_real F[36];                  /* the last prediction's transition matrix */
+    oh_real K[18];                  /* the last gain, row-major 6x3 */
+    oh_real nu[3];                  /* the last innovation (heading wrapped) */
+    oh_real theta_used;
+    /* scratch */
+    oh_real A[36], B[24], WP[36], CP[36], T[36], Mi[36], L[36], Mm[36], Z[36], FP[36];
+    oh_real X7[42], term[42], tmp[42], E[42];
+    oh_real xd[6], xn[6], rk[30], tb[258];
+    oh_real updates, predicts, reductions;
+    int piv[6];
+    int pad[2];
+} oh_filter_ws;
+
+typedef struct {
+    oh_filter_cfg cfg;
+    oh_filter_ws ws;
+} oh_filter;
+
+/* Measurement update with y = [x, y, theta] (eqs. (64)-(65)); theta reduced to
+ * 0.1 theta_max where it would be infeasible. Returns OH_OK, OH_WARN_THETA or an
+ * error (nothing updated on an error). */
+int oh_filter_update(oh_filter *f, const oh_real y[3]);
+/* Time update over one period with u held. Returns OH_OK or OH_ERR_NONFINITE. */
+int oh_filter_predict(oh_filter *f, const oh_real u[4]);
+/* theta_max = 1 / lambda_max(W, inv(P) + C'R^-1C) (huge when lambda_max <= 0,
+ * negative when P is singular or the information matrix not positive definite). */
+oh_real oh_filter_theta_bound(oh_filter *f, const oh_real P[36]);
+
+/* ------------------------------------------------------------------ linear algebra */
+int oh_lu_factor(oh_real *M, int n, int *piv);
+void oh_lu_solve(const oh_real *M, int n, const int *piv, oh_real *b);
+int oh_is_posdef(const oh_real *X, int n, oh_real *L);
+oh_real oh_maxabs(const oh_real *X, int n);
+void oh_matmul6(const oh_real X[36], const oh_real Y[36], oh_real Z[36]);
+int oh_all_finite(const oh_real *v, int n);
+
+#endif

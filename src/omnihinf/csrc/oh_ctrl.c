@@ -1,0 +1,510 @@
+/* The nonlinear H-infinity controller: linearise, solve
+ *     A'P + PA + Q - P S P = 0,   S = (2/r) B B' - (1/rho^2) I,
+ * apply u = -(1/r) B'P (x_hat - x_ref).
+ *
+ * Warm solve: Newton-Kleinman in correction form from the last step's P,
+ *     (A - S P_k)' D_k + D_k (A - S P_k) = -R(P_k),  P_{k+1} = P_k + D_k,
+ * R(P) = A'P + PA + Q - PSP, the Lyapunov equation solved on its 21 symmetric unknowns
+ * by a dense LU (kept and reused while the iteration contracts: chord steps). Accepted
+ * when the estimated error is below tol |P|, P > 0, the residual passes the check of
+ * omnihinf.riccati.check_solution and A - S P is certified Hurwitz by Lyapunov's
+ * theorem. At most cfg.maxiter iterations.
+ *
+ * Cold solve (first step, or when the warm solve fails): the matrix sign function of
+ * the Hamiltonian (at most cfg.sign_maxiter iterations), then Newton polishing. When
+ * both fail the last good P is reused and the step returns the failure's status. */
+#include <math.h>
+
+#include "oh_core.h"
+
+static const int SYM[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
+                            2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
+                            4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
+
+void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg)
+{
+    int j;
+#ifdef OMNIHINF_FLOAT32
+    cfg->tol = OH_R(2e-5);
+    cfg->rtol_res = OH_R(1e-3);
+    cfg->ulim = OH_R(1e30);
+#else
+    cfg->tol = 1e-11;
+    cfg->rtol_res = 1e-8;
+    cfg->ulim = 1e300;
+#endif
+    cfg->maxiter = 12;
+    cfg->sign_maxiter = 60;
+    for (j = 0; j < 4; j++)
+        cfg->mask[j] = 1;
+}
+
+void oh_ctrl_reset(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    int i;
+    for (i = 0; i < 36; i++)
+        w->P[i] = 0;
+    for (i = 0; i < 24; i++)
+        w->K[i] = 0;
+    for (i = 0; i < 4; i++) {
+        w->u[i] = 0;
+        w->u_last[i] = 0;
+    }
+    w->steps = w->calls = w->iterations = w->factorisations = 0;
+    w->cold_solves = w->fallbacks = w->last_iters = w->last_status = 0;
+    w->factored = -1;
+}
+
+/* S = (2/r) B B' - (1/rho^2) I */
+static void riccati_S(const oh_real B[24], oh_real r, oh_real rho, oh_real S[36])
+{
+    int i, j, k;
+    for (i = 0; i < 6; i++) {
+        for (j = 0; j < 6; j++) {
+            oh_real acc = 0;
+            for (k = 0; k < 4; k++)
+                acc += B[i * 4 + k] * B[j * 4 + k];
+            S[i * 6 + j] = (OH_R(2.0) / r) * acc;
+        }
+        S[i * 6 + i] -= OH_R(1.0) / (rho * rho);
+    }
+}
+
+/* R = A'P + PA + Q - PSP (also SP = S P, PSP = P S P, X = A'P); returns max|R|. The
+ * products skip the exact zeros of S and A. */
+static oh_real care_residual(const oh_real *A, const oh_real *S, const oh_real *Q,
+                             const oh_real *P, oh_real *R, oh_real *SP, oh_real *PSP,
+                             oh_real *X)
+{
+    int i, j, k;
+    oh_real big = 0;
+    for (i = 0; i < 36; i++) {
+        SP[i] = 0;
+        X[i] = 0;
+    }
+    for (i = 0; i < 6; i++)
+        for (k = 0; k < 6; k++) {
+            oh_real s = S[i * 6 + k];
+            if (s != 0)
+                for (j = 0; j < 6; j++)
+                    SP[i * 6 + j] += s * P[k * 6 + j];
+        }
+    for (k = 0; k < 6; k++)
+        for (i = 0; i < 6; i++) {
+            oh_real a = A[k * 6 + i];
+            if (a != 0)
+                for (j = 0; j < 6; j++)
+                    X[i * 6 + j] += a * P[k * 6 + j];
+        }
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            oh_real acc = 0, v;
+            for (k = 0; k < 6; k++)
+                acc += P[i * 6 + k] * SP[k * 6 + j];
+            PSP[i * 6 + j] = acc;
+            PSP[j * 6 + i] = acc;
+            v = ((Q[i * 6 + j] + X[i * 6 + j]) + X[j * 6 + i]) - acc;
+            R[i * 6 + j] = v;
+            R[j * 6 + i] = v;
+            if (OH_FABS(v) > big)
+                big = OH_FABS(v);
+        }
+    return big;
+}
+
+/* Matrix of X -> Ac' X + X Ac on the 21 symmetric unknowns. */
+static void lyap_operator(const oh_real *Ac, oh_real *L)
+{
+    int i, j, k;
+    for (i = 0; i < OH_NSYM * OH_NSYM; i++)
+        L[i] = 0;
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            int row = SYM[i * 6 + j];
+            for (k = 0; k < 6; k++) {
+                L[row * OH_NSYM + SYM[k * 6 + j]] += Ac[k * 6 + i];
+                L[row * OH_NSYM + SYM[i * 6 + k]] += Ac[k * 6 + j];
+            }
+        }
+}
+
+/* LiT row j = inv(M) e_j (the transposed inverse) from the LU factors. */
+static void lu_inverse_t(const oh_real *L, const int *piv, oh_real *LiT)
+{
+    int i, j;
+    for (j = 0; j < OH_NSYM; j++) {
+        oh_real *col = LiT + j * OH_NSYM;
+        for (i = 0; i < OH_NSYM; i++)
+            col[i] = 0;
+        col[j] = 1;
+        oh_lu_solve(L, OH_NSYM, piv, col);
+    }
+}
+
+/* b <- inv(M) b with the transposed inverse (y: scratch). */
+static void apply_inv_t(const oh_real *LiT, oh_real *b, oh_real *y)
+{
+    int i, j;
+    for (i = 0; i < OH_NSYM; i++)
+        y[i] = 0;
+    for (j = 0; j < OH_NSYM; j++) {
+        oh_real bj = b[j];
+        const oh_real *row = LiT + j * OH_NSYM;
+        for (i = 0; i < OH_NSYM; i++)
+            y[i] += row[i] * bj;
+    }
+    for (i = 0; i < OH_NSYM; i++)
+        b[i] = y[i];
+}
+
+/* Residual, definiteness and stabilisation checks at P_k (R, SP, PSP of P_k). */
+static int accept(oh_ctrl *c, oh_real res, oh_real scale)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real *Q = c->cfg.Q;
+    oh_real ref = oh_maxabs(Q, 36) + OH_R(2.0) * oh_maxabs(w->A, 36) * scale +
+                  oh_maxabs(w->S, 36) * scale * scale;
+    int i, j, ok;
+    if (ref < OH_TINY)
+        ref = OH_TINY;
+    if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
+        return OH_ERR_RESIDUAL;
+    if (!oh_is_posdef(w->P, 6, w->LC))
+        return OH_ERR_NOT_POSDEF;
+    /* (A - SP)'P + P(A - SP) = -(Q + PSP - R): W > 0 certifies A - SP Hurwitz */
+    for (i = 0; i < 36; i++)
+        w->W[i] = (Q[i] - w->R[i]) + w->PSP[i];
+    if (oh_is_posdef(w->W, 6, w->LC))
+        return OH_OK;
+    for (i = 0; i < 36; i++)
+        w->AC[i] = w->A[i] - w->SP[i];
+    lyap_operator(w->AC, w->L);
+    w->factorisations += 1;
+    ok = oh_lu_factor(w->L, OH_NSYM, w->piv);
+    w->factored = ok ? 1 : 0;
+    if (!ok)
+        return OH_ERR_UNSTABLE;
+    lu_inverse_t(w->L, w->piv, w->LiT);
+    for (i = 0; i < OH_NSYM; i++)
+        w->b2[i] = 0;
+    for (i = 0; i < 6; i++)
+        w->b2[SYM[i * 6 + i]] = -1;
+    oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++)
+            w->X[i * 6 + j] = w->b2[SYM[i * 6 + j]];
+    return oh_is_posdef(w->X, 6, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+}
+
+int oh_care_newton(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real tol = c->cfg.tol;
+    int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
+    int refactor = w->factored != 1;
+    oh_real prev = 0, ratio = 0;
+    w->last_iters = 0;
+    for (it = 1; it <= maxiter; it++) {
+        oh_real res = care_residual(w->A, w->S, c->cfg.Q, w->P, w->R, w->SP, w->PSP, w->XT);
+        oh_real step = 0, pmax;
+        int done, status = OH_OK;
+        if (refactor) {
+            for (i = 0; i < 36; i++)
+                w->AC[i] = w->A[i] - w->SP[i];
+            lyap_operator(w->AC, w->L);
+            w->factorisations += 1;
+            if (!oh_lu_factor(w->L, OH_NSYM, w->piv)) {
+                w->factored = 0;
+                w->last_iters = it;
+                return OH_ERR_SINGULAR;
+            }
+            lu_inverse_t(w->L, w->piv, w->LiT);
+            w->factored = 1;
+        }
+        for (i = 0; i < 6; i++)
+            for (j = i; j < 6; j++)
+                w->b[SYM[i * 6 + j]] = -w->R[i * 6 + j];
+        apply_inv_t(w->LiT, w->b, w->y);
+        for (i = 0; i < OH_NSYM; i++)
+            if (OH_FABS(w->b[i]) > step)
+                step = OH_FABS(w->b[i]);
+        if (!oh_all_finite(w->b, OH_NSYM)) {
+            w->factored = 0;
+            w->last_iters = it;
+            return OH_ERR_MAXITER;
+        }
+        pmax = oh_maxabs(w->P, 36);
+        if (pmax < OH_TINY)
+            pmax = OH_TINY;
+        step /= pmax;
+        if (!first) {
+            /* chord (linear) convergence at the observed ratio: the error left after
+             * P_k + D_k is about ratio / (1 - ratio) |D_k| */
+            ratio = step / prev;
+            done = ratio < OH_R(0.5) && step <= OH_R(1e3) * tol &&
+                   ratio * step <= (OH_R(1.0) - ratio) * tol;
+        } else {
+            ratio = 0;
+            done = step <= tol;
+        }
+        if (done)
+            status = accept(c, res, pmax);
+        for (i = 0; i < 6; i++)
+            for (j = i; j < 6; j++) {
+                w->P[i * 6 + j] += w->b[SYM[i * 6 + j]];
+                w->P[j * 6 + i] = w->P[i * 6 + j];
+            }
+        if (done) {
+            w->last_iters = it;
+            if (status == OH_OK && !oh_is_posdef(w->P, 6, w->LC))
+                status = OH_ERR_NOT_POSDEF;
+            return status;
+        }
+        if (!first && step > OH_R(1e3)) {
+            w->last_iters = it;
+            return OH_ERR_MAXITER;
+        }
+        refactor = (first && step > OH_R(1e-3)) || (!first && ratio > OH_R(0.2));
+        prev = step;
+        first = 0;
+    }
+    w->last_iters = maxiter;
+    return OH_ERR_MAXITER;
+}
+
+/* One Householder least-squares solve: the 12 x 12 array G holds [M | Y] with M
+ * (12 x 6) of full column rank; returns 0 if M is rank deficient; X (6x6) = argmin
+ * |M X - Y|. */
+static int householder_ls(oh_real *G, oh_real *X)
+{
+    int k, i, j;
+    for (k = 0; k < 6; k++) {
+        oh_real nrm = 0, alpha, vtv = 0;
+        for (i = k; i < 12; i++)
+            nrm += G[i * 12 + k] * G[i * 12 + k];
+        nrm = OH_SQRT(nrm);
+        if (!(nrm > OH_TINY))
+            return 0;
+        alpha = G[k * 12 + k] > 0 ? -nrm : nrm;
+        /* v = x - alpha e_k stored in column k (rows k..11) */
+        G[k * 12 + k] -= alpha;
+        for (i = k; i < 12; i++)
+            vtv += G[i * 12 + k] * G[i * 12 + k];
+        if (!(vtv > OH_TINY))
+            return 0;
+        for (j = k + 1; j < 12; j++) {
+            oh_real dot = 0, f;
+            for (i = k; i < 12; i++)
+                dot += G[i * 12 + k] * G[i * 12 + j];
+            f = OH_R(2.0) * dot / vtv;
+            for (i = k; i < 12; i++)
+                G[i * 12 + j] -= f * G[i * 12 + k];
+        }
+        G[k * 12 + k] = alpha; /* R's diagonal; the rest of column k is not needed */
+    }
+    for (j = 0; j < 6; j++)
+        for (i = 5; i >= 0; i--) {
+            oh_real acc = G[i * 12 + 6 + j];
+            int m;
+            for (m = i + 1; m < 6; m++)
+                acc -= G[i * 12 + m] * X[m * 6 + j];
+            X[i * 6 + j] = acc / G[i * 12 + i];
+        }
+    return 1;
+}
+
+int oh_care_cold(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real *A = w->A, *S = w->S, *Q = c->cfg.Q;
+    oh_real *Z = w->Z, *Zi = w->Zi, *T = w->HT, *col = w->b;
+    int n = OH_NH, i, j, it, maxit = (int)c->cfg.sign_maxiter, converged = 0;
+    oh_real diff = 1;
+#ifdef OMNIHINF_FLOAT32
+    const oh_real sign_tol = OH_R(1e-5);
+#else
+    const oh_real sign_tol = 1e-12;
+#endif
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++) {
+            Z[i * n + j] = A[i * 6 + j];
+            Z[i * n + 6 + j] = -S[i * 6 + j];
+            Z[(6 + i) * n + j] = -Q[i * 6 + j];
+            Z[(6 + i) * n + 6 + j] = -A[j * 6 + i];
+        }
+    for (i = 0; i < n * n; i++)
+        w->H[i] = Z[i];
+    for (it = 0; it < maxit; it++) {
+        oh_real logdet = 0, mu, nrm = 0;
+        for (i = 0; i < n * n; i++)
+            T[i] = Z[i];
+        if (!oh_lu_factor(T, n, w->piv12))
+            return OH_ERR_SINGULAR;
+        for (i = 0; i < n; i++)
+            logdet += OH_LOG(OH_FABS(T[i * n + i]));
+        /* determinant scaling while far from convergence */
+        mu = diff > OH_R(1e-3) ? OH_EXP(-logdet / (oh_real)n) : OH_R(1.0);
+        for (j = 0; j < n; j++) {
+            for (i = 0; i < n; i++)
+                col[i] = i == j ? OH_R(1.0) : OH_R(0.0);
+            oh_lu_solve(T, n, w->piv12, col);
+            for (i = 0; i < n; i++)
+                Zi[i * n + j] = col[i];
+        }
+        diff = 0;
+        for (j = 0; j < n; j++) {
+            oh_real dcol = 0, ncol = 0;
+            for (i = 0; i < n; i++) {
+                oh_real znew = OH_R(0.5) * (mu * Z[i * n + j] + Zi[i * n + j] / mu);
+                dcol += OH_FABS(znew - Z[i * n + j]);
+                ncol += OH_FABS(znew);
+                Z[i * n + j] = znew;
+            }
+            if (dcol > diff)
+                diff = dcol;
+            if (ncol > nrm)
+                nrm = ncol;
+        }
+        if (!(diff == diff) || !(nrm == nrm))
+            return OH_ERR_MAXITER;
+        diff /= nrm;
+        if (diff <= sign_tol) {
+            converged = 1;
+            break;
+        }
+    }
+    if (!converged)
+        return OH_ERR_MAXITER;
+    /* stable subspace [I; P]: [Z12; Z22 + I] P = -[Z11 + I; Z21] */
+    for (i = 0; i < 12; i++)
+        for (j = 0; j < 6; j++) {
+            w->q12[i * 12 + j] = Z[i * n + 6 + j] + (i == 6 + j ? OH_R(1.0) : OH_R(0.0));
+            w->q12[i * 12 + 6 + j] = -(Z[i * n + j] + (i == j ? OH_R(1.0) : OH_R(0.0)));
+        }
+    if (!householder_ls(w->q12, w->X))
+        return OH_ERR_SINGULAR;
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++)
+            w->P[i * 6 + j] = OH_R(0.5) * (w->X[i * 6 + j] + w->X[j * 6 + i]);
+    if (!oh_all_finite(w->P, 36))
+        return OH_ERR_MAXITER;
+    w->factored = 0;
+    return oh_care_newton(c);
+}
+
+int oh_ctrl_solve(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    int st, i, had = w->factored >= 0;
+    w->calls += 1;
+    if (had) {
+        for (i = 0; i < 36; i++)
+            w->P0[i] = w->P[i];
+        st = oh_care_newton(c);
+        w->last_status = st;
+        if (st == OH_OK) {
+            w->iterations += w->last_iters;
+            return OH_OK;
+        }
+    }
+    w->cold_solves += 1;
+    st = oh_care_cold(c);
+    w->last_status = st;
+    w->last_iters = 0;
+    if (st == OH_OK) {
+        w->factored = w->factored == 1 ? 1 : 0;
+        return OH_OK;
+    }
+    if (!had) {
+        for (i = 0; i < 36; i++)
+            w->P[i] = 0;
+        w->factored = -1;
+        return OH_ERR_NO_GAIN;
+    }
+    for (i = 0; i < 36; i++)
+        w->P[i] = w->P0[i];
+    w->factored = 0;
+    w->fallbacks += 1;
+    return st;
+}
+
+int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6])
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_ctrl_cfg *cfg = &c->cfg;
+    int i, j, a, k, st;
+    if (!oh_all_finite(x_hat, 6))
+        return OH_ERR_NONFINITE;
+    oh_linearise(&cfg->model, x_hat, w->u_last, w->A, w->B);
+    for (j = 0; j < 4; j++)
+        if (cfg->mask[j] != 1)
+            for (i = 0; i < 6; i++)
+                w->B[i * 4 + j] *= cfg->mask[j];
+    riccati_S(w->B, cfg->r, cfg->rho, w->S);
+    st = oh_ctrl_solve(c);
+    if (st == OH_ERR_NO_GAIN)
+        return st;
+    for (a = 0; a < 4; a++)
+        for (j = 0; j < 6; j++) {
+            oh_real acc = 0;
+            for (k = 0; k < 6; k++)
+                acc += w->B[k * 4 + a] * w->P[k * 6 + j];
+            w->K[a * 6 + j] = acc / cfg->r;
+        }
+    return st;
+}
+
+int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[6], const oh_real x_ref[6], oh_real u[4])
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_ctrl_cfg *cfg = &c->cfg;
+    oh_real un[4];
+    int i, j, a, st;
+    if (!oh_all_finite(x_hat, 6) || !oh_all_finite(x_ref, 6)) {
+        for (a = 0; a < 4; a++)
+            u[a] = w->u[a];
+        return OH_ERR_NONFINITE;
+    }
+    st = oh_ctrl_gain(c, x_hat);
+    if (st == OH_ERR_NO_GAIN) {
+        for (a = 0; a < 4; a++)
+            u[a] = w->u[a];
+        return st;
+    }
+    for (i = 0; i < 6; i++)
+        w->e[i] = x_hat[i] - x_ref[i];
+    w->e[4] = oh_wrap(w->e[4]);
+    for (a = 0; a < 4; a++) {
+        oh_real acc_u = 0, ua;
+        for (j = 0; j < 6; j++)
+            acc_u += w->K[a * 6 + j] * w->e[j];
+        ua = -acc_u;
+        if (ua > cfg->ulim)
+            ua = cfg->ulim;
+        else if (ua < -cfg->ulim)
+            ua = -cfg->ulim;
+        un[a] = ua;
+    }
+    if (!oh_all_finite(un, 4)) {
+        for (a = 0; a < 4; a++)
+            u[a] = w->u[a];
+        return OH_ERR_NONFINITE;
+    }
+    for (a = 0; a < 4; a++) {
+        w->u[a] = un[a];
+        w->u_last[a] = un[a];
+        u[a] = un[a];
+    }
+    w->steps += 1;
+    return st;
+}
+
+void oh_ctrl_applied(oh_ctrl *c, const oh_real u[4])
+{
+    int a;
+    if (!oh_all_finite(u, 4))
+        return;
+    for (a = 0; a < 4; a++)
+        c->ws.u_last[a] = u[a];
+}

@@ -1,0 +1,43 @@
+/* The closed loop (sensor, filter, controller, actuator clip, RK4 plant) of N robots,
+ * for the Python binding's simulate and simulate_batch. */
+#ifndef OMNIHINF_OH_LOOP_H
+#define OMNIHINF_OH_LOOP_H
+
+#include "oh_core.h"
+
+typedef struct {
+    oh_ctrl ctrl;
+    oh_filter filt;
+    oh_model plant;
+    oh_real x[6], xh[6];
+    oh_real lim;      /* actuator clip, N m */
+    oh_real ext0[6];  /* constant disturbance acceleration (no random disturbance) */
+    oh_real dist[3];  /* random force stds (Fx, Fy, Tz), N, N, N m */
+    oh_real sstd[3];  /* sensor stds (m, m, rad) */
+    oh_real sq[6];    /* sums of squared tracking errors (heading wrapped) */
+    oh_real y[3], ext[6], xn[6], rk[30];
+    oh_real kpos;     /* next step */
+    oh_real status;   /* OH_LOOP_* */
+    oh_real iters;    /* Newton iterations */
+    oh_real pad;
+} oh_robot;
+
+enum { OH_LOOP_RUN = 0, OH_LOOP_DIVERGED = 1, OH_LOOP_NO_GAIN = 2 };
+enum {
+    OH_OPT_DIST, OH_OPT_SENSOR, OH_OPT_FILTER, OH_OPT_STORE_X, OH_OPT_STORE_ALL,
+    OH_OPT_TIMING, OH_OPT_SUBSTEPS, OH_OPT_END
+};
+
+/* Advance robots i0..i1-1 from their kpos to k_end. Per step k (the order of
+ * omnihinf.simulation.simulate): log x_k; y = [x1, x3, x5] + sstd * snoise (heading
+ * wrapped); filter update; squared error; controller step on the estimate; clip to
+ * lim (the clipped torque is the controller's next linearisation input); filter
+ * prediction; disturbance acceleration [0, Fx/M, 0, Fy/M, 0, Tz/J] with
+ * F = dist * dnoise; RK4. Noise arrays hold m_noise steps from step k_noise for every
+ * robot (n_total x m_noise x 3); logs are n_total x K x (6|4|3|1). */
+void oh_loop(oh_robot *robots, long i0, long i1, long k_end, long k_noise, long m_noise,
+             const long long *opts, oh_real dt, const oh_real *xref, long K,
+             const oh_real *dnoise, const oh_real *snoise, oh_real *Xs, oh_real *Us,
+             oh_real *Xhs, oh_real *Ucs, oh_real *Ys, oh_real *Ts);
+
+#endif
