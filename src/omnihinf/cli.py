@@ -471,5 +471,51 @@ def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
         console.print(f"wrote {out_file}")
 
 
+@main.command()
+@click.option("--path", "path", required=True, help="Built-in path (path1..6, setpoint1..6) "
+              "or a CSV file with header t,x,y,theta.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file with robot parameters (and an optional [controller] table).")
+@click.option("--every", type=int, default=100, show_default=True,
+              help="Check every N-th control step (the last one always).")
+@click.option("--out", type=click.Path(file_okay=False), required=True,
+              help="Write certificate.csv, certificate.json and certificate.png here.")
+@click.option("--model", type=click.Choice(["rigid", "paper"]), default="rigid",
+              show_default=True, help="Controller's internal model form.")
+@click.option("--plant", type=click.Choice(["rigid", "paper"]), default="rigid",
+              show_default=True, help="Plant model form.")
+@click.option("--estimator", type=click.Choice(["none", "hinf", "ekf"]), default="none",
+              show_default=True, help="Act on a filter's estimate (see simulate).")
+@click.option("--duration", type=float, default=None, help="Run length, s.")
+@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@friendly_errors
+def certify(path, params_file, every, out, model, plant, estimator, duration, dt,
+            seed) -> None:
+    """Check the H-infinity claim (gain from L d to Q^(1/2) e below rho, stability margin,
+    sampled-data spectral radius) at sampled steps of a run; CSV, JSON and a figure."""
+    from .certify import certify as _certify
+    from .certify import report_lines, write
+    from .errors import ConfigError
+    from .tuning import controller_table, user_weights
+
+    if not dt > 0:
+        raise ConfigError(f"--dt: must be > 0, got {dt:g}")
+    if every < 1:
+        raise ConfigError(f"--every: need a whole number of steps >= 1, got {every}")
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    table = controller_table(params_file) if params_file else {}
+    weights = user_weights(params, dt, model, Q=table.get("Q"), r=table.get("r"),
+                           rho=table.get("rho"))
+    cfg = RunConfig(path=path, params=params, model=model, plant=plant, dt=dt,
+                    duration=duration, seed=seed, estimator=estimator, weights=weights)
+    cert = _certify(cfg, every=every)
+    write(cert, out)
+    for line in report_lines(cert.summary):
+        console.print(line, markup=False, highlight=False, soft_wrap=True)
+    console.print(f"wrote {Path(out) / 'certificate.csv'}, certificate.json and "
+                  "certificate.png", markup=False, highlight=False)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
