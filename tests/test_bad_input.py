@@ -112,7 +112,7 @@ def test_Q_wrong_shape(runner, tmp_path):
 
 @pytest.mark.parametrize("value", ["0", "-1"])
 def test_r_not_positive(runner, tmp_path, value):
-    one_line_error(runner, sim("--r", value), "r: must be > 0")
+    one_line_error(runner, sim("--r-weight", value), "r: must be > 0")
     one_line_error(runner, sim("--params", toml(tmp_path, f"[controller]\nr = {value}\n")),
                    "r: must be > 0")
 

@@ -4,12 +4,17 @@ Contract (stable; scripts rely on it)::
 
     omnihinf simulate --path NAME|FILE.csv [--params FILE.toml] [--model rigid|paper]
                       [--plant rigid|paper|mujoco] [--duration S] [--dt S] [--seed N]
-                      [--out DIR] [--plot] [--feedforward] [--saturate]
+                      [--out DIR] [--plot] [--feedforward] [--controller-clip]
                       [--estimator none|hinf|ekf] [--noise POS_STD,HEADING_STD]
-                      [--theta T] [--rho RHO] [--r R] [--dropout P] [--outliers P]
+                      [--theta T] [--rho RHO] [--r-weight R] [--dropout P] [--outliers P]
                       [--nonfinite P] [--delay K] [--jitter S] [--fault wheelN-off@T]
-                      [--fault-aware] [--saturation clip|heading] [--riccati-fail P]
-    omnihinf reproduce [--out DIR] [--seed N]
+                      [--fault-aware] [--limit-mode clip|heading] [--riccati-fail P]
+                      [--every N] [--trajectory-format csv|parquet]
+                      [--no-reference-check] [--reference-limits V,W,A,ALPHA]
+    omnihinf reproduce [--out DIR] [--seed N] [--plant rigid|mujoco] [--fresh]
+
+``--saturate``, ``--r`` and ``--saturation`` (the names before ``--controller-clip``,
+``--r-weight`` and ``--limit-mode``) still work for one release, hidden, with a warning.
 
 Bad input prints one line ``error: <message>`` on stderr and exits with code 2.
 """
@@ -25,11 +30,19 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from .cliopts import (
+    check_reference_option,
+    deprecated_alias,
+    reference_options,
+    start_warning,
+    warn,
+)
 from .errors import OmniHinfError
 from .experiments import RunConfig, run
 from .io import atomic_write_json
 from .metrics import compute_metrics
 from .params import RobotParams
+from .provenance import reuse_message
 
 console = Console(stderr=False)
 err_console = Console(stderr=True)
@@ -83,7 +96,11 @@ def stoppable(fn):
 
 def _one_line(exc: click.ClickException) -> str:
     """click's message of a usage error, on one line (``--opt: message``)."""
-    msg = exc.format_message() if isinstance(exc, click.BadParameter) else exc.message
+    if isinstance(exc, click.NoSuchOption) and exc.ctx is not None and exc.possibilities:
+        shown = {o for p in exc.ctx.command.params if not getattr(p, "hidden", False)
+                 for o in p.opts}  # never suggest a hidden deprecated alias
+        exc.possibilities = [o for o in exc.possibilities if o in shown]
+    msg = exc.format_message()  # keeps click's "Did you mean '--estimator'?"
     return " ".join(str(msg).split())
 
 
@@ -173,15 +190,22 @@ def fault_options(fn):
                      help="Fault: wheel N delivers no torque from T s on."),
         click.option("--fault-aware", is_flag=True,
                       help="Tell the controller about the failed wheel (re-allocates to three)."),
-        click.option("--saturation", type=click.Choice(["clip", "heading"]), default="clip",
-                     show_default=True, help="Actuator limit: clip each wheel, or scale the "
-                     "translation first to keep heading control."),
+        click.option("--limit-mode", "saturation", type=click.Choice(["clip", "heading"]),
+                     default="clip", show_default=True, help="How the actuator limit acts: "
+                     "clip each wheel, or scale the translation first to keep heading "
+                     "control."),
         click.option("--riccati-fail", type=float, default=0.0, show_default=True,
                      help="Fault: fraction of steps whose Riccati solve fails (last good gain)."),
     ]
+    fn = deprecated_alias("--saturation", "--limit-mode", "saturation",
+                          type=click.Choice(["clip", "heading"]), default="clip")(fn)
     for opt in reversed(opts):
         fn = opt(fn)
     return fn
+
+
+SEED_HELP = ("Seed of every random draw (sensor noise, faults, disturbances); the same seed "
+             "gives the same numbers.")
 
 
 def faults_from_options(dropout=0.0, outliers=0.0, nonfinite=0.0, delay=0, jitter=0.0,
@@ -215,13 +239,20 @@ def main() -> None:
               "(needs the 'mujoco' extra).")
 @click.option("--duration", type=float, default=None, help="Run length, s.")
 @click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Write trajectory.csv and metrics.json here.")
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Write every N-th step to the trajectory file (metrics use every step).")
+@click.option("--trajectory-format", type=click.Choice(["csv", "parquet"]), default="csv",
+              show_default=True, help="trajectory.csv (9 significant digits) or "
+              "trajectory.parquet (needs pyarrow).")
 @click.option("--plot", is_flag=True, help="Write figures (into --out, or the current dir).")
 @click.option("--feedforward", is_flag=True, help="Add the model-inverse feed-forward "
               "(beyond the paper).")
-@click.option("--saturate", is_flag=True, help="Clip the controller's torques at u_max.")
+@click.option("--controller-clip", "saturate", is_flag=True,
+              help="The controller clips its own torques at u_max (and linearises at the "
+              "clipped input).")
 @click.option("--estimator", type=click.Choice(["none", "hinf", "ekf"]), default="none",
               show_default=True, help="Act on a filter's estimate from noisy x, y, theta "
               "(hinf: the paper's H-infinity Kalman filter; none: the true state).")
@@ -232,14 +263,19 @@ def main() -> None:
               help="H-infinity filter theta (default 0.002; must be feasible).")
 @click.option("--rho", type=float, default=None,
               help="Controller attenuation rho (> rho_min; default 2 rho_min).")
-@click.option("--r", "r_weight", type=float, default=None, help="Controller input weight r.")
+@click.option("--r-weight", "r_weight", type=float, default=None,
+              help="Controller input weight r of the cost (not the wheel radius).")
+@reference_options
 @fault_options
+@deprecated_alias("--r", "--r-weight", "r_weight", type=float)
+@deprecated_alias("--saturate", "--controller-clip", "saturate", is_flag=True, default=False)
 @friendly_errors
 def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, feedforward,
              saturate, estimator="none", noise=None, theta=None, rho=None, r_weight=None,
              dropout=0.0, outliers=0.0, nonfinite=0.0, delay=0, jitter=0.0,
              wheel_faults=(), fault_aware=False, saturation="clip",
-             riccati_fail=0.0) -> None:
+             riccati_fail=0.0, every=1, trajectory_format="csv", no_reference_check=False,
+             reference_limits=None) -> None:
     """Run one closed loop and report its metrics."""
     from .errors import ConfigError
     from .tuning import controller_table, user_weights
@@ -268,15 +304,25 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
     if dt >= dur:
         raise ConfigError(f"--dt: {dt:g} s is not shorter than the run ({dur:g} s); "
                           "reduce --dt or lengthen --duration")
+    check_reference_option(ref, params, no_reference_check, reference_limits)
     _precheck(cfg)
     with make_progress() as prog:
         task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
         res = run(cfg, reference=ref,
                   progress=lambda k, K: prog.update(task, completed=k, total=K))
     m = compute_metrics(res)
+    start = start_warning(ref, res, res.u_max)
+    if start:
+        warn(start)
+    traj = f"trajectory.{trajectory_format}"
     if out:
+        from .cliopts import run_record
+        from .trajio import write_trajectory
+
         outp = Path(out)
-        res.to_csv(outp / "trajectory.csv")
+        write_trajectory(res, outp / traj, every=every, fmt=trajectory_format)
+        m.update(run_record(cfg, res))
+        m["trajectory_every"] = every
         atomic_write_json(outp / "metrics.json", m)
     if plot:
         from .plotting import plot_run
@@ -284,13 +330,18 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
         plot_run(res, Path(out) if out else Path("."), stem=ref.name)
     console.print(metrics_table({ref.name: m}, "omnihinf simulate"))
     if out:
-        console.print(f"wrote {Path(out) / 'trajectory.csv'} and metrics.json")
+        console.print(f"wrote {Path(out) / traj} and metrics.json")
 
 
 @main.command()
 @click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@click.option("--plant", type=click.Choice(["rigid", "mujoco"]), default="rigid",
+              show_default=True, help="Plant of every case: the rigid model, or the MuJoCo "
+              "robot (needs the 'mujoco' extra; controller and filter keep the model).")
+@click.option("--fresh", is_flag=True, help="Recompute every case, even those already in "
+              "--out.")
 @click.option("--jobs", type=click.IntRange(1, 64), default=None,
               help="Worker processes (default min(2, CPUs)).")
 @click.option("--duration", type=float, default=None, hidden=True,
@@ -298,7 +349,8 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
 @fault_options
 @stoppable
 @friendly_errors
-def reproduce(out, seed, no_plots, jobs=None, duration=None, **fault_kw) -> None:
+def reproduce(out, seed, no_plots, jobs=None, duration=None, plant="rigid", fresh=False,
+              **fault_kw) -> None:
     """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
     control on the six paths, six setpoint runs and the Bw robustness runs."""
     import time as _time
@@ -313,14 +365,25 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None, **fault_kw) -> None
         def cb(name, k, K):
             prog.update(overall, completed=k, total=K, description=f"reproduce: {name}")
 
+        def started(reused, total, workers):
+            say = functools.partial(prog.console.print, markup=False, highlight=False,
+                                    soft_wrap=True)
+            if reused:
+                say(reuse_message(reused, total, f"{out}/"))
+            if reused < total:
+                say(f"running {total - reused} cases on {workers} worker"
+                    f"{'s' if workers > 1 else ''} (plant: {plant}) ...")
+
         summary = _reproduce(out, seed=seed, plots=not no_plots, progress=cb, jobs=jobs,
-                             duration=duration, faults=faults_from_options(**fault_kw))
+                             duration=duration, faults=faults_from_options(**fault_kw),
+                             plant=plant, fresh=fresh, on_start=started)
     console.print(metrics_table({k: summary[k] for k in summary if "_bw" not in k},
                                 "omnihinf reproduce (estimation-based control, H-inf KF)"))
     for check, v in write_tables(Path(out), summary).items():
         console.print(f"{'PASS' if v['pass'] else 'FAIL'}  {check}: {v['value']}",
                       markup=False, highlight=False)
-    console.print(f"tables and figures in {out}/ ({_time.perf_counter() - t0:.0f} s)")
+    what = "tables" if no_plots else "tables and figures"
+    console.print(f"{what} in {out}/ ({_time.perf_counter() - t0:.0f} s)")
 
 
 @main.command()
@@ -337,15 +400,23 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None, **fault_kw) -> None
 @click.option("--dt", type=float, default=2e-3, show_default=True, help="Control period, s.")
 @click.option("--duration", type=float, default=6.0, show_default=True,
               help="Run length per case, s.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help=SEED_HELP + " Also seeds the PID/SMC gain search.")
 @click.option("--ipopt-scenarios", default="nominal", show_default=True,
               help="Scenarios in which nmpc-ipopt runs ('all' for every one).")
+@click.option("--plant", type=click.Choice(["rigid", "mujoco"]), default="rigid",
+              show_default=True, help="Plant of every case: the rigid model, or the MuJoCo "
+              "robot (needs the 'mujoco' extra).")
+@click.option("--fresh", is_flag=True, help="Recompute the tuning and every case, even "
+              "those already in --out.")
+@reference_options
 @fault_options
 @stoppable
 @friendly_errors
 def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenarios,
+            plant="rigid", fresh=False, no_reference_check=False, reference_limits=None,
             **fault_kw) -> None:
-    """Run every controller on the same plant, paths, limits and sensors (issue 4)."""
+    """Run every controller on the same plant, paths, limits and sensors."""
     from .compare import SCENARIOS, CompareSettings, run_compare
 
     def split(v):
@@ -357,15 +428,28 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
         raise click.BadParameter("must be longer than --dt", param_hint="--duration")
     ipopt = tuple(SCENARIOS) if ipopt_scenarios == "all" else tuple(split(ipopt_scenarios) or ())
     settings = CompareSettings(dt=dt, duration=duration, seed=seed, ipopt_scenarios=ipopt,
-                               faults=faults_from_options(**fault_kw))
+                               faults=faults_from_options(**fault_kw), plant=plant)
+    from .trajectories import get_reference
+
+    for p in split(paths) or ():
+        check_reference_option(get_reference(p), RobotParams(**settings.params),
+                               no_reference_check, reference_limits)
     with make_progress() as prog:
         task = prog.add_task("tuning PID/SMC on the training path", total=None)
 
         def cb(label, done, total):
             prog.update(task, description=label, completed=done, total=total)
 
+        def started(reused, total):
+            say = functools.partial(prog.console.print, markup=False, highlight=False,
+                                    soft_wrap=True)
+            if reused:
+                say(reuse_message(reused, total, f"{out}/"))
+            if reused < total:
+                say(f"running {total - reused} cases (plant: {plant}) ...")
+
         rows = run_compare(out, split(controllers), split(scenarios), split(paths), settings,
-                           progress=cb)
+                           progress=cb, fresh=fresh, on_start=started)
     bad = [r for r in rows if not r.get("tracks")]
     console.print(Path(out, "comparison.md").read_text(), markup=False, highlight=False)
     console.print(f"{len(rows)} cases ({len(bad)} above 1e-2 m or failed); wrote "
@@ -380,7 +464,9 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
               help="Number of robots (parameter samples).")
 @click.option("--spread", type=float, default=0.2, show_default=True,
               help="Uniform half-width of the M, J and friction draws, fraction of nominal.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of every draw: robot i's parameters and sensor noise come from "
+              "default_rng([seed, i]).")
 @click.option("--estimator", type=click.Choice(["hinf", "none"]), default="hinf",
               show_default=True, help="Control on the H-inf KF estimate, or the true state.")
 @click.option("--chunk", type=int, default=250, show_default=True,
@@ -391,23 +477,37 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
               help="TOML file with the nominal robot parameters.")
 @click.option("--out", type=click.Path(file_okay=False), default="montecarlo",
               show_default=True)
+@click.option("--fresh", is_flag=True, help="Recompute every chunk, even those already "
+              "in --out.")
+@reference_options
 @stoppable
 @friendly_errors
 def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_file,
-               out) -> None:
+               out, fresh=False, no_reference_check=False, reference_limits=None) -> None:
     """Monte-Carlo robustness study on the batch simulator: nominal controller and
     filter, each plant with M, J and friction drawn within +-spread (resumable)."""
     from .montecarlo import check_inputs, monte_carlo
     from .trajectories import get_reference
 
     check_inputs(robots, spread, chunk, duration, estimator)  # before the progress bar
-    get_reference(path)
     nominal = RobotParams.from_toml(params_file) if params_file else None
+    check_reference_option(get_reference(path), nominal or RobotParams(), no_reference_check,
+                           reference_limits)
     with make_progress() as prog:
         task = prog.add_task("montecarlo (robots)", total=robots)
+
+        def started(reused, total):
+            say = functools.partial(prog.console.print, markup=False, highlight=False,
+                                    soft_wrap=True)
+            if reused:
+                say(reuse_message(reused, total, f"{out}/", unit="robots"))
+            if reused < total:
+                say(f"running {total - reused} robots in chunks of {chunk} ...")
+
         s = monte_carlo(path, robots, spread, seed, out, chunk, duration=duration,
                         estimator=estimator, nominal=nominal,
-                        progress=lambda k, n: prog.update(task, completed=k, total=n))
+                        progress=lambda k, n: prog.update(task, completed=k, total=n),
+                        fresh=fresh, on_start=started)
     pos, head = s["rmse_position_m"], s["rmse_heading_rad"]
     console.print(f"{s['robots']} robots, {s['diverged']} diverged; position RMSE "
                   f"median {pos['p50']:.3g} m, p99 {pos['p99']:.3g} m, max "

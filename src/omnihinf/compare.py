@@ -82,6 +82,7 @@ from .io import atomic_savefig, atomic_write_json, atomic_write_text
 from .metrics import compute_metrics
 from .model import OmniModel
 from .params import RobotParams
+from .provenance import code_stamp
 from .trajectories import PATHS, Harmonic, PhasePath, Reference, get_reference
 from .tuning import target_bandwidth
 
@@ -232,6 +233,9 @@ class CompareSettings:
     faults : omnihinf.faults.FaultConfig or None
         Faults injected in every case (``None``: none; then left out of the key, so
         case files written before faults existed stay valid).
+    plant : {"rigid", "mujoco"}
+        The plant of every case: :class:`ScalarPlant` (the rigid model) or the MuJoCo
+        robot of :mod:`omnihinf.mujoco_plant` (extra ``mujoco``).
     """
 
     dt: float = DEFAULT_DT
@@ -241,13 +245,16 @@ class CompareSettings:
     ipopt_scenarios: tuple[str, ...] = IPOPT_SCENARIOS
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
     faults: object = None
+    plant: str = "rigid"
 
     def key(self) -> str:
         """Short hash of what determines a case's result; a case file with another key is
         recomputed (``ipopt_scenarios`` only selects cases, so it is left out: a rerun
-        with more IPOPT scenarios runs only the missing cases)."""
+        with more IPOPT scenarios runs only the missing cases). The package version and
+        code hash (:func:`omnihinf.provenance.code_stamp`) are part of the key."""
         d = asdict(self)
         d.pop("ipopt_scenarios")
+        d["code"] = code_stamp()
         faults = d.pop("faults")
         if faults is not None:
             d["faults"] = self.faults.as_dict()
@@ -284,7 +291,12 @@ def simulate_case(controller: str, scenario: Scenario, reference: Reference,
     model = OmniModel(params, "rigid")
     plant_params = params.scaled(**dict(scenario.plant_scale)) if scenario.plant_scale \
         else params
-    plant = ScalarPlant(OmniModel(plant_params, "rigid", "sign"), substeps=4)
+    if settings.plant == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        plant = MujocoPlant(plant_params)
+    else:
+        plant = ScalarPlant(OmniModel(plant_params, "rigid", "sign"), substeps=4)
     opts = controller_options(controller, scenario, reference, tuned or {})
     ctrl = CONTROLLERS[controller](model, settings.dt, **opts)
     sensor = estimator = None
@@ -409,6 +421,14 @@ def case_list(controllers: Sequence[str], scenarios: Sequence[str], paths: Seque
     return cases
 
 
+def _reusable(f: Path, key: str) -> bool:
+    """Whether case file ``f`` holds a result computed under ``key``."""
+    try:
+        return json.loads(f.read_text()).get("key") == key
+    except (OSError, ValueError):
+        return False
+
+
 def _case_file(out: Path, c: str, sc: str, p: str) -> Path:
     safe = p.replace("/", "_").replace("\\", "_")
     return out / "cases" / f"{c}__{sc}__{safe}.json"
@@ -417,7 +437,9 @@ def _case_file(out: Path, c: str, sc: str, p: str) -> Path:
 def run_compare(out: str | Path = "comparison", controllers: Sequence[str] | None = None,
                 scenarios: Sequence[str] | None = None, paths: Sequence[str] | None = None,
                 settings: CompareSettings | None = None,
-                progress: Callable[[str, int, int], None] | None = None) -> list[dict]:
+                progress: Callable[[str, int, int], None] | None = None,
+                fresh: bool = False,
+                on_start: Callable[[int, int], None] | None = None) -> list[dict]:
     """Run (or resume) the comparison and write every output into ``out``.
 
     Parameters
@@ -430,6 +452,11 @@ def run_compare(out: str | Path = "comparison", controllers: Sequence[str] | Non
     settings : CompareSettings, optional
     progress : callable, optional
         ``progress(label, done, total)`` after the tuning and after every case.
+    fresh : bool
+        Recompute the tuning and every case, even those on disk (otherwise a case file
+        is reused when its key, :meth:`CompareSettings.key`, matches).
+    on_start : callable, optional
+        ``on_start(reused, total)`` once, before the tuning and the cases run.
 
     Returns
     -------
@@ -453,12 +480,14 @@ def run_compare(out: str | Path = "comparison", controllers: Sequence[str] | Non
     key = settings.key()
     cases = case_list(controllers, scenarios, paths, settings)
     total = len(cases)
+    if on_start:
+        on_start(0 if fresh else sum(_reusable(_case_file(out, *c), key) for c in cases), total)
 
     # tuning (cached)
     tuned_file = out / "tuning.json"
     searched = [c for c in ("pid", "smc") if c in controllers]
     tuning = None
-    if tuned_file.exists():
+    if tuned_file.exists() and not fresh:
         data = json.loads(tuned_file.read_text())
         if data.get("key") == key and all(c in data["result"] for c in searched):
             tuning = data["result"]
@@ -475,7 +504,7 @@ def run_compare(out: str | Path = "comparison", controllers: Sequence[str] | Non
     for i, (c, sc, p) in enumerate(cases):
         f = _case_file(out, c, sc, p)
         row = None
-        if f.exists():
+        if f.exists() and not fresh:
             data = json.loads(f.read_text())
             if data.get("key") == key:
                 row = data["row"]
@@ -526,7 +555,7 @@ def comparison_markdown(rows: list[dict], settings: CompareSettings,
     scens = list(dict.fromkeys(r["scenario"] for r in rows))
     paths = list(dict.fromkeys(r["path"] for r in rows))
     L = [f"# Controller comparison (dt = {settings.dt * 1e3:g} ms, {settings.duration:g} s "
-         f"per case, seed {settings.seed})", ""]
+         f"per case, seed {settings.seed}, plant: {settings.plant})", ""]
     if "nominal" in scens:
         L += ["## Nominal: position RMSE per path (m)", "",
               "| controller | " + " | ".join(paths) + " | heading RMSE max (rad) | "

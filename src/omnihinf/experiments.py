@@ -28,9 +28,10 @@ class RunConfig:
     ----------
     path : str
         Built-in reference name or CSV file.
-    params : RobotParams
-        The controller's (nominal) parameters.
-    plant_params : RobotParams or None
+    params : RobotParams or path
+        The controller's (nominal) parameters, or a TOML file of them
+        (:meth:`RobotParams.from_toml`).
+    plant_params : RobotParams, path or None
         The plant's parameters (``None``: the same as ``params``).
     model, plant : {"rigid", "paper"}
         Controller-model and plant forms (``plant`` also ``"mujoco"``: the MuJoCo robot
@@ -82,6 +83,8 @@ class RunConfig:
     weights: HInfWeights | None = None
 
     def __post_init__(self) -> None:
+        for name in ("params", "plant_params"):
+            object.__setattr__(self, name, _as_params(getattr(self, name), name))
         check_form(self.model, "--model")
         if self.plant != "mujoco":  # "mujoco": the physics-engine plant (mujoco_plant.py)
             check_form(self.plant, "--plant")
@@ -115,6 +118,19 @@ class RunConfig:
         from .estimators import DEFAULT_NOISE
 
         return tuple(self.noise) if self.noise is not None else DEFAULT_NOISE
+
+
+def _as_params(value, name: str):
+    """``RobotParams`` from a ``RobotParams``, a TOML path or (``plant_params`` only)
+    ``None``; anything else is a :class:`ConfigError`."""
+    from pathlib import Path
+
+    if isinstance(value, RobotParams) or (value is None and name == "plant_params"):
+        return value
+    if isinstance(value, (str, Path)):
+        return RobotParams.from_toml(value)
+    raise ConfigError(f"{name}: expected RobotParams or the path of a TOML file, got "
+                      f"{type(value).__name__}")
 
 
 def build_estimator(cfg: RunConfig):
@@ -180,5 +196,6 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
                          "filter_theta_reductions": int(est.stats.theta_reductions)})
     res.info.update({"model": cfg.model, "feedforward": cfg.feedforward,
                      "rho": ctrl.weights.rho, "rho_min": ctrl.weights.rho_min,
-                     "omega_c": ctrl.weights.omega_c, "r": ctrl.weights.r})
+                     "omega_c": ctrl.weights.omega_c, "r_weight": ctrl.weights.r,
+                     "Q": [[float(v) for v in row] for row in ctrl.weights.Q]})
     return res

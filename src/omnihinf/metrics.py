@@ -33,7 +33,8 @@ def compute_metrics(res) -> dict:
     ``energy`` is ``integral sum_i u_i^2 dt`` (N^2 m^2 s) of the applied torques;
     ``peak_torque`` the largest applied |u_i| and ``peak_torque_cmd`` the largest
     commanded one (N m); ``saturation_time`` the time (s) during which any commanded
-    torque reached ``u_max``.
+    torque reached ``u_max``; ``estimation_rmse`` (``x_hat - x``) only when an estimator
+    was in the loop.
     """
     r = rmse(res.x, res.x_ref)
     est = state_error(res.x_hat, res.x)
@@ -52,5 +53,7 @@ def compute_metrics(res) -> dict:
         "step_time_us": timing_summary(res.step_time),
         "max_position_error": float(np.hypot(*(state_error(res.x, res.x_ref)[:, [0, 2]].T)).max()),
     }
+    if res.info.get("estimator", "none") == "none":
+        del out["estimation_rmse"]  # x_hat is x: the zeros would read as a perfect filter
     out.update({k: v for k, v in res.info.items()})
     return out

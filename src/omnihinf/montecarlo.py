@@ -32,6 +32,7 @@ from .errors import ConfigError
 from .io import atomic_write_json, atomic_write_text
 from .model import OmniModel
 from .params import RobotParams
+from .provenance import code_stamp
 
 #: The parameters each plant draws (uniform within ``±spread`` of nominal).
 VARIED = ("M", "J", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw")
@@ -106,7 +107,9 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
                 seed: int = 0, out: str | Path = "montecarlo", chunk: int = 250,
                 dt: float = 1e-3, duration: float | None = None, estimator: str = "hinf",
                 nominal: RobotParams | None = None,
-                progress: Callable[[int, int], None] | None = None) -> dict:
+                progress: Callable[[int, int], None] | None = None,
+                fresh: bool = False,
+                on_start: Callable[[int, int], None] | None = None) -> dict:
     """Run (or resume) the study; write ``robots.csv`` and ``summary.json``; return the
     summary.
 
@@ -133,6 +136,12 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
         The nominal robot (default :class:`RobotParams()`).
     progress : callable, optional
         ``progress(done_robots, robots)`` after each chunk.
+    fresh : bool
+        Recompute every chunk. Chunks on disk are also recomputed when they were
+        computed by another package version or code (``settings.json`` ``code``,
+        :func:`omnihinf.provenance.code_stamp`).
+    on_start : callable, optional
+        ``on_start(reused_robots, robots)`` once, before the first chunk runs.
     """
     from .trajectories import get_reference
 
@@ -149,10 +158,18 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
     sfile = out / "settings.json"
     if sfile.exists() and any(cdir.glob("chunk_*.csv")):
         old = json.loads(sfile.read_text())
-        if old != json.loads(json.dumps(settings)):
+        old_code = old.pop("code", None)
+        if old != json.loads(json.dumps(settings)) and not fresh:
             raise ConfigError(f"--out: {out} holds a study run with other settings "
                               f"({sfile}); use another --out or delete {cdir}")
+        if fresh or old_code != code_stamp():  # stale: computed by other code
+            for f in cdir.glob("chunk_*.csv"):
+                f.unlink()
+    settings["code"] = code_stamp()
     atomic_write_json(sfile, settings)
+    if on_start:
+        on_start(sum(min(robots, lo + chunk) - lo for k, lo in enumerate(range(0, robots, chunk))
+                     if (cdir / f"chunk_{k:05d}.csv").exists()), robots)
     t0 = time.perf_counter()
     rows: list[list] = []
     ran = 0

@@ -472,8 +472,9 @@ class MujocoPlant:
 
     Parameters
     ----------
-    params : RobotParams, optional
-        Physical parameters the MJCF is generated from.
+    params : RobotParams or OmniModel, optional
+        Physical parameters the MJCF is generated from (a model's ``params``: the model
+        object of the controller can serve the plant too).
     opts : MujocoOptions, optional
         Modelling choices.
 
@@ -492,6 +493,11 @@ class MujocoPlant:
     def __init__(self, params: RobotParams | None = None,
                  opts: MujocoOptions | None = None) -> None:
         self.mujoco = import_mujoco()
+        if params is not None and not isinstance(params, RobotParams):
+            params = getattr(params, "params", params)  # an OmniModel
+        if params is not None and not isinstance(params, RobotParams):
+            raise ConfigError(f"params: expected RobotParams or OmniModel, got "
+                              f"{type(params).__name__}")
         self.params = params if params is not None else RobotParams()
         self.opts = opts if opts is not None else MujocoOptions()
         self.xml = build_mjcf(self.params, self.opts)

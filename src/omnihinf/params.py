@@ -30,11 +30,11 @@ check that the default tuning adapts to the robot.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from ._suggest import nearest
 from ._validation import as_positive
 from .errors import ConfigError
 
@@ -161,8 +161,8 @@ def _check_keys(data: dict, source: str) -> None:
     valid = [f.name for f in fields(RobotParams)]
     for k in data:
         if k not in valid:
-            near = difflib.get_close_matches(str(k), valid, n=1, cutoff=0.0)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            near = nearest(str(k), valid)  # transpositions first: Bnv -> Bvn
+            hint = f"; did you mean {near!r}?" if near else ""
             raise ConfigError(
                 f"{source}: unknown parameter {k!r}{hint} (valid keys: {', '.join(valid)})"
             )

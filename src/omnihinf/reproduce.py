@@ -22,9 +22,11 @@ Table 3's EKF column replays an :class:`~omnihinf.estimators.ExtendedKalmanFilte
 applied inputs logged in each path run: a paired comparison on identical data.
 
 Each finished case is written to ``<out>/cases/<name>.json`` at once (atomically) and
-a rerun skips the cases already on disk, so an interrupted run resumes where it
-stopped; ``settings.json`` records every setting (a rerun with other settings into the
-same directory is refused, so tables never mix settings). Cases run in parallel
+a rerun skips the cases already on disk that were computed with the same settings,
+package version and code (``reuse_key``, :mod:`omnihinf.provenance`; ``fresh=True``
+recomputes all), so an interrupted run resumes where it stopped; ``settings.json``
+records every setting (a rerun with other settings into the same directory is refused,
+so tables never mix settings). Cases run in parallel
 processes (``jobs``, default 2); results do not depend on ``jobs``.
 """
 
@@ -54,6 +56,7 @@ from .io import atomic_write_json, atomic_write_text
 from .metrics import compute_metrics
 from .model import OmniModel
 from .params import RobotParams
+from .provenance import code_stamp, result_key
 from .trajectories import PATHS, SETPOINTS
 from .workers import WorkerPool
 
@@ -128,12 +131,14 @@ def table_csv(rows: dict[str, list[float]], paper: dict[str, list[float]] | None
 
 def case_configs(seed: int = 0, dt: float = 1e-3, duration: float | None = None,
                  noise: tuple[float, float] = DEFAULT_NOISE,
-                 params: RobotParams | None = None, faults=None) -> dict[str, RunConfig]:
+                 params: RobotParams | None = None, faults=None,
+                 plant: str = "rigid") -> dict[str, RunConfig]:
     """Every case of the reproduction, by name (see the module docstring); ``faults``
-    (an :class:`omnihinf.faults.FaultConfig`) is injected in every case."""
+    (an :class:`omnihinf.faults.FaultConfig`) is injected in every case; ``plant`` is
+    ``"rigid"`` (the analytic model) or ``"mujoco"`` (the MuJoCo robot)."""
     params = params if params is not None else RobotParams()
     base = RunConfig(params=params, dt=dt, duration=duration, seed=seed, estimator="hinf",
-                     noise=tuple(noise), faults=faults)
+                     noise=tuple(noise), faults=faults, plant=plant)
     cases = {name: replace(base, path=name) for name in list(PATHS) + list(SETPOINTS)}
     for pct in BW_CHANGES[1:]:
         pp = params.replace(Bw=params.Bw * (1 + pct / 100))
@@ -174,6 +179,7 @@ def _run_case(name: str, cfg: RunConfig, case_file: str, fig_dir: str | None) ->
     if fig_dir is not None and cfg.plant_params is None:
         plot_run(res, fig_dir, stem=name)
     m["wall_s"] = time.perf_counter() - t0
+    m["reuse_key"] = result_key(cfg)  # settings + version + code hash (provenance.py)
     atomic_write_json(case_file, m)
     return m
 
@@ -183,7 +189,8 @@ def _rows(summary: dict, names, key: str = "rmse") -> dict[str, list[float]]:
 
 
 def settings_dict(seed: int, dt: float, duration: float | None,
-                  noise: tuple[float, float], params: RobotParams) -> dict:
+                  noise: tuple[float, float], params: RobotParams,
+                  plant: str = "rigid") -> dict:
     """Every setting of a reproduction (written to ``settings.json``)."""
     Q, R = default_filter_tuning(params, dt, noise)
     return {
@@ -192,7 +199,9 @@ def settings_dict(seed: int, dt: float, duration: float | None,
         "feedback": "estimation-based (H-infinity Kalman filter)",
         "measured": ["x1 (x, m)", "x3 (y, m)", "x5 (heading, rad)"],
         "noise_pos_std_m": noise[0], "noise_heading_std_rad": noise[1],
-        "model": "rigid", "plant": "rigid", "plant_integrator": "rk4, 4 substeps",
+        "model": "rigid", "plant": plant,
+        "plant_integrator": "rk4, 4 substeps" if plant != "mujoco" else "MuJoCo",
+        "code": code_stamp(),
         "controller": "hinf (default tuning, omnihinf.tuning), no feed-forward, "
                       "actuator limit u_max in the plant",
         "filter": {"theta": DEFAULT_THETA, "W": "auto (Kalman steady-state information)",
@@ -215,7 +224,9 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
               duration: float | None = None, plots: bool = True,
               progress: Callable[[str, int, int], None] | None = None,
               jobs: int | None = None, noise: tuple[float, float] = DEFAULT_NOISE,
-              only: list[str] | None = None, faults=None) -> dict:
+              only: list[str] | None = None, faults=None, plant: str = "rigid",
+              fresh: bool = False,
+              on_start: Callable[[int, int, int], None] | None = None) -> dict:
     """Run every case, write tables and figures into ``out``; return the summary.
 
     Parameters
@@ -241,26 +252,35 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
         Run only these case names (tests); tables need all cases.
     faults : omnihinf.faults.FaultConfig, optional
         Faults injected in every case (recorded in ``settings.json``).
+    plant : {"rigid", "mujoco"}
+        The plant every case runs on (the controller and filter keep the rigid model).
+    fresh : bool
+        Recompute every case, even those on disk. Otherwise a case file is reused only
+        when its ``reuse_key`` (settings, package version and code hash,
+        :func:`omnihinf.provenance.result_key`) matches; stale cases are recomputed.
+    on_start : callable, optional
+        ``on_start(reused, total, jobs)`` once, before the first case runs.
     """
     out = Path(out)
     cases_dir = out / "cases"
     fig_dir = out / "figures"
     cases_dir.mkdir(parents=True, exist_ok=True)
     params = RobotParams()
-    settings = settings_dict(seed, dt, duration, tuple(noise), params)
+    settings = settings_dict(seed, dt, duration, tuple(noise), params, plant)
     settings["faults"] = faults.as_dict() if faults is not None else None
     sfile = out / "settings.json"
     if sfile.exists():
         old = json.loads(sfile.read_text())
         old_core = {k: old.get(k) for k in ("seed", "dt", "duration", "noise_pos_std_m",
                                             "noise_heading_std_rad", "filter", "params",
-                                            "faults")}
+                                            "faults", "plant")}
+        old_core["plant"] = old_core["plant"] or "rigid"
         new_core = json.loads(json.dumps({k: settings[k] for k in old_core}))
-        if old_core != new_core and any(cases_dir.glob("*.json")):
+        if old_core != new_core and any(cases_dir.glob("*.json")) and not fresh:
             raise ConfigError(f"--out: {out} holds cases run with other settings "
                               f"({sfile}); use another --out or delete {cases_dir}")
     atomic_write_json(sfile, settings)
-    configs = case_configs(seed, dt, duration, tuple(noise), params, faults)
+    configs = case_configs(seed, dt, duration, tuple(noise), params, faults, plant)
     if only is not None:
         configs = {n: c for n, c in configs.items() if n in only}
     summary: dict[str, dict] = {}
@@ -268,13 +288,16 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
     total = len(configs)
     for name, cfg in configs.items():
         case_file = cases_dir / f"{name}.json"
-        if case_file.exists():
-            summary[name] = json.loads(case_file.read_text())
+        old = json.loads(case_file.read_text()) if case_file.exists() and not fresh else {}
+        if old.get("reuse_key") == result_key(cfg):
+            summary[name] = old
             if progress:
                 progress(name, len(summary), total)
         else:
             todo.append((name, cfg, str(case_file), str(fig_dir) if plots else None))
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
+    if on_start:
+        on_start(len(summary), total, max(1, min(jobs, len(todo))))
     t0 = time.perf_counter()
     if jobs <= 1 or len(todo) <= 1:
         for item in todo:
@@ -300,17 +323,19 @@ def reproduce(out: str | Path = "results", seed: int = 0, dt: float = 1e-3,
 
 
 def write_tables(out: Path, summary: dict) -> dict:
-    """Tables 1-3 (Markdown and CSV) and ``summary.md`` from the case results."""
+    """Tables 1-3 (Markdown and CSV) and ``summary.md`` from the case results; every
+    Markdown title names the plant the cases ran on."""
+    pl = f" (plant: {plant_label(summary)})"
     t1 = _rows(summary, PATHS)
     atomic_write_text(out / "table1.md", "# Table 1: RMSE of x1..x6 (estimation-based "
-                      "control, H-infinity KF)\n\n" + table_markdown(t1, PAPER_TABLE1))
+                      f"control, H-infinity KF){pl}\n\n" + table_markdown(t1, PAPER_TABLE1))
     atomic_write_text(out / "table1.csv", table_csv(t1, PAPER_TABLE1))
     t2 = {}
     for pct in BW_CHANGES:
         name = TABLE2_PATH if pct == 0 else f"{TABLE2_PATH}_bw{pct}"
         t2[f"{pct}%"] = [summary[name]["rmse"][f"x{i}"] for i in range(1, 7)]
     atomic_write_text(out / "table2.md", f"# Table 2: RMSE of x1..x6 on {TABLE2_PATH} "
-                      "against the change of Bw in the plant\n\n"
+                      f"against the change of Bw in the plant{pl}\n\n"
                       + table_markdown(t2, PAPER_TABLE2, key="dBw"))
     atomic_write_text(out / "table2.csv", table_csv(t2, PAPER_TABLE2, key="dBw"))
     t3: dict[str, list[float]] = {}
@@ -318,7 +343,7 @@ def write_tables(out: Path, summary: dict) -> dict:
         t3[f"{n} (hinf)"] = [summary[n]["estimation_rmse"][f"x{i}"] for i in range(1, 7)]
         t3[f"{n} (ekf)"] = [summary[n]["ekf_estimation_rmse"][f"x{i}"] for i in range(1, 7)]
     atomic_write_text(out / "table3.md", "# Table 3: estimation RMSE of x1..x6 "
-                      "(H-infinity KF in the loop; EKF replayed on the same data)\n\n"
+                      f"(H-infinity KF in the loop; EKF replayed on the same data){pl}\n\n"
                       + table_markdown(t3, PAPER_TABLE3))
     atomic_write_text(out / "table3.csv", table_csv(t3, PAPER_TABLE3))
     tb: dict[str, list[float]] = {}
@@ -332,17 +357,24 @@ def write_tables(out: Path, summary: dict) -> dict:
     if tb:
         atomic_write_text(out / "table3_bw.md", f"# Estimation RMSE on {TABLE2_PATH} against "
                           "the change of Bw in the plant (H-infinity KF in the loop; EKF "
-                          "replayed on the same data)\n\n" + table_markdown(tb, None, key="dBw"))
+                          f"replayed on the same data){pl}\n\n"
+                          + table_markdown(tb, None, key="dBw"))
         atomic_write_text(out / "table3_bw.csv", table_csv(tb, None, key="dBw"))
     sp = _rows(summary, SETPOINTS)
-    atomic_write_text(out / "setpoints.md", "# Setpoint runs: RMSE of x1..x6\n\n"
+    atomic_write_text(out / "setpoints.md", f"# Setpoint runs: RMSE of x1..x6{pl}\n\n"
                       + table_markdown(sp, None, key="setpoint"))
     checks = acceptance(summary)
-    lines = ["# omnihinf reproduce: acceptance checks", ""]
+    lines = [f"# omnihinf reproduce: acceptance checks{pl}", ""]
     lines += [f"- {k}: {'PASS' if v['pass'] else 'FAIL'} ({v['value']})" for k, v in
               checks.items()]
     atomic_write_text(out / "summary.md", "\n".join(lines) + "\n")
     return checks
+
+
+def plant_label(summary: dict) -> str:
+    """The plant the cases ran on (``"rigid"``, ``"mujoco"``; from the case results)."""
+    plants = sorted({str(m.get("plant", "rigid")) for m in summary.values()})
+    return ", ".join(plants) or "rigid"
 
 
 def acceptance(summary: dict) -> dict:

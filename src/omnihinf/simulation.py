@@ -73,7 +73,7 @@ class SimResult:
         from .io import atomic_write_text
 
         lines = [",".join(self.HEADER)]
-        lines += [",".join(f"{v:.17g}" for v in row) for row in self.table()]
+        lines += [",".join(f"{v:.9g}" for v in row) for row in self.table()]  # trajio.py
         atomic_write_text(path, "\n".join(lines) + "\n")
 
 

@@ -160,6 +160,10 @@ class CSVPath(Reference):
         self.t0 = float(t[0])
         self.duration = float(t[-1] - t[0])
         th = np.unwrap(np.asarray(theta, dtype=float))
+        #: the rows as given (t from 0, heading unwrapped) and the heading as given
+        self.rows = np.column_stack([t - self.t0, np.asarray(x, dtype=float),
+                                     np.asarray(y, dtype=float), th])
+        self.theta_given = np.asarray(theta, dtype=float)
         self.splines = [CubicSpline(t - self.t0, np.asarray(c, dtype=float), bc_type="natural")
                         for c in (x, y, th)]
 

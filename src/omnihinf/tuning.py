@@ -191,9 +191,9 @@ def controller_table(path) -> dict:
     Keys: ``Q`` (six diagonal values or a 6x6 list of lists), ``r``, ``rho``; unknown
     keys are an error naming the nearest valid one.
     """
-    import difflib
     from pathlib import Path
 
+    from ._suggest import nearest
     from .params import read_toml
 
     path = Path(path)
@@ -204,8 +204,8 @@ def controller_table(path) -> dict:
                           f"{', '.join(CONTROLLER_KEYS)}")
     for k in table:
         if k not in CONTROLLER_KEYS:
-            near = difflib.get_close_matches(str(k), CONTROLLER_KEYS, n=1, cutoff=0.0)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
+            near = nearest(str(k), CONTROLLER_KEYS)
+            hint = f"; did you mean {near!r}?" if near else ""
             raise ConfigError(f"{path}: [controller] unknown key {k!r}{hint} (valid keys: "
                               f"{', '.join(CONTROLLER_KEYS)})")
     return dict(table)
