@@ -60,6 +60,7 @@ def atomic_savefig(fig, path: str | Path, **kwargs) -> None:
     try:
         kwargs.setdefault("format", path.suffix.lstrip(".") or None)
         fig.savefig(tmp, **kwargs)
+        _public_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
