@@ -149,32 +149,34 @@ class OmniRobotVectorEnv(VectorEnv):
         run = np.flatnonzero(~done)
         obs = np.zeros((N, OBS_DIM))
         if run.size:
-            U = self.u_max * a[run]
-            E = state_error(self.X[run], self._xr[self.k[run]])
-            rew[run] = -0.5 * (np.einsum("ni,ij,nj->n", E, self.Q, E)
+            sel = slice(None) if run.size == N else run  # basic indexing when all run
+            U = self.u_max * a[sel]
+            E = state_error(self.X[sel], self._xr[self.k[sel]])
+            rew[sel] = -0.5 * (np.einsum("ni,ij,nj->n", E, self.Q, E)
                                + self.r * np.einsum("ni,ni->n", U, U)) * self.dt
-            for j, i in enumerate(run):
-                if self._ests[i] is not None:
+            if self._ests[0] is not None:
+                for j, i in enumerate(run):
                     self._ests[i].predict(U[j])
             sub = tpl._opts["substeps"]
             if self._shared:
-                self.X[run] = integrate(self._models[0], self.X[run], U, self.dt, sub)
+                self.X[sel] = integrate(self._models[0], self.X[sel], U, self.dt, sub)
             else:
                 for j, i in enumerate(run):
                     self.X[i] = integrate(self._models[i], self.X[i], U[j], self.dt, sub)
-            self.k[run] += 1
-            self.A_prev[run] = a[run]
-            Xr = self.X[run]
+            self.k[sel] += 1
+            self.A_prev[sel] = a[sel]
+            Xr = self.X[sel]
             bad = ~(np.all(np.isfinite(Xr), axis=1) & np.all(np.abs(Xr) < OBS_BOUND, axis=1))
-            diverged[run] = bad
+            diverged[sel] = bad
             ok = run[~bad]
             if ok.size:
-                obs[ok] = self._observe(ok)
-                E = state_error(self.X[ok], self._xr[self.k[ok]])
-                term[ok] = ((np.hypot(E[:, 0], E[:, 2]) > tpl.max_position_error)
-                            | (np.abs(E[:, 4]) > tpl.max_heading_error))
+                osel = slice(None) if ok.size == N else ok
+                obs[osel] = self._observe(ok if ok.size < N else np.arange(N))
+                E = state_error(self.X[osel], self._xr[self.k[osel]])
+                term[osel] = ((np.hypot(E[:, 0], E[:, 2]) > tpl.max_position_error)
+                              | (np.abs(E[:, 4]) > tpl.max_heading_error))
             term[run[bad]] = True
-            trunc[run] = ~term[run] & (self.k[run] >= self.n_steps)
+            trunc[sel] = ~term[sel] & (self.k[sel] >= self.n_steps)
         reset_idx = np.flatnonzero(done)
         for i in reset_idx:
             self._reset_copy(i, None)
