@@ -20,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from .angles import state_error  # noqa: E402
+from .io import atomic_savefig  # noqa: E402
 
 REF, REAL, EST = "tab:red", "tab:blue", "tab:green"
 #: Cut-off of the low-pass drawn over the torques of noisy runs, Hz.
@@ -71,15 +72,52 @@ def lowpass(t, u, cutoff_hz: float = LOWPASS_HZ) -> np.ndarray:
     return sosfiltfilt(sos, u, axis=0, padlen=min(3 * 6, t.size - 1))
 
 
+def arrow_indices(x, n: int, lever: float = 0.2) -> np.ndarray:
+    """``n`` samples evenly spaced along the path (``x``: ``(K, 6)`` states).
+
+    The spacing measure is ``ds = |d(x, y)| + lever |d theta|`` (m): arc length plus the
+    arc a wheel ``lever`` m from the centre sweeps, so turning on the spot counts too.
+    """
+    dx = np.diff(x[:, [0, 2]], axis=0)
+    ds = np.hypot(dx[:, 0], dx[:, 1]) + lever * np.abs(np.diff(x[:, 4]))
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    if s[-1] <= 0:
+        return np.linspace(0, x.shape[0] - 1, n).astype(int)
+    return np.searchsorted(s, np.linspace(0.0, s[-1], n)).clip(0, x.shape[0] - 1)
+
+
 def _title(res, what: str, title: str) -> str:
     return title or f"{res.info.get('reference', '')}: {what}"
 
 
+def _save(fig, path: str | Path) -> None:
+    try:
+        atomic_savefig(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
 def plot_xy(res, path: str | Path, title: str = "", show_estimate: bool = True) -> None:
+    """Write :func:`xy_figure` to ``path``."""
+    _save(xy_figure(res, title, show_estimate), path)
+
+
+def plot_states(res, path: str | Path, title: str = "", states=(0, 2, 4)) -> None:
+    """Write :func:`states_figure` to ``path``."""
+    _save(states_figure(res, title, states), path)
+
+
+def plot_inputs(res, path: str | Path, title: str = "") -> None:
+    """Write :func:`inputs_figure` to ``path``."""
+    _save(inputs_figure(res, title), path)
+
+
+def xy_figure(res, title: str = "", show_estimate: bool = True):
     """Tracking in the xy plane, heading arrows at intervals, start and end marked.
 
     The arrows (length 8 % of the path's extent) point along the robot's true heading
-    ``x5`` at :data:`N_ARROWS` instants evenly spaced in time.
+    ``x5`` at :data:`N_ARROWS` points evenly spaced along the path (:func:`arrow_indices`).
+    Returns the matplotlib figure.
     """
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     ax.plot(res.x_ref[:, 0], res.x_ref[:, 2], color=REF, lw=2.5, alpha=0.6, label="reference")
@@ -87,7 +125,7 @@ def plot_xy(res, path: str | Path, title: str = "", show_estimate: bool = True) 
     if show_estimate and has_estimate(res):
         ax.plot(res.x_hat[:, 0], res.x_hat[:, 2], color=EST, lw=0.8, ls="--", label="estimate")
     ext = max(np.ptp(res.x[:, 0]), np.ptp(res.x[:, 2]), 0.05)
-    idx = np.linspace(0, res.t.size - 1, N_ARROWS).astype(int)
+    idx = arrow_indices(res.x, N_ARROWS)
     L = 0.08 * ext
     ax.quiver(res.x[idx, 0], res.x[idx, 2], L * np.cos(res.x[idx, 4]), L * np.sin(res.x[idx, 4]),
               angles="xy", scale_units="xy", scale=1, color="k", width=0.004, alpha=0.8,
@@ -107,11 +145,10 @@ def plot_xy(res, path: str | Path, title: str = "", show_estimate: bool = True) 
     ax.legend(loc="best", fontsize=7)
     ax.set_title(_title(res, "xy tracking", title))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def plot_states(res, path: str | Path, title: str = "", states=(0, 2, 4)) -> None:
+def states_figure(res, title: str = "", states=(0, 2, 4)):
     """States (real / estimated / reference) against time, each with an error panel.
 
     Under each state the tracking error ``x_i - x_ref,i`` (heading wrapped) and, with an
@@ -148,11 +185,10 @@ def plot_states(res, path: str | Path, title: str = "", states=(0, 2, 4)) -> Non
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(_title(res, "states and errors", title))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def plot_inputs(res, path: str | Path, title: str = "") -> None:
+def inputs_figure(res, title: str = ""):
     """The four wheel torques, one small panel each, with the limit ``u_max``.
 
     ``+-u_max`` is drawn as dashed lines when it lies within three times the plotted
@@ -188,13 +224,12 @@ def plot_inputs(res, path: str | Path, title: str = "") -> None:
         if noisy or show_limit:
             ax.legend(loc="upper right", fontsize=6.5)
     for ax in axes[:, 0]:
-        ax.set_ylabel(" torque u (N m)", fontsize=8)
+        ax.set_ylabel("torque u (N m)", fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
     fig.suptitle(_title(res, "wheel torques", title), fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def plot_run(res, out_dir: str | Path, stem: str = "") -> list[Path]:

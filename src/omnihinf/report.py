@@ -382,9 +382,9 @@ def _montecarlo(page: Page, folder: Path) -> None:
         body.append([f"p{q}", float(np.percentile(pos[ok], q)) if ok.any() else None,
                      float(np.percentile(head[ok], q)) if ok.any() else None])
     page.table(["percentile over robots", "position RMSE (m)", "heading RMSE (rad)"], body)
+    spread = 100 * float(settings.get("spread", 0))
     page.p(f"{len(rows)} robots, {int(div.sum())} diverged; each robot's "
-           f"{', '.join(varied)} drawn uniformly within +-{100 * float(settings.get('spread', 0)):g} "
-           "% of nominal.", "meta")
+           f"{', '.join(varied)} drawn uniformly within +-{spread:g} % of nominal.", "meta")
     for fig in rf.montecarlo_figures(params, pos, head, div, settings.get("nominal", {})):
         page.figure(fig)
     page.raw("<details><summary>Every robot (click a header to sort)</summary>")
@@ -424,6 +424,9 @@ def detect_kind(folder: str | Path) -> str:
     for name, detect, _ in KINDS:
         if detect(d):
             return name
+    if (d / "trajectory.parquet").is_file():
+        raise ConfigError(f"report: {d} holds trajectory.parquet; the report reads "
+                          "trajectory.csv (write the run with the csv trajectory format)")
     raise ConfigError(f"report: {d} is not an output folder of simulate, reproduce, compare "
                       "or montecarlo (no trajectory.csv, comparison.csv, robots.csv or "
                       "reproduce's settings.json)")
@@ -454,3 +457,22 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
     target = Path(out) if out is not None else d / "report.html"
     atomic_write_text(target, page.render())
     return target
+
+
+def report_or_reason(folder: str | Path, hint: str = "") -> str:
+    """Write ``<folder>/report.html`` and return ``"wrote ..."``, or return why not.
+
+    Used after a study: a missing plotly or an unreadable folder does not fail the study
+    whose results are already on disk; the returned line says what happened (``hint``
+    names how to skip the report, e.g. a command-line flag).
+    """
+    try:
+        import plotly  # noqa: F401
+    except ImportError:
+        skip = f"; {hint} skips it" if hint else ""
+        return ("report.html not written: it needs plotly (pip install 'omnihinf[report]')"
+                + skip)
+    try:
+        return f"wrote {write_report(folder)}"
+    except ConfigError as exc:
+        return f"report.html not written: {exc}"

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .angles import state_error
-from .plotting import ERROR_UNITS, LOWPASS_HZ, has_estimate, is_noisy, lowpass
+from .plotting import ERROR_UNITS, LOWPASS_HZ, arrow_indices, has_estimate, is_noisy, lowpass
 
 #: Most samples drawn per time-series trace.
 MAX_POINTS = 4000
@@ -135,7 +135,7 @@ def xy_figure(res) -> object:
                                  customdata=res.t[::k], hovertemplate=hover,
                                  line={"color": EST, "width": 1, "dash": "dash"}))
     ext = max(np.ptp(res.x[:, 0]), np.ptp(res.x[:, 2]), 0.05)
-    idx = np.linspace(0, res.t.size - 1, 16).astype(int)
+    idx = arrow_indices(res.x, 16)
     L = 0.06 * ext
     hx, hy = [], []
     for i in idx:
