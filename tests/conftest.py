@@ -8,7 +8,7 @@ def _has(mod: str) -> bool:
 
 
 OPTIONAL = {"control": "slycot", "nmpc": "casadi", "mujoco": "mujoco", "numba": "numba",
-            "filterpy": "filterpy", "gym": "gymnasium"}
+            "filterpy": "filterpy", "gym": "gymnasium", "plan": "toppra"}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -9,6 +9,7 @@ from .experiments import RunConfig, run
 from .metrics import compute_metrics, rmse
 from .model import OmniModel
 from .params import PRESETS, RobotParams
+from .planning import plan
 from .plants import AnalyticPlant, Plant
 from .simulation import SimResult, simulate
 from .trajectories import BUILTIN, PATHS, SETPOINTS, CSVPath, get_reference
@@ -20,5 +21,6 @@ __all__ = [
     "BUILTIN", "PATHS", "PRESETS", "SETPOINTS", "AnalyticPlant", "CSVPath", "ConfigError",
     "Controller", "FilterError", "HInfController", "HInfWeights", "OmniHinfError",
     "OmniModel", "Plant", "RiccatiError", "RobotParams", "RunConfig", "SimResult",
-    "check_controller", "compute_metrics", "get_reference", "rmse", "run", "simulate", "tune",
+    "check_controller", "compute_metrics", "get_reference", "plan", "rmse", "run", "simulate",
+    "tune",
 ]

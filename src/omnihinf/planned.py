@@ -223,3 +223,61 @@ class Plan:
         return Path(path)
 
 
+
+
+def plot_plan(pl: Plan, path: str | Path, title: str = "") -> Path:
+    """Figure of a plan: the path with its waypoints, the speed and yaw rate against
+    their limits, the four motor torques against ``torque_margin u_max`` and ``u_max``,
+    and the ratio of each limit used (a ratio of 1: the limit is active)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .io import atomic_savefig
+
+    pr = pl.profiles()
+    t, q, dq, u = pr["t"], pr["q"], pr["dq"], pr["u"]
+    lim, umax = pl.limits, pl.model.params.u_max
+    fig = plt.figure(figsize=(10, 7))
+    ax = fig.add_subplot(2, 2, 1)
+    ax.plot(q[:, 0], q[:, 1], color="tab:red", lw=2)
+    ax.plot(pl.waypoints[:, 0], pl.waypoints[:, 1], "ko", ms=4, label="waypoints")
+    step = max(1, len(t) // 25)
+    ax.quiver(q[::step, 0], q[::step, 1], np.cos(q[::step, 2]), np.sin(q[::step, 2]),
+              angles="xy", scale=25, width=0.004, color="tab:gray", label="heading")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title or f"plan: {pl.duration:.3g} s")
+    ax = fig.add_subplot(2, 2, 2)
+    ax.plot(t, np.hypot(dq[:, 0], dq[:, 1]), label="speed (m/s)")
+    ax.plot(t, np.abs(dq[:, 2]), label="|yaw rate| (rad/s)")
+    ax.axhline(lim.vmax, color="tab:blue", ls="--", lw=0.8)
+    ax.axhline(lim.wmax, color="tab:orange", ls="--", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title("speed and yaw rate (dashed: limits)")
+    ax = fig.add_subplot(2, 2, 3)
+    for i in range(4):
+        ax.plot(t, u[:, i], lw=1, label=f"u{i + 1}")
+    for sgn in (1, -1):
+        ax.axhline(sgn * lim.torque_margin * umax, color="k", ls="--", lw=0.8)
+        ax.axhline(sgn * umax, color="tab:red", ls=":", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("N m")
+    ax.legend(fontsize=8, loc="best", ncol=4)
+    ax.set_title("motor torques (dashed: margin x u_max, dotted: u_max)")
+    ax = fig.add_subplot(2, 2, 4)
+    for name, r in pr["ratios"].items():
+        ax.plot(t, r, lw=1, label=name)
+    ax.axhline(1.0, color="k", ls="--", lw=0.8)
+    ax.set_ylim(0, 1.1)
+    ax.set_xlabel("t (s)")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"limit use (active {100 * pl.active_fraction():.0f}% of the time)")
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=110)
+    plt.close(fig)
+    return Path(path)
