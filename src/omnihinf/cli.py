@@ -42,6 +42,7 @@ from .experiments import RunConfig, run
 from .io import atomic_write_json
 from .metrics import compute_metrics
 from .params import RobotParams
+from .plan_cli import plan_from_options, plan_options
 from .provenance import reuse_message
 
 console = Console(stderr=False)
@@ -228,8 +229,11 @@ def main() -> None:
 
 
 @main.command()
-@click.option("--path", "path", required=True, help="Built-in path (path1..6, setpoint1..6) "
-              "or a CSV file with header t,x,y,theta.")
+@click.option("--path", "path", default=None, help="Built-in path (path1..6, setpoint1..6) "
+              "or a CSV file with header t,x,y,theta (or give --waypoints).")
+@click.option("--waypoints", type=click.Path(dir_okay=False), default=None,
+              help="Route CSV x,y[,theta]: plan a time-optimal reference through it "
+              "(see 'omnihinf plan') and track it.")
 @click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
               help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).")
 @click.option("--model", type=click.Choice(["rigid", "paper"]), default="rigid",
@@ -266,6 +270,7 @@ def main() -> None:
 @click.option("--r-weight", "r_weight", type=float, default=None,
               help="Controller input weight r of the cost (not the wheel radius).")
 @reference_options
+@plan_options
 @fault_options
 @deprecated_alias("--r", "--r-weight", "r_weight", type=float)
 @deprecated_alias("--saturate", "--controller-clip", "saturate", is_flag=True, default=False)
@@ -275,7 +280,8 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
              dropout=0.0, outliers=0.0, nonfinite=0.0, delay=0, jitter=0.0,
              wheel_faults=(), fault_aware=False, saturation="clip",
              riccati_fail=0.0, every=1, trajectory_format="csv", no_reference_check=False,
-             reference_limits=None) -> None:
+             reference_limits=None, waypoints=None, vmax=1.0, amax=None, wmax=2.0,
+             alphamax=None, torque_margin=0.8, heading=None) -> None:
     """Run one closed loop and report its metrics."""
     from .errors import ConfigError
     from .tuning import controller_table, user_weights
@@ -293,13 +299,21 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
         noise_v = _parse_noise(noise)
     except click.BadParameter as exc:
         raise ConfigError(f"--noise: {exc.message}") from None
-    cfg = RunConfig(path=path, params=params, model=model, plant=plant, dt=dt,
+    if (path is None) == (waypoints is None):
+        raise ConfigError("--path / --waypoints: give exactly one (a reference, or a route "
+                          "to plan)")
+    cfg = RunConfig(path=path if path is not None else str(waypoints), params=params,
+                    model=model, plant=plant, dt=dt,
                     duration=duration, seed=seed, feedforward=feedforward, saturate=saturate,
                     estimator=estimator, noise=noise_v, theta=theta, faults=faults,
                     weights=weights)
     from .trajectories import get_reference
 
-    ref = get_reference(path)
+    planned = None
+    if waypoints is not None:  # plan first (omnihinf.planning), then track the plan
+        planned = plan_from_options(waypoints, params, vmax, amax, wmax, alphamax,
+                                    torque_margin, heading)
+    ref = planned.reference if planned is not None else get_reference(path)
     dur = duration if duration is not None else ref.duration
     if dt >= dur:
         raise ConfigError(f"--dt: {dt:g} s is not shorter than the run ({dur:g} s); "
@@ -311,6 +325,8 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
         res = run(cfg, reference=ref,
                   progress=lambda k, K: prog.update(task, completed=k, total=K))
     m = compute_metrics(res)
+    if planned is not None:
+        m["plan"] = {**planned.summary(), "peak_torque_run_ratio": m["peak_torque"] / res.u_max}
     start = start_warning(ref, res, res.u_max)
     if start:
         warn(start)
@@ -328,9 +344,43 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
         from .plotting import plot_run
 
         plot_run(res, Path(out) if out else Path("."), stem=ref.name)
+        if planned is not None:
+            from .planned import plot_plan
+
+            plot_plan(planned, (Path(out) if out else Path(".")) / f"{ref.name}_plan.png")
     console.print(metrics_table({ref.name: m}, "omnihinf simulate"))
     if out:
         console.print(f"wrote {Path(out) / traj} and metrics.json")
+
+
+@main.command()
+@click.option("--waypoints", required=True, type=click.Path(dir_okay=False),
+              help="Route CSV with header x,y[,theta] (m, m, rad).")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).")
+@plan_options
+@click.option("--sample-dt", type=float, default=0.005, show_default=True,
+              help="Sample period of the output CSV, s (every waypoint is sampled too).")
+@click.option("--out", required=True, type=click.Path(dir_okay=False),
+              help="Output t,x,y,theta CSV (for --path); <out>.png and <out>.plan.json "
+              "beside it.")
+@click.option("--no-plot", is_flag=True, help="Skip the figure.")
+@friendly_errors
+def plan(waypoints, params_file, vmax, amax, wmax, alphamax, torque_margin, heading,
+         sample_dt, out, no_plot) -> None:
+    """Plan a time-optimal reference through a route under the motors' torque limits."""
+    from .plan_cli import write_plan
+
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    pl = plan_from_options(waypoints, params, vmax, amax, wmax, alphamax, torque_margin,
+                           heading)
+    s = write_plan(pl, out, sample_dt=sample_dt, figure=not no_plot)
+    console.print(f"planned {s['waypoints']} waypoints, {s['path_length']:.3f} m in "
+                  f"{s['duration']:.3f} s; peak torque {s['peak_torque_ratio']:.3f} u_max; "
+                  f"a limit active {100 * s['active_fraction']:.0f}% of the time",
+                  markup=False, highlight=False)
+    console.print(f"wrote {out}" + ("" if no_plot else f" and {Path(out).with_suffix('.png')}"),
+                  markup=False, highlight=False)
 
 
 @main.command()
