@@ -14,35 +14,34 @@ initial state, actuator limit, disturbance level and seeds. Each period
 with the disturbance acceleration ``a = [0, F_x/M, 0, F_y/M, 0, T_z/J]``,
 ``F = std * N(0, 1)`` drawn from robot ``n``'s own generator ``default_rng(seed_n)``.
 
-The whole time loop runs in one compiled kernel (:func:`omnihinf._kernels.loop_serial`,
-or :func:`~omnihinf._kernels.loop_parallel` with ``prange`` over robots when ``N`` is
-large enough): the reference is sampled once up front, every robot's workspace is
-preallocated and nothing is allocated inside the loop. Python only draws the random
-numbers (in chunks of steps, from the same generators and in the same order as
-``simulate``) and runs the Schur cold solves: the first step of every robot (no warm
-start) and any Newton failure stop that robot, Python solves, and the kernel resumes
-it. Each robot runs the same code as one robot alone, so the results are identical,
-bit for bit, to running the robots one by one through ``simulate`` (which takes the
-same compiled loop, :func:`compiled_loop`; ``tests/test_batch.py``).
+The whole time loop runs in the compiled core (``oh_loop``, :mod:`omnihinf.core`), over
+slices of robots in Python threads with the GIL released when ``N`` is large enough:
+the reference is sampled once up front, every robot's state (controller, filter,
+plant) is one preallocated C struct and nothing is allocated inside the loop. Python
+only draws the random numbers (in chunks of steps, from the same generators and in the
+same order as ``simulate``); the Riccati cold solves (the first step, a failed warm
+solve) run in C. Each robot runs the same code as one robot alone, so the results are
+identical, bit for bit, to running the robots one by one through ``simulate`` (which
+takes the same compiled loop, :func:`compiled_loop`; ``tests/test_batch.py``).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _kernels as _k
-from .angles import state_error
+from . import core as _c
 from .errors import ConfigError, RiccatiError
 from .model import OmniModel
-from .riccati import solve_hinf_care
 from .trajectories import Reference
 from .tuning import HInfWeights, tune
 
-#: Robots from which the batch uses the ``prange`` kernel (below: the serial one).
+#: Robots from which the batch spreads over threads (below: one thread).
 PARALLEL_MIN = 4
 #: Random draws per robot and chunk are limited to about this many steps x robots.
 CHUNK_ROBOT_STEPS = 500_000
@@ -99,101 +98,87 @@ def _per_robot(value, n: int, name: str) -> list:
 
 
 class _Loop:
-    """Arrays of the loop kernels for ``n`` robots and ``K`` steps (see
-    :func:`omnihinf._kernels.loop_serial` for the layout)."""
+    """The ``oh_robot`` structs of ``n`` robots (one row each) and the logs of ``K``
+    steps, with column views of their fields (see ``csrc/oh_loop.h``)."""
 
     def __init__(self, n: int, K: int, x_ref: np.ndarray, store_x: bool, store_all: bool,
                  timing: bool, substeps: int, dt: float) -> None:
         self.n, self.K, self.dt = n, K, float(dt)
         self.Xref = np.ascontiguousarray(x_ref, dtype=float)
-        self.X = np.zeros((n, 6))
-        self.XH = np.zeros((n, 6))
-        self.Ulast = np.zeros((n, 4))
-        self.Pp = np.zeros((n, _k.NP))
-        self.Flags = np.zeros((n, 3))
-        self.Lim = np.full(n, np.inf)
-        self.Ext0 = np.zeros((n, 6))
-        self.Dist = np.zeros((n, 3))
-        self.SStd = np.zeros((n, 3))
-        self.FW = np.zeros((n, _k.F_END))
-        self.FC = np.zeros((n, _k.G_END))
-        self.FI = np.zeros((n, _k.FI_END), dtype=np.int64)
-        self.Scr = np.zeros((n, _k.SC_END))
-        self.Kpos = np.zeros(n, dtype=np.int64)
-        self.Flag = np.zeros(n, dtype=np.int64)
-        self.Iters = np.zeros(n, dtype=np.int64)
-        self.Sq = np.zeros((n, 6))
+        self.R = _c.new("robot", n)
+        self.X = self._col("robot.x", 6)
+        self.XH = self._col("robot.xh", 6)
+        self.Lim = self._col("robot.lim", 1)[:, 0]
+        self.Lim[:] = 1e300
+        self.Ext0 = self._col("robot.ext0", 6)
+        self.Ext = self._col("robot.ext", 6)
+        self.Dist = self._col("robot.dist", 3)
+        self.SStd = self._col("robot.sstd", 3)
+        self.Sq = self._col("robot.sq", 6)
+        kpos = self._col("robot.kpos", 3)
+        self.Kpos, self.Status, self.Iters = kpos[:, 0], kpos[:, 1], kpos[:, 2]
+        co = _c.LAYOUT["robot.ctrl"] + _c.LAYOUT["ctrl.counters"]
+        self.Counters = self.R[:, co // 8: co // 8 + len(_c.CTRL_COUNTERS)]
+        self.Ulast = self._col("robot.ctrl", 4, _c.LAYOUT["ctrl.u_last"])
         ks, ka = (K if store_x else 0), (K if store_all else 0)
         self.Xs, self.Us = np.empty((n, ks, 6)), np.empty((n, ks, 4))
         self.Xhs, self.Ucs = np.empty((n, ka, 6)), np.empty((n, ka, 4))
         self.Ys = np.full((n, ka, 3), np.nan)
-        self.Cyc = np.zeros((n, ka if timing else 0), dtype=np.int64)
-        self.opts = np.zeros(_k.O_END, dtype=np.int64)
-        self.opts[_k.O_STORE_X] = int(store_x)
-        self.opts[_k.O_STORE_ALL] = int(store_all)
-        self.opts[_k.O_TIMING] = int(timing)
-        self.opts[_k.O_SUBSTEPS] = int(substeps)
+        self.Ts = np.zeros((n, ka if timing else 0))
+        self.opts = np.zeros(_c.OPT_END, dtype=np.int64)
+        self.opts[_c.OPT_STORE_X] = int(store_x)
+        self.opts[_c.OPT_STORE_ALL] = int(store_all)
+        self.opts[_c.OPT_TIMING] = int(timing)
+        self.opts[_c.OPT_SUBSTEPS] = int(substeps)
         self.DNoise = np.zeros((n, 0, 3))
         self.SNoise = np.zeros((n, 0, 3))
 
-    def set_controller(self, Pc, Cfg, Qs, Work, IWork) -> None:
-        """Controller arrays (may be views of a controller's own workspace)."""
-        self.Pc, self.Cfg, self.Qs, self.Work, self.IWork = Pc, Cfg, Qs, Work, IWork
+    def _col(self, key: str, width: int, extra: int = 0) -> np.ndarray:
+        o = (_c.LAYOUT[key] + extra) // 8
+        return self.R[:, o:o + width]
 
-    def set_plants(self, models: Sequence[OmniModel]) -> None:
-        """Parameter vectors and ``[paper, smooth, eps]`` of the plant models."""
-        self.Pp[:] = np.stack([_k.param_vector(m.params) for m in models])
-        self.Flags[:] = [[float(a), float(b), c] for a, b, c in map(_k.model_flags, models)]
+    def _block(self, key: str, kind: str) -> slice:
+        o = _c.LAYOUT[key] // 8
+        return slice(o, o + _c.LAYOUT[f"{kind}_size"] // 8)
 
-    def run(self, k_end: int, k_noise: int, parallel: bool) -> None:
-        """One kernel call: every robot from ``Kpos`` towards ``k_end``."""
-        fn = _k.loop_parallel if parallel else _k.loop_serial
-        fn(k_end, k_noise, self.opts, self.dt, self.X, self.XH, self.Ulast, self.Xref,
-           self.Pc, self.Cfg, self.Qs, self.Work, self.IWork, self.Pp, self.Flags, self.Lim,
-           self.Ext0, self.Dist, self.DNoise, self.SStd, self.SNoise, self.FW, self.FC,
-           self.FI, self.Scr, self.Kpos, self.Flag, self.Iters, self.Sq, self.Xs, self.Us,
-           self.Xhs, self.Ucs, self.Ys, self.Cyc)
+    def set_ctrl(self, i: int, buf: np.ndarray) -> None:
+        """Copy a controller struct (:class:`omnihinf.core.CtrlBuffer` ``.buf``) in."""
+        self.R[i, self._block("robot.ctrl", "ctrl")] = buf
+
+    def get_ctrl(self, i: int, buf: np.ndarray) -> None:
+        buf[:] = self.R[i, self._block("robot.ctrl", "ctrl")]
+
+    def set_filter(self, i: int, buf: np.ndarray) -> None:
+        self.R[i, self._block("robot.filter", "filter")] = buf
+
+    def get_filter(self, i: int, buf: np.ndarray) -> None:
+        buf[:] = self.R[i, self._block("robot.filter", "filter")]
+
+    def set_plant(self, i: int, model_block: np.ndarray) -> None:
+        o = _c.LAYOUT["robot.plant"] // 8
+        self.R[i, o:o + model_block.size] = model_block
+
+    def run(self, k_end: int, k_noise: int, pool: ThreadPoolExecutor | None,
+            threads: int) -> None:
+        """Every running robot from ``Kpos`` towards ``k_end`` (threads over slices of
+        robots, the GIL released in the core)."""
+        m = self.DNoise.shape[1] if self.opts[_c.OPT_DIST] else self.SNoise.shape[1]
+
+        def span(i0: int, i1: int) -> None:
+            _c._core.loop(self.R, self.n, i0, i1, k_end, k_noise, m, self.opts, self.dt,
+                          self.Xref, self.K, self.DNoise, self.SNoise, self.Xs, self.Us,
+                          self.Xhs, self.Ucs, self.Ys, self.Ts)
+
+        if pool is None or threads <= 1:
+            span(0, self.n)
+            return
+        edges = np.linspace(0, self.n, threads + 1).round().astype(int)
+        list(pool.map(lambda ab: span(*ab), zip(edges[:-1], edges[1:])))
 
 
 def _chunk_ends(K: int, chunk: int) -> list[int]:
-    """Step ranges of the kernel calls: first the single cold step, then ``chunk`` steps."""
-    ends = [1] + list(range(1 + chunk, K, chunk)) + [K]
-    return sorted(set(e for e in ends if 1 <= e <= K))
-
-
-def _drive(lp: _Loop, ends: Sequence[int], draw: Callable[[int, int], None],
-           cold: Callable[[int, int], None], parallel: bool,
-           after: Callable[[int, float], None] | None = None,
-           diverged: np.ndarray | None = None) -> None:
-    """Run the kernel over the chunks ``[previous end, end)``; ``draw(k0, m)`` fills the
-    noise of the chunk, ``cold(i, k)`` solves robot ``i`` at step ``k`` (and sets its
-    input), ``after(end, wall)`` runs after each chunk. A robot whose state stops being
-    finite raises :class:`_Diverged`, or, with ``diverged`` (an (N,) int array, -1 for
-    running), gets its step recorded there and is not advanced any further."""
-    k0 = 0
-    perf = time.perf_counter
-    for k1 in ends:
-        draw(k0, k1 - k0)
-        t0 = perf()
-        while True:
-            lp.run(k1, k0, parallel)
-            flag = lp.Flag
-            if (flag == _k.RUN).all():
-                break
-            div = np.flatnonzero(flag == _k.DIVERGED)
-            if div.size:
-                if diverged is None:
-                    raise _Diverged(div, int(lp.Kpos[div[0]]))
-                diverged[div] = lp.Kpos[div]
-                lp.Kpos[div] = ends[-1]  # the kernel skips a robot at the last step
-                lp.Flag[div] = _k.RUN
-                continue
-            for i in np.flatnonzero(flag == _k.COLD):
-                cold(int(i), int(lp.Kpos[i]))
-                lp.Flag[i] = _k.RESUME
-        if after is not None:
-            after(k1, perf() - t0)
-        k0 = k1
+    """Step ranges of the core calls: ``chunk`` steps each."""
+    return sorted(set(list(range(chunk, K, chunk)) + [K]))
 
 
 class _Diverged(Exception):
@@ -202,39 +187,42 @@ class _Diverged(Exception):
         self.robots, self.k = robots, k
 
 
-def _cold_solve(x_hat, xref, work, iwork, w, ulim: float, cache: dict | None):
-    """The cold-solve branch of ``HInfController`` (same arithmetic): Schur solve at the
-    ``A, B`` the kernel wrote, or the last good ``P`` when it fails.
+def _drive(lp: _Loop, ends: Sequence[int], draw: Callable[[int, int], None],
+           pool, threads: int, after: Callable[[int, float], None] | None = None,
+           diverged: np.ndarray | None = None) -> None:
+    """Run the core over the chunks ``[previous end, end)``; ``draw(k0, m)`` fills the
+    noise of the chunk, ``after(end, wall)`` runs after each chunk. A robot whose state
+    stops being finite raises :class:`_Diverged`, or, with ``diverged`` (an (N,) int
+    array, -1 for running), gets its step recorded there and is not advanced any
+    further. A robot whose first Riccati solve fails raises :class:`RiccatiError`."""
+    k0 = 0
+    perf = time.perf_counter
+    for k1 in ends:
+        draw(k0, k1 - k0)
+        t0 = perf()
+        lp.run(k1, k0, pool, threads)
+        wall = perf() - t0
+        st = lp.Status
+        if (st != _c.LOOP_RUN).any():
+            bad = np.flatnonzero(st == _c.LOOP_NO_GAIN)
+            if bad.size:
+                raise RiccatiError(f"robot {int(bad[0])}: first Riccati solve failed (no "
+                                   "stabilising solution; rho below its feasible minimum?)")
+            div = np.flatnonzero(st == _c.LOOP_DIVERGED)
+            if diverged is None:
+                raise _Diverged(div, int(lp.Kpos[div[0]]))
+            new = div[diverged[div] < 0]
+            diverged[new] = lp.Kpos[new].astype(np.int64)
+        if after is not None:
+            after(k1, wall)
+        k0 = k1
 
-    Returns ``(u, K, failed)``; writes ``P`` and ``K`` into ``work`` and marks the LU
-    factors invalid. Raises :class:`RiccatiError` when there is no good ``P`` yet.
-    """
-    v = _k.views(work)
-    A, B = v["A"].copy(), v["B"].copy()
-    key = None
-    P = None
-    if cache is not None:
-        key = (A.tobytes(), B.tobytes(), w.Q.tobytes(), w.r, w.rho)
-        P = cache.get(key)
-    failed = False
-    if P is None:
-        try:
-            P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method="schur")
-            if cache is not None and len(cache) < 64:
-                cache[key] = P
-        except (RiccatiError, np.linalg.LinAlgError) as exc:
-            # the kernel restored the last good P unless there was none yet
-            if iwork[_k.I_FACTORED] < 0:
-                raise RiccatiError(f"first Riccati solve failed: {exc}") from exc
-            failed = True
-            P = v["P"].copy()
-    v["P"][:] = P
-    iwork[_k.I_FACTORED] = 0
-    Kg = (B.T @ P) / w.r
-    v["K"][:] = Kg
-    u = np.clip(-Kg @ state_error(x_hat, xref), -ulim, ulim)
-    v["u"][:] = u
-    return u, Kg, failed
+
+def _threads(threads: int | None) -> int:
+    if threads is not None:
+        return max(1, int(threads))
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+               else (os.cpu_count() or 1))
 
 
 def simulate_batch(
@@ -289,11 +277,12 @@ def simulate_batch(
         Keep the ``(N, K, .)`` state and torque histories (memory ``N K 80`` bytes,
         ``N K 128`` with an estimator).
     threads : int, optional
-        numba threads for the robot loop (default: numba's setting).
+        Threads over robots (default: the CPUs available to the process); every thread
+        runs the core with the GIL released.
     estimator : {None, "none", "hinf"}
         ``"hinf"``: each controller acts on the estimate of its own H-infinity Kalman
-        filter (:func:`omnihinf.estimators.make_estimator` of the controller model,
-        numba backend) fed by a :class:`~omnihinf.sensors.Sensor`.
+        filter (:func:`omnihinf.estimators.make_estimator` of the controller model, on
+        the core) fed by a :class:`~omnihinf.sensors.Sensor`.
     noise : (2,) or (N, 2), optional
         Sensor ``(position std m, heading std rad)`` (default
         :data:`omnihinf.estimators.DEFAULT_NOISE`).
@@ -310,8 +299,7 @@ def simulate_batch(
     -------
     BatchResult
     """
-    if not _k.HAVE_NUMBA:
-        raise ConfigError("simulate_batch needs numba: pip install 'omnihinf[fast]'")
+    _c.require_or_config("simulate_batch")
     if on_diverge not in ("raise", "record"):
         raise ConfigError(f"on_diverge: unknown {on_diverge!r}; use 'raise' or 'record'")
     if isinstance(plant_models, OmniModel):
@@ -334,11 +322,8 @@ def simulate_batch(
     duration = reference.duration if duration is None else float(duration)
     K = int(round(duration / dt))
     if K < 1:
-        raise ConfigError(f"--dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
-    if threads is not None:
-        import numba
-
-        numba.set_num_threads(int(threads))
+        raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
+    nthreads = _threads(threads)
 
     t_setup = time.perf_counter()
     t = np.arange(K) * dt
@@ -356,15 +341,20 @@ def simulate_batch(
             ws.append(cache[key])
     else:
         ws = _per_robot(weights, n, "weights")
-    Cfg = np.stack([_k.make_config(*_k.model_flags(m), w.r, w.rho)
-                    for m, w in zip(ctrls, ws, strict=True)])
-    Pc = np.stack([_k.param_vector(m.params) for m in ctrls])
-    Qs = np.ascontiguousarray(np.stack([w.Q for w in ws]), dtype=float)
-    Work, IWork = _k.make_workspace(n)
-    IWork[:, _k.I_FACTORED] = -1
-    lp.set_controller(Pc, Cfg, Qs, Work, IWork)
+    cbufs: dict = {}
+    for i, (m, w) in enumerate(zip(ctrls, ws, strict=True)):
+        key = (id(m), id(w))
+        if key not in cbufs:
+            cb = _c.CtrlBuffer()
+            cb.configure(m, w.Q, w.r, w.rho)
+            cbufs[key] = cb.buf
+        lp.set_ctrl(i, cbufs[key])
     # ---------------------------------------------------------------- plant set-up
-    lp.set_plants(plants)
+    pblocks: dict = {}
+    for i, m in enumerate(plants):
+        if id(m) not in pblocks:
+            pblocks[id(m)] = _c.model_block(m)
+        lp.set_plant(i, pblocks[id(m)])
     if actuator_limit is not None:
         lp.Lim[:] = np.broadcast_to(np.asarray(actuator_limit, dtype=float), (n,))
     lp.X[:] = reference.initial_state() if x0 is None else np.asarray(x0, dtype=float)
@@ -375,7 +365,7 @@ def simulate_batch(
     rngs = srngs = None
     if disturbance_std is not None:
         lp.Dist[:] = np.broadcast_to(np.asarray(disturbance_std, dtype=float), (n, 3))
-        lp.opts[_k.O_DIST] = 1
+        lp.opts[_c.OPT_DIST] = 1
         rngs = [np.random.default_rng(int(s)) for s in seeds]
     # ---------------------------------------------------------------- filter set-up
     if use_filter:
@@ -395,16 +385,16 @@ def simulate_batch(
             srngs.append(sensor.rng)
             key = (ctrls[i].params, ctrls[i].form, tuple(noise_n[i]))
             if key not in fcache:
-                f = make_estimator("hinf", ctrls[i], dt, tuple(noise_n[i]), theta=th)
-                if not _filter_eligible(f):
-                    raise ConfigError("estimator: the batched filter needs numba and the "
-                                      "default H-infinity KF set-up")
-                fcache[key] = f
+                fcache[key] = make_estimator("hinf", ctrls[i], dt, tuple(noise_n[i]),
+                                             theta=th)
             f = fcache[key]
             f.reset(lp.X[i].copy())
-            lp.FC[i] = _filter_config(f)
-            _filter_load(lp, i, f)
-        lp.opts[_k.O_SENSOR] = lp.opts[_k.O_FILTER] = 1
+            fb = f.core_filter()
+            if fb is None:
+                raise ConfigError("estimator: the batched filter needs the default "
+                                  "H-infinity KF set-up on the core")
+            lp.set_filter(i, fb.buf)
+        lp.opts[_c.OPT_SENSOR] = lp.opts[_c.OPT_FILTER] = 1
 
     def draw(k0: int, m: int) -> None:
         if rngs is not None:
@@ -414,25 +404,14 @@ def simulate_batch(
             lp.SNoise = np.ascontiguousarray(
                 np.stack([g.standard_normal((m, 3)) for g in srngs], axis=0))
 
-    n_nfb = np.zeros(n, dtype=np.int64)
-    n_fb = np.zeros(n, dtype=np.int64)
-    cold_cache: dict = {}
-
-    def cold(i: int, k: int) -> None:
-        n_nfb[i] += 1
-        try:
-            _u, _K, failed = _cold_solve(lp.XH[i], x_ref[k], Work[i], IWork[i], ws[i],
-                                         Cfg[i, _k.C_ULIM], cold_cache)
-        except RiccatiError as exc:
-            raise RiccatiError(f"robot {i}: {exc}") from exc
-        n_fb[i] += int(failed)
-
     setup_s = time.perf_counter() - t_setup
-    parallel = n >= PARALLEL_MIN and _threads() > 1
+    parallel = n >= PARALLEL_MIN and nthreads > 1
     t0 = time.perf_counter()
     div_at = np.full(n, -1, dtype=np.int64) if on_diverge == "record" else None
     try:
-        _drive(lp, _chunk_ends(K, chunk), draw, cold, parallel, diverged=div_at)
+        with ThreadPoolExecutor(nthreads) if parallel else _nullpool() as pool:
+            _drive(lp, _chunk_ends(K, chunk), draw, pool, nthreads if parallel else 1,
+                   diverged=div_at)
     except _Diverged as d:
         raise ConfigError(f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
                           f"{d.robots[:5].tolist()} (state not finite)") from None
@@ -441,70 +420,29 @@ def simulate_batch(
     if div_at is None:
         div_at = np.full(n, -1, dtype=np.int64)
     rmse[div_at >= 0] = np.nan
+    cnt = lp.Counters
     return BatchResult(
         t=t, x=lp.Xs if store else None, u=lp.Us if store else None,
-        x_final=lp.X.copy(), rmse=rmse, newton_iterations=lp.Iters.copy(),
-        newton_fallbacks=n_nfb, fallbacks=n_fb, wall_s=wall,
-        robot_steps_per_s=n * K / wall if wall > 0 else float("inf"),
+        x_final=lp.X.copy(), rmse=rmse, newton_iterations=lp.Iters.astype(np.int64),
+        newton_fallbacks=cnt[:, _c.CTRL_COUNTERS.index("cold_solves")].astype(np.int64),
+        fallbacks=cnt[:, _c.CTRL_COUNTERS.index("fallbacks")].astype(np.int64),
+        wall_s=wall, robot_steps_per_s=n * K / wall if wall > 0 else float("inf"),
         info={"n": n, "steps": K, "dt": dt, "setup_s": setup_s, "reference": reference.name,
-              "threads": _threads(), "parallel": parallel, "chunk": chunk,
+              "threads": nthreads if parallel else 1, "parallel": parallel, "chunk": chunk,
               "estimator": "hinf" if use_filter else "none"},
         x_hat=lp.Xhs if (store and use_filter) else None,
         diverged_at=div_at,
     )
 
 
-def _threads() -> int:
-    import numba
+class _nullpool:
+    """Stand-in for a thread pool when the batch runs on one thread."""
 
-    return int(numba.get_num_threads())
+    def __enter__(self):
+        return None
 
-
-# ------------------------------------------------------------------ filter <-> kernel
-def _filter_eligible(f) -> bool:
-    """Whether the compiled loop can run filter ``f`` (the H-infinity KF, numba
-    backend, default measurement ``C`` with the heading wrapped, theta reduction)."""
-    from .estimators import HInfKalmanFilter
-    from .sensors import C
-
-    return (type(f) is HInfKalmanFilter and f.backend == "numba"
-            and f.on_infeasible == "reduce" and f.wrap_index == 2
-            and isinstance(f.model, OmniModel) and f.C.shape == (3, 6)
-            and bool(np.array_equal(f.C, C)))
-
-
-def _filter_config(f) -> np.ndarray:
-    return _k.filter_config(f.Q, f.W, f.CtRiC, f.R_inv, f.model, float(f.theta), f.dt,
-                            f.discretisation == "zoh", f.prediction == "extended",
-                            f.substeps)
-
-
-def _filter_load(lp: _Loop, i: int, f) -> None:
-    """Copy filter ``f``'s present estimate and covariance into robot ``i``'s state."""
-    v = _k.filter_views_py(lp.FW[i])
-    v["x"][:] = f.x
-    v["P"][:] = np.asarray(f.P, float)
-
-
-def _filter_store(lp: _Loop, i: int, f) -> None:
-    """Write robot ``i``'s filter state back into ``f`` (as after the Python loop)."""
-    fw, fi = lp.FW[i], lp.FI[i]
-    v = _k.filter_views_py(fw)
-    f.x = v["x"].copy()
-    f.P = v["P"].copy()
-    f.x_prior, f.P_prior = f.x, f.P
-    f.x_post = v["x_post"].copy()
-    f.P_post = v["P_post"].copy()
-    f.K = v["K"].copy()
-    f.y = v["nu"].copy()
-    f.F = v["F"].copy()
-    f.stats.updates += int(fi[_k.FI_UPD])
-    f.stats.predicts += int(fi[_k.FI_PRED])
-    f.stats.theta_reductions += int(fi[_k.FI_RED])
-    if fi[_k.FI_UPD] > 0:
-        f.theta_used = float(fw[_k.F_THU])
-        if f.theta > 0:
-            f.theta_max = f.theta_bound(v["P_prior"].copy())
+    def __exit__(self, *exc) -> None:
+        return None
 
 
 # ------------------------------------------------------------------ one robot
@@ -512,72 +450,63 @@ def compiled_loop(reference: Reference, controller, plant, dt: float, K: int,
                   x_ref: np.ndarray, x0: np.ndarray, sensor=None, estimator=None,
                   actuator_limit: float | None = None, dist=None, rng=None,
                   progress: Callable[[int, int], None] | None = None, timing: bool = True):
-    """The loop of :func:`omnihinf.simulation.simulate` in the compiled kernel, or
-    ``None`` when the set-up is not one it runs.
+    """The loop of :func:`omnihinf.simulation.simulate` in the compiled core, or ``None``
+    when the set-up is not one it runs.
 
-    It runs an :class:`~omnihinf.plants.AnalyticPlant` on the numba RK4 backend, an
-    :class:`~omnihinf.controllers.HInfController` on the numba backend without
-    feedforward, no sensor or a :class:`~omnihinf.sensors.Sensor`, and no estimator or
-    the H-infinity KF on its numba backend (:func:`_filter_eligible`). The caller has
-    reset the controller, plant, sensor and estimator; they are left as the Python
-    loop leaves them (state, counters, last ``P``, ``K``, input, generators).
+    It runs when every object in the loop declares a core capability: the controller a
+    ``core_buffer`` (:class:`~omnihinf.controllers.HInfController` on the C backend
+    without feed-forward), the plant a ``core_model`` (an
+    :class:`~omnihinf.plants.AnalyticPlant` integrating in C), the estimator (if any) a
+    ``core_filter()`` (the H-infinity KF on the C path), and the sensor (if any) is a
+    :class:`~omnihinf.sensors.Sensor`. The caller has reset them; they are left as the
+    Python loop leaves them (state, counters, last ``P``, ``K``, input, generators).
 
     Returns
     -------
     tuple or None
-        ``(X, X_hat, U, U_cmd, Y, step_time, x_final)`` as the Python loop fills them.
-
-    Notes
-    -----
-    ``step_time[k]`` is the controller part of step ``k`` (the :func:`hinf_step` call,
-    plus the Python cold solve on steps that take one), read from the CPU cycle
-    counter around the call inside the kernel and converted to seconds with the wall
-    time of the kernel call it belongs to (``perf_counter``); where the platform has
-    no cycle counter it is the mean wall time of a whole step (sensor, filter,
-    controller and plant) over that call.
+        ``(X, X_hat, U, U_cmd, Y, step_time, x_final)`` as the Python loop fills them;
+        ``step_time[k]`` is the wall time of the core's controller step (monotonic
+        clock read around the call inside the loop).
     """
-    from .controllers.hinf import HInfController
-    from .plants import AnalyticPlant
     from .sensors import Sensor
 
-    if not _k.HAVE_NUMBA:
+    if not _c.HAVE_CORE:
         return None
-    if not (type(controller) is HInfController and controller.backend == "numba"
-            and not controller.feedforward
-            and getattr(controller, "wheel_mask", None) is None):
-        return None
-    if not (type(plant) is AnalyticPlant and plant.backend == "numba"
-            and isinstance(plant.model, OmniModel)):
+    cb = getattr(controller, "core_buffer", None)
+    pm = getattr(plant, "core_model", None)
+    if cb is None or pm is None:
         return None
     if sensor is not None and type(sensor) is not Sensor:
         return None
-    if estimator is not None and not _filter_eligible(estimator):
-        return None
+    fb = None
+    if estimator is not None:
+        get = getattr(estimator, "core_filter", None)
+        fb = get() if get is not None else None
+        if fb is None:
+            return None
     if dist is not None and rng is None:
         return None
     c = controller
     lp = _Loop(1, K, x_ref, store_x=True, store_all=True, timing=timing,
                substeps=plant.substeps, dt=dt)
-    c._cfg[_k.C_ULIM] = c._ulim
-    lp.set_controller(c._p[None, :], c._cfg[None, :], c._Q[None, :, :], c._work[None, :],
-                      c._iwork[None, :])
-    lp.set_plants([plant.model])
+    lp.set_ctrl(0, cb.buf)
+    lp.set_plant(0, pm)
     if actuator_limit is not None:
         lp.Lim[0] = actuator_limit
     lp.X[0] = x0
-    lp.Ulast[0] = c.u_last
     if plant.disturbance is not None and dist is None:
         lp.Ext0[0] = np.asarray(plant.disturbance, dtype=float)
     if dist is not None:
         lp.Dist[0] = dist
-        lp.opts[_k.O_DIST] = 1
+        lp.opts[_c.OPT_DIST] = 1
     if sensor is not None:
         lp.SStd[0] = sensor.std
-        lp.opts[_k.O_SENSOR] = 1
-    if estimator is not None:
-        lp.FC[0] = _filter_config(estimator)
-        _filter_load(lp, 0, estimator)
-        lp.opts[_k.O_FILTER] = 1
+        lp.opts[_c.OPT_SENSOR] = 1
+    if fb is not None:
+        lp.set_filter(0, fb.buf)
+        lp.opts[_c.OPT_FILTER] = 1
+    before = cb.counters.copy()
+    fbefore = fb.counters.copy() if fb is not None else None
 
     def draw(k0: int, m: int) -> None:
         if dist is not None:
@@ -585,55 +514,36 @@ def compiled_loop(reference: Reference, controller, plant, dt: float, K: int,
         if sensor is not None:
             lp.SNoise = sensor.rng.standard_normal((m, 3))[None, :, :]
 
-    w = c.weights
-    ns = c.stats.newton
-    extra = np.zeros(K)
-    perf = time.perf_counter
-
-    def cold(i: int, k: int) -> None:
-        t0 = perf()
-        ns.fallbacks += 1
-        try:
-            _u, Kg, failed = _cold_solve(lp.XH[0], x_ref[k], c._work, c._iwork, w,
-                                         c._ulim, None)
-        finally:
-            extra[k] += perf() - t0
-        c.stats.fallbacks += int(failed)
-
-    T = np.zeros(K)
-    state = {"k0": 0, "c0": _k.cycles()}
-
     def after(k1: int, wall: float) -> None:
-        k0 = state["k0"]
-        c1 = _k.cycles()
-        cyc = lp.Cyc[0, k0:k1]
-        span = c1 - state["c0"]
-        if timing and span > 0 and cyc.sum() > 0:
-            T[k0:k1] = cyc * (wall / span) + extra[k0:k1]
-        else:
-            T[k0:k1] = wall / max(k1 - k0, 1)
-        state["k0"], state["c0"] = k1, c1
         if progress is not None:
             progress(k1, K)
 
     try:
-        _drive(lp, _chunk_ends(K, 1000), draw, cold, False, after)
+        _drive(lp, _chunk_ends(K, 1000), draw, None, 1, after)
     except _Diverged as d:
         raise ConfigError(f"simulation diverged at t = {d.k * dt:.3f} s "
                           "(state not finite)") from None
     finally:
         # leave the objects as the Python loop does, also after an error
-        done = int(lp.Kpos[0])
-        c.stats.steps += done
-        ns.calls += done
+        lp.get_ctrl(0, cb.buf)
+        delta = {k: int(v) for k, v in zip(_c.CTRL_COUNTERS, cb.counters - before,
+                                             strict=True)}
+        ns = c.stats.newton
+        c.stats.steps += delta["steps"]
+        ns.calls += delta["calls"]
+        ns.fallbacks += delta["cold_solves"]
         ns.iterations += int(lp.Iters[0])
-        c.u_last = lp.Ulast[0].copy()
-        if c._iwork[_k.I_FACTORED] >= 0:
-            c.P = c._v["P"].copy()
-            c.K = c._v["K"].copy()
+        c.stats.fallbacks += delta["fallbacks"]
+        c._cold_seen = cb.counter("cold_solves")
         plant.x = lp.X[0].copy()
         if dist is not None:
-            plant.disturbance = lp.Scr[0, _k.SC_EXT:_k.SC_END].copy()
-        if estimator is not None:
-            _filter_store(lp, 0, estimator)
+            plant.disturbance = lp.Ext[0].copy()
+        if fb is not None:
+            lp.get_filter(0, fb.buf)
+            d_upd, d_pred, d_red = (int(v) for v in fb.counters - fbefore)
+            estimator.stats.updates += d_upd
+            estimator.stats.predicts += d_pred
+            estimator.stats.theta_reductions += d_red
+            estimator._theta_stale = d_upd > 0 and estimator.theta > 0
+    T = lp.Ts[0] if timing else np.zeros(K)
     return (lp.Xs[0], lp.Xhs[0], lp.Us[0], lp.Ucs[0], lp.Ys[0], T, lp.X[0].copy())

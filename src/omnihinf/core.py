@@ -151,7 +151,8 @@ class CtrlBuffer:
         return int(self.counters[CTRL_COUNTERS.index(name)])
 
 
-FILTER_OUT = {"x": (6,), "P": (6, 6), "x_prior": (6,), "P_prior": (6, 6), "x_post": (6,),
+FILTER_OUT = {"x": (6,), "P": (6, 6), "x_prior": (6,), "P_prior": (6, 6), "P_upd": (6, 6),
+              "x_post": (6,),
               "P_post": (6, 6), "F": (6, 6), "K": (6, 3), "nu": (3,)}
 
 
@@ -177,3 +178,13 @@ class FilterBuffer:
         view(b, "filter.Rinv", (3, 3), o)[:] = R_inv
         view(b, "filter.theta", (5,), o)[:] = [theta, dt, float(zoh), float(extended),
                                               float(substeps)]
+
+
+def require_or_config(what: str) -> None:
+    """Raise :class:`~omnihinf.errors.ConfigError` naming ``what`` when the extension is
+    missing (features that exist only on the core)."""
+    if not HAVE_CORE:
+        from .errors import ConfigError
+
+        raise ConfigError(f"{what}: needs the compiled C core (omnihinf._core), which is "
+                          f"not built here ({_IMPORT_ERROR}); reinstall with a C compiler")

@@ -78,7 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ._kernels import F_THU
+from . import core as _c
 from ._validation import as_array, as_positive, check_psd
 from .angles import wrap
 from .errors import ConfigError, FilterError
@@ -108,7 +108,7 @@ def expm_small(M: np.ndarray) -> np.ndarray:
     After scaling ``M / 2^s`` to 1-norm <= 0.5 the truncation error is below
     ``0.5^13 / 13! ~ 2e-14`` (relative); the series stops early once a term is below
     1e-18 (at ``dt = 1 ms`` the 7x7 ZOH matrix has norm ~1e-3, so 5 terms suffice).
-    Written in loops numba can compile: the numba backend runs this same function.
+    The compiled core runs the same algorithm (``oh_filter_predict``).
     """
     n = M.shape[0]
     norm = 0.0
@@ -249,21 +249,20 @@ class _KalmanBase:
             Qd, Rd = default_filter_tuning(params, self.dt)
         self.Q = check_psd(Qd if Q is None else as_array(Q, "Q", (n, n)), "Q")
         self.R = check_psd(Rd if R is None else as_array(R, "R", (m, m)), "R", strict=True)
-        self.R_inv = np.linalg.inv(self.R)
         self.P0 = None if P0 is None else check_psd(as_array(P0, "P0", (n, n)), "P0",
                                                     strict=True)
         if wrap_index is not None and not 0 <= wrap_index < m:
             raise ConfigError(f"wrap_index: {wrap_index} is not a measurement index "
                               f"(0..{m - 1}); use None for no angle")
         self.wrap_index = wrap_index
-        if backend not in ("auto", "numba", "numpy"):
-            raise ConfigError(f"backend: unknown option {backend!r}; use auto, numba or numpy")
+        if backend not in ("auto", "c", "numpy"):
+            raise ConfigError(f"backend: unknown option {backend!r}; use auto, c or numpy")
         omni = isinstance(self.model, OmniModel) and n == 6
-        if backend == "numba" and not (_HAVE_NUMBA and omni):
-            raise ConfigError("backend: 'numba' needs numba installed and an OmniModel; "
+        if backend == "c" and not (_c.HAVE_CORE and omni):
+            raise ConfigError("backend: 'c' needs the compiled core and an OmniModel; "
                               "use 'numpy' or 'auto'")
-        self.backend = "numba" if (backend != "numpy" and _HAVE_NUMBA and omni) else "numpy"
-        self._pv = _omni_param_vector(self.model) if omni else None
+        self.backend = "c" if (backend != "numpy" and _c.HAVE_CORE and omni) else "numpy"
+        self._pfb = _c.FilterBuffer() if self.backend == "c" else None
         self.Ct = np.ascontiguousarray(self.C.T)
         self._P_ss = None
         self.reset(np.zeros(n))
@@ -333,13 +332,8 @@ class _KalmanBase:
         """Time update over one period with the input ``u`` held; returns ``x_prior``."""
         u = np.asarray(u, dtype=float)
         x = self.x
-        if self.backend == "numba":
-            self.x, self.P, self.F = _nb_predict(
-                x, np.ascontiguousarray(u), self.P, self.Q, self._pv, self.dt,
-                self.discretisation == "zoh", self.prediction == "extended", self.substeps)
-            self.x_prior, self.P_prior = self.x, self.P
-            self.stats.predicts += 1
-            return self.x_prior.copy()
+        if self._pfb is not None:
+            return self._c_predict(x, u)
         A, _ = _jacobians(self.model, x, u)
         c = self.model.dynamics(x, u)
         F, delta = discretise(A, c, self.dt, self.discretisation)
@@ -354,6 +348,72 @@ class _KalmanBase:
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.stats.predicts += 1
         return self.x_prior.copy()
+
+    def _c_predict(self, x, u) -> np.ndarray:
+        """:meth:`predict` in the compiled core (``oh_filter_predict``, the same
+        arithmetic as the NumPy path to rounding)."""
+        fb = self._pfb
+        if u.shape != (4,):
+            raise ConfigError(f"u: expected shape (4,), got {u.shape}")
+        if self._pfb_key != self._cfg_version:
+            fb.configure(self.model, self.Q, np.zeros((6, 6)), np.zeros((6, 6)),
+                         np.zeros((3, 3)), 0.0, self.dt, self.discretisation == "zoh",
+                         self.prediction == "extended", self.substeps)
+            self._pfb_key = self._cfg_version
+        fb.v["x"][:] = x
+        fb.v["P"][:] = self.P
+        if _c._core.filter_predict(fb.buf, np.ascontiguousarray(u, dtype=float)) != 0:
+            raise ConfigError("u: not finite; pass finite torques")
+        self.F = fb.v["F"].copy()
+        self.x = fb.v["x"].copy()
+        self.P = fb.v["P"].copy()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.stats.predicts += 1
+        return self.x_prior.copy()
+
+    # ---------------------------------------------------------------- configuration
+    # Q, R and dt are the filter's state: assigning them takes effect at the next call
+    # on every backend; the arrays are read-only, so an in-place edit is an error
+    # instead of a change that one backend would not see.
+    _cfg_version = 0
+    _pfb_key = -1
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Discrete process-noise covariance per period (read-only array; assign to
+        change)."""
+        return self._Q
+
+    @Q.setter
+    def Q(self, value) -> None:
+        self._Q = _frozen(check_psd(as_array(value, "Q", (self.n, self.n)), "Q"))
+        self._cfg_version += 1
+
+    @property
+    def R(self) -> np.ndarray:
+        """Measurement covariance (read-only array; assign to change)."""
+        return self._R
+
+    @R.setter
+    def R(self, value) -> None:
+        R = check_psd(as_array(value, "R", (self.m, self.m)), "R", strict=True)
+        self._R = _frozen(R)
+        self.R_inv = _frozen(np.linalg.inv(R))
+        self._cfg_version += 1
+        self._derive()
+
+    def _derive(self) -> None:
+        """Recompute what depends on ``R`` (subclasses)."""
+
+    @property
+    def dt(self) -> float:
+        """Sampling period, s."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value) -> None:
+        self._dt = as_positive(value, "dt")
+        self._cfg_version += 1
 
     def _correct(self, z: np.ndarray) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -394,8 +454,8 @@ class ExtendedKalmanFilter(_KalmanBase):
 
     def _correct(self, z: np.ndarray) -> None:
         nu = self.innovation(z)
-        upd = _nb_ekf_update if self.backend == "numba" else _py_ekf_update
-        self.x_post, self.P_post, self.K = upd(self.P, self.x_prior, nu, self.C, self.R)
+        self.x_post, self.P_post, self.K = _py_ekf_update(self.P, self.x_prior, nu, self.C,
+                                                          self.R)
         self.y = nu
 
 
@@ -441,25 +501,45 @@ class HInfKalmanFilter(_KalmanBase):
         self.on_infeasible = on_infeasible
         super().__init__(model, dt, Q, R, P0, C, prediction, discretisation, substeps,
                          wrap_index, backend)
-        self.CtRiC = np.ascontiguousarray(self.C.T @ self.R_inv @ self.C)
-        self._eig_tol = 1e-12 * float(np.abs(self.CtRiC).max())
         if isinstance(W, str):
             if W != "auto":
                 raise ConfigError(f"W: expected a (6, 6) matrix or 'auto', got {W!r}")
             W = np.linalg.inv(self.default_P0()) + self.CtRiC
             W = 0.5 * (W + W.T)
-        self.W = np.ascontiguousarray(check_psd(as_array(W, "W", (self.n, self.n)), "W"))
-        self.theta = as_positive(theta, "theta", allow_zero=True)
+        self.W = W
+        self.theta = theta
         self.theta_used = self.theta
         self.theta_max = np.inf
-        self._lean_key = None
+
+    def _derive(self) -> None:
+        self.CtRiC = _frozen(self.C.T @ self.R_inv @ self.C)
+
+    @property
+    def W(self) -> np.ndarray:
+        """Weight of the estimation error (read-only array; assign to change)."""
+        return self._W
+
+    @W.setter
+    def W(self, value) -> None:
+        self._W = _frozen(check_psd(as_array(value, "W", (self.n, self.n)), "W"))
+        self._cfg_version += 1
+
+    @property
+    def theta(self) -> float:
+        """Attenuation parameter (``>= 0``); assigning it takes effect at the next
+        update."""
+        return self._theta
+
+    @theta.setter
+    def theta(self, value) -> None:
+        self._theta = as_positive(value, "theta", allow_zero=True)
+        self._cfg_version += 1
 
     def theta_bound(self, P_prior: np.ndarray | None = None) -> float:
         """``theta_max = 1 / lambda_max(W, M)``, ``M = inv(P^-) + C^T inv(R) C``: the
         condition ``M - theta W > 0`` holds exactly for ``theta < theta_max``."""
         P = self.P if P_prior is None else P_prior
-        fn = _nb_theta_bound if self.backend == "numba" else _py_theta_bound
-        return float(fn(P, self.W, self.CtRiC))
+        return float(_py_theta_bound(np.asarray(P, dtype=float), self.W, self.CtRiC))
 
     def feasible(self, theta: float, P_prior: np.ndarray | None = None) -> bool:
         """Whether ``inv(P^-) - theta W + C^T inv(R) C`` is positive definite."""
@@ -481,128 +561,110 @@ class HInfKalmanFilter(_KalmanBase):
                 self.stats.theta_reductions += 1
         self.theta_used = theta
         nu = self.innovation(z)
-        upd = _nb_hinf_update if self.backend == "numba" else _py_hinf_update
-        self.x_post, self.P_post, self.K = upd(P, self.x_prior, nu, float(theta), self.W,
-                                               self.CtRiC, self.Ct, self.R_inv)
+        self.x_post, self.P_post, self.K = _py_hinf_update(P, self.x_prior, nu, float(theta),
+                                                           self.W, self.CtRiC, self.Ct,
+                                                           self.R_inv)
         self.y = nu
 
-    # ------------------------------------------------------------ lean kernel path
-    # (additive: update()/predict() through omnihinf._kernels.hkf_api_update /
-    # hkf_api_predict, the kernels of the compiled loop, when _lean() holds; the code
-    # above stays the reference they are tested equal to, and runs every other
-    # configuration). After a lean call the public state (x, P, x_prior, P_prior,
-    # x_post, P_post, K, y, F, theta_used) stays in the kernel's array and is copied
-    # out on first read (the _lazy properties below); setting x or P marks them for
-    # loading into the kernel before its next call.
-    _pu = False  # the last lean update's outputs are still only in the kernel array
-    _pp = False  # the last lean prediction's outputs likewise
-    _last_u = False  # the last pending operation was an update (else a prediction)
-    _dirty = True  # x / P were set from Python: load them before the next kernel call
-    _theta_P = None  # prior P whose theta_max is not computed yet (lean path)
+    # ------------------------------------------------------------ C path
+    # update()/predict() in the compiled core (oh_filter_update / oh_filter_predict) when
+    # _lean() holds; the code above stays the reference they are tested equal to, and
+    # runs every other configuration. On the C path the public state (x, P, x_prior,
+    # P_prior, x_post, P_post, K, y, F, theta_used, theta_max) lives in the core's
+    # struct: reading an attribute copies it out, assigning x or P writes it in.
+    _where = "py"  # where the state lives: "py" (__dict__) or "c" (the core's struct)
+    _fb = None
+    _lean_key = None
+    _lean_ok = False
+    _theta_stale = False
+    _theta_max_c = np.inf
+
+    def _lean(self) -> bool:
+        """Whether the core implements this filter's options (C backend, an
+        OmniModel, the default ``C`` with the heading wrapped, ``on_infeasible="reduce"``);
+        (re)writes the core's configuration when any of them changed."""
+        key = (self._cfg_version, self.on_infeasible, self.wrap_index, self.backend,
+               self.discretisation, self.prediction, self.substeps, id(self.C),
+               id(self.model))
+        if key != self._lean_key:
+            self._lean_key = key
+            ok = (self.backend == "c" and self.on_infeasible == "reduce"
+                  and self.wrap_index == 2 and isinstance(self.model, OmniModel)
+                  and self.C.shape == (3, 6) and bool(np.array_equal(self.C, C_MEAS)))
+            if ok:
+                if self._fb is None:
+                    self._fb = _c.FilterBuffer()
+                self._fb.configure(self.model, self.Q, self.W, self.CtRiC, self.R_inv,
+                                   float(self.theta), self.dt, self.discretisation == "zoh",
+                                   self.prediction == "extended", self.substeps)
+            self._move("c" if ok else "py")
+            self._lean_ok = ok
+        return self._lean_ok
+
+    def _move(self, where: str) -> None:
+        """Move the public state between ``__dict__`` and the core's struct."""
+        if where == self._where:
+            return
+        if where == "c":
+            d = self.__dict__
+            for name in _C_STATE:
+                if "_s_" + name in d:
+                    self._c_set(name, d["_s_" + name])
+            self._where = "c"
+        else:
+            vals = {name: self._c_get(name) for name in _C_STATE}
+            self._where = "py"
+            self.__dict__["_s_theta_max"] = self.theta_max
+            for name, val in vals.items():
+                self.__dict__["_s_" + name] = val
+
+    def _c_get(self, name: str):
+        if name == "theta_used":
+            return float(self._fb.theta_used[0])
+        return self._fb.v[_C_FIELD.get(name, name)].copy()
+
+    def _c_set(self, name: str, value) -> None:
+        if name == "theta_used":
+            self._fb.theta_used[0] = value
+        else:
+            self._fb.v[_C_FIELD.get(name, name)][:] = value
 
     @property
     def theta_max(self) -> float:
-        """Last update's ``theta_max`` (computed on first read after a lean update)."""
-        if self._pu or self._pp:
-            self._materialise()
-        if self._theta_P is not None:
-            self._theta_max = float(self.theta_bound(self._theta_P))
-            self._theta_P = None
-        return self._theta_max
+        """Last update's ``theta_max`` (on the C path computed on first read)."""
+        if self._where == "c":
+            if self._theta_stale:
+                b = _c._core.filter_theta_bound(self._fb.buf, self._fb.v["P_upd"].copy())
+                self._theta_max_c = np.inf if b >= 1e299 else (b if b > 0 else np.nan)
+                self._theta_stale = False
+            return self._theta_max_c
+        return self.__dict__.get("_s_theta_max", np.inf)
 
     @theta_max.setter
     def theta_max(self, value: float) -> None:
-        self._theta_max = value
-        self._theta_P = None
-
-    def _materialise(self) -> None:
-        """Copy the pending lean outputs out of the kernel array into the attributes."""
-        v = self._fv
-        d = self.__dict__
-        if self._pu:
-            d["_v_x_post"] = v["x_post"].copy()
-            d["_v_P_post"] = v["P_post"].copy()
-            d["_v_K"] = v["K"].copy()
-            d["_v_y"] = v["nu"].copy()
-            d["_v_theta_used"] = float(self._fw[F_THU])
-            if self.theta > 0:
-                self._theta_P = v["P_prior"].copy()
-        if self._pp:
-            d["_v_F"] = v["F"].copy()
-        if self._last_u:
-            d["_v_x_prior"] = v["x_prior"].copy()
-            d["_v_P_prior"] = v["P_prior"].copy()
-            d["_v_x"], d["_v_P"] = d["_v_x_post"], d["_v_P_post"]
+        if self._where == "c":
+            self._theta_max_c = value
+            self._theta_stale = False
         else:
-            d["_v_x"] = d["_v_x_prior"] = v["x"].copy()
-            d["_v_P"] = d["_v_P_prior"] = v["P"].copy()
-        self._pu = self._pp = False
-
-    def _lean(self) -> bool:
-        """Whether the lean kernels implement this filter's options: numba backend, the
-        default ``C`` with the heading wrapped, ``on_infeasible="reduce"``. Rebuilds the
-        kernel configuration when ``theta``, ``dt``, the options or the matrices
-        (replaced, not modified in place) change."""
-        key = (self.theta, self.dt, self.on_infeasible, self.wrap_index, self.backend,
-               self.discretisation, self.prediction, self.substeps, id(self.Q),
-               id(self.W), id(self.C), id(self.CtRiC), id(self.R_inv), id(self.model))
-        if key != self._lean_key:
-            from . import _kernels as _k
-
-            if self._pu or self._pp:
-                self._materialise()  # from the kernel array about to be replaced
-            self._lean_key = key
-            self._lean_ok = (type(self) is HInfKalmanFilter and self.backend == "numba"
-                             and _k.HAVE_NUMBA and self.on_infeasible == "reduce"
-                             and self.wrap_index == 2 and isinstance(self.model, OmniModel)
-                             and self.C.shape == (3, 6) and bool(np.array_equal(self.C, C_MEAS)))
-            if self._lean_ok:
-                fc = _k.filter_config(self.Q, self.W, self.CtRiC, self.R_inv, self.model,
-                                      float(self.theta), self.dt,
-                                      self.discretisation == "zoh",
-                                      self.prediction == "extended", self.substeps)
-                self._fp = _k.make_filter_packed(fc)
-                self._fw = self._fp[:_k.FP_C]
-                self._fi = np.zeros(_k.FI_END, dtype=np.int64)
-                # views of the kernel array, built once (not per call)
-                self._fv = _k.filter_views_py(self._fw)
-                self._vx, self._vxpost = self._fv["x"], self._fv["x_post"]
-                self._dirty = True
-        return self._lean_ok
-
-    def _load(self) -> None:
-        """Copy ``x``, ``P`` (set from Python) into the kernel array."""
-        d = self.__dict__
-        self._vx[:] = d["_v_x"]
-        self._fv["P"][:] = d["_v_P"]
-        self._dirty = False
+            self.__dict__["_s_theta_max"] = value
 
     def update(self, y) -> np.ndarray:
         if not self._lean():
             return super().update(y)
-        st = 1
-        z = y
-        if not (type(y) is np.ndarray and y.dtype is _F64 and y.shape == (3,)
-                and y.flags.c_contiguous):
-            z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
-            z = None if z is None else np.ascontiguousarray(z)
-        if z is not None:
-            if self._dirty:
-                self._load()
-            st = _hkf_api_update(self._fp, z, self._fi)
-            if st == 2:
-                self._measurement(z)  # raises (infinity)
-        if st == 1:  # no update: prior and posterior are the present estimate
+        z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
+        st = _c._core.filter_update(self._fb.buf, _NAN3 if z is None
+                                    else np.ascontiguousarray(z))
+        if st == _c.ERR_NONFINITE:
             self.stats.skipped_updates += 1
-            self.x_prior, self.P_prior = self.x, self.P
-            self.x_post, self.P_post = self.x, self.P
-            return self.x_post.copy()
-        self._pu = True
-        self._last_u = True
-        self.stats.updates += 1
-        if st == 3:
-            self.stats.theta_reductions += 1
-        return self._vxpost.copy()
+        elif st < 0:
+            raise FilterError(f"filter update failed: {_c.STATUS.get(st, st)} at update "
+                              f"{self.stats.updates}; check Q, R and P0")
+        else:
+            self.stats.updates += 1
+            if st == _c.WARN_THETA:
+                self.stats.theta_reductions += 1
+            self._theta_stale = self.theta > 0
+        return self._fb.v["x_post"].copy()
 
     def predict(self, u) -> np.ndarray:
         if not self._lean():
@@ -611,43 +673,61 @@ class HInfKalmanFilter(_KalmanBase):
             u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (4,):
             raise ConfigError(f"u: expected shape (4,), got {u.shape}")
-        if self._dirty:
-            self._load()
-        _hkf_api_predict(self._fp, u, self._fi)
-        self._pp = True
-        self._last_u = False
+        if _c._core.filter_predict(self._fb.buf, u) != 0:
+            raise ConfigError("u: not finite; pass finite torques")
         self.stats.predicts += 1
-        return self._vx.copy()
+        return self._fb.v["x"].copy()
+
+    def reset(self, x0) -> None:
+        super().reset(x0)
+        if self._where == "c":
+            self._theta_stale = False
+            self._theta_max_c = np.inf
+
+    def core_filter(self):
+        """The core's filter struct (:class:`omnihinf.core.FilterBuffer`) when the C path
+        runs this filter, else ``None`` (the capability the compiled loop uses)."""
+        return self._fb if self._lean() else None
 
 
-def _lazy(name: str) -> property:
-    """A public filter attribute that the lean path keeps in the kernel array until read
-    (see :meth:`HInfKalmanFilter._materialise`)."""
-    key = "_v_" + name
-    load = name in ("x", "P")
+#: Public state kept in the core's struct on the C path (``y`` is its ``nu``).
+_C_STATE = ("x", "P", "x_prior", "P_prior", "x_post", "P_post", "K", "y", "F",
+            "theta_used")
+_C_FIELD = {"y": "nu"}
+_NAN3 = np.full(3, np.nan)
+
+
+def _state_property(name: str) -> property:
+    """A public filter attribute that lives in the core's struct on the C path."""
+    key = "_s_" + name
 
     def fget(self):
-        if self._pu or self._pp:
-            self._materialise()
+        if self._where == "c":
+            return self._c_get(name)
         try:
             return self.__dict__[key]
         except KeyError:
             raise AttributeError(name) from None
 
     def fset(self, value) -> None:
-        if self._pu or self._pp:
-            self._materialise()
-        self.__dict__[key] = value
-        if load:
-            self._dirty = True
+        if self._where == "c":
+            self._c_set(name, value)
+        else:
+            self.__dict__[key] = value
 
     return property(fget, fset, doc=f"``{name}`` (see the class docstring).")
 
 
-for _name in ("x", "P", "x_prior", "P_prior", "x_post", "P_post", "K", "y", "F",
-              "theta_used"):
-    setattr(HInfKalmanFilter, _name, _lazy(_name))
+for _name in _C_STATE:
+    setattr(HInfKalmanFilter, _name, _state_property(_name))
 del _name
+
+
+def _frozen(a) -> np.ndarray:
+    """A read-only float copy (configuration matrices are changed by assignment)."""
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
 
 
 def steady_state_prior(filt: _KalmanBase, x=None) -> np.ndarray:
@@ -728,32 +808,7 @@ def make_estimator(kind: str, model: OmniModel, dt: float, noise=DEFAULT_NOISE,
     return HInfKalmanFilter(model, dt, Q, R, prediction=prediction, theta=theta)
 
 
-# --------------------------------------------------------------------------- fast path
-# Optional numba kernels for the OmniModel case (the same equations as model.py,
-# linearisation.py and the functions above, written out in scalars; the tests check
-# them against the NumPy path). Without numba the NumPy path is used.
-try:  # pragma: no cover - exercised when numba is installed
-    import numba as _nb
-except ImportError:  # pragma: no cover
-    _nb = None
-
-_HAVE_NUMBA = _nb is not None
-
-
-def _omni_param_vector(model: OmniModel) -> np.ndarray:
-    p = model.params
-    return np.array([p.M, p.J, p.r, p.d, p.I, p.Bv, p.Bvn, p.Bw, p.Cv, p.Cvn, p.Cw,
-                     model.eps, 1.0 if model.friction == "tanh" else 0.0,
-                     1.0 if model.form == "paper" else 0.0])
-
-
-def _py_sig(v, tanh_law, eps):
-    if tanh_law:
-        t = np.tanh(v / eps)
-        return t, (1.0 - t * t) / eps
-    return float(np.sign(v)), 0.0
-
-
+# --------------------------------------------------------------------------- NumPy updates
 def _py_theta_bound(P, W, CtRiC):
     Mi = np.linalg.inv(P) + CtRiC
     L = np.linalg.cholesky(0.5 * (Mi + Mi.T))
@@ -784,103 +839,3 @@ def _py_ekf_update(P, x_prior, nu, C, R):
     Pp = IKC @ P @ IKC.T + K @ R @ K.T
     Pp = 0.5 * (Pp + Pp.T)
     return x_prior + K @ nu, Pp, K
-
-
-def _k_fA(x, u, pv, want_A):
-    M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw, eps, tl, paper = (
-        pv[0], pv[1], pv[2], pv[3], pv[4], pv[5], pv[6], pv[7], pv[8], pv[9],
-        pv[10], pv[11], pv[12], pv[13])
-    c, s = np.cos(x[4]), np.sin(x[4])
-    v = c * x[1] + s * x[3]
-    vn = -s * x[1] + c * x[3]
-    w = x[5]
-    sv, dsv = _k_sig(v, tl > 0.5, eps)
-    sn, dsn = _k_sig(vn, tl > 0.5, eps)
-    sw, dsw = _k_sig(w, tl > 0.5, eps)
-    Fv = -Bv * v - Cv * sv
-    Fvn = -Bvn * vn - Cvn * sn
-    Tw = -Bw * w - Cw * sw
-    k = I / (M * r)
-    kw = d * I / (J * r)
-    xd = np.empty(6)
-    xd[0] = x[1]
-    xd[1] = (c * Fv - s * Fvn) / M + k * (s * (u[2] - u[0]) + c * (u[3] - u[1]))
-    xd[2] = x[3]
-    xd[3] = (s * Fv + c * Fvn) / M + k * (c * (u[0] - u[2]) + s * (u[3] - u[1]))
-    xd[4] = x[5]
-    xd[5] = Tw / J + kw * (u[0] + u[1] + u[2] + u[3])
-    if paper > 0.5:
-        xd[1] -= x[3] * x[5]
-        xd[3] += x[1] * x[5]
-    A = np.zeros((6, 6))
-    if want_A:
-        kv = Bv + Cv * dsv
-        kvn = Bvn + Cvn * dsn
-        dFv2, dFv4, dFv5 = -kv * c, -kv * s, -kv * vn
-        dFn2, dFn4, dFn5 = kvn * s, -kvn * c, kvn * v
-        A[0, 1] = 1.0
-        A[2, 3] = 1.0
-        A[4, 5] = 1.0
-        A[1, 1] = (c * dFv2 - s * dFn2) / M
-        A[1, 3] = (c * dFv4 - s * dFn4) / M
-        A[1, 4] = ((-s * Fv - c * Fvn + c * dFv5 - s * dFn5) / M
-                   + k * (-c * u[0] + s * u[1] + c * u[2] - s * u[3]))
-        A[3, 1] = (s * dFv2 + c * dFn2) / M
-        A[3, 3] = (s * dFv4 + c * dFn4) / M
-        A[3, 4] = ((c * Fv - s * Fvn + s * dFv5 + c * dFn5) / M
-                   + k * (-s * u[0] - c * u[1] + s * u[2] + c * u[3]))
-        A[5, 5] = -(Bw + Cw * dsw) / J
-        if paper > 0.5:
-            A[1, 3] -= x[5]
-            A[1, 5] -= x[3]
-            A[3, 1] += x[5]
-            A[3, 5] += x[1]
-    return xd, A
-
-
-def _k_predict(x, u, P, Q, pv, dt, zoh, extended, substeps):
-    xd, A = _k_fA(x, u, pv, True)
-    if zoh:
-        Mx = np.zeros((7, 7))
-        Mx[:6, :6] = A * dt
-        Mx[:6, 6] = xd * dt
-        E = _k_expm(Mx)
-        F = E[:6, :6].copy()
-        delta = E[:6, 6].copy()
-    else:
-        F = np.eye(6) + A * dt
-        delta = xd * dt
-    if extended:
-        h = dt / substeps
-        xn = x.copy()
-        for _ in range(substeps):
-            k1, _a = _k_fA(xn, u, pv, False)
-            k2, _a = _k_fA(xn + 0.5 * h * k1, u, pv, False)
-            k3, _a = _k_fA(xn + 0.5 * h * k2, u, pv, False)
-            k4, _a = _k_fA(xn + h * k3, u, pv, False)
-            xn = xn + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    else:
-        xn = x + delta
-    Pn = F @ P @ F.T + Q
-    Pn = 0.5 * (Pn + Pn.T)
-    return xn, Pn, F
-
-
-_k_sig = _py_sig
-_k_expm = expm_small
-
-if _HAVE_NUMBA:  # pragma: no cover - compiled
-    # module-level functions (no closures), so that numba's on-disk cache works; the
-    # globals are rebound before the first (lazy) compilation
-    _jit = _nb.njit(cache=True)
-    _k_sig = _jit(_py_sig)
-    _k_expm = _jit(expm_small)
-    _k_fA = _jit(_k_fA)
-    _k_predict = _jit(_k_predict)
-    _nb_predict = _k_predict
-    _nb_theta_bound = _jit(_py_theta_bound)
-    _nb_hinf_update = _jit(_py_hinf_update)
-    _nb_ekf_update = _jit(_py_ekf_update)
-    from ._kernels import hkf_api_predict as _hkf_api_predict
-    from ._kernels import hkf_api_update as _hkf_api_update
-

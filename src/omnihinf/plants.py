@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from . import _kernels
+from . import core as _c
 from .errors import ConfigError
 from .model import OmniModel
 
@@ -76,9 +76,9 @@ class AnalyticPlant:
     substeps : int
         RK4 substeps per control period.
     integrator : {"rk4", "adaptive"}
-    backend : {"auto", "numba", "numpy"}
-        RK4 implementation: the compiled :func:`omnihinf._kernels.rk4` or the numpy
-        :func:`integrate` (the reference); ``"auto"`` uses numba when it is importable
+    backend : {"auto", "c", "numpy"}
+        RK4 implementation: the compiled core's ``oh_rk4`` or the numpy
+        :func:`integrate` (the reference); ``"auto"`` uses the core when it is built
         (``"adaptive"`` always runs scipy).
     """
 
@@ -92,30 +92,35 @@ class AnalyticPlant:
         self.name = model.form
         self.x = np.zeros(6)
         self.disturbance = None
-        if backend not in ("auto", "numba", "numpy"):
-            raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'numba' or 'numpy'")
-        if backend == "numba" and not _kernels.HAVE_NUMBA:
-            raise ConfigError("backend='numba' needs numba: pip install 'omnihinf[fast]'")
-        fast = (backend != "numpy" and _kernels.HAVE_NUMBA and integrator == "rk4"
+        if backend not in ("auto", "c", "numpy"):
+            raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'c' or 'numpy'")
+        if backend == "c" and not _c.HAVE_CORE:
+            raise ConfigError("backend: 'c' needs the compiled core (omnihinf._core), which "
+                              "is not built here; use 'numpy'")
+        fast = (backend != "numpy" and _c.HAVE_CORE and integrator == "rk4"
                 and isinstance(model, OmniModel))
-        self.backend = "numba" if fast else "numpy"
+        self.backend = "c" if fast else "numpy"
         if fast:
-            self._p = _kernels.param_vector(model.params)
-            self._flags = _kernels.model_flags(model)
-            self._zero = np.zeros(6)
+            self._m = _c.model_block(model)
+            self._ws = np.empty(30)
+
+    @property
+    def core_model(self):
+        """The core's model block of this plant when it integrates in C (the capability
+        the compiled loop uses), else ``None``."""
+        return self._m if self.backend == "c" else None
 
     def reset(self, x0) -> np.ndarray:
         self.x = np.array(x0, dtype=float)
         return self.x.copy()
 
     def advance(self, u, dt: float) -> np.ndarray:
-        if self.backend == "numba":
-            ext = self._zero if self.disturbance is None else \
+        if self.backend == "c":
+            ext = None if self.disturbance is None else \
                 np.ascontiguousarray(self.disturbance, dtype=float)
             out = np.empty(6)
-            paper, smooth, eps = self._flags
-            _kernels.rk4(self.x, np.ascontiguousarray(u, dtype=float), self._p, paper, smooth,
-                         eps, ext, float(dt), self.substeps, out)
+            _c._core.rk4(self._m, self.x, np.ascontiguousarray(u, dtype=float), ext,
+                         float(dt), self.substeps, out)
             self.x = out
             return out.copy()
         self.x = integrate(self.model, self.x, u, dt, self.substeps, self.integrator,

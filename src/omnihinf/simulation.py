@@ -42,7 +42,7 @@ class SimResult:
     t : (K,) s.  x, x_ref, dx_ref, x_hat : (K, 6).  u, u_cmd : (K, 4) N m (applied,
     commanded).  y : (K, 3) measurements or NaN.  step_time : (K,) s, wall time of each
     ``controller.step`` call (compiled loop: the controller kernel's time from the CPU
-    cycle counter, see :func:`omnihinf.batch.compiled_loop`).  x_final : (6,) state at ``t_K``.
+    clock around the core's step, see :func:`omnihinf.batch.compiled_loop`).  x_final : (6,) state at ``t_K``.
     """
 
     t: np.ndarray
@@ -125,10 +125,10 @@ def simulate(
     loop : {"auto", "python", "compiled"}
         ``"auto"``: the compiled whole-loop kernel (:func:`omnihinf.batch.compiled_loop`)
         when the set-up allows it (analytic RK4 plant and H-infinity controller on the
-        numba backends, no feedforward, no faults, no estimator or the H-infinity KF on
-        its numba backend), else this Python loop; ``"compiled"`` requires the kernel.
+        C backends, no feedforward, no faults, no estimator or the H-infinity KF on its
+        C path), else this Python loop; ``"compiled"`` requires the core.
         Both give the same results (``tests/test_batch.py``); ``info["loop"]`` says
-        which ran, and in the compiled loop ``step_time`` is read from the CPU cycle
+        which ran, and in the compiled loop ``step_time`` is read from the monotonic
         counter around the controller call (see ``compiled_loop``).
     """
     dt = as_positive(dt, "dt")
@@ -176,7 +176,7 @@ def simulate(
             X, Xh, U, Uc, Y, T, x = fast
     if fast is None and loop == "compiled":
         raise ConfigError("loop: 'compiled' needs the analytic plant and H-infinity "
-                          "controller on numba (see omnihinf.batch.compiled_loop)")
+                          "controller on the C core (see omnihinf.batch.compiled_loop)")
     for k in range(K if fast is None else 0):
         X[k] = x
         if sensor is not None:

@@ -275,6 +275,13 @@ class HInfController:
         self.u_last = np.asarray(u, dtype=float)
 
     # ------------------------------------------------------------ C backend
+    @property
+    def core_buffer(self):
+        """The core's controller struct (:class:`omnihinf.core.CtrlBuffer`) when the whole
+        step runs in C (C backend, no feed-forward), else ``None``: the capability the
+        compiled loop (:func:`omnihinf.batch.compiled_loop`) uses."""
+        return self._cb if (self._cb is not None and not self.feedforward) else None
+
     def _check(self, st: int, x_hat) -> None:
         """Book-keeping of one core solve (the counters of the NumPy path)."""
         cb = self._cb

@@ -468,6 +468,7 @@ static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nar
     P("filter.P", OFF(oh_filter, ws.P));
     P("filter.x_prior", OFF(oh_filter, ws.x_prior));
     P("filter.P_prior", OFF(oh_filter, ws.P_prior));
+    P("filter.P_upd", OFF(oh_filter, ws.P_upd));
     P("filter.x_post", OFF(oh_filter, ws.x_post));
     P("filter.P_post", OFF(oh_filter, ws.P_post));
     P("filter.F", OFF(oh_filter, ws.F));

@@ -186,7 +186,8 @@ typedef struct {
 
 typedef struct {
     oh_real x[6], P[36];            /* present estimate and covariance */
-    oh_real x_prior[6], P_prior[36];/* the last update's prior */
+    oh_real x_prior[6], P_prior[36];/* the latest prior (after an update: its prior) */
+    oh_real P_upd[36];              /* the last update's prior covariance */
     oh_real x_post[6], P_post[36];  /* the last update's posterior */
     oh_real F[36];                  /* the last prediction's transition matrix */
     oh_real K[18];                  /* the last gain, row-major 6x3 */

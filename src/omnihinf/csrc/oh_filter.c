@@ -253,6 +253,8 @@ int oh_filter_update(oh_filter *f, const oh_real y[3])
     if (!solve_cols6(w->Mm, P, w->Z, w->T, w->piv))
         return OH_ERR_SINGULAR;
     w->theta_used = theta;
+    for (i = 0; i < 36; i++)
+        w->P_upd[i] = w->P_prior[i];
     for (a = 0; a < 3; a++)
         w->nu[a] = y[a] - w->x[2 * a];
     w->nu[2] = oh_wrap(w->nu[2]);
