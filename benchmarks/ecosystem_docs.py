@@ -72,10 +72,10 @@ def bench_table() -> str:
 def render() -> None:
     text = DOC.read_text()
     for tag, body in (("certify-table", certify_table()), ("bench-table", bench_table())):
-        pat = re.compile(rf"(<!-- {tag} -->\n).*?(\n<!-- /{tag} -->)", re.S)
+        pat = re.compile(rf"(<!-- {tag} -->\n).*?(<!-- /{tag} -->)", re.S)
         if not pat.search(text):
             raise SystemExit(f"{DOC}: marker <!-- {tag} --> missing")
-        text = pat.sub(lambda m, body=body: m.group(1) + body + m.group(2), text)
+        text = pat.sub(lambda m, body=body: m.group(1) + body + "\n" + m.group(2), text)
     DOC.write_text(text)
     print(f"updated {DOC}")
 

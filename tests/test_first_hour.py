@@ -39,7 +39,7 @@ def other_code(monkeypatch):
 
 
 def _write_csv(path, t, x, y, th):
-    rows = "\n".join(f"{a!r},{b!r},{c!r},{d!r}" for a, b, c, d in zip(t, x, y, th))
+    rows = "\n".join(",".join(repr(float(v)) for v in row) for row in zip(t, x, y, th))
     path.write_text("t,x,y,theta\n" + rows + "\n")
     return path
 

@@ -37,6 +37,13 @@ from .cliopts import (
     start_warning,
     warn,
 )
+from .cliopts import (
+    check_reference_option,
+    deprecated_alias,
+    reference_options,
+    start_warning,
+    warn,
+)
 from .errors import OmniHinfError
 from .experiments import RunConfig, run
 from .io import atomic_write_json
@@ -105,11 +112,17 @@ def _one_line(exc: click.ClickException) -> str:
     return " ".join(str(msg).split())
 
 
+#: The command line of this invocation (recorded in ``metrics.json``).
+INVOCATION: list[str] = []
+
+
 class OneLineErrors(click.Group):
     """A group whose usage errors (bad option values found while parsing) print one
     line ``error: <message>`` and exit with code 2, like :func:`friendly_errors`."""
 
     def main(self, *args, **kwargs):  # noqa: D102 - click's entry point
+        argv = args[0] if args else kwargs.get("args")
+        INVOCATION[:] = ["omnihinf"] + list(sys.argv[1:] if argv is None else argv)
         if not kwargs.get("standalone_mode", True):
             return super().main(*args, **kwargs)
         kwargs["standalone_mode"] = False
@@ -337,7 +350,7 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
 
         outp = Path(out)
         write_trajectory(res, outp / traj, every=every, fmt=trajectory_format)
-        m.update(run_record(cfg, res))
+        m.update(run_record(cfg, res, INVOCATION or None))
         m["trajectory_every"] = every
         atomic_write_json(outp / "metrics.json", m)
     if plot:
