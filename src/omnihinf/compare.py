@@ -604,7 +604,7 @@ def comparison_markdown(rows: list[dict], settings: CompareSettings,
     bad = [r for r in rows if not r.get("tracks")]
     L += ["## Cases above the tracking tolerance (1e-2 m) or failed", ""]
     if bad:
-        L += ["| controller | scenario | path | rmse_pos | reason |", "|---|---|---|---|---|"]
+        L += ["| controller | scenario | path | rmse_pos (m) | reason |", "|---|---|---|---|---|"]
         for r in bad:
             L.append(f"| {r['controller']} | {r['scenario']} | {r['path']} | "
                      f"{_fmt(r.get('rmse_pos'))} | {r.get('note', '')} |")

@@ -95,14 +95,19 @@ TABLE2_PATH = "path3"
 BW_CHANGES = (0, 10, 20, 30, 40, 50, 60)
 
 
+#: Units of x1..x6 (table headers).
+STATE_UNITS = ("m", "m/s", "m", "m/s", "rad", "rad/s")
+
+
 def _fmt(v: float) -> str:
     return f"{v:.2e}"
 
 
 def table_markdown(rows: dict[str, list[float]], paper: dict[str, list[float]] | None,
                    key: str = "path") -> str:
-    """Markdown table of RMSE x1..x6, with the paper's values beside ours."""
-    head = [key] + [f"RMSE x{i}" for i in range(1, 7)]
+    """Markdown table of RMSE x1..x6 (units in the header), with the paper's values beside
+    ours."""
+    head = [key] + [f"RMSE x{i} ({u})" for i, u in enumerate(STATE_UNITS, 1)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     names = list(rows)
     for j, (name, vals) in enumerate(rows.items()):
@@ -118,8 +123,10 @@ def table_markdown(rows: dict[str, list[float]], paper: dict[str, list[float]] |
 
 def table_csv(rows: dict[str, list[float]], paper: dict[str, list[float]] | None,
               key: str = "path") -> str:
-    """CSV with columns ``<key>,source,x1..x6``."""
-    lines = [f"{key},source," + ",".join(f"x{i}" for i in range(1, 7))]
+    """CSV with columns ``<key>,source,x1..x6``; the second line is a units row
+    (``unit,,m,m/s,m,m/s,rad,rad/s``; e.g. ``pandas.read_csv(f, skiprows=[1])``)."""
+    lines = [f"{key},source," + ",".join(f"x{i}" for i in range(1, 7)),
+             "unit,," + ",".join(STATE_UNITS)]
     for name, vals in rows.items():
         base, _, src = name.partition(" ")
         src = src.strip("()") or "ours"

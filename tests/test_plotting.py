@@ -1,0 +1,154 @@
+"""Figures and animation on a synthetic run (no simulation needed)."""
+
+import re
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import animation  # noqa: E402
+
+from omnihinf.animate import _frames, animate, check_output  # noqa: E402
+from omnihinf.errors import ConfigError  # noqa: E402
+from omnihinf.plotting import (  # noqa: E402
+    arrow_indices,
+    inputs_figure,
+    lowpass,
+    plot_run,
+    states_figure,
+    xy_figure,
+)
+from omnihinf.simulation import SimResult  # noqa: E402
+from omnihinf.trajlog import read_trajectory  # noqa: E402
+
+UNIT = re.compile(r"\((m|m/s|rad|rad/s|mm|mm/s|mrad|mrad/s|s|N m)\)")
+
+
+def fake_run(K=1500, dt=2e-3, noisy=True, u_max=0.15, seed=0):
+    """A circle tracked with a small error, an estimate and noisy torques."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(K) * dt
+    w = 2 * np.pi / (K * dt)
+    xr = np.zeros((K, 6))
+    xr[:, 0], xr[:, 1] = np.sin(w * t), w * np.cos(w * t)
+    xr[:, 2], xr[:, 3] = 1 - np.cos(w * t), w * np.sin(w * t)
+    xr[:, 4], xr[:, 5] = 0.5 * np.sin(w * t), 0.5 * w * np.cos(w * t)
+    x = xr + 2e-4 * np.sin(7 * t)[:, None]
+    xh = x + (1e-4 * rng.standard_normal((K, 6)) if noisy else 0.0)
+    u = 0.01 * np.sin(w * t)[:, None] * np.array([1, -1, 0.5, 2]) + (
+        2e-3 * rng.standard_normal((K, 4)) if noisy else 0.0)
+    info = {"reference": "fake", "estimator": "hinf" if noisy else "none", "dt": dt}
+    return SimResult(t, x, xr, np.zeros((K, 6)), xh, u, u.copy(), np.full((K, 3), np.nan),
+                     np.zeros(K), x[-1].copy(), dt, u_max, info)
+
+
+def _labels_have_units(fig):
+    for ax in fig.axes:
+        for lab in (ax.get_ylabel(), ax.get_xlabel()):
+            if lab:
+                assert UNIT.search(lab), lab
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("noisy", [True, False])
+def test_figures_have_units_and_error_panels(noisy):
+    res = fake_run(noisy=noisy)
+    f = states_figure(res)
+    assert len(f.axes) == 6  # three states, each with its error panel
+    err = f.axes[1].lines[0].get_ydata()  # x error in mm
+    assert np.allclose(err, (res.x[:, 0] - res.x_ref[:, 0]) * 1e3)
+    assert len(f.axes[1].lines) == (3 if noisy else 2)  # + estimation error, + zero line
+    _labels_have_units(f)
+    f = inputs_figure(res)
+    assert len(f.axes) == 4
+    assert len(f.axes[0].lines) == (3 if noisy else 2)  # raw + low-pass (+ zero line)
+    assert f.axes[0].get_ylim()[1] < 0.15  # u_max far off scale: stated, not drawn
+    assert "% of u_max" in f.axes[0].texts[0].get_text()
+    _labels_have_units(f)
+    f = xy_figure(res)
+    labels = [t.get_text() for t in f.axes[0].get_legend().get_texts()]
+    assert {"start", "end", "heading (real)"} <= set(labels)
+    _labels_have_units(f)
+
+
+def test_u_max_drawn_when_near():
+    res = fake_run(u_max=0.015)
+    f = inputs_figure(res)
+    ys = [ln.get_ydata()[0] for ln in f.axes[0].lines if len(set(ln.get_ydata())) == 1]
+    assert 0.015 in ys and -0.015 in ys
+    plt.close(f)
+
+
+def test_lowpass_removes_noise_without_lag():
+    t = np.arange(5000) * 1e-3
+    slow = np.sin(2 * np.pi * 0.5 * t)
+    u = (slow + 0.3 * np.sin(2 * np.pi * 150 * t))[:, None]
+    y = lowpass(t, u)[:, 0]
+    assert np.max(np.abs(y - slow)[200:-200]) < 0.02  # zero phase: no lag at 0.5 Hz
+    assert np.std(u[:, 0] - slow) > 0.2
+
+
+def test_arrow_indices_even_along_path():
+    res = fake_run()
+    idx = arrow_indices(res.x, 10)
+    assert idx[0] == 0 and idx[-1] == res.t.size - 1 and np.all(np.diff(idx) > 0)
+    still = np.zeros((50, 6))
+    assert len(arrow_indices(still, 5)) == 5
+
+
+def test_plot_run_and_trajectory_round_trip(tmp_path):
+    res = fake_run()
+    res.to_csv(tmp_path / "trajectory.csv")
+    back = read_trajectory(tmp_path / "trajectory.csv", u_max=0.15)
+    assert np.allclose(back.x, res.x, rtol=1e-8, atol=1e-12)
+    assert np.allclose(back.u, res.u, rtol=1e-8, atol=1e-12)
+    files = plot_run(back, tmp_path / "fig", stem="fake")
+    assert all(f.stat().st_size > 5000 for f in files)
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ConfigError, match="trajectory: .*header"):
+        read_trajectory(tmp_path / "bad.csv")
+    with pytest.raises(ConfigError, match="trajectory: file not found"):
+        read_trajectory(tmp_path / "none.csv")
+
+
+def test_frames_cover_the_run():
+    t = np.arange(1000) * 1e-3
+    idx = _frames(t, speed=2.0, fps=10)
+    assert idx[0] == 0 and idx[-1] == 999 and np.all(np.diff(idx) > 0)
+    assert len(idx) == 6  # 1 s at 2x speed = 0.5 s of video at 10 fps, plus the last row
+
+
+def test_animate_gif(tmp_path):
+    from PIL import Image
+
+    res = fake_run(K=500)
+    out = animate(res, tmp_path / "a.gif", speed=1.0, fps=5, dpi=30)
+    with Image.open(out) as im:
+        assert im.n_frames == len(_frames(res.t, 1.0, 5))
+        assert im.size == (150, 150)
+        im.seek(im.n_frames - 1)  # the last frame differs from the first (the robot moved)
+        last = np.asarray(im.convert("RGB"))
+        im.seek(0)
+        assert np.abs(np.asarray(im.convert("RGB")).astype(int) - last).sum() > 0
+
+
+def test_animate_bad_input(tmp_path, monkeypatch):
+    res = fake_run(K=100)
+    with pytest.raises(ConfigError, match="out: .*gif or .mp4"):
+        animate(res, tmp_path / "a.png")
+    with pytest.raises(ConfigError, match="speed"):
+        animate(res, tmp_path / "a.gif", speed=0)
+    with pytest.raises(ConfigError, match="fps"):
+        animate(res, tmp_path / "a.gif", fps=-1)
+    monkeypatch.setattr(animation.writers, "is_available", lambda name: False)
+    with pytest.raises(ConfigError, match="needs ffmpeg"):
+        check_output(tmp_path / "a.mp4")
+
+
+@pytest.mark.skipif(not animation.writers.is_available("ffmpeg"),
+                    reason="ffmpeg not on PATH (needed for .mp4)")
+def test_animate_mp4(tmp_path):
+    out = animate(fake_run(K=300), tmp_path / "a.mp4", speed=1.0, fps=5, dpi=30)
+    assert out.stat().st_size > 1000
