@@ -1,8 +1,8 @@
 """Generate the measured figures of docs/ecosystem.md from stored results.
 
 ``--run``: certify path1..6 (full paths, every 100th step) into
-``docs/results/certify/<path>/`` and, with ``--bench``, run ``gym_vector.py`` into
-``docs/results/gym_vector.json``. Always: rewrite the tables of ``docs/ecosystem.md``
+``docs/ecosystem_data/certify/<path>/`` and, with ``--bench``, run ``gym_vector.py`` into
+``docs/ecosystem_data/gym_vector.json``. Always: rewrite the tables of ``docs/ecosystem.md``
 between its ``<!-- certify-table -->`` / ``<!-- bench-table -->`` markers from the stored
 files (``tests/test_certify.py`` checks the stored certificates against the code).
 
@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "docs" / "results"
+RESULTS = ROOT / "docs" / "ecosystem_data"
 DOC = ROOT / "docs" / "ecosystem.md"
 PATHS = [f"path{i}" for i in range(1, 7)]
 
