@@ -71,3 +71,19 @@ def test_stored_certificates_regression(path):
         assert new["step"] == old["step"]
         for key in ("gamma", "margin", "spectral_radius", "gamma_plant", "margin_plant"):
             np.testing.assert_allclose(new[key], old[key], rtol=1e-6, err_msg=key)
+
+
+def test_cli_certify(tmp_path):
+    from click.testing import CliRunner
+
+    from omnihinf.cli import main
+
+    runner = CliRunner()
+    res = runner.invoke(main, ["certify", "--path", "path2", "--duration", "0.2", "--every",
+                               "100", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "worst step" in res.output and "claim holds" in res.output
+    assert (tmp_path / "certificate.csv").exists() and (tmp_path / "certificate.png").exists()
+    bad = runner.invoke(main, ["certify", "--path", "path2", "--every", "0", "--out",
+                               str(tmp_path)])
+    assert bad.exit_code == 2
