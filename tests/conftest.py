@@ -7,8 +7,9 @@ def _has(mod: str) -> bool:
     return importlib.util.find_spec(mod) is not None
 
 
-OPTIONAL = {"control": "slycot", "nmpc": "casadi", "mujoco": "mujoco", "numba": "numba",
-            "filterpy": "filterpy", "gym": "gymnasium", "plan": "toppra"}
+OPTIONAL = {"control": "slycot", "nmpc": "casadi", "mujoco": "mujoco",
+            "filterpy": "filterpy", "gym": "gymnasium", "plan": "toppra",
+            "dist": "distributed"}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -18,4 +19,11 @@ def pytest_collection_modifyitems(config, items):
             if marker in item.keywords and not _has(mod):
                 item.add_marker(pytest.mark.skip(
                     reason=f"optional dependency {mod!r} not installed "
-                    f"(pip install 'omnihinf[{'fast' if marker == 'numba' else marker}]')"))
+                    f"(pip install 'omnihinf[{marker}]')"))
+        if "core" in item.keywords and not _core_built():
+            item.add_marker(pytest.mark.skip(
+                reason="the compiled C core (omnihinf._core) is not built here"))
+
+
+def _core_built() -> bool:
+    return importlib.util.find_spec("omnihinf._core") is not None

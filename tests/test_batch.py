@@ -15,7 +15,7 @@ from omnihinf.plants import AnalyticPlant
 from omnihinf.simulation import simulate
 from omnihinf.trajectories import get_reference
 
-pytestmark = pytest.mark.numba
+pytestmark = pytest.mark.core
 
 
 def _robots(n, seed=0):
@@ -41,8 +41,8 @@ def test_batch_equals_one_by_one():
     b = simulate_batch(ref, plants, ctrls, dt=1e-3, duration=0.25, x0=x0,
                        actuator_limit=lim, disturbance_std=dist, seeds=seeds, threads=2)
     for i in range(5):
-        c = HInfController(ctrls[i], dt=1e-3, backend="numba")
-        pl = AnalyticPlant(plants[i], backend="numba")
+        c = HInfController(ctrls[i], dt=1e-3, backend="c")
+        pl = AnalyticPlant(plants[i], backend="c")
         r = simulate(ref, c, pl, dt=1e-3, duration=0.25, x0=x0[i], actuator_limit=lim,
                      disturbance_std=dist, seed=seeds[i])
         np.testing.assert_array_equal(b.x[i], r.x)
@@ -137,7 +137,7 @@ def test_batch_with_filter_equals_one_by_one():
     b = simulate_batch(ref, plants, ctrls, duration=0.2, x0=x0, estimator="hinf",
                        noise=noise, sensor_seeds=[5, 6, 7, 8], threads=2)
     for i in range(4):
-        c = HInfController(ctrls[i], dt=1e-3, backend="numba")
+        c = HInfController(ctrls[i], dt=1e-3, backend="c")
         e = make_estimator("hinf", ctrls[i], 1e-3, noise)
         r = simulate(ref, c, AnalyticPlant(plants[i]), duration=0.2, x0=x0[i],
                      sensor=Sensor(*noise, seed=5 + i), estimator=e)

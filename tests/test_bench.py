@@ -9,7 +9,7 @@ import pytest
 
 from omnihinf import bench
 
-pytest.importorskip("numba")
+pytestmark = pytest.mark.core
 
 
 def _positive(stats) -> bool:
@@ -20,7 +20,7 @@ def test_filter_rows_interleaved_and_complete():
     f = bench.bench_filter()
     assert f["interleaved"] is True
     assert _positive(f["omnihinf"]) and _positive(f["omnihinf_api"])
-    assert f["omnihinf"]["backend"].startswith("numba kernel")
+    assert f["omnihinf"]["backend"].startswith("C core")
     assert f["omnihinf"]["n"] == f["omnihinf_api"]["n"]
     if f.get("filterpy") is not None:  # optional dependency
         assert _positive(f["filterpy"]) and f["filterpy"]["n"] == f["omnihinf"]["n"]

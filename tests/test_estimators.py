@@ -6,7 +6,6 @@ from scipy.linalg import expm, solve_discrete_are
 
 from omnihinf import ConfigError, FilterError, RunConfig, run
 from omnihinf.estimators import (
-    _HAVE_NUMBA,
     ExtendedKalmanFilter,
     HInfKalmanFilter,
     LinearModel,
@@ -177,10 +176,9 @@ def test_extended_prediction_integrates_the_model():
     assert np.abs(g.predict(u) - f.x_prior).max() < 1e-6
 
 
-@pytest.mark.numba
-@pytest.mark.skipif(not _HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.core
 @pytest.mark.parametrize("form", ["rigid", "paper"])
-def test_numba_kernels_match_numpy(form):
+def test_core_filters_match_numpy(form):
     model = OmniModel(form=form)
     Q, R = default_filter_tuning(model.params, DT)
     rng = np.random.default_rng(5)
@@ -188,7 +186,7 @@ def test_numba_kernels_match_numpy(form):
     for cls, kw in ((HInfKalmanFilter, {"theta": 0.002}), (ExtendedKalmanFilter, {})):
         for pred in ("linear", "extended"):
             a = cls(model, DT, Q, R, backend="numpy", prediction=pred, **kw)
-            b = cls(model, DT, Q, R, backend="numba", prediction=pred, **kw)
+            b = cls(model, DT, Q, R, backend="c", prediction=pred, **kw)
             for f in (a, b):
                 f.reset(x0)
             for _ in range(100):
@@ -203,7 +201,7 @@ def test_numba_kernels_match_numpy(form):
     # the kernel's Jacobian is the analytic one
     x = rng.standard_normal(6)
     u = rng.standard_normal(4) * 0.05
-    b = ExtendedKalmanFilter(model, DT, Q, R, backend="numba")
+    b = ExtendedKalmanFilter(model, DT, Q, R, backend="c")
     b.reset(x)
     b.predict(u)
     A, _ = linearise(model, x, u)

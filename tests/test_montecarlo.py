@@ -15,7 +15,7 @@ from omnihinf.errors import ConfigError
 from omnihinf.model import OmniModel
 from omnihinf.trajectories import get_reference
 
-pytest.importorskip("numba")
+pytestmark = pytest.mark.core
 
 from omnihinf.batch import simulate_batch  # noqa: E402
 from omnihinf.montecarlo import VARIED, draw_params, monte_carlo  # noqa: E402

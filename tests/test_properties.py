@@ -36,7 +36,7 @@ def robots(draw):
 
 @SETTINGS
 @given(p=robots(), x=state, xr=state, saturate=st.booleans(),
-       backend=st.sampled_from(["numba", "numpy"]))
+       backend=st.sampled_from(["c", "numpy"]))
 def test_controller_step_finite_and_bounded(p, x, xr, saturate, backend):
     try:
         c = HInfController(OmniModel(p), dt=1e-3, saturate=saturate, backend=backend)

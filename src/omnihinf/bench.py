@@ -4,7 +4,7 @@ in the same process (see ``benchmarks/README.md``).
 Run ``python -m omnihinf.bench [--json FILE] [--quick]``; ``omnihinf bench`` starts it
 in a subprocess with single-threaded BLAS/OpenMP pools (``OPENBLAS_NUM_THREADS=1``,
 ``OMP_NUM_THREADS=1``, ``MKL_NUM_THREADS=1``) so one small BLAS call never waits for a
-thread pool; the compiled kernels call no BLAS at all.
+thread pool; the C core calls no BLAS at all.
 """
 
 from __future__ import annotations
@@ -46,7 +46,6 @@ def _time_controller(ctrl, X, Xr, n: int) -> list[float]:
 
 def bench_controller(quick: bool = False) -> dict:
     """Controller step (linearise + Riccati + gain) on a recorded closed-loop sequence."""
-    from ._kernels import HAVE_NUMBA
     from .controllers.hinf import HInfController
     from .model import OmniModel
 
@@ -55,8 +54,8 @@ def bench_controller(quick: bool = False) -> dict:
     n_ref = 150 if quick else 400
     out: dict = {}
     m = OmniModel()
-    fast = HInfController(m, backend="numba" if HAVE_NUMBA else "numpy")
-    _time_controller(fast, X, Xr, 50)  # warm the kernels
+    fast = HInfController(m)
+    _time_controller(fast, X, Xr, 50)  # warm the caches
     out["fast"] = _pct(_time_controller(fast, X, Xr, n_fast))
     out["fast"]["backend"] = fast.backend
     out["numpy_newton"] = _pct(_time_controller(HInfController(m, backend="numpy"), X, Xr, n_ref))
@@ -114,7 +113,7 @@ def bench_filter() -> dict:
         out[name] = _pct(t[20:])
     out["omnihinf_api"]["backend"] = getattr(f, "backend", "?")
     if "omnihinf" in out:
-        out["omnihinf"]["backend"] = "numba kernel (hkf_step_packed)"
+        out["omnihinf"]["backend"] = "C core (oh_filter_update + oh_filter_predict)"
     else:
         out["omnihinf"] = out["omnihinf_api"]
     out["interleaved"] = True
@@ -151,31 +150,43 @@ def _filterpy_filter(X, U):
 
 
 def _filter_kernel(f, Y, U):
-    """``step(k)``: one period of the compiled loop's filter
-    (:func:`omnihinf._kernels.hkf_step_packed`: update with ``Y[k]`` + predict with
-    ``U[k]`` in one kernel call) started from filter ``f``'s state, or None without
-    numba / for a filter the kernel does not run."""
-    from . import _kernels as K
+    """``step(k)``: one period of the core's filter (``oh_filter_update`` with ``Y[k]``,
+    ``oh_filter_predict`` with ``U[k]``, two direct binding calls) started from filter
+    ``f``'s state, or None without the core / for a filter it does not run."""
+    from . import core as _c
 
-    if not K.HAVE_NUMBA:
+    fb = f.core_filter() if hasattr(f, "core_filter") else None
+    if fb is None:
         return None
-    import numpy as np
-
-    from .batch import _filter_config, _filter_eligible, _filter_load, _Loop
-
-    if not _filter_eligible(f):
-        return None
-    lp = _Loop(1, 1, np.zeros((1, 6)), False, False, False, 4, f.dt)
-    _filter_load(lp, 0, f)
-    fp = K.make_filter_packed(_filter_config(f))
-    fp[:K.FP_C] = lp.FW[0]
-    fi = lp.FI[0]
-    kstep = K.hkf_step_packed
-    kstep(fp.copy(), Y[0], U[0], fi.copy())  # compile / load
+    buf = fb.buf.copy()
+    upd, pred = _c._core.filter_update, _c._core.filter_predict
 
     def step(k):
-        kstep(fp, Y[k], U[k], fi)
+        upd(buf, Y[k])
+        pred(buf, U[k])
     return step
+
+
+def bench_core_step(seconds: float = 20.0) -> dict:
+    """The C controller step (linearise + CARE + gain) inside the compiled loop over a
+    whole run (path1, state feedback, 1 ms): the monotonic clock read around each
+    ``oh_ctrl_step`` call in C, so no Python overhead is included."""
+    import numpy as np
+
+    from . import core as _c
+    from .experiments import RunConfig, run
+
+    if not _c.HAVE_CORE:
+        return {"reason": "the C core is not built"}
+    res = run(RunConfig(path="path1", duration=seconds))
+    ts = np.asarray(res.step_time[1:])  # the first step is the cold solve
+    out = _pct(ts)
+    out["max"] = float(ts.max() * 1e6)
+    out["cold_step_us"] = float(res.step_time[0] * 1e6)
+    out["p99_over_median"] = out["p99"] / out["median"]
+    out["max_over_median"] = out["max"] / out["median"]
+    out["loop"] = res.info.get("loop")
+    return out
 
 
 def bench_closed_loop(seconds: float = 2.0) -> dict:
@@ -229,16 +240,16 @@ def bench_batch(sizes=(1, 10, 100, 1000, 10000), quick: bool = False,
     """Batch throughput (plant + controller, or with ``estimator="hinf"`` also sensor and
     H-infinity KF) against the number of robots; ``robot_steps_per_cpu_s`` divides by
     the process CPU time (all threads), which a loaded machine does not inflate."""
-    from ._kernels import HAVE_NUMBA
+    from . import core as _c
 
-    if not HAVE_NUMBA:
-        return {"reason": "numba not installed (pip install 'omnihinf[fast]')"}
+    if not _c.HAVE_CORE:
+        return {"reason": "the C core is not built"}
     from .batch import simulate_batch
     from .model import OmniModel
     from .trajectories import get_reference
 
     ref = get_reference("path1")
-    for n in (1, 8):  # compile / load the serial and the parallel kernel
+    for n in (1, 8):  # warm the serial and the threaded path
         simulate_batch(ref, OmniModel(), n=n, duration=0.01, store=False, estimator=estimator)
     budget = 2e5 if quick else 1e6
     rows = {}
@@ -262,6 +273,7 @@ def run_all(quick: bool = False) -> dict:
 
     t0 = time.perf_counter()
     c = bench_controller(quick)
+    cs = bench_core_step(5.0 if quick else 20.0)
     f = bench_filter()
     cl = bench_closed_loop(1.0 if quick else 2.0)
     b = bench_batch(quick=quick)
@@ -274,10 +286,11 @@ def run_all(quick: bool = False) -> dict:
         "controller_speedup_vs_slycot": (c["slycot"]["median"] / fast_med
                                          if c["slycot"] else None),
         "controller_p99_over_median": c["fast"]["p99"] / fast_med,
-        # the controller inside the compiled loop (CPU cycle counter, no Python call)
-        "controller_step_in_loop_us": ({k: cl["no_filter"]["step_time_us"][k]
-                                        for k in ("median", "p95", "p99")}
-                                       if cl["no_filter"]["loop"] == "compiled" else None),
+        # the C step inside the compiled loop over a 20 s run (clock read in C)
+        "controller_step_in_loop_us": ({k: cs[k] for k in ("median", "p95", "p99", "max")}
+                                       if "reason" not in cs else None),
+        "controller_step_in_loop_p99_over_median": cs.get("p99_over_median"),
+        "controller_step_in_loop_max_over_median": cs.get("max_over_median"),
         "filter_step_us": ({k: f["omnihinf"][k] for k in ("median", "p95", "p99")}
                            if f.get("omnihinf") else None),
         "filter_speedup_vs_filterpy": (f["filterpy"]["median"] / f["omnihinf"]["median"]
@@ -298,7 +311,7 @@ def run_all(quick: bool = False) -> dict:
                                         if "reason" not in b else None),
         "batch_with_filter_robot_steps_per_s": (
             max(v["robot_steps_per_s"] for v in bf.values()) if "reason" not in bf else None),
-        "details": {"controller": c, "filter": f, "closed_loop": cl, "batch": b,
+        "details": {"controller": c, "core_step": cs, "filter": f, "closed_loop": cl, "batch": b,
                     "batch_with_filter": bf},
         "environment": {"python": sys.version.split()[0], "numpy": np.__version__,
                         "cpus": os.cpu_count(),
@@ -339,17 +352,18 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
     def fmt(s):
         return ("-", "-", "-") if not s else tuple(f"{s[k]:.1f}" for k in ("median", "p95", "p99"))
 
-    rows = [("controller step, fast (us)", *fmt(c["fast"]), "1")]
+    rows = [("controller step, called from Python (us)", *fmt(c["fast"]), "1")]
     if doc.get("controller_step_in_loop_us"):
-        rows.append(("controller step in compiled loop (us)",
-                     *fmt(doc["controller_step_in_loop_us"]), "cycle counter"))
+        s = doc["controller_step_in_loop_us"]
+        rows.append(("C controller step in the loop, 20 s run (us)", *fmt(s),
+                     f"max {s['max']:.1f} = {s['max'] / s['median']:.1f}x median"))
     for key, label in (("numpy_newton", "numpy Newton reference"), ("scipy", "scipy ARE per step"),
                        ("slycot", "slycot sb02md per step")):
         s = c.get(key)
         ratio = f"{s['median'] / c['fast']['median']:.1f}x slower" if s else "n/a"
         rows.append((f"controller step, {label} (us)", *fmt(s), ratio))
     f = d["filter"]
-    rows.append(("H-inf KF predict+update, kernel (us)", *fmt(f.get("omnihinf")), "1"))
+    rows.append(("H-inf KF update+predict, core calls (us)", *fmt(f.get("omnihinf")), "1"))
     api = f.get("omnihinf_api")
     rows.append(("H-inf KF update()+predict() API (us)", *fmt(api),
                  f"{api['median'] / f['omnihinf']['median']:.1f}x slower"
