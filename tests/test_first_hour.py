@@ -349,7 +349,7 @@ def test_compact_trajectory_round_trips(short_run, tmp_path):
     assert np.all(np.abs(back - tab) <= 5e-9 * np.abs(tab) + 1e-300)
     r0 = rmse(short_run.x, short_run.x_ref)
     r1 = rmse(back[:, 1:7], back[:, 7:13])
-    assert np.allclose(r1, r0, rtol=1e-6, atol=1e-12)
+    assert np.allclose(r1, r0, rtol=1e-4, atol=1e-12)
     full = "\n".join(",".join(f"{v:.17g}" for v in row) for row in tab)
     assert len(f.read_text()) < 0.75 * len(full)
 

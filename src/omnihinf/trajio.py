@@ -4,11 +4,13 @@ Format
 ------
 Header ``t,x1..x6,xd1..xd6,xhat1..xhat6,u1..u4`` (:attr:`SimResult.HEADER`), one row
 per logged control step. Every value is written with :data:`FLOAT_FORMAT` (``%.9g``:
-9 significant digits, a relative rounding error of at most ``5e-10``): positions of a
-few metres keep ~1 nm, torques of 1e-3 N m keep ~1e-12 N m, so metrics recomputed from
-the file (RMSE, energy, peak torque) agree with the run's to ~1e-8 relative, far below
-any difference that matters. 17 significant digits (``repr``) would round-trip every
-bit but make the file about twice as large.
+9 significant digits, a relative rounding error of at most ``5e-9``): positions of a
+few metres keep ~10 nm, torques of 1e-2 N m keep ~1e-10 N m. Metrics recomputed from
+the file agree with the run's ``metrics.json`` to about ``1e-11`` relative for the energy
+and ``3e-5`` relative for a tracking RMSE of 1e-4 m (it is a small difference of two
+columns of metres: 10 nm of rounding in 100 um of error), i.e. to the 3 digits the
+tables print. 17 significant digits (``repr``) would round-trip every bit and make the
+file about 1.9x as large (20 s at 1 ms: 9.1 MB instead of 4.9 MB).
 
 ``every = N`` keeps rows ``0, N, 2N, ...`` (decimation for plotting or long runs; the
 metrics are always computed from every step). Parquet (``.parquet``) needs ``pyarrow``

@@ -6,7 +6,7 @@ from .hinf import HInfController, feedforward_torque
 __all__ = ["Controller", "HInfController", "check_controller", "feedforward_torque"]
 
 # --------------------------------------------------------------------------- registry
-# Baselines of ``omnihinf compare`` (issue 4). Every factory is called as
+# Baselines of ``omnihinf compare``. Every factory is called as
 # ``factory(model, dt, **opts)`` and returns a controller following ``base.Controller``.
 # The NMPC modules import CasADi only when a factory is called (optional extra 'nmpc').
 from .allocation import allocate, inverse_dynamics, wrench_matrix  # noqa: E402
