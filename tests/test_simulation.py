@@ -67,7 +67,8 @@ def test_csv_header_and_rows(short_run, tmp_path):
                         "xhat1,xhat2,xhat3,xhat4,xhat5,xhat6,u1,u2,u3,u4")
     assert len(lines) == len(short_run.t) + 1
     row = np.array(lines[10].split(","), dtype=float)
-    np.testing.assert_array_equal(row[1:7], short_run.x[9])
+    # 9 significant digits (omnihinf.trajio): relative rounding <= 5e-9
+    np.testing.assert_allclose(row[1:7], short_run.x[9], rtol=5e-9, atol=0)
 
 
 def test_paper_model_on_rigid_plant_still_tracks():
