@@ -148,7 +148,7 @@ def make_progress() -> Progress:
 
 def metrics_table(rows: dict[str, dict], title: str) -> Table:
     tab = Table(title=title)
-    for col in ("case", "RMSE x (m)", "RMSE y (m)", "RMSE theta (rad)", "energy",
+    for col in ("case", "RMSE x (m)", "RMSE y (m)", "RMSE theta (rad)", "energy (N^2 m^2 s)",
                 "peak |u| (N m)", "step median (us)"):
         tab.add_column(col, justify="right")
     for name, m in rows.items():
@@ -265,6 +265,9 @@ def main() -> None:
               show_default=True, help="trajectory.csv (9 significant digits) or "
               "trajectory.parquet (needs pyarrow).")
 @click.option("--plot", is_flag=True, help="Write figures (into --out, or the current dir).")
+@click.option("--animate", "animate_run", is_flag=True,
+              help="Write <path>.gif, the robot seen from above (into --out, or the current "
+              "dir; see 'omnihinf animate' for MP4 and speed).")
 @click.option("--feedforward", is_flag=True, help="Add the model-inverse feed-forward "
               "(beyond the paper).")
 @click.option("--controller-clip", "saturate", is_flag=True,
@@ -293,8 +296,8 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
              dropout=0.0, outliers=0.0, nonfinite=0.0, delay=0, jitter=0.0,
              wheel_faults=(), fault_aware=False, saturation="clip",
              riccati_fail=0.0, every=1, trajectory_format="csv", no_reference_check=False,
-             reference_limits=None, waypoints=None, vmax=1.0, amax=None, wmax=2.0,
-             alphamax=None, torque_margin=0.8, heading=None) -> None:
+             reference_limits=None, animate_run=False, waypoints=None, vmax=1.0, amax=None,
+             wmax=2.0, alphamax=None, torque_margin=0.8, heading=None) -> None:
     """Run one closed loop and report its metrics."""
     from .errors import ConfigError
     from .tuning import controller_table, user_weights
@@ -361,6 +364,11 @@ def simulate(path, params_file, model, plant, duration, dt, seed, out, plot, fee
             from .planned import plot_plan
 
             plot_plan(planned, (Path(out) if out else Path(".")) / f"{ref.name}_plan.png")
+    if animate_run:
+        from .animate import animate as _animate
+
+        gif = _animate(res, (Path(out) if out else Path(".")) / f"{ref.name}.gif")
+        console.print(f"wrote {gif}", markup=False, highlight=False)
     console.print(metrics_table({ref.name: m}, "omnihinf simulate"))
     if out:
         console.print(f"wrote {Path(out) / traj} and metrics.json")
@@ -400,6 +408,8 @@ def plan(waypoints, params_file, vmax, amax, wmax, alphamax, torque_margin, head
 @click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@click.option("--no-report", is_flag=True, help="Skip report.html (the interactive "
+              "HTML report; needs the 'report' extra).")
 @click.option("--plant", type=click.Choice(["rigid", "mujoco"]), default="rigid",
               show_default=True, help="Plant of every case: the rigid model, or the MuJoCo "
               "robot (needs the 'mujoco' extra; controller and filter keep the model).")
@@ -413,7 +423,7 @@ def plan(waypoints, params_file, vmax, amax, wmax, alphamax, torque_margin, head
 @stoppable
 @friendly_errors
 def reproduce(out, seed, no_plots, jobs=None, duration=None, plant="rigid", fresh=False,
-              **fault_kw) -> None:
+              no_report=False, **fault_kw) -> None:
     """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
     control on the six paths, six setpoint runs and the Bw robustness runs."""
     import time as _time
@@ -447,6 +457,7 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None, plant="rigid", fres
                       markup=False, highlight=False)
     what = "tables" if no_plots else "tables and figures"
     console.print(f"{what} in {out}/ ({_time.perf_counter() - t0:.0f} s)")
+    _report(out, no_report)
 
 
 @main.command()
@@ -467,6 +478,8 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None, plant="rigid", fres
               help=SEED_HELP + " Also seeds the PID/SMC gain search.")
 @click.option("--ipopt-scenarios", default="nominal", show_default=True,
               help="Scenarios in which nmpc-ipopt runs ('all' for every one).")
+@click.option("--no-report", is_flag=True, help="Skip report.html (the interactive "
+              "HTML report; needs the 'report' extra).")
 @click.option("--plant", type=click.Choice(["rigid", "mujoco"]), default="rigid",
               show_default=True, help="Plant of every case: the rigid model, or the MuJoCo "
               "robot (needs the 'mujoco' extra).")
@@ -478,7 +491,7 @@ def reproduce(out, seed, no_plots, jobs=None, duration=None, plant="rigid", fres
 @friendly_errors
 def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenarios,
             plant="rigid", fresh=False, no_reference_check=False, reference_limits=None,
-            **fault_kw) -> None:
+            no_report=False, **fault_kw) -> None:
     """Run every controller on the same plant, paths, limits and sensors."""
     from .compare import SCENARIOS, CompareSettings, run_compare
 
@@ -517,6 +530,7 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
     console.print(Path(out, "comparison.md").read_text(), markup=False, highlight=False)
     console.print(f"{len(rows)} cases ({len(bad)} above 1e-2 m or failed); wrote "
                   f"{Path(out) / 'comparison.csv'}, comparison.md and fig_*.png")
+    _report(out, no_report)
 
 
 
@@ -540,13 +554,16 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
               help="TOML file with the nominal robot parameters.")
 @click.option("--out", type=click.Path(file_okay=False), default="montecarlo",
               show_default=True)
+@click.option("--no-report", is_flag=True, help="Skip report.html (the interactive "
+              "HTML report; needs the 'report' extra).")
 @click.option("--fresh", is_flag=True, help="Recompute every chunk, even those already "
               "in --out.")
 @reference_options
 @stoppable
 @friendly_errors
 def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_file,
-               out, fresh=False, no_reference_check=False, reference_limits=None) -> None:
+               out, fresh=False, no_reference_check=False, reference_limits=None,
+               no_report=False) -> None:
     """Monte-Carlo robustness study on the batch simulator: nominal controller and
     filter, each plant with M, J and friction drawn within +-spread (resumable)."""
     from .montecarlo import check_inputs, monte_carlo
@@ -577,6 +594,60 @@ def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_fi
                   f"{pos['p100']:.3g} m; heading RMSE median {head['p50']:.3g} rad, "
                   f"max {head['p100']:.3g} rad", markup=False, highlight=False)
     console.print(f"robots.csv and summary.json in {out}/ ({s['wall_s_last_run']:.1f} s)")
+    _report(out, no_report)
+
+
+def _report(out, no_report: bool) -> None:
+    """Write ``<out>/report.html`` unless ``--no-report``; say so (or why it was skipped)."""
+    if no_report:
+        return
+    from .report import report_or_reason
+
+    console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
+
+
+@main.command()
+@click.argument("folder", type=click.Path(file_okay=False))
+@click.option("--out", "out_file", type=click.Path(dir_okay=False), default=None,
+              help="HTML file to write (default FOLDER/report.html).")
+@friendly_errors
+def report(folder, out_file) -> None:
+    """One self-contained HTML report (opens with no network) of an output folder of
+    simulate (--out), reproduce, compare or montecarlo."""
+    from .report import write_report
+
+    console.print(f"wrote {write_report(folder, out_file)}", markup=False, highlight=False)
+
+
+@main.command()
+@click.argument("trajectory", type=click.Path(dir_okay=False))
+@click.option("--out", "out_file", type=click.Path(dir_okay=False), default="run.gif",
+              show_default=True, help="run.gif (Pillow) or run.mp4 (needs ffmpeg).")
+@click.option("--speed", type=float, default=2.0, show_default=True,
+              help="Playback speed: run seconds per video second.")
+@click.option("--fps", type=float, default=20.0, show_default=True, help="Frames per second.")
+@click.option("--dpi", type=click.IntRange(20, 400), default=80, show_default=True,
+              help="Resolution: the frame is 5 in x DPI pixels square.")
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="TOML with the robot's geometry (d, r), as for simulate.")
+@friendly_errors
+def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
+    """Animate a trajectory.csv (from simulate --out): the robot from above with its
+    wheels, torque arrows, heading, the reference and the trail."""
+    from .animate import animate as _animate
+    from .errors import ConfigError
+
+    params = RobotParams.from_toml(params_file) if params_file else None
+    try:
+        path = _animate(trajectory, out_file, speed=speed, fps=fps, params=params, dpi=dpi)
+    except ConfigError as exc:  # name the flags, not the library's fields
+        msg = str(exc)
+        for field, flag in (("out:", "--out:"), ("speed:", "--speed:"), ("fps:", "--fps:"),
+                            ("trajectory:", "TRAJECTORY:")):
+            if msg.startswith(field):
+                msg = flag + msg[len(field):]
+        raise ConfigError(msg) from None
+    console.print(f"wrote {path}", markup=False, highlight=False)
 
 
 @main.command()
