@@ -102,6 +102,29 @@ def stoppable(fn):
     return wrapper
 
 
+def engine_options(fn):
+    """``--workers N`` / ``--scheduler ADDRESS``: where a study's chunks run."""
+    fn = click.option("--scheduler", default=None, metavar="ADDRESS",
+                      help="Run the chunks on this Dask scheduler (tcp://host:8786; needs "
+                      "the 'dist' extra).")(fn)
+    return click.option("--workers", type=int, default=None,
+                        help="Run the chunks on a local Dask cluster of N worker processes "
+                        "(started and stopped here; needs the 'dist' extra). Default: in "
+                        "this process.")(fn)
+
+
+def _flags(exc, names=("out", "scheduler", "workers", "robots", "chunk", "samples",
+                       "grid", "lhs", "dt", "duration", "estimator", "spread")):
+    """The library's field name at the start of a message, as the CLI flag."""
+    from .errors import ConfigError
+
+    msg = str(exc)
+    for n in names:
+        if msg.startswith(f"{n}:") or msg.startswith(f"{n}, "):
+            return ConfigError("--" + msg)
+    return exc
+
+
 def _one_line(exc: click.ClickException) -> str:
     """click's message of a usage error, on one line (``--opt: message``)."""
     if isinstance(exc, click.NoSuchOption) and exc.ctx is not None and exc.possibilities:
@@ -560,10 +583,12 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
               "in --out.")
 @reference_options
 @stoppable
+@engine_options
 @friendly_errors
 def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_file,
                out, fresh=False, no_reference_check=False, reference_limits=None,
-               no_report=False) -> None:
+               no_report=False,
+               workers=None, scheduler=None) -> None:
     """Monte-Carlo robustness study on the batch simulator: nominal controller and
     filter, each plant with M, J and friction drawn within +-spread (resumable)."""
     from .montecarlo import check_inputs, monte_carlo
@@ -587,7 +612,8 @@ def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_fi
         s = monte_carlo(path, robots, spread, seed, out, chunk, duration=duration,
                         estimator=estimator, nominal=nominal,
                         progress=lambda k, n: prog.update(task, completed=k, total=n),
-                        fresh=fresh, on_start=started)
+                        fresh=fresh, on_start=started, workers=workers,
+                        scheduler=scheduler)
     pos, head = s["rmse_position_m"], s["rmse_heading_rad"]
     console.print(f"{s['robots']} robots, {s['diverged']} diverged; position RMSE "
                   f"median {pos['p50']:.3g} m, p99 {pos['p99']:.3g} m, max "
@@ -604,6 +630,100 @@ def _report(out, no_report: bool) -> None:
     from .report import report_or_reason
 
     console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
+
+
+
+@main.command()
+@click.option("--grid", "grid", multiple=True, metavar="KEY=V1,V2,...",
+              help="Swept values of a key (repeat for more keys; every combination runs). "
+              "Keys: q_scale, r, rho_ratio, theta, spread, noise, delay, path, robot.")
+@click.option("--lhs", "lhs", multiple=True, metavar="KEY=LO:HI",
+              help="Latin-hypercube range of a numeric key (repeat; with --samples).")
+@click.option("--samples", type=int, default=0, help="Latin-hypercube points (seeded by "
+              "--seed).")
+@click.option("--paths", default=None, help="Comma-separated paths swept (built-in or CSV; "
+              "default path3).")
+@click.option("--robot-files", default=None, help="Comma-separated robot TOML files swept "
+              "(nominal robots; default the built-in one).")
+@click.option("--robots", type=int, default=100, show_default=True,
+              help="Robots per point (the same robots at every point).")
+@click.option("--spread", type=float, default=0.2, show_default=True,
+              help="M, J and friction spread of the robots where not swept.")
+@click.option("--chunk", type=int, default=25, show_default=True,
+              help="Robots per chunk (per task and per dataset file).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
+@click.option("--duration", type=float, default=None,
+              help="Run length, s (default: each path's own duration).")
+@click.option("--estimator", type=click.Choice(["hinf", "none"]), default="hinf",
+              show_default=True, help="Control on the H-inf KF estimate, or the true state.")
+@click.option("--out", type=click.Path(file_okay=False), default="sweep", show_default=True)
+@click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@engine_options
+@stoppable
+@friendly_errors
+def sweep(grid, lhs, samples, paths, robot_files, robots, spread, chunk, seed, dt, duration,
+          estimator, out, no_plots, workers=None, scheduler=None) -> None:
+    """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset, with a
+    summary table, the accuracy-energy Pareto front and robustness maps (resumable)."""
+    from .dist import eta_s, probe_scheduler
+    from .sweep import check_sweep, make_points, parse_grid, parse_ranges, run_sweep
+
+    try:
+        g = parse_grid(grid, "--grid")
+        for key, text in (("path", paths), ("robot", robot_files)):
+            if text is not None:
+                if key in g:
+                    raise click.BadParameter(f"{key} is also in --grid; give it once",
+                                             param_hint=f"--{key}s")
+                g.update(parse_grid([f"{key}={text}"],
+                                    "--paths" if key == "path" else "--robot-files"))
+        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, {"spread": spread})
+        check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler,
+                    workers)
+        if scheduler is not None:
+            probe_scheduler(scheduler)
+    except Exception as exc:
+        raise _flags(exc) from None
+    with make_progress() as prog:
+        task = prog.add_task("sweep (chunks)", total=None)
+        say = functools.partial(prog.console.print, markup=False, highlight=False,
+                                soft_wrap=True)
+
+        def cb(info):
+            el, sd, st = info["elapsed_s"], info["robot_steps_done"], info["robot_steps_total"]
+            rate = sd / el if el > 0 else 0.0
+            eta = eta_s(sd, st, el)
+            prog.update(task, completed=info["chunks_done"], total=info["chunks_total"],
+                        description=f"sweep: {info['chunks_done']}/{info['chunks_total']} "
+                        f"chunks, {rate:,.0f} robot-steps/s, ETA "
+                        f"{'-' if eta == float('inf') else f'{eta:.0f} s'}")
+
+        def on_client(client):
+            from .dist import dashboard_link
+
+            say(f"{len(pts)} points x {robots} robots on "
+                + (f"Dask (dashboard {dashboard_link(client)})" if client is not None
+                   else "this process"))
+
+        try:
+            summary = run_sweep(pts, out, robots, chunk, seed, dt, duration, estimator,
+                                scheduler, workers, progress=cb, on_client=on_client,
+                                report=True)
+        except Exception as exc:
+            raise _flags(exc) from None
+    from .sweep_report import swept
+
+    cols = ["point", *swept(summary), "divergence_rate", "rmse_pos_median", "rmse_pos_p90",
+            "energy_median"]
+    tab = Table(title=f"omnihinf sweep ({len(summary)} points)")
+    for c in cols:
+        tab.add_column(c, justify="right")
+    for _, r in summary.head(40).iterrows():
+        tab.add_row(*[f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols])
+    console.print(tab)
+    console.print(f"dataset/, summary.csv, summary.md and figures in {out}/", markup=False,
+                  highlight=False)
 
 
 @main.command()

@@ -10,8 +10,10 @@ numbers do not depend on ``N`` or on how the study is cut into chunks.
 The robots run in chunks of :func:`omnihinf.batch.simulate_batch` (``on_diverge=
 "record"``: a diverged robot is recorded, not fatal). Each finished chunk is written
 to ``<out>/chunks/chunk_<k>.csv`` at once (atomically); a rerun skips the chunks on disk,
-so an interrupted study resumes. ``settings.json`` records the settings (a rerun with
-other settings into the same directory is refused); ``robots.csv`` (one row per robot:
+so an interrupted study resumes. The chunks run in this process, on a local Dask cluster
+or on a Dask scheduler (:mod:`omnihinf.dist`), with the same numbers. ``settings.json``
+records the settings (a rerun with other settings into the same directory is refused);
+``robots.csv`` (one row per robot:
 the drawn parameters, RMSE of x1..x6, the step it diverged at or -1) and
 ``summary.json`` (percentiles) are written at the end.
 """
@@ -19,6 +21,7 @@ the drawn parameters, RMSE of x1..x6, the step it diverged at or -1) and
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -92,6 +95,15 @@ def _chunk_rows(ref, nominal: RobotParams, lo: int, hi: int, seed: int, spread: 
     return rows
 
 
+def _chunk_task(path: str, nominal: RobotParams, seed: int, spread: float, dt: float,
+                duration: float | None, estimator: str, item: tuple) -> list[list]:
+    """One chunk ``(k, lo, hi)`` wherever it runs (the reference loaded there)."""
+    from .trajectories import get_reference
+
+    return _chunk_rows(get_reference(path), nominal, item[1], item[2], seed, spread, dt,
+                       duration, estimator)
+
+
 HEADER = ["robot"] + list(VARIED) + [f"rmse_x{i}" for i in range(1, 7)] + ["diverged_at"]
 
 
@@ -106,7 +118,8 @@ def _csv_text(rows) -> str:
 def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
                 seed: int = 0, out: str | Path = "montecarlo", chunk: int = 250,
                 dt: float = 1e-3, duration: float | None = None, estimator: str = "hinf",
-                nominal: RobotParams | None = None,
+                nominal: RobotParams | None = None, scheduler: str | None = None,
+                workers: int | None = None,
                 progress: Callable[[int, int], None] | None = None,
                 fresh: bool = False,
                 on_start: Callable[[int, int], None] | None = None) -> dict:
@@ -134,6 +147,10 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
         or on the true state.
     nominal : RobotParams, optional
         The nominal robot (default :class:`RobotParams()`).
+    scheduler, workers : optional
+        Run the chunks on a Dask scheduler (address) or on a local cluster of
+        ``workers`` processes (:func:`omnihinf.dist.open_client`; default: here).
+        The numbers do not depend on where or in which order chunks run.
     progress : callable, optional
         ``progress(done_robots, robots)`` after each chunk.
     fresh : bool
@@ -147,7 +164,7 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
 
     check_inputs(robots, spread, chunk, duration, estimator)
     nominal = nominal if nominal is not None else RobotParams()
-    ref = get_reference(path)
+    get_reference(path)  # a bad path fails before any output
     out = Path(out)
     cdir = out / "chunks"
     cdir.mkdir(parents=True, exist_ok=True)
@@ -171,19 +188,30 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
         on_start(sum(min(robots, lo + chunk) - lo for k, lo in enumerate(range(0, robots, chunk))
                      if (cdir / f"chunk_{k:05d}.csv").exists()), robots)
     t0 = time.perf_counter()
+    from .dist import check_engine, open_client, run_chunks
+
+    check_engine(scheduler, workers)
+    files = [cdir / f"chunk_{k:05d}.csv" for k in range(len(range(0, robots, chunk)))]
+    todo = [(k, lo, min(robots, lo + chunk)) for k, lo in enumerate(range(0, robots, chunk))
+            if not files[k].exists()]
+    done = [robots - sum(hi - lo for _, lo, hi in todo)]
+
+    def write(item, rows_k) -> None:
+        atomic_write_text(files[item[0]], _csv_text(rows_k))
+        done[0] += item[2] - item[1]
+        if progress:
+            progress(done[0], robots)
+
+    if progress:
+        progress(done[0], robots)
+    task = functools.partial(_chunk_task, path, nominal, seed, spread, dt, duration, estimator)
+    with open_client(scheduler, workers) as client:
+        run_chunks(task, todo, client, write)
+    ran = sum(hi - lo for _, lo, hi in todo)
     rows: list[list] = []
-    ran = 0
-    for k, lo in enumerate(range(0, robots, chunk)):
-        hi = min(robots, lo + chunk)
-        f = cdir / f"chunk_{k:05d}.csv"
-        if not f.exists():
-            atomic_write_text(f, _csv_text(_chunk_rows(ref, nominal, lo, hi, seed, spread,
-                                                       dt, duration, estimator)))
-            ran += hi - lo
+    for f in files:
         with open(f, newline="") as fh:
             rows.extend(list(csv.reader(fh))[1:])
-        if progress:
-            progress(hi, robots)
     atomic_write_text(out / "robots.csv", _csv_text(rows))
     summary = summarise(rows)
     summary["wall_s_last_run"] = time.perf_counter() - t0
