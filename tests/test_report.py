@@ -34,7 +34,7 @@ def folders(tmp_path_factory):
     base = tmp_path_factory.mktemp("report")
     d = {k: base / k for k in ("simulate", "reproduce", "compare", "montecarlo")}
     _cli(["simulate", "--path", "path2", "--duration", "1", "--estimator", "hinf",
-          "--out", str(d["simulate"]), "--plot"])
+          "--out", str(d["simulate"]), "--plot", "--animate"])
     write_report(d["simulate"])
     out = _cli(["reproduce", "--out", str(d["reproduce"]), "--duration", "0.2", "--no-plots",
                 "--jobs", "1"])
@@ -126,6 +126,22 @@ def test_report_bad_input(tmp_path):
         write_report(tmp_path)
     r = CliRunner().invoke(main, ["report", str(tmp_path)])
     assert r.exit_code == 2 and "error: report:" in r.output and "Traceback" not in r.output
+
+
+def test_animate_cli(folders, tmp_path):
+    from PIL import Image
+
+    with Image.open(folders["simulate"] / "path2.gif") as im:  # simulate --animate
+        assert im.n_frames > 5
+    traj = str(folders["simulate"] / "trajectory.csv")
+    out = tmp_path / "a.gif"
+    r = CliRunner().invoke(main, ["animate", traj, "--out", str(out), "--speed", "4",
+                                  "--fps", "5", "--dpi", "30"])
+    assert r.exit_code == 0, r.output
+    with Image.open(out) as im:
+        assert im.size == (150, 150) and im.n_frames == 3  # t = 0, 0.8 s and the last row
+    r = CliRunner().invoke(main, ["animate", traj, "--out", str(tmp_path / "a.png")])
+    assert r.exit_code == 2 and "error: --out:" in r.output
 
 
 def test_report_cli_out_option(folders, tmp_path):
