@@ -37,13 +37,6 @@ from .cliopts import (
     start_warning,
     warn,
 )
-from .cliopts import (
-    check_reference_option,
-    deprecated_alias,
-    reference_options,
-    start_warning,
-    warn,
-)
 from .errors import OmniHinfError
 from .experiments import RunConfig, run
 from .io import atomic_write_json
@@ -582,13 +575,12 @@ def compare(paths, controllers, scenarios, out, dt, duration, seed, ipopt_scenar
 @click.option("--fresh", is_flag=True, help="Recompute every chunk, even those already "
               "in --out.")
 @reference_options
-@stoppable
 @engine_options
+@stoppable
 @friendly_errors
 def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_file,
                out, fresh=False, no_reference_check=False, reference_limits=None,
-               no_report=False,
-               workers=None, scheduler=None) -> None:
+               no_report=False, workers=None, scheduler=None) -> None:
     """Monte-Carlo robustness study on the batch simulator: nominal controller and
     filter, each plant with M, J and friction drawn within +-spread (resumable)."""
     from .montecarlo import check_inputs, monte_carlo
@@ -621,16 +613,6 @@ def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_fi
                   f"max {head['p100']:.3g} rad", markup=False, highlight=False)
     console.print(f"robots.csv and summary.json in {out}/ ({s['wall_s_last_run']:.1f} s)")
     _report(out, no_report)
-
-
-def _report(out, no_report: bool) -> None:
-    """Write ``<out>/report.html`` unless ``--no-report``; say so (or why it was skipped)."""
-    if no_report:
-        return
-    from .report import report_or_reason
-
-    console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
-
 
 
 @main.command()
@@ -726,6 +708,15 @@ def sweep(grid, lhs, samples, paths, robot_files, robots, spread, chunk, seed, d
                   highlight=False)
 
 
+def _report(out, no_report: bool) -> None:
+    """Write ``<out>/report.html`` unless ``--no-report``; say so (or why it was skipped)."""
+    if no_report:
+        return
+    from .report import report_or_reason
+
+    console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
+
+
 @main.command()
 @click.argument("folder", type=click.Path(file_okay=False))
 @click.option("--out", "out_file", type=click.Path(dir_okay=False), default=None,
@@ -768,6 +759,29 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
                 msg = flag + msg[len(field):]
         raise ConfigError(msg) from None
     console.print(f"wrote {path}", markup=False, highlight=False)
+
+
+@main.command()
+@click.option("--params", "params_file", type=click.Path(dir_okay=False), default=None,
+              help="Robot TOML (default: the built-in robot).")
+@click.option("--dt", type=float, required=True, help="Control period baked in, s.")
+@click.option("--form", type=click.Choice(["rigid", "paper"]), default="rigid",
+              show_default=True, help="Model form of the controller and filter.")
+@click.option("--rho", type=float, default=None, help="Attenuation level (default: tuned).")
+@click.option("--r-weight", "--r", "r_weight", type=float, default=None,
+              help="Controller input weight r (default: tuned).")
+@click.option("--float32", is_flag=True, help="Single precision (microcontroller FPUs).")
+@click.option("--out", type=click.Path(file_okay=False), required=True,
+              help="Folder to write the C sources into.")
+@friendly_errors
+def codegen(params_file, dt, form, rho, r_weight, float32, out) -> None:
+    """Write the C controller and filter for one robot (C99, Makefile, CMake, example)."""
+    from .codegen import generate
+
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    files = generate(out, params, dt=dt, form=form, rho=rho, r=r_weight, float32=float32)
+    console.print(f"wrote {len(files)} files to {out}/ (build: make -C {out})",
+                  markup=False, highlight=False)
 
 
 @main.command()
