@@ -10,8 +10,10 @@ Contract (stable; scripts rely on it)::
                       [--nonfinite P] [--delay K] [--jitter S] [--fault wheelN-off@T]
                       [--fault-aware] [--limit-mode clip|heading] [--riccati-fail P]
                       [--every N] [--trajectory-format csv|parquet]
-                      [--no-reference-check] [--reference-limits V,W,A,ALPHA]
-    omnihinf reproduce [--out DIR] [--seed N] [--plant rigid|mujoco] [--fresh]
+                      [--no-reference-check] [--reference-limits V,W,A,ALPHA] [--animate]
+    omnihinf reproduce [--out DIR] [--seed N] [--plant rigid|mujoco] [--fresh] [--no-report]
+    omnihinf report DIR [--out FILE.html]
+    omnihinf animate TRAJECTORY.csv [--out run.gif|run.mp4] [--speed X] [--fps F] [--dpi D]
 
 ``--saturate``, ``--r`` and ``--saturation`` (the names before ``--controller-clip``,
 ``--r-weight`` and ``--limit-mode``) still work for one release, hidden, with a warning.
