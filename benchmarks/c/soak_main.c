@@ -1,7 +1,7 @@
 /* One simulated hour (3.6e6 steps at 1 ms) of estimation-based control on the built-in
  * plant with 2 mm / 2 mrad sensor noise, a path that keeps turning. Every 1000 steps:
  * the controller's and the filter's P positive definite, torques and state finite.
- * Prints the counts and the resident set size at the start and end. */
+ * Prints the counts and the resident set size after the first second and at the end. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <stdio.h>
@@ -57,9 +57,11 @@ int main(int argc, char **argv)
     int i;
     omnihinf_ctrl_init(&c);
     omnihinf_filter_init(&f, x);
-    rss0 = rss_kb();
+    rss0 = -1;
     for (k = 0; k < steps; k++) {
         double t = k * dt;
+        if (k == 1000) /* after the first second: every page of the loop touched */
+            rss0 = rss_kb();
         xr[0] = (omnihinf_real)(0.5 * (1 - cos(w * t)));
         xr[1] = (omnihinf_real)(0.5 * w * sin(w * t));
         xr[2] = (omnihinf_real)(0.25 * (1 - cos(2 * w * t)));
