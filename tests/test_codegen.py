@@ -183,3 +183,24 @@ def test_float32_build_compiles_for_cortex_m4(tmp_path):
     rep = arm_report(tmp_path)
     print(f"cortex-m4 float32: text {rep['text_bytes']} B, step stack {rep['step_stack_bytes']} B")
     assert rep["text_bytes"] > 0 and 0 < rep["step_stack_bytes"] < 4096
+
+
+NM = shutil.which("nm")
+LIBM = {"sin", "cos", "sincos", "tanh", "sqrt", "fabs", "fmod", "log", "exp"}
+
+
+@pytest.mark.skipif(NM is None, reason="nm (binutils) not installed")
+def test_library_needs_only_libm_and_no_heap(tmp_path):
+    """The exported objects reference nothing outside libm (plus the memset / memmove the
+    compiler emits for its own loops): no malloc, no stdio, no globals of a C library."""
+    for f32 in (False, True):
+        out = tmp_path / str(f32)
+        generate(out, float32=f32)
+        subprocess.run([CC, *STRICT, "-c", *LIB_SRC], cwd=out, check=True)
+        r = subprocess.run([NM, "-u", *[s.replace(".c", ".o") for s in LIB_SRC]], cwd=out,
+                           capture_output=True, text=True, check=True)
+        undefined = {line.split()[-1] for line in r.stdout.splitlines()
+                     if line.strip().startswith("U ")}
+        external = {s for s in undefined if not s.startswith(("oh_", "omnihinf_"))}
+        allowed = LIBM | {f + "f" for f in LIBM} | {"memset", "memmove", "memcpy"}
+        assert external <= allowed, external - allowed
