@@ -25,5 +25,14 @@ def pytest_collection_modifyitems(config, items):
                 reason="the compiled C core (omnihinf._core) is not built here"))
 
 
+def pytest_configure(config):
+    """``OMNIHINF_REQUIRE_CORE=1`` (CI, wheel tests): a missing C core is an error, not a
+    skip, so a failed extension build cannot pass as a green run."""
+    import os
+
+    if os.environ.get("OMNIHINF_REQUIRE_CORE") == "1" and not _core_built():
+        raise pytest.UsageError("OMNIHINF_REQUIRE_CORE=1 but omnihinf._core is not built")
+
+
 def _core_built() -> bool:
     return importlib.util.find_spec("omnihinf._core") is not None

@@ -299,7 +299,6 @@ def simulate_batch(
     -------
     BatchResult
     """
-    _c.require_or_config("simulate_batch")
     if on_diverge not in ("raise", "record"):
         raise ConfigError(f"on_diverge: unknown {on_diverge!r}; use 'raise' or 'record'")
     if isinstance(plant_models, OmniModel):
@@ -324,6 +323,10 @@ def simulate_batch(
     if K < 1:
         raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
     nthreads = _threads(threads)
+    if not _c.HAVE_CORE:
+        return _batch_numpy(reference, plants, ctrls, n, dt, duration, K, x0, actuator_limit,
+                            disturbance_std, seeds, weights, substeps, store, estimator,
+                            noise, sensor_seeds, theta, on_diverge)
 
     t_setup = time.perf_counter()
     t = np.arange(K) * dt
@@ -433,6 +436,76 @@ def simulate_batch(
         x_hat=lp.Xhs if (store and use_filter) else None,
         diverged_at=div_at,
     )
+
+
+def _batch_numpy(reference, plants, ctrls, n, dt, duration, K, x0, actuator_limit,
+                 disturbance_std, seeds, weights, substeps, store, estimator, noise,
+                 sensor_seeds, theta, on_diverge) -> BatchResult:
+    """:func:`simulate_batch` without the core: every robot through
+    :func:`~omnihinf.simulation.simulate` on the NumPy objects, one after the other (the
+    same set-up, generators and order of draws, so the same numbers to rounding)."""
+    from .controllers.hinf import HInfController
+    from .estimators import DEFAULT_NOISE, DEFAULT_THETA, make_estimator
+    from .plants import AnalyticPlant
+    from .sensors import Sensor
+    from .simulation import simulate
+
+    t0 = time.perf_counter()
+    ws = None if weights is None else _per_robot(weights, n, "weights")
+    lims = (None if actuator_limit is None
+            else np.broadcast_to(np.asarray(actuator_limit, dtype=float), (n,)))
+    X0 = None if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (n, 6))
+    seeds = np.broadcast_to(np.asarray(np.arange(n) if seeds is None else seeds), (n,))
+    dist = (None if disturbance_std is None
+            else np.broadcast_to(np.asarray(disturbance_std, dtype=float), (n, 3)))
+    use_filter = estimator == "hinf"
+    noise_n = np.broadcast_to(np.asarray(DEFAULT_NOISE if noise is None else noise,
+                                         dtype=float), (n, 2))
+    sseeds = np.broadcast_to(np.asarray(1000 + np.arange(n) if sensor_seeds is None
+                                        else sensor_seeds), (n,))
+    th = DEFAULT_THETA if theta is None else float(theta)
+    xs, us, xhs, xf, rm = [], [], [], np.zeros((n, 6)), np.zeros((n, 6))
+    iters, nfb, fb = (np.zeros(n, dtype=np.int64) for _ in range(3))
+    div = np.full(n, -1, dtype=np.int64)
+    for i in range(n):
+        c = HInfController(ctrls[i], dt, weights=None if ws is None else ws[i])
+        sensor = est = None
+        if use_filter:
+            sensor = Sensor(noise_n[i, 0], noise_n[i, 1], seed=int(sseeds[i]))
+            est = make_estimator("hinf", ctrls[i], dt, tuple(noise_n[i]), theta=th)
+        try:
+            r = simulate(reference, c, AnalyticPlant(plants[i], substeps), dt, duration,
+                         sensor=sensor, estimator=est,
+                         x0=None if X0 is None else X0[i],
+                         actuator_limit=None if lims is None else float(lims[i]),
+                         disturbance_std=None if dist is None else dist[i],
+                         seed=int(seeds[i]))
+        except ConfigError as exc:
+            if on_diverge == "raise" or "diverged" not in str(exc):
+                raise
+            div[i] = int(round(float(str(exc).split("t = ")[1].split(" s")[0]) / dt))
+            rm[i] = np.nan
+            continue
+        from .metrics import rmse as _rmse
+
+        rm[i] = _rmse(r.x, r.x_ref)
+        xf[i] = r.x_final
+        xs.append(r.x)
+        us.append(r.u)
+        xhs.append(r.x_hat)
+        iters[i] = c.stats.newton.iterations
+        nfb[i] = c.stats.newton.fallbacks
+        fb[i] = c.stats.fallbacks
+    wall = time.perf_counter() - t0
+    ok = store and len(xs) == n
+    return BatchResult(
+        t=np.arange(K) * dt, x=np.stack(xs) if ok else None, u=np.stack(us) if ok else None,
+        x_final=xf, rmse=rm, newton_iterations=iters, newton_fallbacks=nfb, fallbacks=fb,
+        wall_s=wall, robot_steps_per_s=n * K / wall if wall > 0 else float("inf"),
+        info={"n": n, "steps": K, "dt": dt, "setup_s": 0.0, "reference": reference.name,
+              "threads": 1, "parallel": False, "chunk": K, "backend": "numpy",
+              "estimator": "hinf" if use_filter else "none"},
+        x_hat=np.stack(xhs) if (ok and use_filter) else None, diverged_at=div)
 
 
 class _nullpool:

@@ -11,24 +11,30 @@ Every C object (controller, filter, robot of the closed loop) lives in a float64
 owned by Python; :data:`LAYOUT` gives its size and the byte offsets of its fields, read
 from the compiled structs (``offsetof``), so the layout has one source: ``oh_core.h``.
 
-Without the extension (a platform where it could not be compiled) :data:`HAVE_CORE` is
-``False``, one :class:`CoreMissingWarning` is issued at import and every caller uses
-the NumPy path.
+Without the extension (a platform where it could not be compiled, or
+``OMNIHINF_NO_CORE=1`` in the environment) :data:`HAVE_CORE` is ``False``, one
+:class:`CoreMissingWarning` is issued at import and every caller uses the NumPy path
+(:func:`omnihinf.batch.simulate_batch` then runs the robots one by one).
 """
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import numpy as np
 
-try:
-    from . import _core
-except ImportError as _exc:  # pragma: no cover - depends on the build
+if os.environ.get("OMNIHINF_NO_CORE") == "1":  # run the NumPy path on purpose (tests)
     _core = None
-    _IMPORT_ERROR = str(_exc)
+    _IMPORT_ERROR = "disabled by OMNIHINF_NO_CORE=1"
 else:
-    _IMPORT_ERROR = ""
+    try:
+        from . import _core
+    except ImportError as _exc:  # pragma: no cover - depends on the build
+        _core = None
+        _IMPORT_ERROR = str(_exc)
+    else:
+        _IMPORT_ERROR = ""
 
 
 class CoreMissingWarning(RuntimeWarning):
@@ -38,8 +44,8 @@ class CoreMissingWarning(RuntimeWarning):
 HAVE_CORE = _core is not None
 if not HAVE_CORE:  # pragma: no cover - depends on the build
     warnings.warn("omnihinf: the compiled C core (omnihinf._core) is not available "
-                  f"({_IMPORT_ERROR}); running on the NumPy reference path, about 50x "
-                  "slower per step. Reinstall with a C compiler present to build it.",
+                  f"({_IMPORT_ERROR}); running on the NumPy reference path, much slower "
+                  "per step. Reinstall with a C compiler present to build it.",
                   CoreMissingWarning, stacklevel=2)
 
 #: Status codes of the core (``oh_core.h``).
@@ -179,12 +185,3 @@ class FilterBuffer:
         view(b, "filter.theta", (5,), o)[:] = [theta, dt, float(zoh), float(extended),
                                               float(substeps)]
 
-
-def require_or_config(what: str) -> None:
-    """Raise :class:`~omnihinf.errors.ConfigError` naming ``what`` when the extension is
-    missing (features that exist only on the core)."""
-    if not HAVE_CORE:
-        from .errors import ConfigError
-
-        raise ConfigError(f"{what}: needs the compiled C core (omnihinf._core), which is "
-                          f"not built here ({_IMPORT_ERROR}); reinstall with a C compiler")
