@@ -126,7 +126,7 @@ typedef struct {
     oh_real A[36], B[24], S[36];
     /* scratch */
     oh_real P0[36], R[36], SP[36], AC[36], W[36], X[36], LC[36], PSP[36], XT[36];
-    oh_real L[OH_NSYM * OH_NSYM], LiT[OH_NSYM * OH_NSYM];
+    oh_real L[OH_NSYM * OH_NSYM], LiT[OH_NSYM * OH_NSYM]; /* LU factors, inverse */
     oh_real b[OH_NSYM], b2[OH_NSYM], y[OH_NSYM], e[6];
     oh_real H[OH_NH * OH_NH], Z[OH_NH * OH_NH], Zi[OH_NH * OH_NH], HT[OH_NH * OH_NH];
     oh_real q12[OH_NH * 12];

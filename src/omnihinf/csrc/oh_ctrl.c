@@ -56,16 +56,21 @@ void oh_ctrl_reset(oh_ctrl *c)
     w->factored = -1;
 }
 
-/* S = (2/r) B B' - (1/rho^2) I */
+/* S = (2/r) B B' - (1/rho^2) I, skipping the rows of B that are zero (the position
+ * and heading rows, structurally) */
 static void riccati_S(const oh_real B[24], oh_real r, oh_real rho, oh_real S[36])
 {
-    int i, j, k;
+    int i, j, k, nz[6];
+    oh_real c = OH_R(2.0) / r;
+    for (i = 0; i < 6; i++)
+        nz[i] = B[i * 4] != 0 || B[i * 4 + 1] != 0 || B[i * 4 + 2] != 0 || B[i * 4 + 3] != 0;
     for (i = 0; i < 6; i++) {
         for (j = 0; j < 6; j++) {
             oh_real acc = 0;
-            for (k = 0; k < 4; k++)
-                acc += B[i * 4 + k] * B[j * 4 + k];
-            S[i * 6 + j] = (OH_R(2.0) / r) * acc;
+            if (nz[i] && nz[j])
+                for (k = 0; k < 4; k++)
+                    acc += B[i * 4 + k] * B[j * 4 + k];
+            S[i * 6 + j] = c * acc;
         }
         S[i * 6 + i] -= OH_R(1.0) / (rho * rho);
     }
@@ -129,30 +134,30 @@ static void lyap_operator(const oh_real *Ac, oh_real *L)
         }
 }
 
-/* LiT row j = inv(M) e_j (the transposed inverse) from the LU factors. */
-static void lu_inverse_t(const oh_real *L, const int *piv, oh_real *LiT)
+/* Li = inv(M) (row-major) from the LU factors; col: scratch of 21. */
+static void lu_inverse(const oh_real *L, const int *piv, oh_real *Li, oh_real *col)
 {
     int i, j;
     for (j = 0; j < OH_NSYM; j++) {
-        oh_real *col = LiT + j * OH_NSYM;
         for (i = 0; i < OH_NSYM; i++)
             col[i] = 0;
         col[j] = 1;
         oh_lu_solve(L, OH_NSYM, piv, col);
+        for (i = 0; i < OH_NSYM; i++)
+            Li[i * OH_NSYM + j] = col[i];
     }
 }
 
-/* b <- inv(M) b with the transposed inverse (y: scratch). */
-static void apply_inv_t(const oh_real *LiT, oh_real *b, oh_real *y)
+/* b <- inv(M) b, one dot product per row (y: scratch). */
+static void apply_inv(const oh_real *Li, oh_real *b, oh_real *y)
 {
     int i, j;
-    for (i = 0; i < OH_NSYM; i++)
-        y[i] = 0;
-    for (j = 0; j < OH_NSYM; j++) {
-        oh_real bj = b[j];
-        const oh_real *row = LiT + j * OH_NSYM;
-        for (i = 0; i < OH_NSYM; i++)
-            y[i] += row[i] * bj;
+    for (i = 0; i < OH_NSYM; i++) {
+        const oh_real *row = Li + i * OH_NSYM;
+        oh_real acc = 0;
+        for (j = 0; j < OH_NSYM; j++)
+            acc += row[j] * b[j];
+        y[i] = acc;
     }
     for (i = 0; i < OH_NSYM; i++)
         b[i] = y[i];
@@ -185,7 +190,7 @@ static int accept(oh_ctrl *c, oh_real res, oh_real scale)
     w->factored = ok ? 1 : 0;
     if (!ok)
         return OH_ERR_UNSTABLE;
-    lu_inverse_t(w->L, w->piv, w->LiT);
+    lu_inverse(w->L, w->piv, w->LiT, w->y);
     for (i = 0; i < OH_NSYM; i++)
         w->b2[i] = 0;
     for (i = 0; i < 6; i++)
@@ -219,13 +224,13 @@ int oh_care_newton(oh_ctrl *c)
                 w->last_iters = it;
                 return OH_ERR_SINGULAR;
             }
-            lu_inverse_t(w->L, w->piv, w->LiT);
+            lu_inverse(w->L, w->piv, w->LiT, w->y);
             w->factored = 1;
         }
         for (i = 0; i < 6; i++)
             for (j = i; j < 6; j++)
                 w->b[SYM[i * 6 + j]] = -w->R[i * 6 + j];
-        apply_inv_t(w->LiT, w->b, w->y);
+        apply_inv(w->LiT, w->b, w->y);
         for (i = 0; i < OH_NSYM; i++)
             if (OH_FABS(w->b[i]) > step)
                 step = OH_FABS(w->b[i]);
@@ -445,13 +450,18 @@ int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6])
     st = oh_ctrl_solve(c);
     if (st == OH_ERR_NO_GAIN)
         return st;
-    for (a = 0; a < 4; a++)
-        for (j = 0; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->B[k * 4 + a] * w->P[k * 6 + j];
-            w->K[a * 6 + j] = acc / cfg->r;
+    /* K = (1/r) B'P over the non-zero entries of B (rows 2, 4, 6) */
+    for (a = 0; a < 4; a++) {
+        oh_real acc[6] = {0, 0, 0, 0, 0, 0};
+        for (k = 0; k < 6; k++) {
+            oh_real bka = w->B[k * 4 + a];
+            if (bka != 0)
+                for (j = 0; j < 6; j++)
+                    acc[j] += bka * w->P[k * 6 + j];
         }
+        for (j = 0; j < 6; j++)
+            w->K[a * 6 + j] = acc[j] / cfg->r;
+    }
     return st;
 }
 
