@@ -111,6 +111,9 @@ def bench_filter() -> dict:
             ts[name].append(perf() - t0)
     for name, t in ts.items():
         out[name] = _pct(t[20:])
+    core = _filter_in_c(f, Y, U)
+    if core is not None:
+        out["omnihinf_c"] = core
     out["omnihinf_api"]["backend"] = getattr(f, "backend", "?")
     if "omnihinf" in out:
         out["omnihinf"]["backend"] = "C core (oh_filter_update + oh_filter_predict)"
@@ -165,6 +168,26 @@ def _filter_kernel(f, Y, U):
         upd(buf, Y[k])
         pred(buf, U[k])
     return step
+
+
+def _filter_in_c(f, Y, U):
+    """Update + predict timed inside C (``oh_time_filter``: the monotonic clock read
+    around each period in C, no Python call), from filter ``f``'s state; three passes
+    over the sequence, the median pass."""
+    import numpy as np
+
+    from . import core as _c
+
+    fb = f.core_filter() if hasattr(f, "core_filter") else None
+    if fb is None:
+        return None
+    runs = []
+    for _ in range(3):
+        T = np.zeros(len(Y))
+        _c._core.time_filter(fb.buf.copy(), Y, U, T)
+        runs.append(_pct(T[20:]))
+    runs.sort(key=lambda r: r["median"])
+    return dict(runs[1], backend="C core, timed in C (oh_time_filter)")
 
 
 def bench_core_step(seconds: float = 20.0) -> dict:
@@ -295,6 +318,11 @@ def run_all(quick: bool = False) -> dict:
                            if f.get("omnihinf") else None),
         "filter_speedup_vs_filterpy": (f["filterpy"]["median"] / f["omnihinf"]["median"]
                                        if f.get("omnihinf") and f.get("filterpy") else None),
+        "filter_in_c_us": ({k: f["omnihinf_c"][k] for k in ("median", "p95", "p99")}
+                           if f.get("omnihinf_c") else None),
+        "filter_in_c_speedup_vs_filterpy": (
+            f["filterpy"]["median"] / f["omnihinf_c"]["median"]
+            if f.get("omnihinf_c") and f.get("filterpy") else None),
         "filter_api_step_us": ({k: f["omnihinf_api"][k] for k in ("median", "p95", "p99")}
                                if f.get("omnihinf_api") else None),
         "filter_api_speedup_vs_filterpy": (
@@ -363,6 +391,11 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
         ratio = f"{s['median'] / c['fast']['median']:.1f}x slower" if s else "n/a"
         rows.append((f"controller step, {label} (us)", *fmt(s), ratio))
     f = d["filter"]
+    fc = f.get("omnihinf_c")
+    fp = f.get("filterpy")
+    if fc:
+        rows.append(("H-inf KF update+predict, timed in C (us)", *fmt(fc),
+                     f"filterpy {fp['median'] / fc['median']:.1f}x slower" if fp else ""))
     rows.append(("H-inf KF update+predict, core calls (us)", *fmt(f.get("omnihinf")), "1"))
     api = f.get("omnihinf_api")
     rows.append(("H-inf KF update()+predict() API (us)", *fmt(api),

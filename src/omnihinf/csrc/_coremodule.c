@@ -400,6 +400,33 @@ fail:
     return NULL;
 }
 
+/* time_filter(filter, Y, U, T): oh_time_filter over len(T) periods. */
+static PyObject *py_time_filter(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[4];
+    oh_filter *f;
+    oh_real *Y, *U, *T;
+    Py_ssize_t n;
+    (void)self;
+    memset(b, 0, sizeof b);
+    ARGC(4);
+    if (!(T = take(args[3], &b[3], 0, 1, 'd', "T")))
+        goto fail;
+    n = b[3].view.len / (Py_ssize_t)sizeof(oh_real);
+    if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
+        !(Y = take(args[1], &b[1], NEED(3 * n), 0, 'd', "Y")) ||
+        !(U = take(args[2], &b[2], NEED(4 * n), 0, 'd', "U")))
+        goto fail;
+    Py_BEGIN_ALLOW_THREADS
+    oh_time_filter(f, (long)n, Y, U, T);
+    Py_END_ALLOW_THREADS
+    release(b, 4);
+    Py_RETURN_NONE;
+fail:
+    release(b, 4);
+    return NULL;
+}
+
 #define OFF(type, field) PyLong_FromSsize_t((Py_ssize_t)offsetof(type, field))
 
 static int put(PyObject *d, const char *k, PyObject *v)
@@ -508,6 +535,7 @@ static PyMethodDef methods[] = {
     {"filter_update", (PyCFunction)(void (*)(void))py_filter_update, METH_FASTCALL, "oh_filter_update."},
     {"filter_predict", (PyCFunction)(void (*)(void))py_filter_predict, METH_FASTCALL, "oh_filter_predict."},
     {"filter_theta_bound", (PyCFunction)(void (*)(void))py_filter_theta_bound, METH_FASTCALL, "oh_filter_theta_bound."},
+    {"time_filter", (PyCFunction)(void (*)(void))py_time_filter, METH_FASTCALL, "oh_time_filter (benchmarks)."},
     {"loop", (PyCFunction)(void (*)(void))py_loop, METH_FASTCALL, "oh_loop (GIL released)."},
     {NULL, NULL, 0, NULL}};
 

@@ -119,13 +119,11 @@ int oh_is_posdef(const oh_real *X, int n, oh_real *L)
 void oh_matmul6(const oh_real X[36], const oh_real Y[36], oh_real Z[36])
 {
     int i, j, k;
-    for (i = 0; i < 6; i++) {
-        for (j = 0; j < 6; j++)
-            Z[i * 6 + j] = 0;
-        for (k = 0; k < 6; k++) {
-            oh_real xik = X[i * 6 + k];
-            for (j = 0; j < 6; j++)
-                Z[i * 6 + j] += xik * Y[k * 6 + j];
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++) {
+            oh_real acc = 0;
+            for (k = 0; k < 6; k++)
+                acc += X[i * 6 + k] * Y[k * 6 + j];
+            Z[i * 6 + j] = acc;
         }
-    }
 }

@@ -135,3 +135,14 @@ void oh_loop(oh_robot *robots, long i0, long i1, long k_end, long k_noise, long 
                     Us, Xhs, Ucs, Ys, Ts);
     }
 }
+
+void oh_time_filter(oh_filter *f, long n, const oh_real *Y, const oh_real *U, oh_real *T)
+{
+    long k;
+    for (k = 0; k < n; k++) {
+        double t0 = now_s();
+        oh_filter_update(f, Y + 3 * k);
+        oh_filter_predict(f, U + 4 * k);
+        T[k] = (oh_real)(now_s() - t0);
+    }
+}

@@ -40,4 +40,8 @@ void oh_loop(oh_robot *robots, long i0, long i1, long k_end, long k_noise, long 
              const oh_real *dnoise, const oh_real *snoise, oh_real *Xs, oh_real *Us,
              oh_real *Xhs, oh_real *Ucs, oh_real *Ys, oh_real *Ts);
 
+/* Benchmark helper: n filter periods (update with Y[k], predict with U[k]), the wall
+ * time of each in T[k] (monotonic clock read in C). */
+void oh_time_filter(oh_filter *f, long n, const oh_real *Y, const oh_real *U, oh_real *T);
+
 #endif
