@@ -1,0 +1,172 @@
+"""The figures of ``docs/core.md`` from the stored runs in ``benchmarks/results/``.
+
+``python benchmarks/core_docs.py`` rewrites the section between the ``core-figures``
+markers; ``python benchmarks/core_docs.py --check`` exits 1 when the page differs from
+what the stored results give (``tests/test_core_docs.py`` runs the same check).
+
+Stored runs (each written by the command in its ``"command"`` key):
+
+- ``bench.json``: ``omnihinf bench --json``, this release;
+- ``bench_numba.json``: the previous release's ``omnihinf bench --json`` (numba kernels),
+  run at the same time as ``bench.json``, one per core;
+- ``embedded.json``: ``python benchmarks/embedded.py --json``;
+- ``soak.json``: ``python benchmarks/soak.py``;
+- ``cold_start.json``: ``python benchmarks/cold_start.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+DOC = ROOT / "docs" / "core.md"
+BEGIN, END = "<!-- core-figures:begin -->", "<!-- core-figures:end -->"
+
+
+def _load(name: str) -> dict | None:
+    p = RESULTS / name
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def _f(v, fmt: str = ".2f") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def render() -> str:
+    """The Markdown of the figures section."""
+    b, old = _load("bench.json"), _load("bench_numba.json")
+    emb, soak, cold = _load("embedded.json"), _load("soak.json"), _load("cold_start.json")
+    out = []
+    if b:
+        cs = b["controller_step_in_loop_us"] or {}
+        fc = b.get("filter_in_c_us") or {}
+        rows = [
+            ("C controller step in the loop, 20 s run: median / p99 / max (us)",
+             f"{_f(cs.get('median'))} / {_f(cs.get('p99'))} / {_f(cs.get('max'))}",
+             "median <= 2, p99 <= 1.5x, max <= 5x median"),
+            ("p99 / median, max / median",
+             f"{_f(b.get('controller_step_in_loop_p99_over_median'))}, "
+             f"{_f(b.get('controller_step_in_loop_max_over_median'))}", "<= 1.5, <= 5"),
+            ("controller step called from Python: median / p99 (us)",
+             f"{_f(b['controller_step_us']['median'])} / {_f(b['controller_step_us']['p99'])}",
+             "<= 3"),
+            ("controller vs scipy's ARE per step",
+             f"{_f(b['controller_speedup_vs_scipy'], '.0f')}x", ""),
+            ("H-inf KF update + predict, timed in C: median / p99 (us)",
+             f"{_f(fc.get('median'))} / {_f(fc.get('p99'))}", "<= 1.5"),
+            ("filterpy HInfinityFilter / our filter in C",
+             f"{_f(b.get('filter_in_c_speedup_vs_filterpy'), '.1f')}x", ">= 10x"),
+            ("H-inf KF update() + predict(), public API (us)",
+             _f((b.get("filter_api_step_us") or {}).get("median")), ""),
+            ("closed loop, RK4 plant + controller + H-inf KF, 1 ms (x real time)",
+             _f(b["realtime_factor"], ".0f"), ">= 300"),
+            ("closed loop without the filter (x real time)",
+             _f(b["realtime_factor_no_filter"], ".0f"), ""),
+            ("simulate_batch, plant + controller, 2 threads (robot-steps/s)",
+             _f(b["batch_robot_steps_per_s"], ".3g"), ">= 2e6"),
+            ("simulate_batch with sensor + H-inf KF (robot-steps/s)",
+             _f(b["batch_with_filter_robot_steps_per_s"], ".3g"), ""),
+        ]
+        out += [f"`{b.get('command', 'omnihinf bench --json')}` "
+                f"({b['environment']['cpus']} CPUs, Python {b['environment']['python']}):", "",
+                "| measure | this release | target |", "|---|---|---|"]
+        out += [f"| {a} | {v} | {t} |" for a, v, t in rows]
+        anch = b.get("reference_anchors", {})
+        if anch:
+            s = ", ".join(f"{k.replace('_', ' ')} {_f(v.get('slowdown'))}x"
+                          for k, v in anch.items() if v.get("slowdown"))
+            out += ["", f"Machine speed during the run against the reference anchors: {s} "
+                    "(above 1: slower than the anchor machine)."]
+    if emb:
+        cg, arm = emb.get("callgrind", {}), emb.get("cortex_m4", {})
+        out += ["", "Embedded (`python benchmarks/embedded.py`):", "",
+                "| measure | value | target |", "|---|---|---|",
+                f"| instructions per controller step (callgrind, {cg.get('compiler', '?')}, "
+                f"-O2, mean of {cg.get('steps', '?')} steps) | "
+                f"{_f(cg.get('controller_step_instructions_per_call'), '.0f')} | <= 20,000 |",
+                f"| instructions per filter update + predict | "
+                f"{_f(cg.get('filter_update_predict_instructions_per_call'), '.0f')} | |"]
+        if "text_bytes" in arm:
+            out += [f"| Cortex-M4F float32 library: code (.text) | {arm['text_bytes']} B | |",
+                    f"| worst-case stack of one controller step | "
+                    f"{arm['step_stack_bytes']} B | |",
+                    f"| worst-case stack of filter update / predict | "
+                    f"{arm['filter_update_stack_bytes']} / {arm['filter_predict_stack_bytes']}"
+                    " B | |"]
+            out += ["", f"({arm['compiler']}; the stack is the largest sum of GCC's "
+                    "`-fcallgraph-info=su` frames along a call chain.)"]
+    if soak:
+        out += ["", f"One simulated hour (`python benchmarks/soak.py`, "
+                f"{int(soak['steps'])} steps of estimation-based control with sensor noise, "
+                f"a path that keeps turning): {int(soak['errors'])} error statuses, "
+                f"{int(soak['not_posdef'])} checks where a covariance or Riccati solution was "
+                f"not positive definite, {int(soak['nonfinite'])} non-finite torques or states, "
+                f"resident memory {int(soak['rss_start_kb'])} kB after the first second and "
+                f"{int(soak['rss_end_kb'])} kB at the end, "
+                f"{_f(soak['realtime_factor'], '.0f')}x real time."]
+    if cold:
+        out += ["", f"Cold start (`python benchmarks/cold_start.py`: a fresh clone and venv, "
+                f"`{cold['install']}`): first `omnihinf simulate --path path1` "
+                f"{_f(cold['first_simulate_s'], '.1f')} s (target <= 3 s), second "
+                f"{_f(cold['second_simulate_s'], '.1f')} s; first `omnihinf reproduce` "
+                f"{_f(cold['first_reproduce_s'], '.1f')} s (target <= 20 s); the install "
+                f"itself {_f(cold['install_s'], '.0f')} s."]
+    if b and old:
+        out += ["", "Side by side with the previous release (numba kernels), both installed "
+                "and run at the same time, one per core:", "",
+                "| measure | numba (previous) | C core (this) |", "|---|---|---|"]
+        pairs = [
+            ("controller step from Python, median (us)",
+             old["controller_step_us"]["median"], b["controller_step_us"]["median"]),
+            ("controller step inside the loop, median (us)",
+             (old.get("controller_step_in_loop_us") or {}).get("median"),
+             (b.get("controller_step_in_loop_us") or {}).get("median")),
+            ("H-inf KF update+predict, one call per period (us)",
+             (old.get("filter_step_us") or {}).get("median"),
+             (b.get("filter_step_us") or {}).get("median")),
+            ("H-inf KF public API (us)", (old.get("filter_api_step_us") or {}).get("median"),
+             (b.get("filter_api_step_us") or {}).get("median")),
+            ("closed loop with filter (x real time)", old["realtime_factor"],
+             b["realtime_factor"]),
+            ("closed loop without filter (x real time)", old["realtime_factor_no_filter"],
+             b["realtime_factor_no_filter"]),
+            ("batch, plant + controller (robot-steps/s)", old["batch_robot_steps_per_s"],
+             b["batch_robot_steps_per_s"]),
+            ("batch with filter (robot-steps/s)",
+             old["batch_with_filter_robot_steps_per_s"],
+             b["batch_with_filter_robot_steps_per_s"]),
+        ]
+        for name, a, c in pairs:
+            fmt = ".3g" if "robot-steps" in name else (".0f" if "real time" in name else ".2f")
+            out.append(f"| {name} | {_f(a, fmt)} | {_f(c, fmt)} |")
+        if cold and cold.get("numba_first_simulate_s"):
+            out.append(f"| first `omnihinf simulate --path path1` after install (s) | "
+                       f"{_f(cold['numba_first_simulate_s'], '.1f')} | "
+                       f"{_f(cold['first_simulate_s'], '.1f')} |")
+    return "\n".join(out) + "\n"
+
+
+def page(text: str, section: str) -> str:
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n{section}{END}{tail}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    text = DOC.read_text()
+    new = page(text, render())
+    if "--check" in argv:
+        if new != text:
+            print("docs/core.md differs from benchmarks/results/ (run benchmarks/core_docs.py)")
+            return 1
+        return 0
+    DOC.write_text(new)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
