@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from omnihinf import PATHS, OmniModel, check_controller, compute_metrics, simulate
-from omnihinf.compare import ScalarPlant
 from omnihinf.controllers import CONTROLLERS, allocate, inverse_dynamics, wrench_matrix
 from omnihinf.controllers.hinf import feedforward_torque
 from omnihinf.controllers.pid import PIDController
+from omnihinf.plants import AnalyticPlant
 
 MODEL = OmniModel()
 FAST = ["hinf", "hinf-ff", "lqr", "ctc", "smc", "pid"]
@@ -17,7 +17,7 @@ def _track(name, dt=2e-3, duration=3.0, **opts):
     ctrl = CONTROLLERS[name](MODEL, dt, **opts)
     check_controller(ctrl)
     ref = PATHS["path1"]
-    res = simulate(ref, ctrl, ScalarPlant(OmniModel()), dt=dt, duration=duration,
+    res = simulate(ref, ctrl, AnalyticPlant(OmniModel()), dt=dt, duration=duration,
                    actuator_limit=MODEL.params.u_max)
     return compute_metrics(res), ctrl
 

@@ -4,32 +4,14 @@ import csv
 import json
 
 import numpy as np
-import pytest
 from click.testing import CliRunner
 
-from omnihinf import PATHS, OmniModel
+from omnihinf import PATHS
 from omnihinf import compare as cmp
 from omnihinf.cli import main
-from omnihinf.plants import integrate
 
 REQUIRED = ["controller", "scenario", "path", "rmse_pos", "rmse_heading", "energy",
             "peak_torque", "step_us_median", "step_us_p95"]
-
-
-@pytest.mark.parametrize("form", ["rigid", "paper"])
-@pytest.mark.parametrize("friction", ["sign", "tanh"])
-def test_scalar_plant_matches_model(form, friction):
-    m = OmniModel(form=form, friction=friction)
-    p = cmp.ScalarPlant(m, substeps=4)
-    x0 = np.array([0.1, 0.3, -0.2, 0.2, 2.0, 0.4])
-    p.reset(x0)
-    x = x0.copy()
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        u = 0.02 * rng.normal(size=4)
-        x = integrate(m, x, u, 2e-3, substeps=4)
-        xp = p.advance(u, 2e-3)
-    np.testing.assert_allclose(xp, x, rtol=1e-12, atol=1e-12)
 
 
 def test_training_path_is_not_an_evaluation_path():

@@ -18,11 +18,8 @@ Defaults and time budget (2 CPU cores)
   ``nominal`` scenario only by default (``ipopt_scenarios``); ``nmpc-sqp`` solves the
   same optimal control problem and runs in every scenario. Every case measures the
   controller step time on every step (``perf_counter`` around ``controller.step``).
-* The plant is :class:`ScalarPlant`: the rigid-body model with the exact ``sign``
-  Coulomb law, RK4 with 4 substeps per period, written in scalar arithmetic (the
-  same equations as :class:`~omnihinf.model.OmniModel`; tested against
-  :class:`~omnihinf.plants.AnalyticPlant` to rounding). It is ~10x cheaper than the
-  array implementation, which matters when the plant, not the controller, dominates.
+* The plant is :class:`~omnihinf.plants.AnalyticPlant`: the rigid-body model with the
+  exact ``sign`` Coulomb law, RK4 with 4 substeps per period (in the compiled core).
 
 Scenarios (:data:`SCENARIOS`)
 -----------------------------
@@ -82,6 +79,7 @@ from .io import atomic_savefig, atomic_write_json, atomic_write_text
 from .metrics import compute_metrics
 from .model import OmniModel
 from .params import RobotParams
+from .plants import AnalyticPlant
 from .provenance import code_stamp
 from .trajectories import PATHS, Harmonic, PhasePath, Reference, get_reference
 from .tuning import target_bandwidth
@@ -148,71 +146,6 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
 
 
 # --------------------------------------------------------------------------- plant
-class ScalarPlant:
-    """Rigid (or paper-form) robot with ``sign`` Coulomb friction, RK4, scalar arithmetic.
-
-    The equations are those of :class:`omnihinf.model.OmniModel` (module docstring of
-    :mod:`omnihinf.model`), evaluated with ``math`` on floats instead of NumPy arrays;
-    :class:`~omnihinf.plants.Plant` protocol (``reset``, ``advance``).
-
-    Parameters
-    ----------
-    model : OmniModel
-        Plant parameters and form (``friction`` ``"sign"`` or ``"tanh"``).
-    substeps : int
-        RK4 steps per control period.
-    """
-
-    def __init__(self, model: OmniModel, substeps: int = 4) -> None:
-        self.model = model
-        self.substeps = int(substeps)
-        self.name = model.form
-        self.x = np.zeros(6)
-        self.disturbance = None
-
-    def _f(self, x, u):
-        p, m = self.model.params, self.model
-        c, s = math.cos(x[4]), math.sin(x[4])
-        v = c * x[1] + s * x[3]
-        vn = -s * x[1] + c * x[3]
-        if m.friction == "sign":
-            sv = (v > 0) - (v < 0)
-            svn = (vn > 0) - (vn < 0)
-            sw = (x[5] > 0) - (x[5] < 0)
-        else:
-            sv, svn, sw = (math.tanh(z / m.eps) for z in (v, vn, x[5]))
-        k = p.I / p.r
-        Fv = k * (u[3] - u[1]) - p.Bv * v - p.Cv * sv
-        Fvn = k * (u[0] - u[2]) - p.Bvn * vn - p.Cvn * svn
-        Tz = p.d * k * (u[0] + u[1] + u[2] + u[3]) - p.Bw * x[5] - p.Cw * sw
-        ax = (c * Fv - s * Fvn) / p.M
-        ay = (s * Fv + c * Fvn) / p.M
-        if m.form == "paper":
-            ax -= x[3] * x[5]
-            ay += x[1] * x[5]
-        return (x[1], ax, x[3], ay, x[5], Tz / p.J)
-
-    def reset(self, x0) -> np.ndarray:
-        self.x = np.array(x0, dtype=float)
-        return self.x.copy()
-
-    def advance(self, u, dt: float) -> np.ndarray:
-        """Hold ``u`` (N m) for ``dt`` s; return the new state."""
-        u = [float(v) for v in u]
-        x = [float(v) for v in self.x]
-        h = dt / self.substeps
-        f = self._f
-        for _ in range(self.substeps):
-            k1 = f(x, u)
-            k2 = f([a + 0.5 * h * b for a, b in zip(x, k1, strict=True)], u)
-            k3 = f([a + 0.5 * h * b for a, b in zip(x, k2, strict=True)], u)
-            k4 = f([a + h * b for a, b in zip(x, k3, strict=True)], u)
-            x = [a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)]
-        self.x = np.array(x)
-        return self.x.copy()
-
-
 # --------------------------------------------------------------------------- settings
 @dataclass(frozen=True)
 class CompareSettings:
@@ -234,7 +167,8 @@ class CompareSettings:
         Faults injected in every case (``None``: none; then left out of the key, so
         case files written before faults existed stay valid).
     plant : {"rigid", "mujoco"}
-        The plant of every case: :class:`ScalarPlant` (the rigid model) or the MuJoCo
+        The plant of every case: :class:`~omnihinf.plants.AnalyticPlant` (the rigid
+        model) or the MuJoCo
         robot of :mod:`omnihinf.mujoco_plant` (extra ``mujoco``).
     """
 
@@ -296,7 +230,7 @@ def simulate_case(controller: str, scenario: Scenario, reference: Reference,
 
         plant = MujocoPlant(plant_params)
     else:
-        plant = ScalarPlant(OmniModel(plant_params, "rigid", "sign"), substeps=4)
+        plant = AnalyticPlant(OmniModel(plant_params, "rigid", "sign"), substeps=4)
     opts = controller_options(controller, scenario, reference, tuned or {})
     ctrl = CONTROLLERS[controller](model, settings.dt, **opts)
     sensor = estimator = None
