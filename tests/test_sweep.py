@@ -39,7 +39,7 @@ def test_grid_and_latin_hypercube_points():
 
 
 @pytest.mark.parametrize("args, match", [
-    (dict(texts=["rho=1,2"]), "unknown sweep key 'rho'.*rho_ratio"),
+    (dict(texts=["rho=1,2"]), "unknown sweep key 'rho'; did you mean 'rho_ratio'"),
     (dict(texts=["q_scale="]), "empty list"),
     (dict(texts=["q_scale=1,a"]), "not a number"),
     (dict(texts=["q_scale"]), "KEY=v1"),

@@ -41,10 +41,11 @@ FORMAT = 1
 
 
 def _nearest(key: str) -> str:
-    import difflib
+    from ._suggest import nearest
 
-    near = difflib.get_close_matches(key, KEYS, n=1)
-    return f"; did you mean {near[0]!r}?" if near else ""
+    pre = [k for k in KEYS if key and k.startswith(key)]  # a prefix: rho -> rho_ratio
+    near = pre[0] if pre else nearest(key, KEYS)
+    return f"; did you mean {near!r}?" if near else ""
 
 
 def _check_key(key: str, field: str) -> str:
