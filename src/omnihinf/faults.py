@@ -45,20 +45,18 @@ Counts go to ``SimResult.info["faults"]`` and so to the ``faults`` section of
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from ._validation import as_finite, as_positive
-from .angles import state_error, wrap
-from .errors import ConfigError, FilterError, RiccatiError
+from .angles import wrap
+from .errors import ConfigError
+from .gating import DEFAULT_GATE_ALPHA, DEFAULT_GATE_RESET, GuardedEstimator, gate_threshold
+from .guard import GuardedController
+from .saturation import saturate_heading
 
-#: Default gate: reject innovations beyond the 1 - 1e-4 quantile of chi-square(3).
-DEFAULT_GATE_ALPHA = 1e-4
-#: Accept a sample after this many consecutive rejections.
-DEFAULT_GATE_RESET = 100
 #: Default standard deviation of a gross measurement error (m and rad).
 DEFAULT_OUTLIER_STD = 0.1
 #: Spawn key of the fault streams under the run's seed.
@@ -201,13 +199,6 @@ def fault_rngs(seed: int, n: int = 4) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in ss.spawn(n)]
 
 
-def gate_threshold(alpha: float, dof: int = 3) -> float:
-    """The ``1 - alpha`` quantile of chi-square with ``dof`` degrees of freedom."""
-    from scipy.stats import chi2
-
-    return float(chi2.ppf(1.0 - alpha, dof))
-
-
 # --------------------------------------------------------------------------- measurement
 class MeasurementFaults:
     """Delay, dropouts, non-finite samples and outliers between sensor and estimator.
@@ -248,224 +239,10 @@ class MeasurementFaults:
         return y
 
 
-class GuardedEstimator:
-    """Wraps an estimator with missing-sample handling, innovation gating and recovery.
-
-    Needs the filter attributes ``x``, ``P``, ``C``, ``R`` (both filters of
-    :mod:`omnihinf.estimators` have them); other attributes are forwarded.
-    """
-
-    def __init__(self, estimator, gate: bool = True, alpha: float = DEFAULT_GATE_ALPHA,
-                 reset_after: int = DEFAULT_GATE_RESET) -> None:
-        self.inner = estimator
-        self.name = getattr(estimator, "name", "estimator")
-        self.gate = gate
-        self.threshold = gate_threshold(alpha)
-        self.reset_after = int(reset_after)
-        self._clear()
-
-    def _clear(self) -> None:
-        self.rejected_run = 0
-        self.counts = {"missing": 0, "outliers_rejected": 0, "gate_resets": 0,
-                       "filter_failures": 0, "predict_failures": 0}
-
-    def __getattr__(self, item):
-        return getattr(self.__dict__["inner"], item)
-
-    def reset(self, x0) -> None:
-        """Reset the filter and the counters."""
-        self.inner.reset(x0)
-        self._clear()
-
-    def nis(self, y: np.ndarray) -> float:
-        """Normalised innovation squared ``nu' (C P C' + R)^{-1} nu`` at the prior."""
-        f = self.inner
-        nu = y - f.C @ f.x
-        wi = getattr(f, "wrap_index", 2)
-        if wi is not None:
-            nu[wi] = wrap(nu[wi])
-        S = f.C @ f.P @ f.C.T + f.R
-        return float(nu @ np.linalg.solve(S, nu))
-
-    def update(self, y) -> np.ndarray:
-        """Measurement update; missing, rejected or failed samples give a predict-only
-        step. Returns the posterior estimate."""
-        f = self.inner
-        if y is None or not np.all(np.isfinite(y)):
-            self.counts["missing"] += 1
-            return f.update(None)
-        y = np.asarray(y, dtype=float)
-        if self.gate:
-            try:
-                d2 = self.nis(y)
-            except np.linalg.LinAlgError:
-                d2 = math.inf
-            if not d2 <= self.threshold:
-                if self.rejected_run < self.reset_after:
-                    self.rejected_run += 1
-                    self.counts["outliers_rejected"] += 1
-                    return f.update(None)
-                self.counts["gate_resets"] += 1
-            self.rejected_run = 0
-        out, x0, P0 = self._attempt(f.update, y)
-        if out is not None:
-            return out
-        self.counts["filter_failures"] += 1
-        f.x, f.P = x0, P0
-        return f.update(None)
-
-    def _attempt(self, step, arg):
-        """Run ``step(arg)`` on the inner filter; return ``(out, x0, P0)`` with ``out``
-        None when it raised a numerical error or left a non-finite estimate (``x0``,
-        ``P0``: the estimate before the call, to restore)."""
-        f = self.inner
-        x0, P0 = f.x.copy(), f.P.copy()
-        try:
-            out = step(arg)
-            if np.all(np.isfinite(out)) and np.all(np.isfinite(f.P)):
-                return out, x0, P0
-        except (FilterError, np.linalg.LinAlgError, FloatingPointError):
-            pass
-        return None, x0, P0
-
-    def predict(self, u) -> np.ndarray:
-        """Time update; on a failure the estimate is kept (counted)."""
-        f = self.inner
-        out, x0, P0 = self._attempt(f.predict, u)
-        if out is not None:
-            return out
-        self.counts["predict_failures"] += 1
-        f.x, f.P = x0, P0
-        f.x_prior, f.P_prior = x0.copy(), P0.copy()
-        return x0.copy()
-
-
 # --------------------------------------------------------------------------- controller
-class GuardedController:
-    """Wraps a controller: a failed step reuses the last good gain (counted).
-
-    ``fail_rate`` injects failures (a fraction of the steps, drawn from ``rng``). The
-    last good gain needs the controller's ``K`` (the H-infinity controller has it); a
-    controller without ``K`` is passed through unguarded.
-    """
-
-    def __init__(self, controller, rng: np.random.Generator | None = None,
-                 fail_rate: float = 0.0) -> None:
-        self.inner = controller
-        self.name = getattr(controller, "name", type(controller).__name__)
-        self.rng = rng if rng is not None else np.random.default_rng(0)
-        self.fail_rate = float(fail_rate)
-        self._clear()
-
-    def _clear(self) -> None:
-        self.K_good = None
-        self.counts = {"riccati_failures": 0, "riccati_failures_injected": 0}
-
-    def __getattr__(self, item):
-        return getattr(self.__dict__["inner"], item)
-
-    def reset(self) -> None:
-        """Reset the controller and the counters."""
-        self.inner.reset()
-        self._clear()
-
-    def applied(self, u) -> None:
-        """Forward what the actuators applied."""
-        self.inner.applied(u)
-
-    def step(self, t, x_hat, x_ref, dx_ref=None) -> np.ndarray:
-        """One control step; on a failure ``u = -K_good e`` (clipped when saturating)."""
-        c = self.inner
-        inject = self.rng.random() < self.fail_rate
-        if not hasattr(c, "K"):
-            return c.step(t, x_hat, x_ref, dx_ref)
-        if not inject or self.K_good is None:
-            try:
-                u = c.step(t, x_hat, x_ref, dx_ref)
-                if np.all(np.isfinite(u)):
-                    self.K_good = np.array(c.K, dtype=float)
-                    return u
-            except (RiccatiError, np.linalg.LinAlgError, FloatingPointError):
-                if self.K_good is None:
-                    raise RiccatiError(f"Riccati solve failed at t = {t:.4g} s before any "
-                                       "good gain existed; check Q, r, rho") from None
-            self.counts["riccati_failures"] += 1
-        else:
-            self.counts["riccati_failures_injected"] += 1
-        u = -self.K_good @ state_error(x_hat, x_ref)
-        mask = getattr(c, "wheel_mask", None)
-        if mask is not None:
-            u = u * mask
-        if getattr(c, "saturate", False):
-            lim = c.model.params.u_max
-            u = np.clip(u, -lim, lim)
-        c.applied(u)
-        return u
 
 
 # --------------------------------------------------------------------------- actuators
-#: Orthonormal basis of the wheel torques: longitudinal, lateral, yaw, internal.
-_B_LON = np.array([0.0, -1.0, 0.0, 1.0]) / math.sqrt(2.0)
-_B_LAT = np.array([1.0, 0.0, -1.0, 0.0]) / math.sqrt(2.0)
-_B_YAW = np.full(4, 0.5)
-
-
-def saturate_heading(u, limit: float) -> np.ndarray:
-    """Bring ``|u_i| <= limit`` keeping the yaw torque first, then the translation.
-
-    ``u`` is split into its yaw part ``a 1`` (``a = mean(u)``), its translational part
-    ``t`` (wheels 1, 3 against each other: lateral; 2, 4: longitudinal) and its internal
-    part ``n [1, -1, 1, -1]`` (wheels fighting each other: no force, no torque). The yaw
-    part is kept (if it alone exceeds the limit, it is scaled to the limit and the rest
-    dropped); the internal part is then chosen freely to make room, and the translation
-    is scaled by the largest ``s`` in [0, 1] that fits, so the direction of the force is
-    kept. A command that fits with some internal part is realised exactly (its body
-    wrench unchanged), one within the limit is returned unchanged.
-    """
-    u = np.asarray(u, dtype=float)
-    if np.all(np.abs(u) <= limit):
-        return u.copy()
-    a = float(u.mean())
-    if abs(a) >= limit:
-        return np.full(4, math.copysign(limit, a))
-    null = np.array([1.0, -1.0, 1.0, -1.0])
-    n0 = float(u @ null) / 4.0
-    t = u - a - n0 * null
-    # wheel i carries a + sign_i n + s t_i; the largest feasible s for a given n:
-    def s_of(n: float) -> float:
-        v = a + n * null
-        if np.any(np.abs(v) > limit):
-            return -1.0
-        room = limit - np.abs(v)
-        with np.errstate(divide="ignore"):
-            q = np.where(np.abs(t) > 0, room / np.abs(t), np.inf)
-        return float(q.min())
-
-    w = limit - abs(a)  # |a +- n| <= limit on this interval, where s_of is concave
-    lo, hi = -w, w  # golden-section search for the largest s
-    g = 0.5 * (math.sqrt(5.0) - 1.0)
-    for _ in range(60):
-        m1, m2 = hi - g * (hi - lo), lo + g * (hi - lo)
-        if s_of(m1) < s_of(m2):
-            lo = m1
-        else:
-            hi = m2
-    n_best = 0.5 * (lo + hi)
-    s_best = s_of(n_best)
-    if s_best >= 1.0:  # feasible exactly: the internal part closest to the commanded one
-        n0 = min(max(n0, -w), w)
-        lo, hi = n0, n_best
-        if s_of(n0) < 1.0:
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if s_of(mid) >= 1.0:
-                    hi = mid
-                else:
-                    lo = mid
-        else:
-            hi = n0
-        return np.clip(a + hi * null + t, -limit, limit)
-    return np.clip(a + n_best * null + max(s_best, 0.0) * t, -limit, limit)
 
 
 class ActuatorFaults:
