@@ -481,8 +481,8 @@ class HInfKalmanFilter(_KalmanBase):
         0.002`` (default) widens the steady-state standard deviations by about 5 %,
         ``0.003`` by 12-15 %, and from ``0.01`` the covariance runs up to the
         feasibility limit (estimates barely filtered). Scale ``theta`` with ``dt``.
-    backend : {"auto", "numba", "numpy"}
-        ``"auto"``: compiled kernels when numba is installed and the model is an
+    backend : {"auto", "c", "numpy"}
+        ``"auto"``: the compiled core when it is built and the model is an
         :class:`~omnihinf.model.OmniModel`, else NumPy (same results to rounding).
     on_infeasible : {"reduce", "raise"}
         What to do when ``inv(P^-) - theta W + C^T inv(R) C`` is not positive definite
