@@ -602,12 +602,31 @@ def montecarlo(path, robots, spread, seed, estimator, chunk, duration, params_fi
                 say(reuse_message(reused, total, f"{out}/", unit="robots"))
             if reused < total:
                 say(f"running {total - reused} robots in chunks of {chunk} ...")
+            clock[:] = [_time.perf_counter(), reused]
+
+        import time as _time
+
+        from .dist import dashboard_link
+
+        steps = round((duration or get_reference(path).duration) / 1e-3)
+        clock = [_time.perf_counter(), 0]
+
+        def step(k, n):
+            el = _time.perf_counter() - clock[0]
+            rate = (k - clock[1]) * steps / el if el > 0 else 0.0
+            prog.update(task, completed=k, total=n, description=f"montecarlo: {k}/{n} "
+                        f"robots, {rate:,.0f} robot-steps/s")
+
+        def on_client(client):
+            clock[0] = _time.perf_counter()  # the rate counts from the engine's start
+            if client is not None:
+                prog.console.print(f"on Dask (dashboard {dashboard_link(client)})",
+                                   markup=False, highlight=False, soft_wrap=True)
 
         s = monte_carlo(path, robots, spread, seed, out, chunk, duration=duration,
-                        estimator=estimator, nominal=nominal,
-                        progress=lambda k, n: prog.update(task, completed=k, total=n),
+                        estimator=estimator, nominal=nominal, progress=step,
                         fresh=fresh, on_start=started, workers=workers,
-                        scheduler=scheduler)
+                        scheduler=scheduler, on_client=on_client)
     pos, head = s["rmse_position_m"], s["rmse_heading_rad"]
     console.print(f"{s['robots']} robots, {s['diverged']} diverged; position RMSE "
                   f"median {pos['p50']:.3g} m, p99 {pos['p99']:.3g} m, max "

@@ -120,6 +120,7 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
                 dt: float = 1e-3, duration: float | None = None, estimator: str = "hinf",
                 nominal: RobotParams | None = None, scheduler: str | None = None,
                 workers: int | None = None,
+                on_client: Callable[[object], None] | None = None,
                 progress: Callable[[int, int], None] | None = None,
                 fresh: bool = False,
                 on_start: Callable[[int, int], None] | None = None) -> dict:
@@ -151,6 +152,8 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
         Run the chunks on a Dask scheduler (address) or on a local cluster of
         ``workers`` processes (:func:`omnihinf.dist.open_client`; default: here).
         The numbers do not depend on where or in which order chunks run.
+    on_client : callable, optional
+        ``on_client(client)`` once the engine is up (``None``: this process).
     progress : callable, optional
         ``progress(done_robots, robots)`` after each chunk.
     fresh : bool
@@ -206,6 +209,8 @@ def monte_carlo(path: str = "path3", robots: int = 1000, spread: float = 0.2,
         progress(done[0], robots)
     task = functools.partial(_chunk_task, path, nominal, seed, spread, dt, duration, estimator)
     with open_client(scheduler, workers) as client:
+        if on_client:
+            on_client(client)
         run_chunks(task, todo, client, write)
     ran = sum(hi - lo for _, lo, hi in todo)
     rows: list[list] = []
