@@ -137,3 +137,19 @@ def test_report_front_and_frontier():
                              "rmse_pos_median": 0, "energy_median": 0})
     fr = feasible_frontier(pd.DataFrame(rows), "spread", "delay", tol=1e-3)
     assert fr == {0: 0.2, 2: 0.0}
+
+
+def test_robot_toml_axis_sets_the_nominal_robot(tmp_path):
+    from omnihinf.params import RobotParams
+
+    heavy = tmp_path / "heavy.toml"
+    heavy.write_text(f"M = {RobotParams().M * 1.5}\n")
+    a = run_chunk(Chunk(0, Point(spread=0.0), 0, 1, 0, 1e-3, DUR))
+    b = run_chunk(Chunk(0, Point(spread=0.0, robot=str(heavy)), 0, 1, 0, 1e-3, DUR))
+    assert b["M"][0] == pytest.approx(1.5 * a["M"][0]) and b["robot"] == [str(heavy)]
+    assert b["rmse_x1"] != a["rmse_x1"]
+    pts = make_points(parse_grid([f"robot={heavy},{tmp_path / 'missing.toml'}"]))
+    from omnihinf.sweep import check_sweep
+
+    with pytest.raises(ConfigError, match="missing.toml"):
+        check_sweep(pts, tmp_path / "o", 1, 1, 0, 1e-3, DUR, "hinf")
