@@ -12,8 +12,8 @@ setup(
     ext_modules=[
         Extension(
             "omnihinf._core",
-            sources=[f"src/omnihinf/csrc/{name}" for name in CORE],
-            include_dirs=["src/omnihinf/csrc"],
+            sources=[f"src/omnihinf/core/csrc/{name}" for name in CORE],
+            include_dirs=["src/omnihinf/core/csrc"],
             optional=True,
         )
     ]

@@ -37,18 +37,25 @@ def cold_start(numba_venv: str | None = None) -> dict:
         first = _timed([str(exe), "simulate", "--path", "path1"], cwd=d)
         second = _timed([str(exe), "simulate", "--path", "path1"], cwd=d)
         repro = _timed([str(exe), "reproduce", "--out", str(d / "results")], cwd=d)
-        out = {"install": "pip install .", "install_s": install, "first_simulate_s": first,
-               "second_simulate_s": second, "first_reproduce_s": repro,
-               "command": "python benchmarks/cold_start.py"}
+        out = {
+            "install": "pip install .",
+            "install_s": install,
+            "first_simulate_s": first,
+            "second_simulate_s": second,
+            "first_reproduce_s": repro,
+            "command": "python benchmarks/cold_start.py",
+        }
     if numba_venv:
         v = Path(numba_venv)
         for f in v.glob("lib/python*/site-packages/omnihinf/__pycache__/*.nb[ic]"):
             f.unlink()
         with tempfile.TemporaryDirectory() as tmp:
-            out["numba_first_simulate_s"] = _timed([str(v / "bin" / "omnihinf"), "simulate",
-                                                    "--path", "path1"], cwd=tmp)
-            out["numba_second_simulate_s"] = _timed([str(v / "bin" / "omnihinf"), "simulate",
-                                                     "--path", "path1"], cwd=tmp)
+            out["numba_first_simulate_s"] = _timed(
+                [str(v / "bin" / "omnihinf"), "simulate", "--path", "path1"], cwd=tmp
+            )
+            out["numba_second_simulate_s"] = _timed(
+                [str(v / "bin" / "omnihinf"), "simulate", "--path", "path1"], cwd=tmp
+            )
     return out
 
 

@@ -44,108 +44,188 @@ def render() -> str:
         cs = b["controller_step_in_loop_us"] or {}
         fc = b.get("filter_in_c_us") or {}
         rows = [
-            ("C controller step in the loop, 20 s run: median / p99 / max (us)",
-             f"{_f(cs.get('median'))} / {_f(cs.get('p99'))} / {_f(cs.get('max'))}",
-             "median <= 2, p99 <= 1.5x, max <= 5x median"),
-            ("p99 / median, max / median",
-             f"{_f(b.get('controller_step_in_loop_p99_over_median'))}, "
-             f"{_f(b.get('controller_step_in_loop_max_over_median'))}", "<= 1.5, <= 5"),
-            ("controller step called from Python: median / p99 (us)",
-             f"{_f(b['controller_step_us']['median'])} / {_f(b['controller_step_us']['p99'])}",
-             "<= 3"),
-            ("controller vs scipy's ARE per step",
-             f"{_f(b['controller_speedup_vs_scipy'], '.0f')}x", ""),
-            ("H-inf KF update + predict, timed in C: median / p99 (us)",
-             f"{_f(fc.get('median'))} / {_f(fc.get('p99'))}", "<= 1.5"),
-            ("filterpy HInfinityFilter / our filter in C",
-             f"{_f(b.get('filter_in_c_speedup_vs_filterpy'), '.1f')}x", ">= 10x"),
-            ("H-inf KF update() + predict(), public API (us)",
-             _f((b.get("filter_api_step_us") or {}).get("median")), ""),
-            ("closed loop, RK4 plant + controller + H-inf KF, 1 ms (x real time)",
-             _f(b["realtime_factor"], ".0f"), ">= 300"),
-            ("closed loop without the filter (x real time)",
-             _f(b["realtime_factor_no_filter"], ".0f"), ""),
-            ("simulate_batch, plant + controller, 2 threads (robot-steps/s)",
-             _f(b["batch_robot_steps_per_s"], ".3g"), ">= 2e6"),
-            ("simulate_batch with sensor + H-inf KF (robot-steps/s)",
-             _f(b["batch_with_filter_robot_steps_per_s"], ".3g"), ""),
+            (
+                "C controller step in the loop, 20 s run: median / p99 / max (us)",
+                f"{_f(cs.get('median'))} / {_f(cs.get('p99'))} / {_f(cs.get('max'))}",
+                "median <= 2, p99 <= 1.5x, max <= 5x median",
+            ),
+            (
+                "p99 / median, max / median",
+                f"{_f(b.get('controller_step_in_loop_p99_over_median'))}, "
+                f"{_f(b.get('controller_step_in_loop_max_over_median'))}",
+                "<= 1.5, <= 5",
+            ),
+            (
+                "controller step called from Python: median / p99 (us)",
+                f"{_f(b['controller_step_us']['median'])} / {_f(b['controller_step_us']['p99'])}",
+                "<= 3",
+            ),
+            (
+                "controller vs scipy's ARE per step",
+                f"{_f(b['controller_speedup_vs_scipy'], '.0f')}x",
+                "",
+            ),
+            (
+                "H-inf KF update + predict, timed in C: median / p99 (us)",
+                f"{_f(fc.get('median'))} / {_f(fc.get('p99'))}",
+                "<= 1.5",
+            ),
+            (
+                "filterpy HInfinityFilter / our filter in C",
+                f"{_f(b.get('filter_in_c_speedup_vs_filterpy'), '.1f')}x",
+                ">= 10x",
+            ),
+            (
+                "H-inf KF update() + predict(), public API (us)",
+                _f((b.get("filter_api_step_us") or {}).get("median")),
+                "",
+            ),
+            (
+                "closed loop, RK4 plant + controller + H-inf KF, 1 ms (x real time)",
+                _f(b["realtime_factor"], ".0f"),
+                ">= 300",
+            ),
+            (
+                "closed loop without the filter (x real time)",
+                _f(b["realtime_factor_no_filter"], ".0f"),
+                "",
+            ),
+            (
+                "simulate_batch, plant + controller, 2 threads (robot-steps/s)",
+                _f(b["batch_robot_steps_per_s"], ".3g"),
+                ">= 2e6",
+            ),
+            (
+                "simulate_batch with sensor + H-inf KF (robot-steps/s)",
+                _f(b["batch_with_filter_robot_steps_per_s"], ".3g"),
+                "",
+            ),
         ]
-        out += [f"`{b.get('command', 'omnihinf bench --json')}` "
-                f"({b['environment']['cpus']} CPUs, Python {b['environment']['python']}):", "",
-                "| measure | this release | target |", "|---|---|---|"]
+        out += [
+            f"`{b.get('command', 'omnihinf bench --json')}` "
+            f"({b['environment']['cpus']} CPUs, Python {b['environment']['python']}):",
+            "",
+            "| measure | this release | target |",
+            "|---|---|---|",
+        ]
         out += [f"| {a} | {v} | {t} |" for a, v, t in rows]
         anch = b.get("reference_anchors", {})
         if anch:
-            s = ", ".join(f"{k.replace('_', ' ')} {_f(v.get('slowdown'))}x"
-                          for k, v in anch.items() if v.get("slowdown"))
-            out += ["", f"Machine speed during the run against the reference anchors: {s} "
-                    "(above 1: slower than the anchor machine)."]
+            s = ", ".join(
+                f"{k.replace('_', ' ')} {_f(v.get('slowdown'))}x"
+                for k, v in anch.items()
+                if v.get("slowdown")
+            )
+            out += [
+                "",
+                f"Machine speed during the run against the reference anchors: {s} "
+                "(above 1: slower than the anchor machine).",
+            ]
     if emb:
         cg, arm = emb.get("callgrind", {}), emb.get("cortex_m4", {})
-        out += ["", "Embedded (`python benchmarks/embedded.py`):", "",
-                "| measure | value | target |", "|---|---|---|",
-                f"| instructions per controller step (callgrind, {cg.get('compiler', '?')}, "
-                f"-O2, mean of {cg.get('steps', '?')} steps) | "
-                f"{_f(cg.get('controller_step_instructions_per_call'), '.0f')} | <= 20,000 |",
-                f"| instructions per filter update + predict | "
-                f"{_f(cg.get('filter_update_predict_instructions_per_call'), '.0f')} | |"]
+        out += [
+            "",
+            "Embedded (`python benchmarks/embedded.py`):",
+            "",
+            "| measure | value | target |",
+            "|---|---|---|",
+            f"| instructions per controller step (callgrind, {cg.get('compiler', '?')}, "
+            f"-O2, mean of {cg.get('steps', '?')} steps) | "
+            f"{_f(cg.get('controller_step_instructions_per_call'), '.0f')} | <= 20,000 |",
+            f"| instructions per filter update + predict | "
+            f"{_f(cg.get('filter_update_predict_instructions_per_call'), '.0f')} | |",
+        ]
         if "text_bytes" in arm:
-            out += [f"| Cortex-M4F float32 library: code (.text) | {arm['text_bytes']} B | |",
-                    f"| worst-case stack of one controller step | "
-                    f"{arm['step_stack_bytes']} B | |",
-                    f"| worst-case stack of filter update / predict | "
-                    f"{arm['filter_update_stack_bytes']} / {arm['filter_predict_stack_bytes']}"
-                    " B | |"]
-            out += ["", f"({arm['compiler']}; the stack is the largest sum of GCC's "
-                    "`-fcallgraph-info=su` frames along a call chain.)"]
+            out += [
+                f"| Cortex-M4F float32 library: code (.text) | {arm['text_bytes']} B | |",
+                f"| worst-case stack of one controller step | {arm['step_stack_bytes']} B | |",
+                f"| worst-case stack of filter update / predict | "
+                f"{arm['filter_update_stack_bytes']} / {arm['filter_predict_stack_bytes']}"
+                " B | |",
+            ]
+            out += [
+                "",
+                f"({arm['compiler']}; the stack is the largest sum of GCC's "
+                "`-fcallgraph-info=su` frames along a call chain.)",
+            ]
     if soak:
-        out += ["", f"One simulated hour (`python benchmarks/soak.py`, "
-                f"{int(soak['steps'])} steps of estimation-based control with sensor noise, "
-                f"a path that keeps turning): {int(soak['errors'])} error statuses, "
-                f"{int(soak['not_posdef'])} checks where a covariance or Riccati solution was "
-                f"not positive definite, {int(soak['nonfinite'])} non-finite torques or states, "
-                f"resident memory {int(soak['rss_start_kb'])} kB after the first second and "
-                f"{int(soak['rss_end_kb'])} kB at the end, "
-                f"{_f(soak['realtime_factor'], '.0f')}x real time."]
+        out += [
+            "",
+            f"One simulated hour (`python benchmarks/soak.py`, "
+            f"{int(soak['steps'])} steps of estimation-based control with sensor noise, "
+            f"a path that keeps turning): {int(soak['errors'])} error statuses, "
+            f"{int(soak['not_posdef'])} checks where a covariance or Riccati solution was "
+            f"not positive definite, {int(soak['nonfinite'])} non-finite torques or states, "
+            f"resident memory {int(soak['rss_start_kb'])} kB after the first second and "
+            f"{int(soak['rss_end_kb'])} kB at the end, "
+            f"{_f(soak['realtime_factor'], '.0f')}x real time.",
+        ]
     if cold:
-        out += ["", f"Cold start (`python benchmarks/cold_start.py`: a fresh clone and venv, "
-                f"`{cold['install']}`): first `omnihinf simulate --path path1` "
-                f"{_f(cold['first_simulate_s'], '.1f')} s (target <= 3 s), second "
-                f"{_f(cold['second_simulate_s'], '.1f')} s; first `omnihinf reproduce` "
-                f"{_f(cold['first_reproduce_s'], '.1f')} s (target <= 20 s); the install "
-                f"itself {_f(cold['install_s'], '.0f')} s."]
+        out += [
+            "",
+            f"Cold start (`python benchmarks/cold_start.py`: a fresh clone and venv, "
+            f"`{cold['install']}`): first `omnihinf simulate --path path1` "
+            f"{_f(cold['first_simulate_s'], '.1f')} s (target <= 3 s), second "
+            f"{_f(cold['second_simulate_s'], '.1f')} s; first `omnihinf reproduce` "
+            f"{_f(cold['first_reproduce_s'], '.1f')} s (target <= 20 s); the install "
+            f"itself {_f(cold['install_s'], '.0f')} s.",
+        ]
     if b and old:
-        out += ["", "Side by side with the previous release (numba kernels), both installed "
-                "and run at the same time, one per core:", "",
-                "| measure | numba (previous) | C core (this) |", "|---|---|---|"]
+        out += [
+            "",
+            "Side by side with the previous release (numba kernels), both installed "
+            "and run at the same time, one per core:",
+            "",
+            "| measure | numba (previous) | C core (this) |",
+            "|---|---|---|",
+        ]
         pairs = [
-            ("controller step from Python, median (us)",
-             old["controller_step_us"]["median"], b["controller_step_us"]["median"]),
-            ("controller step inside the loop, median (us)",
-             (old.get("controller_step_in_loop_us") or {}).get("median"),
-             (b.get("controller_step_in_loop_us") or {}).get("median")),
-            ("H-inf KF update+predict, one call per period (us)",
-             (old.get("filter_step_us") or {}).get("median"),
-             (b.get("filter_step_us") or {}).get("median")),
-            ("H-inf KF public API (us)", (old.get("filter_api_step_us") or {}).get("median"),
-             (b.get("filter_api_step_us") or {}).get("median")),
-            ("closed loop with filter (x real time)", old["realtime_factor"],
-             b["realtime_factor"]),
-            ("closed loop without filter (x real time)", old["realtime_factor_no_filter"],
-             b["realtime_factor_no_filter"]),
-            ("batch, plant + controller (robot-steps/s)", old["batch_robot_steps_per_s"],
-             b["batch_robot_steps_per_s"]),
-            ("batch with filter (robot-steps/s)",
-             old["batch_with_filter_robot_steps_per_s"],
-             b["batch_with_filter_robot_steps_per_s"]),
+            (
+                "controller step from Python, median (us)",
+                old["controller_step_us"]["median"],
+                b["controller_step_us"]["median"],
+            ),
+            (
+                "controller step inside the loop, median (us)",
+                (old.get("controller_step_in_loop_us") or {}).get("median"),
+                (b.get("controller_step_in_loop_us") or {}).get("median"),
+            ),
+            (
+                "H-inf KF update+predict, one call per period (us)",
+                (old.get("filter_step_us") or {}).get("median"),
+                (b.get("filter_step_us") or {}).get("median"),
+            ),
+            (
+                "H-inf KF public API (us)",
+                (old.get("filter_api_step_us") or {}).get("median"),
+                (b.get("filter_api_step_us") or {}).get("median"),
+            ),
+            ("closed loop with filter (x real time)", old["realtime_factor"], b["realtime_factor"]),
+            (
+                "closed loop without filter (x real time)",
+                old["realtime_factor_no_filter"],
+                b["realtime_factor_no_filter"],
+            ),
+            (
+                "batch, plant + controller (robot-steps/s)",
+                old["batch_robot_steps_per_s"],
+                b["batch_robot_steps_per_s"],
+            ),
+            (
+                "batch with filter (robot-steps/s)",
+                old["batch_with_filter_robot_steps_per_s"],
+                b["batch_with_filter_robot_steps_per_s"],
+            ),
         ]
         for name, a, c in pairs:
             fmt = ".3g" if "robot-steps" in name else (".0f" if "real time" in name else ".2f")
             out.append(f"| {name} | {_f(a, fmt)} | {_f(c, fmt)} |")
         if cold and cold.get("numba_first_simulate_s"):
-            out.append(f"| first `omnihinf simulate --path path1` after install (s) | "
-                       f"{_f(cold['numba_first_simulate_s'], '.1f')} | "
-                       f"{_f(cold['first_simulate_s'], '.1f')} |")
+            out.append(
+                f"| first `omnihinf simulate --path path1` after install (s) | "
+                f"{_f(cold['numba_first_simulate_s'], '.1f')} | "
+                f"{_f(cold['first_simulate_s'], '.1f')} |"
+            )
     return "\n".join(out) + "\n"
 
 

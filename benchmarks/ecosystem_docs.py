@@ -26,8 +26,8 @@ PATHS = [f"path{i}" for i in range(1, 7)]
 
 
 def run_certificates(every: int) -> None:
-    from omnihinf.certify import certify, report_lines, write
-    from omnihinf.experiments import RunConfig
+    from omnihinf.sim.experiment import RunConfig
+    from omnihinf.studies.certify import certify, report_lines, write
 
     for p in PATHS:
         cert = certify(RunConfig(path=p), every=every)
@@ -36,21 +36,28 @@ def run_certificates(every: int) -> None:
 
 
 def certify_table() -> str:
-    lines = ["| path | samples | rho | worst gamma/rho (t) | min margin (1/s) | "
-             "max ZOH spectral radius | plant loop: worst gamma/rho, min margin | claim |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| path | samples | rho | worst gamma/rho (t) | min margin (1/s) | "
+        "max ZOH spectral radius | plant loop: worst gamma/rho, min margin | claim |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for p in PATHS:
         f = RESULTS / "certify" / p / "certificate.json"
         if not f.exists():
             continue
         s = json.loads(f.read_text())
         w, wp = s["worst"], s["worst_plant"]
-        claim = "holds" if s["holds"] and s["holds_plant"] else \
-            f"FAILS at {s['fails_at'] or s['fails_plant_at']}"
-        lines.append(f"| {p} | {s['samples']} | {s['rho']:.4f} | {w['gamma_over_rho']:.6f} "
-                     f"({w['t']:.1f} s) | {s['min_margin']:.2f} | "
-                     f"{s['max_spectral_radius']:.6f} | {wp['gamma_plant_over_rho']:.6f}, "
-                     f"{s['min_margin_plant']:.2f} | {claim} |")
+        claim = (
+            "holds"
+            if s["holds"] and s["holds_plant"]
+            else f"FAILS at {s['fails_at'] or s['fails_plant_at']}"
+        )
+        lines.append(
+            f"| {p} | {s['samples']} | {s['rho']:.4f} | {w['gamma_over_rho']:.6f} "
+            f"({w['t']:.1f} s) | {s['min_margin']:.2f} | "
+            f"{s['max_spectral_radius']:.6f} | {wp['gamma_plant_over_rho']:.6f}, "
+            f"{s['min_margin_plant']:.2f} | {claim} |"
+        )
     return "\n".join(lines)
 
 
@@ -59,13 +66,19 @@ def bench_table() -> str:
     if not f.exists():
         return "(not measured yet)"
     b = json.loads(f.read_text())
-    lines = ["| copies N | vector env (env-steps/s) | SyncVectorEnv (env-steps/s) | ratio |",
-             "|---|---|---|---|"]
+    lines = [
+        "| copies N | vector env (env-steps/s) | SyncVectorEnv (env-steps/s) | ratio |",
+        "|---|---|---|---|",
+    ]
     for r in b["rows"]:
-        lines.append(f"| {r['copies']} | {r['vector_steps_per_s']:.0f} | "
-                     f"{r['sync_steps_per_s']:.0f} | {r['ratio']:.2f} |")
-    lines.append(f"\n(median of {b['rounds']} alternating rounds of "
-                 f"{b['seconds_per_round']:g} s each; Python {b['python']}, {b['machine']})")
+        lines.append(
+            f"| {r['copies']} | {r['vector_steps_per_s']:.0f} | "
+            f"{r['sync_steps_per_s']:.0f} | {r['ratio']:.2f} |"
+        )
+    lines.append(
+        f"\n(median of {b['rounds']} alternating rounds of "
+        f"{b['seconds_per_round']:g} s each; Python {b['python']}, {b['machine']})"
+    )
     return "\n".join(lines)
 
 
@@ -89,9 +102,16 @@ def main() -> None:
     if args.run:
         run_certificates(args.every)
     if args.bench:
-        subprocess.check_call([sys.executable, str(ROOT / "benchmarks" / "gym_vector.py"),
-                               "--copies", "16,64,256,1024", "--json",
-                               str(RESULTS / "gym_vector.json")])
+        subprocess.check_call(
+            [
+                sys.executable,
+                str(ROOT / "benchmarks" / "gym_vector.py"),
+                "--copies",
+                "16,64,256,1024",
+                "--json",
+                str(RESULTS / "gym_vector.json"),
+            ]
+        )
     render()
 
 

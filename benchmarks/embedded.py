@@ -23,12 +23,24 @@ import sys
 import tempfile
 from pathlib import Path
 
-from omnihinf.codegen import generate
+from omnihinf.core.codegen import generate
 
 LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
-ARM_FLAGS = ["-std=c99", "-O2", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard",
-             "-mfpu=fpv4-sp-d16", "-Wall", "-Wextra", "-Werror", "-pedantic",
-             "-ffunction-sections", "-fstack-usage", "-fcallgraph-info=su"]
+ARM_FLAGS = [
+    "-std=c99",
+    "-O2",
+    "-mcpu=cortex-m4",
+    "-mthumb",
+    "-mfloat-abi=hard",
+    "-mfpu=fpv4-sp-d16",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-pedantic",
+    "-ffunction-sections",
+    "-fstack-usage",
+    "-fcallgraph-info=su",
+]
 STEPS = 20000  # the example's 20 s at 1 ms
 
 
@@ -42,8 +54,7 @@ def _callgraph(folder: Path) -> tuple[dict, dict]:
             m = re.search(r"(\d+) bytes \((static|dynamic|bounded)", label)
             name = title.split(":")[-1]
             frames[name] = max(frames.get(name, 0), int(m.group(1)) if m else 0)
-        for src, dst in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"',
-                                   text):
+        for src, dst in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
             edges.setdefault(src.split(":")[-1], set()).add(dst.split(":")[-1])
     return frames, edges
 
@@ -71,24 +82,34 @@ def arm_report(folder: Path) -> dict:
         return {"reason": "arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi)"}
     folder = Path(folder)
     generate(folder, float32=True)
-    r = subprocess.run([arm, *ARM_FLAGS, "-c", *LIB_SRC], cwd=folder, capture_output=True,
-                       text=True)
+    r = subprocess.run(
+        [arm, *ARM_FLAGS, "-c", *LIB_SRC], cwd=folder, capture_output=True, text=True
+    )
     if r.returncode or r.stderr.strip():
         raise RuntimeError(f"arm-none-eabi-gcc failed or warned:\n{r.stderr}")
-    size = subprocess.run([shutil.which("arm-none-eabi-size") or "arm-none-eabi-size",
-                           *[s.replace(".c", ".o") for s in LIB_SRC]], cwd=folder,
-                          capture_output=True, text=True, check=True)
+    size = subprocess.run(
+        [
+            shutil.which("arm-none-eabi-size") or "arm-none-eabi-size",
+            *[s.replace(".c", ".o") for s in LIB_SRC],
+        ],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     text = sum(int(line.split()[0]) for line in size.stdout.splitlines()[1:])
-    data = sum(int(line.split()[1]) + int(line.split()[2])
-               for line in size.stdout.splitlines()[1:])
+    data = sum(int(line.split()[1]) + int(line.split()[2]) for line in size.stdout.splitlines()[1:])
     frames, edges = _callgraph(folder)
     version = subprocess.run([arm, "--version"], capture_output=True, text=True).stdout
-    return {"compiler": version.splitlines()[0], "flags": " ".join(ARM_FLAGS),
-            "text_bytes": text, "data_bss_bytes": data,
-            "step_stack_bytes": worst_stack("omnihinf_ctrl_step", frames, edges),
-            "filter_update_stack_bytes": worst_stack("omnihinf_filter_update", frames, edges),
-            "filter_predict_stack_bytes": worst_stack("omnihinf_filter_predict", frames,
-                                                      edges)}
+    return {
+        "compiler": version.splitlines()[0],
+        "flags": " ".join(ARM_FLAGS),
+        "text_bytes": text,
+        "data_bss_bytes": data,
+        "step_stack_bytes": worst_stack("omnihinf_ctrl_step", frames, edges),
+        "filter_update_stack_bytes": worst_stack("omnihinf_filter_update", frames, edges),
+        "filter_predict_stack_bytes": worst_stack("omnihinf_filter_predict", frames, edges),
+    }
 
 
 def callgrind_report(folder: Path) -> dict:
@@ -98,14 +119,19 @@ def callgrind_report(folder: Path) -> dict:
         return {"reason": "valgrind or a C compiler is not installed"}
     folder = Path(folder)
     generate(folder)
-    subprocess.run(["make", "-C", str(folder), f"CC={cc}", "example"], check=True,
-                   capture_output=True)
-    out = {"compiler": subprocess.run([cc, "--version"], capture_output=True,
-                                      text=True).stdout.splitlines()[0],
-           "steps": STEPS}
-    for key, fns in (("controller_step", ["omnihinf_ctrl_step"]),
-                     ("filter_update_predict", ["omnihinf_filter_update",
-                                                "omnihinf_filter_predict"])):
+    subprocess.run(
+        ["make", "-C", str(folder), f"CC={cc}", "example"], check=True, capture_output=True
+    )
+    out = {
+        "compiler": subprocess.run(
+            [cc, "--version"], capture_output=True, text=True
+        ).stdout.splitlines()[0],
+        "steps": STEPS,
+    }
+    for key, fns in (
+        ("controller_step", ["omnihinf_ctrl_step"]),
+        ("filter_update_predict", ["omnihinf_filter_update", "omnihinf_filter_predict"]),
+    ):
         cg = folder / f"callgrind.{key}.out"
         cmd = [vg, "--tool=callgrind", f"--callgrind-out-file={cg}"]
         cmd += [f"--toggle-collect={f}" for f in fns] + ["./example"]
@@ -123,8 +149,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
-        doc = {"callgrind": callgrind_report(Path(tmp) / "host"),
-               "cortex_m4": arm_report(Path(tmp) / "arm")}
+        doc = {
+            "callgrind": callgrind_report(Path(tmp) / "host"),
+            "cortex_m4": arm_report(Path(tmp) / "arm"),
+        }
     print(json.dumps(doc, indent=2))
     if a.json:
         Path(a.json).write_text(json.dumps(doc, indent=2) + "\n")

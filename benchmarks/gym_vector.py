@@ -38,8 +38,13 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    out = {"python": platform.python_version(), "machine": platform.machine(),
-           "seconds_per_round": args.seconds, "rounds": args.rounds, "rows": []}
+    out = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "seconds_per_round": args.seconds,
+        "rounds": args.rounds,
+        "rows": [],
+    }
     for n in (int(c) for c in args.copies.split(",")):
         vec = gymnasium.make_vec(og.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
         sync = gymnasium.make_vec(og.ENV_ID, num_envs=n, vectorization_mode="sync")
@@ -47,12 +52,17 @@ def main() -> None:
         for _ in range(args.rounds):
             rv.append(rate(vec, n, args.seconds, rng))
             rs.append(rate(sync, n, args.seconds, rng))
-        row = {"copies": n, "vector_steps_per_s": float(np.median(rv)),
-               "sync_steps_per_s": float(np.median(rs))}
+        row = {
+            "copies": n,
+            "vector_steps_per_s": float(np.median(rv)),
+            "sync_steps_per_s": float(np.median(rs)),
+        }
         row["ratio"] = row["vector_steps_per_s"] / row["sync_steps_per_s"]
         out["rows"].append(row)
-        print(f"N={n:5d}  vector {row['vector_steps_per_s']:10.0f}/s  sync "
-              f"{row['sync_steps_per_s']:10.0f}/s  ratio {row['ratio']:.2f}")
+        print(
+            f"N={n:5d}  vector {row['vector_steps_per_s']:10.0f}/s  sync "
+            f"{row['sync_steps_per_s']:10.0f}/s  ratio {row['ratio']:.2f}"
+        )
         vec.close()
         sync.close()
     if args.json:

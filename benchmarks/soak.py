@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from omnihinf.codegen import generate
+from omnihinf.core.codegen import generate
 
 HERE = Path(__file__).parent
 LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
@@ -32,14 +32,30 @@ def soak(steps: int = 3_600_000, float32: bool = False) -> dict:
         d = Path(tmp)
         generate(d, float32=float32)
         shutil.copy(HERE / "c" / "soak_main.c", d / "soak_main.c")
-        subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-o", "soak",
-                        "soak_main.c", *LIB_SRC, "-lm"], cwd=d, check=True)
+        subprocess.run(
+            [
+                cc,
+                "-std=c99",
+                "-O2",
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-o",
+                "soak",
+                "soak_main.c",
+                *LIB_SRC,
+                "-lm",
+            ],
+            cwd=d,
+            check=True,
+        )
         t0 = time.perf_counter()
         r = subprocess.run([str(d / "soak"), str(steps)], capture_output=True, text=True)
         wall = time.perf_counter() - t0
     out = {k: float(v) for k, v in (line.split() for line in r.stdout.splitlines())}
-    out.update(exit_code=r.returncode, wall_s=wall, float32=float32,
-               realtime_factor=steps * 1e-3 / wall)
+    out.update(
+        exit_code=r.returncode, wall_s=wall, float32=float32, realtime_factor=steps * 1e-3 / wall
+    )
     return out
 
 

@@ -26,15 +26,13 @@ FIGS = ROOT / "docs" / "figures"
 PATHS = "path1,path2,path3,path4,path5,path6"
 TOL = 1e-3  # m, p90 position RMSE
 STUDIES = {
-    "spread": dict(grid=["spread=0,0.1,0.2,0.3,0.4,0.5,0.6", f"path={PATHS}"], robots=40,
-                   chunk=20),
-    "delay": dict(grid=["delay=0,2,5,10", "spread=0.2,0.3", f"path={PATHS}"], robots=4,
-                  chunk=4),
+    "spread": dict(grid=["spread=0,0.1,0.2,0.3,0.4,0.5,0.6", f"path={PATHS}"], robots=40, chunk=20),
+    "delay": dict(grid=["delay=0,2,5,10", "spread=0.2,0.3", f"path={PATHS}"], robots=4, chunk=4),
 }
 
 
 def run(work: Path, workers: int | None) -> None:
-    from omnihinf.sweep import make_points, parse_grid, run_sweep
+    from omnihinf.studies.sweep import make_points, parse_grid, run_sweep
 
     DATA.mkdir(parents=True, exist_ok=True)
     for name, s in STUDIES.items():
@@ -42,11 +40,17 @@ def run(work: Path, workers: int | None) -> None:
         out = work / name
 
         def progress(i, name=name):
-            print(f"\r{name}: {i['chunks_done']}/{i['chunks_total']} chunks", end="",
-                  flush=True)
+            print(f"\r{name}: {i['chunks_done']}/{i['chunks_total']} chunks", end="", flush=True)
 
-        summary = run_sweep(pts, out, robots=s["robots"], chunk=s["chunk"], seed=0,
-                            workers=workers, progress=progress)
+        summary = run_sweep(
+            pts,
+            out,
+            robots=s["robots"],
+            chunk=s["chunk"],
+            seed=0,
+            workers=workers,
+            progress=progress,
+        )
         print()
         (DATA / f"{name}.csv").write_text(summary.to_csv(index=False))
         settings = json.loads((out / "settings.json").read_text())
@@ -58,30 +62,35 @@ def answer() -> dict:
     """The study's answer from the stored summaries (also checked by the tests)."""
     import pandas as pd
 
-    from omnihinf.sweep_report import feasible_frontier, worst_case
+    from omnihinf.studies.sweep_report import feasible_frontier, worst_case
 
     sp = pd.read_csv(DATA / "spread.csv")
     de = pd.read_csv(DATA / "delay.csv")
     wc = worst_case(sp, ["spread"])
     largest_spread = feasible_frontier(sp, "spread", "delay", TOL)[0]
     largest_delay = feasible_frontier(de, "delay", "spread", TOL)
-    return {"largest_spread_delay0": largest_spread,
-            "largest_delay_by_spread": {float(k): v for k, v in largest_delay.items()},
-            "p90_worst_path_by_spread": {float(r.spread): float(r.rmse_pos_p90)
-                                         for r in wc.itertuples()},
-            "diverged_by_spread": {float(r.spread): int(r.diverged) for r in wc.itertuples()}}
+    return {
+        "largest_spread_delay0": largest_spread,
+        "largest_delay_by_spread": {float(k): v for k, v in largest_delay.items()},
+        "p90_worst_path_by_spread": {
+            float(r.spread): float(r.rmse_pos_p90) for r in wc.itertuples()
+        },
+        "diverged_by_spread": {float(r.spread): int(r.diverged) for r in wc.itertuples()},
+    }
 
 
 def figures() -> list[Path]:
     import pandas as pd
 
-    from omnihinf.sweep_report import plot_map
+    from omnihinf.studies.sweep_report import plot_map
 
     FIGS.mkdir(parents=True, exist_ok=True)
     sp = pd.read_csv(DATA / "spread.csv")
     de = pd.read_csv(DATA / "delay.csv")
-    out = [plot_map(sp, "spread", "path", FIGS / "studies_spread_path.png", TOL),
-           plot_map(de, "delay", "spread", FIGS / "studies_delay_spread.png", TOL)]
+    out = [
+        plot_map(sp, "spread", "path", FIGS / "studies_spread_path.png", TOL),
+        plot_map(de, "delay", "spread", FIGS / "studies_delay_spread.png", TOL),
+    ]
     import matplotlib
 
     matplotlib.use("Agg")

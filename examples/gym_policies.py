@@ -29,8 +29,12 @@ def evaluate(env, policy, seed: int) -> dict:
             break
         errs.append(info["error"])
     e = np.array(errs)
-    return {"return": ret, "steps": steps, "terminated": term,
-            "rmse_pos": float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 2] ** 2)))}
+    return {
+        "return": ret,
+        "steps": steps,
+        "terminated": term,
+        "rmse_pos": float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 2] ** 2))),
+    }
 
 
 def main() -> None:
@@ -41,19 +45,28 @@ def main() -> None:
     ap.add_argument("--randomize", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    print(f"{'path':8s} {'policy':7s} {'return':>12s} {'steps':>6s} {'ended':>10s} "
-          f"{'pos RMSE (m)':>13s}")
+    print(
+        f"{'path':8s} {'policy':7s} {'return':>12s} {'steps':>6s} {'ended':>10s} "
+        f"{'pos RMSE (m)':>13s}"
+    )
     for path in args.paths.split(","):
-        env = gymnasium.make(og.ENV_ID, path=path, duration=args.duration,
-                             estimator=args.estimator, randomize=args.randomize)
+        env = gymnasium.make(
+            og.ENV_ID,
+            path=path,
+            duration=args.duration,
+            estimator=args.estimator,
+            randomize=args.randomize,
+        )
         env.action_space.seed(args.seed)
         space = env.action_space
         policies = {"hinf": og.HInfPolicy(env), "random": lambda _obs, s=space: s.sample()}
         for name, pol in policies.items():
             m = evaluate(env, pol, args.seed)
             ended = "terminated" if m["terminated"] else "truncated"
-            print(f"{path:8s} {name:7s} {m['return']:12.4e} {m['steps']:6d} {ended:>10s} "
-                  f"{m['rmse_pos']:13.3e}")
+            print(
+                f"{path:8s} {name:7s} {m['return']:12.4e} {m['steps']:6d} {ended:>10s} "
+                f"{m['rmse_pos']:13.3e}"
+            )
         env.close()
 
 

@@ -24,15 +24,20 @@ FIG = ROOT / "docs" / "figures"
 def compute() -> None:
     from omnihinf import RunConfig, plan, run
     from omnihinf.io import atomic_write_json, atomic_write_text
-    from omnihinf.metrics import compute_metrics
+    from omnihinf.sim.metrics import compute_metrics
 
     pl = plan(ROUTE, name="route10")
     pl.to_csv(RES / "route10_plan.csv")
     pr = pl.profiles(dt=0.01)
     rows = ["t,speed,yaw_rate,u1,u2,u3,u4," + ",".join(k.replace(" ", "_") for k in pr["ratios"])]
     for k in range(len(pr["t"])):
-        vals = [pr["t"][k], np.hypot(*pr["dq"][k, :2]), pr["dq"][k, 2], *pr["u"][k],
-                *(r[k] for r in pr["ratios"].values())]
+        vals = [
+            pr["t"][k],
+            np.hypot(*pr["dq"][k, :2]),
+            pr["dq"][k, 2],
+            *pr["u"][k],
+            *(r[k] for r in pr["ratios"].values()),
+        ]
         rows.append(",".join(f"{v:.9g}" for v in vals))
     atomic_write_text(RES / "profiles.csv", "\n".join(rows) + "\n")
     out = {"plan": pl.summary(), "runs": {}}
@@ -41,10 +46,12 @@ def compute() -> None:
         m = compute_metrics(res)
         e = res.x[:, [0, 2]] - res.x_ref[:, [0, 2]]
         key = "feedforward" if ff else "feedback_only"
-        out["runs"][key] = {"position_rmse": float(np.sqrt(np.mean(np.sum(e**2, axis=1)))),
-                            "heading_rmse": m["rmse"]["x5"],
-                            "peak_torque_ratio": m["peak_torque"] / res.u_max,
-                            "saturation_time": m["saturation_time"]}
+        out["runs"][key] = {
+            "position_rmse": float(np.sqrt(np.mean(np.sum(e**2, axis=1)))),
+            "heading_rmse": m["rmse"]["x5"],
+            "peak_torque_ratio": m["peak_torque"] / res.u_max,
+            "saturation_time": m["saturation_time"],
+        }
         if ff:
             step = 10
             track = ["t,x,y,theta,x_ref,y_ref,theta_ref,u1,u2,u3,u4"]
@@ -68,7 +75,7 @@ def figures() -> None:
     import matplotlib.pyplot as plt
 
     from omnihinf.io import atomic_savefig
-    from omnihinf.planning import read_route
+    from omnihinf.planning.plan import read_route
 
     res = json.loads((RES / "results.json").read_text())
     lim, umax = res["plan"]["limits"], 0.15  # RobotParams() default u_max
@@ -82,8 +89,7 @@ def figures() -> None:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(fontsize=8)
-    ax.set_title(f"route10: {res['plan']['path_length']:.2f} m in "
-                 f"{res['plan']['duration']:.2f} s")
+    ax.set_title(f"route10: {res['plan']['path_length']:.2f} m in {res['plan']['duration']:.2f} s")
     ax = axes[0, 1]
     ax.plot(pr["t"], pr["speed"], label="speed (m/s)")
     ax.plot(pr["t"], np.abs(pr["yaw_rate"]), label="|yaw rate| (rad/s)")
@@ -109,8 +115,9 @@ def figures() -> None:
     ax.set_ylim(0, 1.1)
     ax.set_xlabel("t (s)")
     ax.legend(fontsize=8)
-    ax.set_title(f"limit use (a limit active {100 * res['plan']['active_fraction']:.0f}%"
-                 " of the time)")
+    ax.set_title(
+        f"limit use (a limit active {100 * res['plan']['active_fraction']:.0f}% of the time)"
+    )
     fig.tight_layout()
     atomic_savefig(fig, FIG / "planning_route10.png", dpi=110)
     plt.close(fig)

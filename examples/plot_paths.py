@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from omnihinf.trajectories import PATHS, SETPOINTS
+from omnihinf.sim.references import PATHS, SETPOINTS
 
 
 def main(out: str = "docs/figures/paths.png") -> None:
@@ -18,8 +18,15 @@ def main(out: str = "docs/figures/paths.png") -> None:
         x, _ = ref.sample(t)
         ax.plot(x[:, 0], x[:, 2], color="tab:red")
         for k in range(0, 2000, 200):  # heading arrows
-            ax.arrow(x[k, 0], x[k, 2], 0.15 * np.cos(x[k, 4]), 0.15 * np.sin(x[k, 4]),
-                     head_width=0.04, color="k", alpha=0.5)
+            ax.arrow(
+                x[k, 0],
+                x[k, 2],
+                0.15 * np.cos(x[k, 4]),
+                0.15 * np.sin(x[k, 4]),
+                head_width=0.04,
+                color="k",
+                alpha=0.5,
+            )
         ax.set_title(f"{ref.name}: {getattr(ref, 'description', '')}", fontsize=8)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)

@@ -7,7 +7,7 @@ interface and the true state with your state estimate.
 import numpy as np
 
 from omnihinf import AnalyticPlant, HInfController, OmniModel, RobotParams, get_reference
-from omnihinf.metrics import rmse
+from omnihinf.sim.metrics import rmse
 
 params = RobotParams(M=8.0, J=0.25)  # your robot (or RobotParams.from_toml("robot.toml"))
 dt = 1e-3

@@ -7,9 +7,15 @@ def _has(mod: str) -> bool:
     return importlib.util.find_spec(mod) is not None
 
 
-OPTIONAL = {"control": "slycot", "nmpc": "casadi", "mujoco": "mujoco",
-            "filterpy": "filterpy", "gym": "gymnasium", "plan": "toppra",
-            "dist": "distributed"}
+OPTIONAL = {
+    "control": "slycot",
+    "nmpc": "casadi",
+    "mujoco": "mujoco",
+    "filterpy": "filterpy",
+    "gym": "gymnasium",
+    "plan": "toppra",
+    "dist": "distributed",
+}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -17,12 +23,16 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         for marker, mod in OPTIONAL.items():
             if marker in item.keywords and not _has(mod):
-                item.add_marker(pytest.mark.skip(
-                    reason=f"optional dependency {mod!r} not installed "
-                    f"(pip install 'omnihinf[{marker}]')"))
+                item.add_marker(
+                    pytest.mark.skip(
+                        reason=f"optional dependency {mod!r} not installed "
+                        f"(pip install 'omnihinf[{marker}]')"
+                    )
+                )
         if "core" in item.keywords and not _core_built():
-            item.add_marker(pytest.mark.skip(
-                reason="the compiled C core (omnihinf._core) is not built here"))
+            item.add_marker(
+                pytest.mark.skip(reason="the compiled C core (omnihinf._core) is not built here")
+            )
 
 
 def pytest_configure(config):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from omnihinf import PATHS, PRESETS, CSVPath, RunConfig, run
-from omnihinf.metrics import compute_metrics
+from omnihinf.sim.metrics import compute_metrics
 
 
 @pytest.mark.slow

@@ -9,12 +9,12 @@ from click.testing import CliRunner
 
 from omnihinf import RobotParams
 from omnihinf.cli import main
-from omnihinf.controllers import HInfController
+from omnihinf.control import HInfController
+from omnihinf.control.tuning import HInfWeights, tune, user_weights
 from omnihinf.errors import ConfigError
-from omnihinf.estimators import HInfKalmanFilter
-from omnihinf.faults import FaultConfig, WheelFault
-from omnihinf.model import OmniModel
-from omnihinf.tuning import HInfWeights, tune, user_weights
+from omnihinf.estimation.filters import HInfKalmanFilter
+from omnihinf.model.equations import OmniModel
+from omnihinf.sim.faults import FaultConfig, WheelFault
 
 
 @pytest.fixture
@@ -44,25 +44,30 @@ def toml(tmp_path, text, name="robot.toml"):
 
 
 # ------------------------------------------------------------------ parameters (TOML)
-@pytest.mark.parametrize("value, match", [
-    ("0", "params.M: must be > 0"),
-    ("-1.5", "params.M: must be > 0"),
-    ("nan", "params.M: must be finite"),
-    ("inf", "params.M: must be finite"),
-    ("-inf", "params.M: must be finite"),
-])
+@pytest.mark.parametrize(
+    "value, match",
+    [
+        ("0", "params.M: must be > 0"),
+        ("-1.5", "params.M: must be > 0"),
+        ("nan", "params.M: must be finite"),
+        ("inf", "params.M: must be finite"),
+        ("-inf", "params.M: must be finite"),
+    ],
+)
 def test_toml_bad_mass(runner, tmp_path, value, match):
     one_line_error(runner, sim("--params", toml(tmp_path, f"M = {value}\n")), match)
 
 
 def test_toml_negative_friction(runner, tmp_path):
-    one_line_error(runner, sim("--params", toml(tmp_path, "Bw = -0.1\n")),
-                   "params.Bw: must be >= 0")
+    one_line_error(
+        runner, sim("--params", toml(tmp_path, "Bw = -0.1\n")), "params.Bw: must be >= 0"
+    )
 
 
 def test_toml_unknown_key_suggests_nearest(runner, tmp_path):
-    line = one_line_error(runner, sim("--params", toml(tmp_path, "[robot]\nu_mx = 0.2\n")),
-                          "unknown parameter 'u_mx'")
+    line = one_line_error(
+        runner, sim("--params", toml(tmp_path, "[robot]\nu_mx = 0.2\n")), "unknown parameter 'u_mx'"
+    )
     assert "did you mean 'u_max'" in line
 
 
@@ -80,8 +85,9 @@ def test_toml_missing_file(runner):
 
 # ------------------------------------------------------------------ controller weights
 def test_controller_table_unknown_key(runner, tmp_path):
-    line = one_line_error(runner, sim("--params", toml(tmp_path, "[controller]\nrh = 3\n")),
-                          "unknown key 'rh'")
+    line = one_line_error(
+        runner, sim("--params", toml(tmp_path, "[controller]\nrh = 3\n")), "unknown key 'rh'"
+    )
     assert "did you mean 'rho'" in line
 
 
@@ -96,8 +102,9 @@ def test_Q_not_psd(runner, tmp_path):
     Q = np.eye(6)
     Q[0, 1] = Q[1, 0] = 2.0  # eigenvalue -1
     text = "[controller]\nQ = " + str(Q.tolist()) + "\n"
-    one_line_error(runner, sim("--params", toml(tmp_path, text)),
-                   "Q: must be positive semi-definite")
+    one_line_error(
+        runner, sim("--params", toml(tmp_path, text)), "Q: must be positive semi-definite"
+    )
 
 
 def test_Q_negative_diagonal(runner, tmp_path):
@@ -106,15 +113,19 @@ def test_Q_negative_diagonal(runner, tmp_path):
 
 
 def test_Q_wrong_shape(runner, tmp_path):
-    one_line_error(runner, sim("--params", toml(tmp_path, "[controller]\nQ = [1, 1, 1]\n")),
-                   "Q: expected 6 diagonal values or a 6x6 matrix")
+    one_line_error(
+        runner,
+        sim("--params", toml(tmp_path, "[controller]\nQ = [1, 1, 1]\n")),
+        "Q: expected 6 diagonal values or a 6x6 matrix",
+    )
 
 
 @pytest.mark.parametrize("value", ["0", "-1"])
 def test_r_not_positive(runner, tmp_path, value):
     one_line_error(runner, sim("--r-weight", value), "r: must be > 0")
-    one_line_error(runner, sim("--params", toml(tmp_path, f"[controller]\nr = {value}\n")),
-                   "r: must be > 0")
+    one_line_error(
+        runner, sim("--params", toml(tmp_path, f"[controller]\nr = {value}\n")), "r: must be > 0"
+    )
 
 
 @pytest.mark.parametrize("value", ["0", "-2"])
@@ -128,11 +139,10 @@ def test_rho_below_minimum_cli(runner, tmp_path):
     assert "below the feasible minimum" in line
     shown = float(line.split("rho_min = ")[1].split()[0])
     assert rmin <= shown <= 1.1 * rmin
-    one_line_error(runner, sim("--params", toml(tmp_path, "[controller]\nrho = 1.0\n")),
-                   "rho_min")
+    one_line_error(runner, sim("--params", toml(tmp_path, "[controller]\nrho = 1.0\n")), "rho_min")
 
 
-@pytest.mark.filterwarnings("ignore::omnihinf.tuning.TuningWarning")
+@pytest.mark.filterwarnings("ignore::omnihinf.control.tuning.TuningWarning")
 def test_rho_below_minimum_api():
     w = tune(RobotParams(), 1e-3)
     with pytest.raises(ConfigError, match=r"rho: .*rho_min = 1\.2"):
@@ -159,8 +169,9 @@ def test_weights_api_errors():
 
 # ------------------------------------------------------------------ filter
 def test_infeasible_theta_cli(runner):
-    line = one_line_error(runner, sim("--estimator", "hinf", "--theta", "5"),
-                          "--theta: 5 is infeasible")
+    line = one_line_error(
+        runner, sim("--estimator", "hinf", "--theta", "5"), "--theta: 5 is infeasible"
+    )
     assert "theta_max" in line
 
 
@@ -186,15 +197,18 @@ def test_noise_without_estimator(runner):
 
 
 # ------------------------------------------------------------------ paths
-@pytest.mark.parametrize("content, match", [
-    ("t,x,y\n0,0,0\n1,1,0\n2,2,0\n3,3,0\n", "missing column(s) theta"),
-    ("t,x,y,theta\n0,0,0,0\n1,nan,0,0\n2,2,0,0\n3,3,0,0\n", "row 3, column 'x'"),
-    ("t,x,y,theta\n0,0,0,0\n1,1,0,0\n1,2,0,0\n3,3,0,0\n", "strictly increasing (row 4)"),
-    ("t,x,y,theta\n0,0,0,0\n1,1,0,0\n2,2,0,0\n", "need at least 4"),
-    ("t,x,y,theta\n0,0,0,0\n1,1,0,0\n2,abc,0,0\n3,3,0,0\n", "row 4, column 'x': 'abc' is not"),
-    ("t,x,y,theta\n0,0,0,0\n1,1,0\n2,2,0,0\n3,3,0,0\n", "row 3 has 3 cells"),
-    ("", "empty file"),
-])
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("t,x,y\n0,0,0\n1,1,0\n2,2,0\n3,3,0\n", "missing column(s) theta"),
+        ("t,x,y,theta\n0,0,0,0\n1,nan,0,0\n2,2,0,0\n3,3,0,0\n", "row 3, column 'x'"),
+        ("t,x,y,theta\n0,0,0,0\n1,1,0,0\n1,2,0,0\n3,3,0,0\n", "strictly increasing (row 4)"),
+        ("t,x,y,theta\n0,0,0,0\n1,1,0,0\n2,2,0,0\n", "need at least 4"),
+        ("t,x,y,theta\n0,0,0,0\n1,1,0,0\n2,abc,0,0\n3,3,0,0\n", "row 4, column 'x': 'abc' is not"),
+        ("t,x,y,theta\n0,0,0,0\n1,1,0\n2,2,0,0\n3,3,0,0\n", "row 3 has 3 cells"),
+        ("", "empty file"),
+    ],
+)
 def test_csv_path(runner, tmp_path, content, match):
     f = tmp_path / "p.csv"
     f.write_text(content)
@@ -211,17 +225,25 @@ def test_csv_missing_file(runner, tmp_path):
     one_line_error(runner, ["simulate", "--path", str(tmp_path / "none.csv")], "file not found")
 
 
-@pytest.mark.parametrize("dt, match", [
-    ("0", "--dt: must be > 0"), ("-1e-3", "--dt: must be > 0"), ("nan", "--dt: must be > 0"),
-    ("25", "--dt: 25 s is not shorter than the run"),
-])
+@pytest.mark.parametrize(
+    "dt, match",
+    [
+        ("0", "--dt: must be > 0"),
+        ("-1e-3", "--dt: must be > 0"),
+        ("nan", "--dt: must be > 0"),
+        ("25", "--dt: 25 s is not shorter than the run"),
+    ],
+)
 def test_dt(runner, dt, match):
     one_line_error(runner, ["simulate", "--path", "path1", "--dt", dt], match)
 
 
 def test_dt_longer_than_duration(runner):
-    one_line_error(runner, ["simulate", "--path", "path1", "--duration", "0.01", "--dt", "0.02"],
-                   "not shorter than the run")
+    one_line_error(
+        runner,
+        ["simulate", "--path", "path1", "--duration", "0.01", "--dt", "0.02"],
+        "not shorter than the run",
+    )
 
 
 def test_click_parse_errors_are_one_line(runner):
@@ -233,22 +255,25 @@ def test_click_parse_errors_are_one_line(runner):
 
 
 # ------------------------------------------------------------------ faults
-@pytest.mark.parametrize("args, match", [
-    (["--estimator", "hinf", "--dropout", "1.5"], "--dropout: must be a fraction in [0, 1)"),
-    (["--estimator", "hinf", "--outliers", "-0.1"], "--outliers: must be a fraction"),
-    (["--estimator", "hinf", "--nonfinite", "nan"], "--nonfinite: must be finite"),
-    (["--estimator", "hinf", "--delay", "-2"], "--delay: must be a whole number"),
-    (["--dropout", "0.2"], "need an estimator"),
-    (["--jitter", "0.001"], "--jitter: 0.001 s must be below dt / 2"),
-    (["--jitter", "-1e-4"], "--jitter: must be >= 0"),
-    (["--fault", "wheel5-off@3"], "--fault: 'wheel5-off@3' is not a wheel fault"),
-    (["--fault", "wheel3-off@soon"], "--fault: time 'soon'"),
-    (["--fault", "wheel3-off@-1"], "--fault time: must be >= 0"),
-    (["--fault", "wheel3-off@1", "--fault", "wheel1-off@2"], "at most one wheel"),
-    (["--fault-aware"], "needs a wheel fault"),
-    (["--riccati-fail", "2"], "--riccati-fail: must be a fraction"),
-    (["--saturation", "soft"], "--saturation"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--estimator", "hinf", "--dropout", "1.5"], "--dropout: must be a fraction in [0, 1)"),
+        (["--estimator", "hinf", "--outliers", "-0.1"], "--outliers: must be a fraction"),
+        (["--estimator", "hinf", "--nonfinite", "nan"], "--nonfinite: must be finite"),
+        (["--estimator", "hinf", "--delay", "-2"], "--delay: must be a whole number"),
+        (["--dropout", "0.2"], "need an estimator"),
+        (["--jitter", "0.001"], "--jitter: 0.001 s must be below dt / 2"),
+        (["--jitter", "-1e-4"], "--jitter: must be >= 0"),
+        (["--fault", "wheel5-off@3"], "--fault: 'wheel5-off@3' is not a wheel fault"),
+        (["--fault", "wheel3-off@soon"], "--fault: time 'soon'"),
+        (["--fault", "wheel3-off@-1"], "--fault time: must be >= 0"),
+        (["--fault", "wheel3-off@1", "--fault", "wheel1-off@2"], "at most one wheel"),
+        (["--fault-aware"], "needs a wheel fault"),
+        (["--riccati-fail", "2"], "--riccati-fail: must be a fraction"),
+        (["--saturation", "soft"], "--saturation"),
+    ],
+)
 def test_fault_options(runner, args, match):
     one_line_error(runner, sim(*args), match)
 
@@ -261,6 +286,6 @@ def test_fault_config_api():
     with pytest.raises(ConfigError, match="gate_alpha"):
         FaultConfig(gate_alpha=0.0)
     with pytest.raises(ConfigError, match="faults: expected a FaultConfig"):
-        from omnihinf.experiments import RunConfig
+        from omnihinf.sim.experiment import RunConfig
 
         RunConfig(faults={"dropout": 0.1})

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from omnihinf import PATHS, OmniModel, check_controller, compute_metrics, simulate
-from omnihinf.controllers import CONTROLLERS, allocate, inverse_dynamics, wrench_matrix
-from omnihinf.controllers.hinf import feedforward_torque
-from omnihinf.controllers.pid import PIDController
-from omnihinf.plants import AnalyticPlant
+from omnihinf.control import CONTROLLERS, allocate, inverse_dynamics, wrench_matrix
+from omnihinf.control.baselines.pid import PIDController
+from omnihinf.control.hinf import feedforward_torque
+from omnihinf.sim.plants import AnalyticPlant
 
 MODEL = OmniModel()
 FAST = ["hinf", "hinf-ff", "lqr", "ctc", "smc", "pid"]
@@ -17,8 +17,14 @@ def _track(name, dt=2e-3, duration=3.0, **opts):
     ctrl = CONTROLLERS[name](MODEL, dt, **opts)
     check_controller(ctrl)
     ref = PATHS["path1"]
-    res = simulate(ref, ctrl, AnalyticPlant(OmniModel()), dt=dt, duration=duration,
-                   actuator_limit=MODEL.params.u_max)
+    res = simulate(
+        ref,
+        ctrl,
+        AnalyticPlant(OmniModel()),
+        dt=dt,
+        duration=duration,
+        actuator_limit=MODEL.params.u_max,
+    )
     return compute_metrics(res), ctrl
 
 
@@ -44,8 +50,12 @@ def test_inverse_dynamics_matches_feedforward():
         for _ in range(5):
             x = rng.normal(size=6)
             dx = rng.normal(size=6)
-            np.testing.assert_allclose(inverse_dynamics(m, x, dx[1::2]),
-                                       feedforward_torque(m, x, dx), rtol=1e-10, atol=1e-14)
+            np.testing.assert_allclose(
+                inverse_dynamics(m, x, dx[1::2]),
+                feedforward_torque(m, x, dx),
+                rtol=1e-10,
+                atol=1e-14,
+            )
             # the model then produces exactly the requested accelerations
             u = inverse_dynamics(m, x, dx[1::2])
             np.testing.assert_allclose(m.dynamics(x, u)[1::2], dx[1::2], atol=1e-12)
@@ -75,7 +85,7 @@ def test_pid_freezes_integral_when_clipped():
 
 @pytest.mark.nmpc
 def test_casadi_dynamics_match_model():
-    from omnihinf.controllers.nmpc import casadi_dynamics
+    from omnihinf.control.baselines.nmpc import casadi_dynamics
 
     rng = np.random.default_rng(1)
     for form in ("rigid", "paper"):
@@ -83,8 +93,9 @@ def test_casadi_dynamics_match_model():
         f = casadi_dynamics(m)
         for _ in range(5):
             x, u = rng.normal(size=6), 0.05 * rng.normal(size=4)
-            np.testing.assert_allclose(np.asarray(f(x, u)).ravel(), m.dynamics(x, u),
-                                       rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(
+                np.asarray(f(x, u)).ravel(), m.dynamics(x, u), rtol=1e-12, atol=1e-12
+            )
 
 
 @pytest.mark.nmpc

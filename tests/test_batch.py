@@ -5,15 +5,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from omnihinf.batch import simulate_batch
-from omnihinf.controllers.hinf import HInfController
+from omnihinf.control.hinf import HInfController
 from omnihinf.errors import ConfigError
-from omnihinf.metrics import rmse
-from omnihinf.model import OmniModel
-from omnihinf.params import RobotParams
-from omnihinf.plants import AnalyticPlant
-from omnihinf.simulation import simulate
-from omnihinf.trajectories import get_reference
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import RobotParams
+from omnihinf.sim.batch import simulate_batch
+from omnihinf.sim.metrics import rmse
+from omnihinf.sim.plants import AnalyticPlant
+from omnihinf.sim.references import get_reference
+from omnihinf.sim.simulate import simulate
 
 pytestmark = pytest.mark.core
 
@@ -24,9 +24,12 @@ def _robots(n, seed=0):
     plants, x0 = [], []
     ref = get_reference("path2")
     for i in range(n):
-        p = dataclasses.replace(base, M=base.M * (1 + 0.2 * rng.uniform(-1, 1)),
-                                J=base.J * (1 + 0.2 * rng.uniform(-1, 1)),
-                                Bv=base.Bv * (1 + 0.3 * rng.uniform(-1, 1)))
+        p = dataclasses.replace(
+            base,
+            M=base.M * (1 + 0.2 * rng.uniform(-1, 1)),
+            J=base.J * (1 + 0.2 * rng.uniform(-1, 1)),
+            Bv=base.Bv * (1 + 0.3 * rng.uniform(-1, 1)),
+        )
         plants.append(OmniModel(p, "paper" if i % 3 == 2 else "rigid"))
         x0.append(ref.initial_state() + rng.normal(size=6) * [0.02, 0, 0.02, 0, 0.05, 0])
     return ref, plants, np.array(x0)
@@ -38,13 +41,32 @@ def test_batch_equals_one_by_one():
     dist = np.array([0.5, 0.5, 0.02])
     seeds = [11, 12, 13, 14, 15]
     lim = RobotParams().u_max
-    b = simulate_batch(ref, plants, ctrls, dt=1e-3, duration=0.25, x0=x0,
-                       actuator_limit=lim, disturbance_std=dist, seeds=seeds, threads=2)
+    b = simulate_batch(
+        ref,
+        plants,
+        ctrls,
+        dt=1e-3,
+        duration=0.25,
+        x0=x0,
+        actuator_limit=lim,
+        disturbance_std=dist,
+        seeds=seeds,
+        threads=2,
+    )
     for i in range(5):
         c = HInfController(ctrls[i], dt=1e-3, backend="c")
         pl = AnalyticPlant(plants[i], backend="c")
-        r = simulate(ref, c, pl, dt=1e-3, duration=0.25, x0=x0[i], actuator_limit=lim,
-                     disturbance_std=dist, seed=seeds[i])
+        r = simulate(
+            ref,
+            c,
+            pl,
+            dt=1e-3,
+            duration=0.25,
+            x0=x0[i],
+            actuator_limit=lim,
+            disturbance_std=dist,
+            seed=seeds[i],
+        )
         np.testing.assert_array_equal(b.x[i], r.x)
         np.testing.assert_array_equal(b.u[i], r.u)
         np.testing.assert_array_equal(b.x_final[i], r.x_final)
@@ -76,13 +98,23 @@ def test_batch_errors():
 
 
 def _sim(loop, estimator="none", duration=0.4, dist=None, **kw):
-    from omnihinf.experiments import RunConfig, build, build_estimator
+    from omnihinf.sim.experiment import RunConfig, build, build_estimator
 
     cfg = RunConfig(path="path1", duration=duration, estimator=estimator, **kw)
     ref, c, p = build(cfg)
     s, e = build_estimator(cfg)
-    r = simulate(ref, c, p, duration=duration, sensor=s, estimator=e, loop=loop,
-                 actuator_limit=cfg.params.u_max, disturbance_std=dist, seed=4)
+    r = simulate(
+        ref,
+        c,
+        p,
+        duration=duration,
+        sensor=s,
+        estimator=e,
+        loop=loop,
+        actuator_limit=cfg.params.u_max,
+        disturbance_std=dist,
+        seed=4,
+    )
     return r, c, p, e
 
 
@@ -108,8 +140,7 @@ def test_compiled_loop_with_filter_equals_python_loop():
     b, cb, _, eb = _sim("compiled", "hinf")
     np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-12)  # same sensor stream
     for f in ("x", "x_hat", "u"):
-        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-9, atol=1e-11,
-                                   err_msg=f)
+        np.testing.assert_allclose(getattr(a, f), getattr(b, f), rtol=1e-9, atol=1e-11, err_msg=f)
     assert ea.stats == eb.stats
     np.testing.assert_allclose(ea.P, eb.P, rtol=1e-8, atol=1e-16)
     np.testing.assert_allclose(ea.K, eb.K, rtol=1e-8, atol=1e-12)
@@ -118,7 +149,7 @@ def test_compiled_loop_with_filter_equals_python_loop():
 
 
 def test_compiled_loop_falls_back_and_can_be_required():
-    from omnihinf.experiments import RunConfig, build
+    from omnihinf.sim.experiment import RunConfig, build
 
     cfg = RunConfig(path="path1", duration=0.05, feedforward=True)
     ref, c, p = build(cfg)
@@ -128,19 +159,35 @@ def test_compiled_loop_falls_back_and_can_be_required():
 
 
 def test_batch_with_filter_equals_one_by_one():
-    from omnihinf.estimators import make_estimator
-    from omnihinf.sensors import Sensor
+    from omnihinf.estimation.filters import make_estimator
+    from omnihinf.sim.sensors import Sensor
 
     ref, plants, x0 = _robots(4, seed=2)
     ctrls = [OmniModel(RobotParams(), p.form) for p in plants]
     noise = (2e-3, 3e-3)
-    b = simulate_batch(ref, plants, ctrls, duration=0.2, x0=x0, estimator="hinf",
-                       noise=noise, sensor_seeds=[5, 6, 7, 8], threads=2)
+    b = simulate_batch(
+        ref,
+        plants,
+        ctrls,
+        duration=0.2,
+        x0=x0,
+        estimator="hinf",
+        noise=noise,
+        sensor_seeds=[5, 6, 7, 8],
+        threads=2,
+    )
     for i in range(4):
         c = HInfController(ctrls[i], dt=1e-3, backend="c")
         e = make_estimator("hinf", ctrls[i], 1e-3, noise)
-        r = simulate(ref, c, AnalyticPlant(plants[i]), duration=0.2, x0=x0[i],
-                     sensor=Sensor(*noise, seed=5 + i), estimator=e)
+        r = simulate(
+            ref,
+            c,
+            AnalyticPlant(plants[i]),
+            duration=0.2,
+            x0=x0[i],
+            sensor=Sensor(*noise, seed=5 + i),
+            estimator=e,
+        )
         assert r.info["loop"] == "compiled"
         np.testing.assert_array_equal(b.x[i], r.x)
         np.testing.assert_array_equal(b.x_hat[i], r.x_hat)

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from omnihinf import bench
+from omnihinf.studies import bench
 
 pytestmark = pytest.mark.core
 

@@ -11,11 +11,11 @@ import pytest
 
 pytest.importorskip("control")
 
-from omnihinf.certify import certify, read_rows, report_lines, summarise, write  # noqa: E402
+from omnihinf.control.tuning import tune  # noqa: E402
 from omnihinf.errors import ConfigError  # noqa: E402
-from omnihinf.experiments import RunConfig  # noqa: E402
-from omnihinf.params import RobotParams  # noqa: E402
-from omnihinf.tuning import tune  # noqa: E402
+from omnihinf.model.params import RobotParams  # noqa: E402
+from omnihinf.sim.experiment import RunConfig  # noqa: E402
+from omnihinf.studies.certify import certify, read_rows, report_lines, summarise, write  # noqa: E402
 
 pytestmark = pytest.mark.control
 STORED = Path(__file__).resolve().parents[1] / "docs" / "ecosystem_data" / "certify"
@@ -39,8 +39,7 @@ def test_sampled_data_failure_is_reported():
     # weights tuned for 1 ms (60 rad/s poles) run at 40 ms: the ZOH loop is unstable
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        cfg = RunConfig(path="setpoint4", duration=0.2, dt=0.04,
-                        weights=tune(RobotParams(), 1e-3))
+        cfg = RunConfig(path="setpoint4", duration=0.2, dt=0.04, weights=tune(RobotParams(), 1e-3))
         cert = certify(cfg, every=1)
     assert all(r["spectral_radius"] > 1 for r in cert.rows)
     assert not cert.summary["holds"]
@@ -62,8 +61,14 @@ def test_stored_certificates_regression(path):
     stored = json.loads((STORED / path / "certificate.json").read_text())
     cfg = RunConfig(path=path)
     again = summarise(rows, cfg)
-    for key in ("holds", "holds_plant", "fails_at", "fails_plant_at", "min_margin",
-                "max_spectral_radius"):
+    for key in (
+        "holds",
+        "holds_plant",
+        "fails_at",
+        "fails_plant_at",
+        "min_margin",
+        "max_spectral_radius",
+    ):
         assert again[key] == stored[key], key
     every = rows[1]["step"]
     fresh = certify(RunConfig(path=path, duration=1.5), every=every)
@@ -79,11 +84,24 @@ def test_cli_certify(tmp_path):
     from omnihinf.cli import main
 
     runner = CliRunner()
-    res = runner.invoke(main, ["certify", "--path", "path2", "--duration", "0.2", "--every",
-                               "100", "--out", str(tmp_path)])
+    res = runner.invoke(
+        main,
+        [
+            "certify",
+            "--path",
+            "path2",
+            "--duration",
+            "0.2",
+            "--every",
+            "100",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "worst step" in res.output and "claim holds" in res.output
     assert (tmp_path / "certificate.csv").exists() and (tmp_path / "certificate.png").exists()
-    bad = runner.invoke(main, ["certify", "--path", "path2", "--every", "0", "--out",
-                               str(tmp_path)])
+    bad = runner.invoke(
+        main, ["certify", "--path", "path2", "--every", "0", "--out", str(tmp_path)]
+    )
     assert bad.exit_code == 2

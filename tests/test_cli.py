@@ -13,8 +13,9 @@ def runner():
 
 def test_simulate_writes_contract_files(runner, tmp_path):
     out = tmp_path / "o"
-    r = runner.invoke(main, ["simulate", "--path", "path1", "--duration", "0.5",
-                             "--out", str(out), "--plot"])
+    r = runner.invoke(
+        main, ["simulate", "--path", "path1", "--duration", "0.5", "--out", str(out), "--plot"]
+    )
     assert r.exit_code == 0, r.output
     m = json.loads((out / "metrics.json").read_text())
     assert set(m["rmse"]) == {f"x{i}" for i in range(1, 7)}
@@ -26,13 +27,16 @@ def test_simulate_writes_contract_files(runner, tmp_path):
     assert (out / "path1_xy.png").stat().st_size > 1000
 
 
-@pytest.mark.parametrize("args, match", [
-    (["--path", "nope"], "unknown path"),
-    (["--path", "path1", "--dt", "0"], "--dt"),
-    (["--path", "path1", "--dt", "-1"], "--dt"),
-    (["--path", "path1", "--dt", "50"], "--dt"),
-    (["--path", "path1", "--params", "missing.toml"], "not found"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--path", "nope"], "unknown path"),
+        (["--path", "path1", "--dt", "0"], "--dt"),
+        (["--path", "path1", "--dt", "-1"], "--dt"),
+        (["--path", "path1", "--dt", "50"], "--dt"),
+        (["--path", "path1", "--params", "missing.toml"], "not found"),
+    ],
+)
 def test_bad_input_exit_code_2(runner, args, match):
     r = runner.invoke(main, ["simulate", *args])
     assert r.exit_code == 2

@@ -9,17 +9,19 @@ import sys
 import numpy as np
 import pytest
 
-from omnihinf.codegen import CORE_FILES, GENERATED, generate
-from omnihinf.controllers.hinf import HInfController
+from omnihinf.control.hinf import HInfController
+from omnihinf.core.codegen import CORE_FILES, GENERATED, generate
 from omnihinf.errors import ConfigError
-from omnihinf.metrics import rmse
-from omnihinf.model import OmniModel
-from omnihinf.plants import AnalyticPlant
-from omnihinf.trajectories import get_reference
+from omnihinf.model.equations import OmniModel
+from omnihinf.sim.metrics import rmse
+from omnihinf.sim.plants import AnalyticPlant
+from omnihinf.sim.references import get_reference
 
 CC = shutil.which("gcc") or shutil.which("cc")
-pytestmark = [pytest.mark.core,
-              pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH")]
+pytestmark = [
+    pytest.mark.core,
+    pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH"),
+]
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
 
@@ -27,8 +29,13 @@ LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"
 def _build(folder, float32=False, **kw):
     generate(folder, float32=float32, **kw)
     lib = folder / "libomnihinf.so"
-    subprocess.run([CC, *STRICT, "-fPIC", "-shared", "-o", str(lib), *LIB_SRC, "-lm"],
-                   cwd=folder, check=True, capture_output=True, text=True)
+    subprocess.run(
+        [CC, *STRICT, "-fPIC", "-shared", "-o", str(lib), *LIB_SRC, "-lm"],
+        cwd=folder,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return _Lib(lib, np.float32 if float32 else np.float64)
 
 
@@ -55,8 +62,7 @@ class _Lib:
 
     def step(self, x_hat, x_ref):
         xh, xr, u = self.arr(x_hat), self.arr(x_ref), np.zeros(4, self.dtype)
-        st = self.dll.omnihinf_ctrl_step(self.ctrl, xh.ctypes.data, xr.ctypes.data,
-                                         u.ctypes.data)
+        st = self.dll.omnihinf_ctrl_step(self.ctrl, xh.ctypes.data, xr.ctypes.data, u.ctypes.data)
         return st, u.astype(float)
 
     def applied(self, u):
@@ -68,12 +74,10 @@ def test_generated_folder_builds_strict_c99_and_runs(tmp_path):
         out = tmp_path / ("f32" if f32 else "f64")
         files = generate(out, float32=f32)
         assert sorted(p.name for p in files) == sorted(CORE_FILES + GENERATED)
-        r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True,
-                           text=True)
+        r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr + r.stdout
         assert "warning" not in (r.stderr + r.stdout).lower()
-        run = subprocess.run([str(out / "example")], capture_output=True, text=True,
-                             timeout=60)
+        run = subprocess.run([str(out / "example")], capture_output=True, text=True, timeout=60)
         assert run.returncode == 0, run.stdout + run.stderr
         vals = dict(line.split() for line in run.stdout.splitlines()[1:])
         assert vals["errors"] == "0"
@@ -158,22 +162,40 @@ def test_codegen_cli(tmp_path):
     out = tmp_path / "robot_c"
     toml = tmp_path / "robot.toml"
     toml.write_text("M = 12.0\nJ = 0.5\n")
-    r = subprocess.run([sys.executable, "-m", "omnihinf", "codegen", "--params", str(toml),
-                        "--dt", "0.002", "--float32", "--out", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "omnihinf",
+            "codegen",
+            "--params",
+            str(toml),
+            "--dt",
+            "0.002",
+            "--float32",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     cfg = (out / "omnihinf_config.h").read_text()
     assert "#define OMNIHINF_M OH_R(12.0)" in cfg and "#define OMNIHINF_DT OH_R(0.002)" in cfg
-    bad = subprocess.run([sys.executable, "-m", "omnihinf", "codegen", "--dt", "0",
-                          "--out", str(out)], capture_output=True, text=True)
+    bad = subprocess.run(
+        [sys.executable, "-m", "omnihinf", "codegen", "--dt", "0", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 2 and bad.stderr.startswith("error:")
 
 
 ARM = shutil.which("arm-none-eabi-gcc")
 
 
-@pytest.mark.skipif(ARM is None, reason="arm-none-eabi-gcc not installed (Debian: "
-                    "gcc-arm-none-eabi)")
+@pytest.mark.skipif(
+    ARM is None, reason="arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi)"
+)
 def test_float32_build_compiles_for_cortex_m4(tmp_path):
     """The --float32 library compiles warning-free for a Cortex-M4F; the code size and
     the worst-case stack of one controller step are reported (benchmarks/embedded.py)."""
@@ -197,10 +219,16 @@ def test_library_needs_only_libm_and_no_heap(tmp_path):
         out = tmp_path / str(f32)
         generate(out, float32=f32)
         subprocess.run([CC, *STRICT, "-c", *LIB_SRC], cwd=out, check=True)
-        r = subprocess.run([NM, "-u", *[s.replace(".c", ".o") for s in LIB_SRC]], cwd=out,
-                           capture_output=True, text=True, check=True)
-        undefined = {line.split()[-1] for line in r.stdout.splitlines()
-                     if line.strip().startswith("U ")}
+        r = subprocess.run(
+            [NM, "-u", *[s.replace(".c", ".o") for s in LIB_SRC]],
+            cwd=out,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        undefined = {
+            line.split()[-1] for line in r.stdout.splitlines() if line.strip().startswith("U ")
+        }
         external = {s for s in undefined if not s.startswith(("oh_", "omnihinf_"))}
         allowed = LIBM | {f + "f" for f in LIBM} | {"memset", "memmove", "memcpy"}
         assert external <= allowed, external - allowed

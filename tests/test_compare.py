@@ -7,11 +7,20 @@ import numpy as np
 from click.testing import CliRunner
 
 from omnihinf import PATHS
-from omnihinf import compare as cmp
 from omnihinf.cli import main
+from omnihinf.studies import compare as cmp
 
-REQUIRED = ["controller", "scenario", "path", "rmse_pos", "rmse_heading", "energy",
-            "peak_torque", "step_us_median", "step_us_p95"]
+REQUIRED = [
+    "controller",
+    "scenario",
+    "path",
+    "rmse_pos",
+    "rmse_heading",
+    "energy",
+    "peak_torque",
+    "step_us_median",
+    "step_us_p95",
+]
 
 
 def test_training_path_is_not_an_evaluation_path():
@@ -31,8 +40,7 @@ def test_case_list_ipopt_only_in_its_scenarios():
 
 def test_compare_writes_csv_and_resumes(tmp_path, monkeypatch):
     settings = cmp.CompareSettings(duration=0.2, n_search=1)
-    rows = cmp.run_compare(tmp_path, ["pid", "ctc"], ["nominal", "torque"], ["path1"],
-                           settings)
+    rows = cmp.run_compare(tmp_path, ["pid", "ctc"], ["nominal", "torque"], ["path1"], settings)
     assert len(rows) == 4
     with open(tmp_path / "comparison.csv") as fh:
         reader = csv.DictReader(fh)
@@ -51,22 +59,33 @@ def test_compare_writes_csv_and_resumes(tmp_path, monkeypatch):
         raise AssertionError("case recomputed")
 
     monkeypatch.setattr(cmp, "simulate_case", boom)
-    rows2 = cmp.run_compare(tmp_path, ["pid", "ctc"], ["nominal", "torque"], ["path1"],
-                            settings)
+    rows2 = cmp.run_compare(tmp_path, ["pid", "ctc"], ["nominal", "torque"], ["path1"], settings)
     assert [r["rmse_pos"] for r in rows2] == [r["rmse_pos"] for r in rows]
 
 
 def test_cli_compare_tiny_case(tmp_path):
-    res = CliRunner().invoke(main, ["compare", "--paths", "path1", "--controllers", "lqr",
-                                    "--scenarios", "nominal", "--duration", "0.1",
-                                    "--out", str(tmp_path)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "compare",
+            "--paths",
+            "path1",
+            "--controllers",
+            "lqr",
+            "--scenarios",
+            "nominal",
+            "--duration",
+            "0.1",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert (tmp_path / "comparison.csv").exists()
 
 
 def test_cli_compare_bad_controller(tmp_path):
-    res = CliRunner().invoke(main, ["compare", "--controllers", "nope", "--out",
-                                    str(tmp_path)])
+    res = CliRunner().invoke(main, ["compare", "--controllers", "nope", "--out", str(tmp_path)])
     assert res.exit_code == 2
     assert "unknown controller" in res.output
 
@@ -74,17 +93,33 @@ def test_cli_compare_bad_controller(tmp_path):
 def test_cli_compare_with_wheel_fault_changes_the_case_key(tmp_path):
     """Faults are selectable in compare too; they enter the case key, so faulty and
     nominal results never mix in one output folder."""
-    from omnihinf.compare import CompareSettings
-    from omnihinf.faults import FaultConfig, WheelFault
+    from omnihinf.sim.faults import FaultConfig, WheelFault
+    from omnihinf.studies.compare import CompareSettings
 
     plain = CompareSettings()
-    faulty = CompareSettings(faults=FaultConfig(wheel_faults=(WheelFault(3, 0.05),),
-                                                fault_aware=True))
+    faulty = CompareSettings(
+        faults=FaultConfig(wheel_faults=(WheelFault(3, 0.05),), fault_aware=True)
+    )
     assert plain.key() != faulty.key()
-    res = CliRunner().invoke(main, ["compare", "--paths", "path1", "--controllers", "hinf",
-                                    "--scenarios", "nominal", "--duration", "0.1",
-                                    "--fault", "wheel3-off@0.05", "--fault-aware",
-                                    "--out", str(tmp_path)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "compare",
+            "--paths",
+            "path1",
+            "--controllers",
+            "hinf",
+            "--scenarios",
+            "nominal",
+            "--duration",
+            "0.1",
+            "--fault",
+            "wheel3-off@0.05",
+            "--fault-aware",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert res.exit_code == 0, res.output
     import json
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from omnihinf import ConfigError, HInfController, OmniModel, RiccatiError, check_controller
-from omnihinf.controllers.hinf import feedforward_torque
-from omnihinf.linearisation import linearise
+from omnihinf.control.hinf import feedforward_torque
+from omnihinf.model.linearisation import linearise
 from omnihinf.riccati import solve_hinf_care
 
 
@@ -53,7 +53,7 @@ def test_saturation_option():
 
 
 def test_fallback_to_last_good_gain_counted(monkeypatch):
-    import omnihinf.controllers.hinf as hmod
+    import omnihinf.control.hinf as hmod
 
     c = HInfController(OmniModel(), backend="numpy")
     x = np.array([0.0, 0.1, 0.0, 0.0, 0.1, 0.0])

@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 
 from omnihinf import core as C
-from omnihinf.controllers.hinf import HInfController, resolve_backend
+from omnihinf.control.hinf import HInfController, resolve_backend
+from omnihinf.control.tuning import tune
 from omnihinf.errors import ConfigError, RiccatiError
-from omnihinf.linearisation import linearise
-from omnihinf.model import OmniModel
-from omnihinf.params import RobotParams
-from omnihinf.plants import AnalyticPlant, integrate
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.linearisation import linearise
+from omnihinf.model.params import RobotParams
 from omnihinf.riccati import riccati_S, solve_hinf_care
-from omnihinf.simulation import simulate
-from omnihinf.trajectories import get_reference
-from omnihinf.tuning import tune
+from omnihinf.sim.plants import AnalyticPlant, integrate
+from omnihinf.sim.references import get_reference
+from omnihinf.sim.simulate import simulate
 
 pytestmark = pytest.mark.core
 
@@ -54,10 +54,12 @@ def test_rk4_equals_reference(form, friction):
         assert fast.backend == "c" and ref.backend == "numpy"
         fast.reset(x), ref.reset(x)
         fast.disturbance = ref.disturbance = ext
-        np.testing.assert_allclose(fast.advance(u, 2e-3), ref.advance(u, 2e-3),
-                                   rtol=1e-13, atol=1e-14)
-        np.testing.assert_allclose(fast.x, integrate(m, x, u, 2e-3, 3, external=ext),
-                                   rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(
+            fast.advance(u, 2e-3), ref.advance(u, 2e-3), rtol=1e-13, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            fast.x, integrate(m, x, u, 2e-3, 3, external=ext), rtol=1e-13, atol=1e-14
+        )
 
 
 def _setup(form="rigid", friction="sign"):
@@ -123,8 +125,9 @@ def test_warm_newton_matches_cold_schur(form, friction):
         P_cold = solve_hinf_care(*linearise(m, x, u), w.Q, w.r, w.rho, method="schur")
         err = np.abs(c.P - P_cold).max() / np.abs(P_cold).max()
         assert err < 1e-9, (k, err)
-        np.testing.assert_allclose(Kg, linearise(m, x, u)[1].T @ P_cold / w.r, rtol=1e-8,
-                                   atol=1e-9 * np.abs(Kg).max())
+        np.testing.assert_allclose(
+            Kg, linearise(m, x, u)[1].T @ P_cold / w.r, rtol=1e-8, atol=1e-9 * np.abs(Kg).max()
+        )
     assert c.stats.newton.fallbacks == 1 and c.stats.fallbacks == 0
 
 
@@ -164,8 +167,9 @@ def _run(ctrl_backend, plant_backend, form="rigid", friction="sign", **kw):
     m = OmniModel(RobotParams(), form, friction)
     ctrl = HInfController(m, dt=1e-3, backend=ctrl_backend, **kw)
     plant = AnalyticPlant(OmniModel(RobotParams(), form), backend=plant_backend)
-    res = simulate(get_reference("path1"), ctrl, plant, dt=1e-3, duration=0.3,
-                   actuator_limit=m.params.u_max)
+    res = simulate(
+        get_reference("path1"), ctrl, plant, dt=1e-3, duration=0.3, actuator_limit=m.params.u_max
+    )
     return res, ctrl
 
 
@@ -184,8 +188,9 @@ def test_c_closed_loop_equals_reference(form, friction):
     assert cf.stats.fallbacks == 0
 
 
-@pytest.mark.parametrize("opts", [dict(saturate=True), dict(saturate=True, feedforward=True),
-                                  dict(feedforward=True)])
+@pytest.mark.parametrize(
+    "opts", [dict(saturate=True), dict(saturate=True, feedforward=True), dict(feedforward=True)]
+)
 def test_c_options_equal_reference(opts):
     fast, _ = _run("c", "c", **opts)
     ref, _ = _run("numpy", "numpy", **opts)
@@ -241,12 +246,18 @@ def test_weights_and_state_are_the_attributes():
 def test_warm_newton_on_noisy_estimates_matches_cold_schur():
     """On the jittery estimate sequence of estimation-based control every step stays
     within 1e-9 of the cold Schur solve, in about two chord iterations."""
-    from omnihinf.estimators import make_estimator
-    from omnihinf.sensors import Sensor
+    from omnihinf.estimation.filters import make_estimator
+    from omnihinf.sim.sensors import Sensor
 
     m = OmniModel()
-    r = simulate(get_reference("path1"), HInfController(m), AnalyticPlant(m), duration=0.6,
-                 sensor=Sensor(1e-3, 2e-3, seed=0), estimator=make_estimator("hinf", m, 1e-3))
+    r = simulate(
+        get_reference("path1"),
+        HInfController(m),
+        AnalyticPlant(m),
+        duration=0.6,
+        sensor=Sensor(1e-3, 2e-3, seed=0),
+        estimator=make_estimator("hinf", m, 1e-3),
+    )
     c = HInfController(m, backend="c")
     c.step(0.0, r.x_hat[0], r.x_ref[0])
     it0 = c.stats.newton.iterations
@@ -255,8 +266,7 @@ def test_warm_newton_on_noisy_estimates_matches_cold_schur():
         c.step(k * 1e-3, r.x_hat[k], r.x_ref[k])
         if k % 50 == 0:
             A, B = linearise(m, r.x_hat[k], r.u[k - 1])
-            P_cold = solve_hinf_care(A, B, c.weights.Q, c.weights.r, c.weights.rho,
-                                     method="schur")
+            P_cold = solve_hinf_care(A, B, c.weights.Q, c.weights.r, c.weights.rho, method="schur")
             assert np.abs(c.P - P_cold).max() <= 1e-9 * np.abs(P_cold).max(), k
     assert (c.stats.newton.iterations - it0) / (r.t.size - 1) < 2.5
     assert c.stats.newton.fallbacks == 1
@@ -286,21 +296,26 @@ def test_wheel_mask_c_equals_numpy():
     assert cs[0].backend == "c"
 
 
-@pytest.mark.parametrize("form,pred,disc", [("rigid", "linear", "zoh"),
-                                            ("paper", "extended", "zoh"),
-                                            ("rigid", "linear", "euler")])
+@pytest.mark.parametrize(
+    "form,pred,disc",
+    [("rigid", "linear", "zoh"), ("paper", "extended", "zoh"), ("rigid", "linear", "euler")],
+)
 def test_filter_on_core_equals_numpy_filter(form, pred, disc):
     """HInfKalmanFilter.update()/predict() on the core keeps every public attribute
     equal to the NumPy path, with skipped updates and theta reductions."""
-    from omnihinf.estimators import HInfKalmanFilter, default_filter_tuning
+    from omnihinf.estimation.filters import HInfKalmanFilter, default_filter_tuning
 
     model = OmniModel(form=form)
     Q, R = default_filter_tuning(model.params, 1e-3)
     rng = np.random.default_rng(9)
     x0 = np.array([0.0, 0.4, 0.0, -0.3, 1.0, 0.6])
     for theta in (0.0, 0.002, 0.5):
-        fs = [HInfKalmanFilter(model, 1e-3, Q, R, theta=theta, backend=b, prediction=pred,
-                               discretisation=disc) for b in ("c", "numpy")]
+        fs = [
+            HInfKalmanFilter(
+                model, 1e-3, Q, R, theta=theta, backend=b, prediction=pred, discretisation=disc
+            )
+            for b in ("c", "numpy")
+        ]
         assert fs[0]._lean() and not fs[1]._lean()
         for f in fs:
             f.reset(x0)
@@ -313,11 +328,13 @@ def test_filter_on_core_equals_numpy_filter(form, pred, disc):
             np.testing.assert_allclose(out[0], out[1], rtol=1e-10, atol=1e-12)
             a, b = fs
             for name in ("x", "x_prior", "x_post"):
-                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10,
-                                           atol=1e-12)
+                np.testing.assert_allclose(
+                    getattr(a, name), getattr(b, name), rtol=1e-10, atol=1e-12
+                )
             for name in ("P", "P_prior", "P_post"):
-                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-8,
-                                           atol=1e-16)
+                np.testing.assert_allclose(
+                    getattr(a, name), getattr(b, name), rtol=1e-8, atol=1e-16
+                )
             np.testing.assert_allclose(a.K, b.K, rtol=1e-8, atol=1e-12)
             np.testing.assert_allclose(a.y, b.y, rtol=1e-10, atol=1e-15)
             assert a.theta_used == pytest.approx(b.theta_used, rel=1e-9)
@@ -325,11 +342,13 @@ def test_filter_on_core_equals_numpy_filter(form, pred, disc):
             out = [f.predict(u) for f in fs]
             np.testing.assert_allclose(out[0], out[1], rtol=1e-10, atol=1e-12)
             for name in ("x", "x_prior"):
-                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10,
-                                           atol=1e-12)
+                np.testing.assert_allclose(
+                    getattr(a, name), getattr(b, name), rtol=1e-10, atol=1e-12
+                )
             for name in ("P", "P_prior"):
-                np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-8,
-                                           atol=1e-16)
+                np.testing.assert_allclose(
+                    getattr(a, name), getattr(b, name), rtol=1e-8, atol=1e-16
+                )
             np.testing.assert_allclose(a.F, b.F, rtol=1e-12, atol=1e-15)
         assert fs[0].stats == fs[1].stats
         assert (theta == 0.5) == (fs[0].stats.theta_reductions > 0)
@@ -340,7 +359,7 @@ def test_filter_on_core_equals_numpy_filter(form, pred, disc):
 def test_filter_settings_are_the_attributes():
     """Assigning Q, R, theta or dt after construction reaches the core; in-place edits
     of the (read-only) matrices are refused instead of being silently lost."""
-    from omnihinf.estimators import HInfKalmanFilter
+    from omnihinf.estimation.filters import HInfKalmanFilter
 
     m = OmniModel()
     fs = [HInfKalmanFilter(m, 1e-3, backend=b) for b in ("c", "numpy")]

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from omnihinf import ConfigError
-from omnihinf.studies import Chunk
+from omnihinf.studies.points import Chunk
 
 pytestmark = pytest.mark.dist
 
@@ -21,20 +21,25 @@ DUR = 0.6
 
 
 def _env() -> dict:
-    return {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-            "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    return {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "NUMBA_NUM_THREADS": "1",
+    }
 
 
 @pytest.fixture(scope="module")
 def client():
-    from omnihinf.dist import open_client
+    from omnihinf.studies.dist import open_client
 
     with open_client(workers=2) as c:
         yield c
 
 
 def _points():
-    from omnihinf.sweep import make_points, parse_grid
+    from omnihinf.studies.sweep import make_points, parse_grid
 
     return make_points(parse_grid(["rho_ratio=1.5,3", "spread=0.1,0.4"]))
 
@@ -42,16 +47,15 @@ def _points():
 def test_cluster_equals_in_process_in_any_order(tmp_path, client):
     import pandas as pd
 
-    from omnihinf.dist import run_chunks
-    from omnihinf.studies import run_chunk
-    from omnihinf.sweep import read_dataset, run_sweep
+    from omnihinf.studies.dist import run_chunks
+    from omnihinf.studies.points import run_chunk
+    from omnihinf.studies.sweep import read_dataset, run_sweep
 
     pts = _points()
     run_sweep(pts, tmp_path / "here", robots=4, chunk=2, duration=DUR, report=False)
     here = read_dataset(tmp_path / "here").drop(columns="wall_s")
     # the same study's chunks on the cluster, submitted in reverse order
-    chunks = [Chunk(k, p, lo, lo + 2, 0, 1e-3, DUR) for k, p in enumerate(pts)
-              for lo in (2, 0)]
+    chunks = [Chunk(k, p, lo, lo + 2, 0, 1e-3, DUR) for k, p in enumerate(pts) for lo in (2, 0)]
     got = []
     run_chunks(run_chunk, chunks, client, lambda c, cols: got.append(pd.DataFrame(cols)))
     there = pd.concat(got).sort_values(["point", "robot_index"]).reset_index(drop=True)
@@ -61,7 +65,7 @@ def test_cluster_equals_in_process_in_any_order(tmp_path, client):
 def test_worker_killed_by_pid_costs_only_its_chunk(tmp_path, client):
     import pandas as pd
 
-    from omnihinf.sweep import read_dataset, run_sweep
+    from omnihinf.studies.sweep import read_dataset, run_sweep
 
     pts = _points()
     kw = dict(robots=6, chunk=2, duration=1.5, report=False)
@@ -78,8 +82,14 @@ def test_worker_killed_by_pid_costs_only_its_chunk(tmp_path, client):
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
 
-    run_sweep(pts, tmp_path / "dist", scheduler=client.scheduler.address, progress=progress,
-              on_client=on_client, **kw)
+    run_sweep(
+        pts,
+        tmp_path / "dist",
+        scheduler=client.scheduler.address,
+        progress=progress,
+        on_client=on_client,
+        **kw,
+    )
     assert killed
     with pytest.raises(ProcessLookupError):
         os.kill(killed[0], 0)
@@ -89,17 +99,18 @@ def test_worker_killed_by_pid_costs_only_its_chunk(tmp_path, client):
 
 
 def test_montecarlo_on_cluster_equals_in_process(tmp_path, client):
-    from omnihinf.montecarlo import monte_carlo
+    from omnihinf.studies.montecarlo import monte_carlo
 
     kw = dict(path="path1", robots=6, spread=0.3, seed=2, chunk=2, duration=DUR)
     monte_carlo(out=tmp_path / "a", **kw)
     monte_carlo(out=tmp_path / "b", scheduler=client.scheduler.address, **kw)
-    assert (tmp_path / "a" / "robots.csv").read_bytes() == \
-        (tmp_path / "b" / "robots.csv").read_bytes()
+    assert (tmp_path / "a" / "robots.csv").read_bytes() == (
+        tmp_path / "b" / "robots.csv"
+    ).read_bytes()
 
 
 def test_engine_input_checked():
-    from omnihinf.dist import check_engine, open_client
+    from omnihinf.studies.dist import check_engine, open_client
 
     with pytest.raises(ConfigError, match="not both"):
         check_engine("tcp://127.0.0.1:1", 2)
@@ -121,16 +132,33 @@ def _group(pgid: int) -> list[int]:
                 stat = (d / "stat").read_text()
             except OSError:
                 continue
-            f = stat[stat.rindex(")") + 2:].split()
+            f = stat[stat.rindex(")") + 2 :].split()
             if int(f[2]) == pgid and f[0] not in ("Z", "X"):
                 pids.append(int(d.name))
     return pids
 
 
 def _sweep_cmd(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "omnihinf", "sweep", "--grid", "spread=0.1,0.2,0.3",
-            "--grid", "q_scale=0.5,1", "--robots", "4", "--chunk", "2", "--duration", "3",
-            "--out", str(out), "--no-plots", *extra]
+    return [
+        sys.executable,
+        "-m",
+        "omnihinf",
+        "sweep",
+        "--grid",
+        "spread=0.1,0.2,0.3",
+        "--grid",
+        "q_scale=0.5,1",
+        "--robots",
+        "4",
+        "--chunk",
+        "2",
+        "--duration",
+        "3",
+        "--out",
+        str(out),
+        "--no-plots",
+        *extra,
+    ]
 
 
 def _parts(out: Path) -> list[Path]:
@@ -141,8 +169,13 @@ def _parts(out: Path) -> list[Path]:
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
 def test_killed_sweep_leaves_no_cluster_and_resumes(tmp_path, sig):
     out = tmp_path / "s"
-    p = subprocess.Popen(_sweep_cmd(out, "--workers", "2"), stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, env=_env(), start_new_session=True)
+    p = subprocess.Popen(
+        _sweep_cmd(out, "--workers", "2"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=_env(),
+        start_new_session=True,
+    )
     try:
         end = time.monotonic() + 120
         while time.monotonic() < end and not _parts(out):
@@ -158,11 +191,13 @@ def test_killed_sweep_leaves_no_cluster_and_resumes(tmp_path, sig):
             time.sleep(0.2)
         assert _group(p.pid) == []  # no worker or nanny of the command left
         before = {f.name: f.read_bytes() for f in _parts(out)}
-        assert 1 <= len(before) < 12 and not list(out.rglob("*.tmp"))
+        assert 1 <= len(before) < 12
+        if sig == signal.SIGTERM:  # a SIGKILL may land inside an atomic write
+            assert not list(out.rglob("*.tmp"))
         r = subprocess.run(_sweep_cmd(out), capture_output=True, env=_env(), timeout=300)
         assert r.returncode == 0, r.stderr.decode()
         after = {f.name: f.read_bytes() for f in _parts(out)}
-        assert len(after) == 12
+        assert len(after) == 12 and not list(out.rglob("*.tmp"))  # the resume cleans up
         for name, blob in before.items():  # finished chunks kept, not rerun
             assert after[name] == blob
     finally:
@@ -176,16 +211,34 @@ def test_killed_sweep_leaves_no_cluster_and_resumes(tmp_path, sig):
             p.wait()
 
 
-@pytest.mark.parametrize("args, match", [
-    (["--grid", "mass=1,2"], "--grid: unknown sweep key 'mass'"),
-    (["--grid", "q_scale="], "--grid: q_scale has an empty list"),
-    (["--scheduler", "tcp://127.0.0.1:9"], "--scheduler: cannot reach"),
-    (["--workers", "0"], "--workers: need a whole number"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--grid", "mass=1,2"], "--grid: unknown sweep key 'mass'"),
+        (["--grid", "q_scale="], "--grid: q_scale has an empty list"),
+        (["--scheduler", "tcp://127.0.0.1:9"], "--scheduler: cannot reach"),
+        (["--workers", "0"], "--workers: need a whole number"),
+    ],
+)
 def test_sweep_bad_input_one_line_exit_2(tmp_path, args, match):
-    r = subprocess.run([sys.executable, "-m", "omnihinf", "sweep", *args, "--robots", "1",
-                        "--duration", "0.2", "--out", str(tmp_path / "x")],
-                       capture_output=True, env=_env(), timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "omnihinf",
+            "sweep",
+            *args,
+            "--robots",
+            "1",
+            "--duration",
+            "0.2",
+            "--out",
+            str(tmp_path / "x"),
+        ],
+        capture_output=True,
+        env=_env(),
+        timeout=120,
+    )
     err = r.stderr.decode().strip()
     assert r.returncode == 2, err
     assert err.startswith("error: ") and match in err and len(err.splitlines()) == 1, err
@@ -193,11 +246,20 @@ def test_sweep_bad_input_one_line_exit_2(tmp_path, args, match):
 
 def test_sweep_out_with_other_settings_exit_2(tmp_path):
     out = tmp_path / "s"
-    base = [sys.executable, "-m", "omnihinf", "sweep", "--robots", "1", "--duration", "0.2",
-            "--out", str(out), "--no-plots"]
+    base = [
+        sys.executable,
+        "-m",
+        "omnihinf",
+        "sweep",
+        "--robots",
+        "1",
+        "--duration",
+        "0.2",
+        "--out",
+        str(out),
+        "--no-plots",
+    ]
     subprocess.run(base, check=True, capture_output=True, env=_env(), timeout=120)
-    r = subprocess.run(base + ["--spread", "0.3"], capture_output=True, env=_env(),
-                       timeout=120)
+    r = subprocess.run(base + ["--spread", "0.3"], capture_output=True, env=_env(), timeout=120)
     err = r.stderr.decode().strip()
-    assert r.returncode == 2 and err.startswith("error: --out:") and \
-        len(err.splitlines()) == 1, err
+    assert r.returncode == 2 and err.startswith("error: --out:") and len(err.splitlines()) == 1, err

@@ -1,11 +1,11 @@
-"""H-infinity Kalman filter and EKF (omnihinf.estimators)."""
+"""H-infinity Kalman filter and EKF (omnihinf.estimation.filters)."""
 
 import numpy as np
 import pytest
 from scipy.linalg import expm, solve_discrete_are
 
 from omnihinf import ConfigError, FilterError, RunConfig, run
-from omnihinf.estimators import (
+from omnihinf.estimation.filters import (
     ExtendedKalmanFilter,
     HInfKalmanFilter,
     LinearModel,
@@ -15,10 +15,10 @@ from omnihinf.estimators import (
     make_estimator,
     steady_state_prior,
 )
-from omnihinf.linearisation import linearise
-from omnihinf.model import OmniModel
-from omnihinf.plants import integrate
-from omnihinf.sensors import C as C_MEAS
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.linearisation import linearise
+from omnihinf.sim.plants import integrate
+from omnihinf.sim.sensors import C as C_MEAS
 
 DT = 1e-3
 
@@ -30,8 +30,10 @@ def _spd(n, rng, scale=1.0):
 
 def _filters(theta=0.0, **kw):
     Q, R = default_filter_tuning(OmniModel().params, DT)
-    return (HInfKalmanFilter(OmniModel(), DT, Q, R, theta=theta, backend="numpy", **kw),
-            ExtendedKalmanFilter(OmniModel(), DT, Q, R, backend="numpy"))
+    return (
+        HInfKalmanFilter(OmniModel(), DT, Q, R, theta=theta, backend="numpy", **kw),
+        ExtendedKalmanFilter(OmniModel(), DT, Q, R, backend="numpy"),
+    )
 
 
 def test_theta_zero_gives_the_kalman_gain():
@@ -84,8 +86,14 @@ def test_linear_model_prediction_is_the_paper_form():
     rng = np.random.default_rng(3)
     A = rng.standard_normal((3, 3))
     B = rng.standard_normal((3, 2))
-    f = ExtendedKalmanFilter(LinearModel(A, B), 0.01, np.eye(3) * 1e-6, np.eye(1),
-                             C=np.array([[1.0, 0, 0]]), wrap_index=None)
+    f = ExtendedKalmanFilter(
+        LinearModel(A, B),
+        0.01,
+        np.eye(3) * 1e-6,
+        np.eye(1),
+        C=np.array([[1.0, 0, 0]]),
+        wrap_index=None,
+    )
     x, u = rng.standard_normal(3), rng.standard_normal(2)
     f.reset(x)
     xp = f.predict(u)
@@ -122,8 +130,7 @@ def test_heading_innovation_is_wrapped():
 
 def test_feasibility_raise_and_reduce():
     Q, R = default_filter_tuning(OmniModel().params, DT)
-    f = HInfKalmanFilter(OmniModel(), DT, Q, R, theta=5.0, on_infeasible="raise",
-                         backend="numpy")
+    f = HInfKalmanFilter(OmniModel(), DT, Q, R, theta=5.0, on_infeasible="raise", backend="numpy")
     f.reset(np.zeros(6))
     assert not f.feasible(5.0)
     S = np.linalg.inv(f.P) - 5.0 * f.W + f.CtRiC
@@ -243,8 +250,7 @@ def test_estimation_based_control_is_deterministic_and_filters_noise():
     a, b = run(cfg), run(cfg)
     assert np.array_equal(a.x_hat, b.x_hat) and np.array_equal(a.u, b.u)
     assert not np.array_equal(a.x_hat, a.x)
-    c = run(RunConfig(path="path2", duration=0.4, estimator="hinf", noise=(5e-3, 5e-3),
-                      seed=8))
+    c = run(RunConfig(path="path2", duration=0.4, estimator="hinf", noise=(5e-3, 5e-3), seed=8))
     assert not np.array_equal(a.x_hat, c.x_hat)
     err = a.x_hat[100:] - a.x[100:]
     assert np.sqrt(np.mean(err[:, [0, 2]] ** 2)) < 5e-3
@@ -256,9 +262,22 @@ def test_cli_simulate_with_estimator(tmp_path):
 
     from omnihinf.cli import main
 
-    r = CliRunner().invoke(main, ["simulate", "--path", "setpoint1", "--duration", "0.1",
-                                  "--estimator", "ekf", "--noise", "0.003,0.002",
-                                  "--out", str(tmp_path)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "setpoint1",
+            "--duration",
+            "0.1",
+            "--estimator",
+            "ekf",
+            "--noise",
+            "0.003,0.002",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert r.exit_code == 0, r.output
     data = np.genfromtxt(tmp_path / "trajectory.csv", delimiter=",", names=True)
     assert not np.array_equal(data["xhat1"], data["x1"])

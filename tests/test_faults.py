@@ -10,10 +10,10 @@ from click.testing import CliRunner
 
 from omnihinf import RobotParams
 from omnihinf.cli import main
-from omnihinf.controllers import HInfController
+from omnihinf.control import HInfController
 from omnihinf.errors import RiccatiError
-from omnihinf.experiments import RunConfig, build, run
-from omnihinf.faults import (
+from omnihinf.sim.experiment import RunConfig, build, run
+from omnihinf.sim.faults import (
     FaultConfig,
     GuardedEstimator,
     MeasurementFaults,
@@ -21,8 +21,8 @@ from omnihinf.faults import (
     fault_rngs,
     saturate_heading,
 )
-from omnihinf.metrics import compute_metrics
-from omnihinf.simulation import simulate
+from omnihinf.sim.metrics import compute_metrics
+from omnihinf.sim.simulate import simulate
 
 TOL = 5e-3  # position RMSE that counts as "under control", m
 
@@ -53,7 +53,7 @@ def test_nonfinite_measurements_are_missing():
 
 def test_inf_measurement_api_does_not_raise():
     ref, ctrl, plant = build(RunConfig(estimator="hinf"))
-    from omnihinf.experiments import build_estimator
+    from omnihinf.sim.experiment import build_estimator
 
     _, est = build_estimator(RunConfig(estimator="hinf"))
     g = GuardedEstimator(est)
@@ -88,8 +88,9 @@ def test_real_riccati_failures_are_caught_and_counted():
     cfg = RunConfig(duration=2.0)
     ref, _, plant = build(cfg)
     ctrl = _Flaky(build(cfg)[1].model, dt=cfg.dt)
-    res = simulate(ref, ctrl, plant, dt=cfg.dt, duration=2.0, actuator_limit=0.15,
-                   faults=FaultConfig())
+    res = simulate(
+        ref, ctrl, plant, dt=cfg.dt, duration=2.0, actuator_limit=0.15, faults=FaultConfig()
+    )
     f = res.info["faults"]
     assert f["riccati_failures"] == 2000 // 5
     assert compute_metrics(res)["rmse_pos"] <= TOL
@@ -127,8 +128,9 @@ def test_saturation_heading_allocation_closed_loop(u_max):
     p = RobotParams().replace(u_max=u_max)  # around the path's peak need (8.5e-3 N m)
     out = {}
     for mode in ("clip", "heading"):
-        res, m = _run(FaultConfig(saturation=mode), path="path2", duration=8.0,
-                      estimator="none", params=p)
+        res, m = _run(
+            FaultConfig(saturation=mode), path="path2", duration=8.0, estimator="none", params=p
+        )
         assert np.abs(res.u).max() <= u_max + 1e-15
         out[mode] = m
     assert out["heading"]["faults"]["saturated_steps"] > 0
@@ -182,15 +184,42 @@ def test_measurement_streams_independent_and_seeded():
 
 def test_cli_faults_section(tmp_path):
     out = tmp_path / "o"
-    r = CliRunner().invoke(main, [
-        "simulate", "--path", "path3", "--duration", "1.5", "--estimator", "hinf",
-        "--dropout", "0.2", "--outliers", "0.02", "--nonfinite", "0.01",
-        "--fault", "wheel3-off@0.5", "--fault-aware", "--saturation", "heading",
-        "--out", str(out)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path3",
+            "--duration",
+            "1.5",
+            "--estimator",
+            "hinf",
+            "--dropout",
+            "0.2",
+            "--outliers",
+            "0.02",
+            "--nonfinite",
+            "0.01",
+            "--fault",
+            "wheel3-off@0.5",
+            "--fault-aware",
+            "--saturation",
+            "heading",
+            "--out",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     f = json.loads((out / "metrics.json").read_text())["faults"]
     assert f["config"]["wheel_faults"] == ["wheel3-off@0.5"]
-    for key in ("dropouts", "outliers_rejected", "missing", "riccati_failures",
-                "filter_failures", "wheel_off_steps", "saturated_steps"):
+    for key in (
+        "dropouts",
+        "outliers_rejected",
+        "missing",
+        "riccati_failures",
+        "filter_failures",
+        "wheel_off_steps",
+        "saturated_steps",
+    ):
         assert key in f
     assert f["wheel_off_steps"] == 1000

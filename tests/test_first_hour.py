@@ -16,7 +16,7 @@ from click.testing import CliRunner
 from omnihinf import provenance
 from omnihinf.cli import main
 from omnihinf.errors import ConfigError
-from omnihinf.trajectories import BUILTIN
+from omnihinf.sim.references import BUILTIN
 
 DUR = "0.05"
 
@@ -33,8 +33,10 @@ def _lines(text):
 @pytest.fixture
 def other_code(monkeypatch):
     """Pretend the package's code changed (another code hash)."""
+
     def change():
         monkeypatch.setattr(provenance, "code_hash", lambda: "0123456789abcdef")
+
     return change
 
 
@@ -65,11 +67,16 @@ def test_code_hash_is_stable_and_keys_depend_on_settings_and_code(other_code):
 
 
 def test_reproduce_reuses_only_cases_of_the_same_code(tmp_path, other_code):
-    from omnihinf.reproduce import reproduce
+    from omnihinf.studies.reproduce import reproduce
 
     seen = []
-    kw = dict(duration=0.05, plots=False, jobs=1, only=["path1", "setpoint1"],
-              on_start=lambda reused, total, jobs: seen.append((reused, total)))
+    kw = dict(
+        duration=0.05,
+        plots=False,
+        jobs=1,
+        only=["path1", "setpoint1"],
+        on_start=lambda reused, total, jobs: seen.append((reused, total)),
+    )
     first = reproduce(tmp_path, **kw)
     reproduce(tmp_path, **kw)
     assert seen == [(0, 2), (2, 2)]
@@ -83,8 +90,7 @@ def test_reproduce_reuses_only_cases_of_the_same_code(tmp_path, other_code):
 
 
 def test_reproduce_cli_says_what_it_reused(runner, tmp_path):
-    args = ["reproduce", "--out", str(tmp_path), "--duration", "0.02", "--no-plots",
-            "--jobs", "1"]
+    args = ["reproduce", "--out", str(tmp_path), "--duration", "0.02", "--no-plots", "--jobs", "1"]
     r1 = runner.invoke(main, args)
     assert r1.exit_code == 0, r1.output
     assert "running 18 cases on 1 worker" in r1.output
@@ -98,14 +104,21 @@ def test_reproduce_cli_says_what_it_reused(runner, tmp_path):
 
 
 def test_compare_reuse_and_fresh(tmp_path, other_code):
-    from omnihinf.compare import CompareSettings, run_compare
+    from omnihinf.studies.compare import CompareSettings, run_compare
 
     seen = []
     s = CompareSettings(duration=0.1)
 
     def go(**kw):
-        return run_compare(tmp_path, ["hinf"], ["nominal"], ["path1"], s,
-                           on_start=lambda reused, total: seen.append((reused, total)), **kw)
+        return run_compare(
+            tmp_path,
+            ["hinf"],
+            ["nominal"],
+            ["path1"],
+            s,
+            on_start=lambda reused, total: seen.append((reused, total)),
+            **kw,
+        )
 
     rows = go()
     go()
@@ -118,11 +131,17 @@ def test_compare_reuse_and_fresh(tmp_path, other_code):
 
 
 def test_montecarlo_reuse_and_stale_chunks(tmp_path, other_code):
-    from omnihinf.montecarlo import monte_carlo
+    from omnihinf.studies.montecarlo import monte_carlo
 
     seen = []
-    kw = dict(robots=2, chunk=1, duration=0.05, estimator="none", out=tmp_path,
-              on_start=lambda reused, total: seen.append((reused, total)))
+    kw = dict(
+        robots=2,
+        chunk=1,
+        duration=0.05,
+        estimator="none",
+        out=tmp_path,
+        on_start=lambda reused, total: seen.append((reused, total)),
+    )
     a = monte_carlo(**kw)
     monte_carlo(**kw)
     monte_carlo(fresh=True, **kw)
@@ -135,8 +154,8 @@ def test_montecarlo_reuse_and_stale_chunks(tmp_path, other_code):
 
 # ----------------------------------------------------------------- references
 def test_builtin_references_are_plausible_for_every_preset():
-    from omnihinf.params import PRESETS
-    from omnihinf.refcheck import check_reference
+    from omnihinf.model.params import PRESETS
+    from omnihinf.sim.refcheck import check_reference
 
     for p in PRESETS.values():
         for ref in BUILTIN.values():
@@ -160,8 +179,8 @@ def test_radians_version_of_the_same_path_runs(runner, tmp_path):
 
 
 def test_slow_degrees_heading_and_mm_positions_refused(tmp_path):
-    from omnihinf.refcheck import ReferenceError, check_reference
-    from omnihinf.trajectories import get_reference
+    from omnihinf.sim.refcheck import ReferenceError, check_reference
+    from omnihinf.sim.references import get_reference
 
     t = np.arange(0.0, 10.0, 0.05)
     x, _ = BUILTIN["path1"].sample(t)  # heading sways +-0.5 rad: no wrap in degrees
@@ -174,10 +193,11 @@ def test_slow_degrees_heading_and_mm_positions_refused(tmp_path):
 
 
 def test_reference_check_overridable(runner, degrees_csv):
-    r = runner.invoke(main, ["simulate", "--path", str(degrees_csv), "--duration", DUR,
-                             "--no-reference-check"])
+    r = runner.invoke(
+        main, ["simulate", "--path", str(degrees_csv), "--duration", DUR, "--no-reference-check"]
+    )
     assert r.exit_code == 0, r.output
-    from omnihinf.refcheck import ReferenceBounds
+    from omnihinf.sim.refcheck import ReferenceBounds
 
     b = ReferenceBounds.parse("10,,,", None)
     assert b.speed == 10.0 and b.yaw_rate == ReferenceBounds.for_robot().yaw_rate
@@ -221,12 +241,38 @@ def test_new_option_names_and_deprecated_aliases(runner, tmp_path):
         assert opt in help_text
     for old in ("--r ", "--saturate ", "--saturation "):
         assert old not in help_text
-    new = runner.invoke(main, ["simulate", "--path", "path1", "--duration", DUR,
-                               "--r-weight", "2", "--controller-clip", "--out",
-                               str(tmp_path / "new")])
-    old = runner.invoke(main, ["simulate", "--path", "path1", "--duration", DUR, "--r", "2",
-                               "--saturate", "--saturation", "clip", "--out",
-                               str(tmp_path / "old")])
+    new = runner.invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path1",
+            "--duration",
+            DUR,
+            "--r-weight",
+            "2",
+            "--controller-clip",
+            "--out",
+            str(tmp_path / "new"),
+        ],
+    )
+    old = runner.invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path1",
+            "--duration",
+            DUR,
+            "--r",
+            "2",
+            "--saturate",
+            "--saturation",
+            "clip",
+            "--out",
+            str(tmp_path / "old"),
+        ],
+    )
     assert new.exit_code == 0 and old.exit_code == 0, old.output
     assert "warning:" not in new.output
     for o in ("--r ", "--saturate ", "--saturation "):
@@ -237,12 +283,24 @@ def test_new_option_names_and_deprecated_aliases(runner, tmp_path):
 
 
 def test_metrics_json_records_the_run(runner, tmp_path):
-    from omnihinf.params import RobotParams
+    from omnihinf.model.params import RobotParams
 
     toml = tmp_path / "robot.toml"
     toml.write_text("M = 12.0\nr = 0.06\n")
-    r = runner.invoke(main, ["simulate", "--path", "path1", "--duration", DUR, "--params",
-                             str(toml), "--out", str(tmp_path / "o")])
+    r = runner.invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path1",
+            "--duration",
+            DUR,
+            "--params",
+            str(toml),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     m = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert m["robot"] == RobotParams(M=12.0, r=0.06).as_dict()
@@ -252,8 +310,20 @@ def test_metrics_json_records_the_run(runner, tmp_path):
     assert m["code_hash"] == provenance.code_hash()
     assert "simulate --path path1" in m["command_line"]
     assert "estimation_rmse" not in m and "r" not in m
-    r = runner.invoke(main, ["simulate", "--path", "path1", "--duration", DUR, "--estimator",
-                             "hinf", "--out", str(tmp_path / "e")])
+    r = runner.invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path1",
+            "--duration",
+            DUR,
+            "--estimator",
+            "hinf",
+            "--out",
+            str(tmp_path / "e"),
+        ],
+    )
     assert "estimation_rmse" in json.loads((tmp_path / "e" / "metrics.json").read_text())
 
 
@@ -267,10 +337,11 @@ def test_option_typo_gets_did_you_mean_on_one_line(runner):
     assert "--saturate" not in line  # hidden aliases are not suggested
 
 
-@pytest.mark.parametrize("typo, meant", [("Bnv", "Bvn"), ("Cnv", "Cvn"), ("bw", "Bw"),
-                                         ("Bvv", "Bv"), ("umax", "u_max")])
+@pytest.mark.parametrize(
+    "typo, meant", [("Bnv", "Bvn"), ("Cnv", "Cvn"), ("bw", "Bw"), ("Bvv", "Bv"), ("umax", "u_max")]
+)
 def test_toml_key_suggestions_find_transpositions(tmp_path, typo, meant):
-    from omnihinf.params import RobotParams
+    from omnihinf.model.params import RobotParams
 
     f = tmp_path / "robot.toml"
     f.write_text(f"{typo} = 1.0\n")
@@ -279,7 +350,7 @@ def test_toml_key_suggestions_find_transpositions(tmp_path, typo, meant):
 
 
 def test_controller_table_key_suggestion(tmp_path):
-    from omnihinf.tuning import controller_table
+    from omnihinf.control.tuning import controller_table
 
     f = tmp_path / "robot.toml"
     f.write_text("[controller]\nohr = 1.0\n")
@@ -289,8 +360,8 @@ def test_controller_table_key_suggestion(tmp_path):
 
 # ----------------------------------------------------------------- Python API
 def test_runconfig_accepts_a_toml_path(tmp_path):
-    from omnihinf.experiments import RunConfig
-    from omnihinf.params import RobotParams
+    from omnihinf.model.params import RobotParams
+    from omnihinf.sim.experiment import RunConfig
 
     f = tmp_path / "robot.toml"
     f.write_text("M = 11.0\n")
@@ -304,9 +375,9 @@ def test_runconfig_accepts_a_toml_path(tmp_path):
 
 def test_one_model_serves_controller_and_plant():
     from omnihinf import simulate
-    from omnihinf.controllers import HInfController
-    from omnihinf.model import OmniModel
-    from omnihinf.plants import AnalyticPlant
+    from omnihinf.control import HInfController
+    from omnihinf.model.equations import OmniModel
+    from omnihinf.sim.plants import AnalyticPlant
 
     ref = BUILTIN["path2"]
     shared = OmniModel()
@@ -317,9 +388,9 @@ def test_one_model_serves_controller_and_plant():
 
 @pytest.mark.mujoco
 def test_mujoco_plant_takes_the_model():
-    from omnihinf.model import OmniModel
-    from omnihinf.mujoco_plant import MujocoPlant
-    from omnihinf.params import RobotParams
+    from omnihinf.model.equations import OmniModel
+    from omnihinf.model.params import RobotParams
+    from omnihinf.mujoco.plant import MujocoPlant
 
     p = RobotParams(M=12.0)
     assert MujocoPlant(OmniModel(p)).params == p
@@ -330,14 +401,14 @@ def test_mujoco_plant_takes_the_model():
 # ----------------------------------------------------------------- trajectory output
 @pytest.fixture(scope="module")
 def short_run():
-    from omnihinf.experiments import RunConfig, run
+    from omnihinf.sim.experiment import RunConfig, run
 
     return run(RunConfig(path="path3", duration=0.5))
 
 
 def test_compact_trajectory_round_trips(short_run, tmp_path):
-    from omnihinf.metrics import rmse
-    from omnihinf.trajio import trajectory_csv, write_trajectory
+    from omnihinf.sim.metrics import rmse
+    from omnihinf.sim.trajio import trajectory_csv, write_trajectory
 
     f = write_trajectory(short_run, tmp_path / "trajectory.csv")
     assert f.read_text() == trajectory_csv(short_run)
@@ -355,22 +426,34 @@ def test_compact_trajectory_round_trips(short_run, tmp_path):
 
 
 def test_to_csv_is_the_compact_format(short_run, tmp_path):
-    from omnihinf.trajio import trajectory_csv
+    from omnihinf.sim.trajio import trajectory_csv
 
     short_run.to_csv(tmp_path / "t.csv")
     assert (tmp_path / "t.csv").read_text() == trajectory_csv(short_run)
 
 
 def test_every_n_decimates(short_run, tmp_path, runner):
-    from omnihinf.trajio import write_trajectory
+    from omnihinf.sim.trajio import write_trajectory
 
     f = write_trajectory(short_run, tmp_path / "t.csv", every=10)
     back = np.loadtxt(f, delimiter=",", skiprows=1)
     assert np.allclose(back[:, 0], short_run.t[::10])
     with pytest.raises(ConfigError, match="every"):
         write_trajectory(short_run, tmp_path / "t.csv", every=0)
-    r = runner.invoke(main, ["simulate", "--path", "path1", "--duration", DUR, "--every", "5",
-                             "--out", str(tmp_path / "o")])
+    r = runner.invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path1",
+            "--duration",
+            DUR,
+            "--every",
+            "5",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     rows = (tmp_path / "o" / "trajectory.csv").read_text().splitlines()
     assert len(rows) == 1 + 10  # 50 steps, every 5th
@@ -378,50 +461,70 @@ def test_every_n_decimates(short_run, tmp_path, runner):
 
 
 def test_parquet_without_pyarrow_is_a_clear_error(short_run, tmp_path, monkeypatch, runner):
-    from omnihinf.trajio import DependencyNotInstalled, write_trajectory
+    from omnihinf.sim.trajio import DependencyNotInstalled, write_trajectory
 
     monkeypatch.setitem(sys.modules, "pyarrow", None)
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
     with pytest.raises(DependencyNotInstalled, match="pip install pyarrow"):
         write_trajectory(short_run, tmp_path / "t.parquet")
-    r = runner.invoke(main, ["simulate", "--path", "path1", "--duration", DUR,
-                             "--trajectory-format", "parquet", "--out", str(tmp_path / "o")])
+    r = runner.invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "path1",
+            "--duration",
+            DUR,
+            "--trajectory-format",
+            "parquet",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+    )
     assert r.exit_code == 2 and "pyarrow" in r.output and "Traceback" not in r.output
 
 
 def test_parquet_round_trip(short_run, tmp_path):
     pq = pytest.importorskip("pyarrow.parquet")
-    from omnihinf.trajio import write_trajectory
+    from omnihinf.sim.trajio import write_trajectory
 
     f = write_trajectory(short_run, tmp_path / "t.parquet")
     tab = pq.read_table(f)
     assert tab.column_names == list(short_run.HEADER)
-    assert np.array_equal(np.column_stack([tab[c].to_numpy() for c in tab.column_names]),
-                          short_run.table())
+    assert np.array_equal(
+        np.column_stack([tab[c].to_numpy() for c in tab.column_names]), short_run.table()
+    )
 
 
 # ----------------------------------------------------------------- MuJoCo in the studies
 @pytest.mark.mujoco
 def test_reproduce_and_compare_on_mujoco(tmp_path):
-    from omnihinf.compare import CompareSettings, run_compare
-    from omnihinf.reproduce import plant_label, reproduce
+    from omnihinf.studies.compare import CompareSettings, run_compare
+    from omnihinf.studies.reproduce import plant_label, reproduce
 
-    s = reproduce(tmp_path / "r", duration=0.02, plots=False, jobs=1, only=["path1"],
-                  plant="mujoco")
+    s = reproduce(
+        tmp_path / "r", duration=0.02, plots=False, jobs=1, only=["path1"], plant="mujoco"
+    )
     assert s["path1"]["plant"] == "mujoco" and plant_label(s) == "mujoco"
     settings = json.loads((tmp_path / "r" / "settings.json").read_text())
     assert settings["plant"] == "mujoco"
-    rows = run_compare(tmp_path / "c", ["hinf"], ["nominal"], ["path1"],
-                       CompareSettings(duration=0.02, plant="mujoco"))
+    rows = run_compare(
+        tmp_path / "c",
+        ["hinf"],
+        ["nominal"],
+        ["path1"],
+        CompareSettings(duration=0.02, plant="mujoco"),
+    )
     assert rows[0]["status"] == "ok"
     assert "plant: mujoco" in (tmp_path / "c" / "comparison.md").read_text()
-    rigid = run_compare(tmp_path / "c2", ["hinf"], ["nominal"], ["path1"],
-                        CompareSettings(duration=0.02))
+    rigid = run_compare(
+        tmp_path / "c2", ["hinf"], ["nominal"], ["path1"], CompareSettings(duration=0.02)
+    )
     assert rigid[0]["rmse_pos"] != rows[0]["rmse_pos"]
 
 
 def test_reproduce_tables_name_the_plant():
-    from omnihinf.reproduce import plant_label
+    from omnihinf.studies.reproduce import plant_label
 
     assert plant_label({"a": {"plant": "rigid"}, "b": {}}) == "rigid"
     assert plant_label({"a": {"plant": "mujoco"}}) == "mujoco"

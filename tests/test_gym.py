@@ -13,9 +13,9 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import omnihinf.gym as og  # noqa: E402
 from omnihinf.errors import ConfigError  # noqa: E402
-from omnihinf.experiments import RunConfig, run  # noqa: E402
-from omnihinf.metrics import rmse  # noqa: E402
-from omnihinf.params import PRESETS, RobotParams  # noqa: E402
+from omnihinf.model.params import PRESETS, RobotParams  # noqa: E402
+from omnihinf.sim.experiment import RunConfig, run  # noqa: E402
+from omnihinf.sim.metrics import rmse  # noqa: E402
 
 pytestmark = pytest.mark.gym
 
@@ -43,8 +43,11 @@ def test_check_env_without_warnings():
 
 # path1 runs its full 20 s; the other paths their first 3 s (the phase ramp and the
 # start of the cruise), to keep the suite fast. Estimator runs: the filter's seeded noise.
-CASES = [("path1", None, "none")] + [(f"path{i}", 3.0, "none") for i in range(2, 7)] + [
-    ("path4", 2.0, "hinf")]
+CASES = (
+    [("path1", None, "none")]
+    + [(f"path{i}", 3.0, "none") for i in range(2, 7)]
+    + [("path4", 2.0, "hinf")]
+)
 
 
 @pytest.mark.parametrize("path,duration,estimator", CASES)
@@ -59,8 +62,7 @@ def test_hinf_policy_reproduces_simulate(path, duration, estimator):
 
 
 def test_reset_is_reproducible_and_options_switch_path_and_robot():
-    env = gymnasium.make(og.ENV_ID, path="path1", duration=0.1, estimator="hinf",
-                         randomize=0.2)
+    env = gymnasium.make(og.ENV_ID, path="path1", duration=0.1, estimator="hinf", randomize=0.2)
     a = np.full(4, 0.3)
     runs = []
     for _ in range(2):
@@ -82,7 +84,7 @@ def test_reset_is_reproducible_and_options_switch_path_and_robot():
 
 
 def test_randomize_reuses_montecarlo_draws():
-    from omnihinf.montecarlo import draw_params
+    from omnihinf.studies.montecarlo import draw_params
 
     env = og.OmniRobotEnv(duration=0.01, randomize=0.3)
     env.reset(seed=4)
@@ -143,9 +145,13 @@ def make_pair(n, **kw):
     return ve, se
 
 
-@pytest.mark.parametrize("kw", [dict(path="path1", duration=0.06),
-                                dict(path="path2", duration=0.04, randomize=0.2,
-                                     estimator="hinf")])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(path="path1", duration=0.06),
+        dict(path="path2", duration=0.04, randomize=0.2, estimator="hinf"),
+    ],
+)
 def test_vector_env_matches_sync_vector_env(kw):
     n = 5
     with warnings.catch_warnings():

@@ -6,11 +6,11 @@ from click.testing import CliRunner
 
 from omnihinf.cli import main
 from omnihinf.errors import ConfigError
-from omnihinf.identify import excitation, identify, log_open_loop, read_log
-from omnihinf.model import OmniModel
-from omnihinf.params import RobotParams
-from omnihinf.plants import AnalyticPlant
-from omnihinf.simulation import SimResult
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import RobotParams
+from omnihinf.mujoco.identify import excitation, identify, log_open_loop, read_log
+from omnihinf.sim.plants import AnalyticPlant
+from omnihinf.sim.simulate import SimResult
 
 FRICTION = ("Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw")
 TRUE = RobotParams(Bv=1.1, Bvn=2.3, Bw=0.15, Cv=1.4, Cvn=3.0, Cw=0.25)
@@ -45,8 +45,20 @@ def test_cli_identify_on_trajectory_csv(tmp_path):
     log = _log(duration=6.0)
     K = log["t"].size
     z = np.zeros((K, 6))
-    res = SimResult(log["t"], log["x"], z, z, log["x"], log["u"], log["u"], np.zeros((K, 3)),
-                    np.zeros(K), log["x"][-1], 1e-3, 0.15)
+    res = SimResult(
+        log["t"],
+        log["x"],
+        z,
+        z,
+        log["x"],
+        log["u"],
+        log["u"],
+        np.zeros((K, 3)),
+        np.zeros(K),
+        log["x"][-1],
+        1e-3,
+        0.15,
+    )
     csv = tmp_path / "trajectory.csv"
     res.to_csv(csv)
     assert read_log(csv)["x"].shape == (K, 6)

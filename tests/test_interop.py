@@ -9,10 +9,10 @@ control = pytest.importorskip("control")
 
 from omnihinf import interop  # noqa: E402
 from omnihinf.errors import ConfigError  # noqa: E402
-from omnihinf.experiments import RunConfig, run  # noqa: E402
-from omnihinf.linearisation import linearise  # noqa: E402
-from omnihinf.model import STATE_NAMES, OmniModel  # noqa: E402
-from omnihinf.params import PRESETS, RobotParams  # noqa: E402
+from omnihinf.model.equations import STATE_NAMES, OmniModel  # noqa: E402
+from omnihinf.model.linearisation import linearise  # noqa: E402
+from omnihinf.model.params import PRESETS, RobotParams  # noqa: E402
+from omnihinf.sim.experiment import RunConfig, run  # noqa: E402
 
 pytestmark = pytest.mark.control
 

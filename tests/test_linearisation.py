@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from omnihinf import OmniModel
-from omnihinf.linearisation import df_dx, dg_dx, linearise
+from omnihinf.model.linearisation import df_dx, dg_dx, linearise
 
 rng = np.random.default_rng(2)
 
@@ -25,8 +25,16 @@ class ComplexModel(OmniModel):
         v, vn = c * x[1] + s * x[3], -s * x[1] + c * x[3]
         Fv = -p.Bv * v - p.Cv * np.tanh(v / self.eps)
         Fn = -p.Bvn * vn - p.Cvn * np.tanh(vn / self.eps)
-        out = np.array([x[1], (c * Fv - s * Fn) / p.M, x[3], (s * Fv + c * Fn) / p.M, x[5],
-                        (-p.Bw * x[5] - p.Cw * np.tanh(x[5] / self.eps)) / p.J])
+        out = np.array(
+            [
+                x[1],
+                (c * Fv - s * Fn) / p.M,
+                x[3],
+                (s * Fv + c * Fn) / p.M,
+                x[5],
+                (-p.Bw * x[5] - p.Cw * np.tanh(x[5] / self.eps)) / p.J,
+            ]
+        )
         if self.form == "paper":
             out[1] -= x[3] * x[5]
             out[3] += x[1] * x[5]
@@ -37,8 +45,16 @@ class ComplexModel(OmniModel):
         c, s = np.cos(x[4]), np.sin(x[4])
         k, kw = p.I / (p.M * p.r), p.d * p.I / (p.J * p.r)
         z = 0 * c
-        return np.array([[z, z, z, z], [-k * s, -k * c, k * s, k * c], [z, z, z, z],
-                         [k * c, -k * s, -k * c, k * s], [z, z, z, z], [kw + z] * 4])
+        return np.array(
+            [
+                [z, z, z, z],
+                [-k * s, -k * c, k * s, k * c],
+                [z, z, z, z],
+                [k * c, -k * s, -k * c, k * s],
+                [z, z, z, z],
+                [kw + z] * 4,
+            ]
+        )
 
 
 @pytest.mark.parametrize("form", ["rigid", "paper"])
@@ -63,8 +79,9 @@ def test_A_matches_central_differences_sign_friction(form):
         u = rng.normal(scale=0.1, size=4)
         A, _ = linearise(m, x, u)
         h = 1e-6
-        Jn = np.column_stack([(m.dynamics(x + h * e, u) - m.dynamics(x - h * e, u)) / (2 * h)
-                              for e in np.eye(6)])
+        Jn = np.column_stack(
+            [(m.dynamics(x + h * e, u) - m.dynamics(x - h * e, u)) / (2 * h) for e in np.eye(6)]
+        )
         np.testing.assert_allclose(A, Jn, rtol=1e-6, atol=1e-6)
 
 

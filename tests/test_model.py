@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from omnihinf import OmniModel, RobotParams
-from omnihinf.plants import integrate
+from omnihinf.sim.plants import integrate
 
 rng = np.random.default_rng(1)
 

@@ -12,13 +12,13 @@ from click.testing import CliRunner
 from omnihinf import RobotParams
 from omnihinf.cli import main
 from omnihinf.errors import ConfigError
-from omnihinf.model import OmniModel
-from omnihinf.trajectories import get_reference
+from omnihinf.model.equations import OmniModel
+from omnihinf.sim.references import get_reference
 
 pytestmark = pytest.mark.core
 
-from omnihinf.batch import simulate_batch  # noqa: E402
-from omnihinf.montecarlo import VARIED, draw_params, monte_carlo  # noqa: E402
+from omnihinf.sim.batch import simulate_batch  # noqa: E402
+from omnihinf.studies.montecarlo import VARIED, draw_params, monte_carlo  # noqa: E402
 
 KW = {"path": "path1", "robots": 5, "spread": 0.3, "duration": 0.2, "seed": 3}
 
@@ -63,22 +63,28 @@ def test_resume_skips_finished_chunks(tmp_path):
 def test_divergence_recorded_not_fatal():
     ref = get_reference("path1")
     big = [[0.0, 0.0, 0.0], [1.7e308] * 3, [0.0, 0.0, 0.0]]
-    r = simulate_batch(ref, OmniModel(), n=3, duration=0.05, disturbance_std=big,
-                       on_diverge="record", store=False)
+    r = simulate_batch(
+        ref, OmniModel(), n=3, duration=0.05, disturbance_std=big, on_diverge="record", store=False
+    )
     assert r.diverged_at.tolist() == [-1, 0, -1]
     assert np.isnan(r.rmse[1]).all()
     ok = simulate_batch(ref, OmniModel(), n=3, duration=0.05, store=False)
     np.testing.assert_array_equal(r.rmse[[0, 2]], ok.rmse[[0, 2]])
     with pytest.raises(ConfigError, match="diverged"):
-        simulate_batch(ref, OmniModel(), n=3, duration=0.05, disturbance_std=big,
-                       store=False)
+        simulate_batch(ref, OmniModel(), n=3, duration=0.05, disturbance_std=big, store=False)
 
 
-@pytest.mark.parametrize("args,match", [
-    (["--spread", "1.0"], "spread"), (["--spread", "nan"], "spread"),
-    (["--robots", "0"], "robots"), (["--chunk", "0"], "chunk"),
-    (["--duration", "-1"], "duration"), (["--path", "nowhere.csv"], "nowhere.csv"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["--spread", "1.0"], "spread"),
+        (["--spread", "nan"], "spread"),
+        (["--robots", "0"], "robots"),
+        (["--chunk", "0"], "chunk"),
+        (["--duration", "-1"], "duration"),
+        (["--path", "nowhere.csv"], "nowhere.csv"),
+    ],
+)
 def test_bad_input_one_line(tmp_path, args, match):
     r = CliRunner().invoke(main, ["montecarlo", "--out", str(tmp_path / "o"), *args])
     assert r.exit_code == 2, r.output
@@ -88,9 +94,22 @@ def test_bad_input_one_line(tmp_path, args, match):
 
 def test_cli_writes_summary(tmp_path):
     out = tmp_path / "mc"
-    r = CliRunner().invoke(main, ["montecarlo", "--path", "path1", "--robots", "3",
-                                  "--duration", "0.1", "--estimator", "none",
-                                  "--out", str(out)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "montecarlo",
+            "--path",
+            "path1",
+            "--robots",
+            "3",
+            "--duration",
+            "0.1",
+            "--estimator",
+            "none",
+            "--out",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     s = json.loads((out / "summary.json").read_text())
     assert s["robots"] == 3 and s["diverged"] == 0

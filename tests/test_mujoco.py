@@ -3,20 +3,20 @@
 import numpy as np
 import pytest
 
-from omnihinf.params import RobotParams
+from omnihinf.model.params import RobotParams
 
 pytestmark = pytest.mark.mujoco
 
 
 @pytest.fixture(scope="module")
 def plant():
-    from omnihinf.mujoco_plant import MujocoPlant
+    from omnihinf.mujoco.plant import MujocoPlant
 
     return MujocoPlant()
 
 
 def test_model_builds_with_effective_inertias(plant):
-    from omnihinf.mujoco_plant import _effective_inertias
+    from omnihinf.mujoco.plant import _effective_inertias
 
     m = plant.model
     assert m.nu == 4 and m.nbody == 1 + 1 + 4 * (2 + plant.opts.n_rollers)
@@ -45,9 +45,9 @@ def test_wheel_signs_match_model(plant, wheel, axis, sign):
 
 
 def test_pair_and_spin_match_rigid_model(plant):
-    from omnihinf.model import OmniModel
-    from omnihinf.plants import AnalyticPlant
-    from omnihinf.validation import Scenario, run_open_loop
+    from omnihinf.model.equations import OmniModel
+    from omnihinf.mujoco.validation import Scenario, run_open_loop
+    from omnihinf.sim.plants import AnalyticPlant
 
     rigid = AnalyticPlant(OmniModel(plant.params, "rigid"))
     for u, j in (((0.0, -0.005, 0.0, 0.005), 1), ((0.005, 0.005, 0.005, 0.005), 5)):
@@ -57,7 +57,7 @@ def test_pair_and_spin_match_rigid_model(plant):
 
 
 def test_ripple_bound():
-    from omnihinf.mujoco_plant import MujocoOptions, measure_ripple, predicted_ripple
+    from omnihinf.mujoco.plant import MujocoOptions, measure_ripple, predicted_ripple
 
     p = RobotParams()
     rep = measure_ripple(p, duration=0.4)
@@ -68,7 +68,7 @@ def test_ripple_bound():
 
 
 def test_friction_map_reproduces_viscous_coefficients():
-    from omnihinf.mujoco_plant import MujocoOptions, friction_map
+    from omnihinf.mujoco.plant import MujocoOptions, friction_map
 
     for p in (RobotParams(), RobotParams(Bw=0.05, Cw=0.1)):
         o = MujocoOptions()
@@ -84,8 +84,8 @@ def test_friction_map_reproduces_viscous_coefficients():
 
 
 def test_short_closed_loop_with_mujoco_plant():
-    from omnihinf.experiments import RunConfig, run
-    from omnihinf.metrics import compute_metrics
+    from omnihinf.sim.experiment import RunConfig, run
+    from omnihinf.sim.metrics import compute_metrics
 
     res = run(RunConfig(path="path1", plant="mujoco", duration=1.0))
     m = compute_metrics(res)
@@ -98,6 +98,7 @@ def test_cli_accepts_plant_mujoco():
 
     from omnihinf.cli import main
 
-    r = CliRunner().invoke(main, ["simulate", "--path", "path3", "--plant", "mujoco",
-                                  "--duration", "0.3"])
+    r = CliRunner().invoke(
+        main, ["simulate", "--path", "path3", "--plant", "mujoco", "--duration", "0.3"]
+    )
     assert r.exit_code == 0, r.output

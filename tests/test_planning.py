@@ -9,11 +9,11 @@ from click.testing import CliRunner
 
 from omnihinf import ConfigError, RunConfig, run
 from omnihinf.cli import main
-from omnihinf.controllers.hinf import feedforward_torque
-from omnihinf.model import OmniModel
-from omnihinf.params import PRESETS
-from omnihinf.planned import inverse_dynamics
-from omnihinf.trajectories import CSVPath, get_reference
+from omnihinf.control.hinf import feedforward_torque
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import PRESETS
+from omnihinf.planning.result import inverse_dynamics
+from omnihinf.sim.references import CSVPath, get_reference
 
 pytestmark = pytest.mark.plan
 
@@ -22,7 +22,7 @@ POSED = np.array([[0.0, 0.0, 3.0], [0.5, 0.2, -3.0], [0.9, 0.6, -2.0], [0.9, 0.6
 
 
 def _plan(preset="default", route=ROUTE, **kw):
-    from omnihinf.planning import plan
+    from omnihinf.planning.plan import plan
 
     kw.setdefault("vmax", 2.0)
     kw.setdefault("wmax", 4.0)
@@ -88,15 +88,16 @@ def test_inverse_dynamics_is_the_controllers_feedforward():
         q, qd, qdd = rng.normal(size=(3, 3))
         x = np.array([q[0], qd[0], q[1], qd[1], q[2], qd[2]])
         dx = np.array([qd[0], qdd[0], qd[1], qdd[1], qd[2], qdd[2]])
-        assert np.allclose(inverse_dynamics(model, q, qd, qdd),
-                           feedforward_torque(model, x, dx), atol=1e-12)
+        assert np.allclose(
+            inverse_dynamics(model, q, qd, qdd), feedforward_torque(model, x, dx), atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("form", ["rigid", "paper"])
 def test_path_coefficients_reproduce_the_inverse_dynamics(form):
     from scipy.interpolate import CubicSpline
 
-    from omnihinf.planning import path_coefficients
+    from omnihinf.planning.plan import path_coefficients
 
     model = OmniModel(PRESETS["default"], form=form)
     spl = CubicSpline([0, 1, 2], [[0, 0, 0], [1, 0.5, 0.4], [2, 0, 1.0]])
@@ -141,19 +142,22 @@ def test_heading_modes():
     assert np.allclose(np.arctan2(dp[:, 1], dp[:, 0]), p[:, 2], atol=1e-9)
 
 
-@pytest.mark.parametrize("route, kw, match", [
-    ([[0, 0]], {}, "at least 2"),
-    ([[0, 0], [1, 0], [1, 0], [2, 1]], {}, "points 1 and 2"),
-    ([[0, 0], [np.nan, 1], [2, 0]], {}, "NaN"),
-    (ROUTE, {"vmax": 0.0}, "vmax"),
-    (ROUTE, {"wmax": -1.0}, "wmax"),
-    (ROUTE, {"amax": 0.0}, "amax"),
-    (ROUTE, {"torque_margin": 1.5}, "torque_margin"),
-    (ROUTE, {"heading": "given"}, "theta column"),
-    (ROUTE, {"params": PRESETS["default"].replace(Cv=200.0)}, "cannot start"),
-])
+@pytest.mark.parametrize(
+    "route, kw, match",
+    [
+        ([[0, 0]], {}, "at least 2"),
+        ([[0, 0], [1, 0], [1, 0], [2, 1]], {}, "points 1 and 2"),
+        ([[0, 0], [np.nan, 1], [2, 0]], {}, "NaN"),
+        (ROUTE, {"vmax": 0.0}, "vmax"),
+        (ROUTE, {"wmax": -1.0}, "wmax"),
+        (ROUTE, {"amax": 0.0}, "amax"),
+        (ROUTE, {"torque_margin": 1.5}, "torque_margin"),
+        (ROUTE, {"heading": "given"}, "theta column"),
+        (ROUTE, {"params": PRESETS["default"].replace(Cv=200.0)}, "cannot start"),
+    ],
+)
 def test_bad_routes_one_line_error(route, kw, match):
-    from omnihinf.planning import plan
+    from omnihinf.planning.plan import plan
 
     with pytest.raises(ConfigError, match=match) as exc:
         plan(route, **kw)
@@ -169,15 +173,29 @@ def _route_file(tmp_path, rows, header="x,y"):
 def test_cli_plan_and_simulate_waypoints(tmp_path):
     route = _route_file(tmp_path, ROUTE.tolist())
     out = tmp_path / "plan.csv"
-    r = CliRunner().invoke(main, ["plan", "--waypoints", str(route), "--vmax", "2",
-                                  "--wmax", "4", "--out", str(out)])
+    r = CliRunner().invoke(
+        main, ["plan", "--waypoints", str(route), "--vmax", "2", "--wmax", "4", "--out", str(out)]
+    )
     assert r.exit_code == 0, r.output
     assert out.read_text().splitlines()[1] == "t,x,y,theta"
     assert out.with_suffix(".png").stat().st_size > 1000
     summary = json.loads(out.with_suffix(".plan.json").read_text())
     sim = tmp_path / "sim"
-    r = CliRunner().invoke(main, ["simulate", "--waypoints", str(route), "--vmax", "2",
-                                  "--wmax", "4", "--feedforward", "--out", str(sim)])
+    r = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            "--waypoints",
+            str(route),
+            "--vmax",
+            "2",
+            "--wmax",
+            "4",
+            "--feedforward",
+            "--out",
+            str(sim),
+        ],
+    )
     assert r.exit_code == 0, r.output
     m = json.loads((sim / "metrics.json").read_text())
     assert m["plan"]["duration"] == pytest.approx(summary["duration"], rel=1e-6)
@@ -187,17 +205,21 @@ def test_cli_plan_and_simulate_waypoints(tmp_path):
     assert r.exit_code == 0, r.output
 
 
-@pytest.mark.parametrize("rows, opts, match", [
-    ([[0, 0]], [], "--waypoints: 1 point"),
-    ([[0, 0], [1, 0], [1, 0]], [], "--waypoints: points 1 and 2"),
-    ([[0, 0], ["nan", 1], [2, 0]], [], "not finite"),
-    ([[0, 0], [1, 0]], ["--vmax", "0"], "--vmax"),
-    ([[0, 0], [1, 0]], ["--torque-margin", "-0.5"], "--torque-margin"),
-])
+@pytest.mark.parametrize(
+    "rows, opts, match",
+    [
+        ([[0, 0]], [], "--waypoints: 1 point"),
+        ([[0, 0], [1, 0], [1, 0]], [], "--waypoints: points 1 and 2"),
+        ([[0, 0], ["nan", 1], [2, 0]], [], "not finite"),
+        ([[0, 0], [1, 0]], ["--vmax", "0"], "--vmax"),
+        ([[0, 0], [1, 0]], ["--torque-margin", "-0.5"], "--torque-margin"),
+    ],
+)
 def test_cli_bad_routes_exit_2(tmp_path, rows, opts, match):
     route = _route_file(tmp_path, rows)
-    r = CliRunner().invoke(main, ["plan", "--waypoints", str(route), "--out",
-                                  str(tmp_path / "p.csv"), *opts])
+    r = CliRunner().invoke(
+        main, ["plan", "--waypoints", str(route), "--out", str(tmp_path / "p.csv"), *opts]
+    )
     assert r.exit_code == 2, r.output
     lines = [ln for ln in r.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:") and match in lines[0]

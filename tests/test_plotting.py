@@ -10,9 +10,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
-from omnihinf.animate import _frames, animate, check_output  # noqa: E402
 from omnihinf.errors import ConfigError  # noqa: E402
-from omnihinf.plotting import (  # noqa: E402
+from omnihinf.sim.simulate import SimResult  # noqa: E402
+from omnihinf.sim.trajlog import read_trajectory  # noqa: E402
+from omnihinf.studies.animate import _frames, animate, check_output  # noqa: E402
+from omnihinf.studies.plotting import (  # noqa: E402
     arrow_indices,
     inputs_figure,
     lowpass,
@@ -20,8 +22,6 @@ from omnihinf.plotting import (  # noqa: E402
     states_figure,
     xy_figure,
 )
-from omnihinf.simulation import SimResult  # noqa: E402
-from omnihinf.trajlog import read_trajectory  # noqa: E402
 
 UNIT = re.compile(r"\((m|m/s|rad|rad/s|mm|mm/s|mrad|mrad/s|s|N m)\)")
 
@@ -38,10 +38,24 @@ def fake_run(K=1500, dt=2e-3, noisy=True, u_max=0.15, seed=0):
     x = xr + 2e-4 * np.sin(7 * t)[:, None]
     xh = x + (1e-4 * rng.standard_normal((K, 6)) if noisy else 0.0)
     u = 0.01 * np.sin(w * t)[:, None] * np.array([1, -1, 0.5, 2]) + (
-        2e-3 * rng.standard_normal((K, 4)) if noisy else 0.0)
+        2e-3 * rng.standard_normal((K, 4)) if noisy else 0.0
+    )
     info = {"reference": "fake", "estimator": "hinf" if noisy else "none", "dt": dt}
-    return SimResult(t, x, xr, np.zeros((K, 6)), xh, u, u.copy(), np.full((K, 3), np.nan),
-                     np.zeros(K), x[-1].copy(), dt, u_max, info)
+    return SimResult(
+        t,
+        x,
+        xr,
+        np.zeros((K, 6)),
+        xh,
+        u,
+        u.copy(),
+        np.full((K, 3), np.nan),
+        np.zeros(K),
+        x[-1].copy(),
+        dt,
+        u_max,
+        info,
+    )
 
 
 def _labels_have_units(fig):
@@ -147,8 +161,9 @@ def test_animate_bad_input(tmp_path, monkeypatch):
         check_output(tmp_path / "a.mp4")
 
 
-@pytest.mark.skipif(not animation.writers.is_available("ffmpeg"),
-                    reason="ffmpeg not on PATH (needed for .mp4)")
+@pytest.mark.skipif(
+    not animation.writers.is_available("ffmpeg"), reason="ffmpeg not on PATH (needed for .mp4)"
+)
 def test_animate_mp4(tmp_path):
     out = animate(fake_run(K=300), tmp_path / "a.mp4", speed=1.0, fps=5, dpi=30)
     assert out.stat().st_size > 1000

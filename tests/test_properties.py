@@ -9,17 +9,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from omnihinf import RobotParams
-from omnihinf.controllers import HInfController
+from omnihinf.control import HInfController
 from omnihinf.errors import OmniHinfError
-from omnihinf.estimators import HInfKalmanFilter
-from omnihinf.faults import FaultConfig, saturate_heading
-from omnihinf.model import OmniModel
-from omnihinf.plants import AnalyticPlant
-from omnihinf.simulation import simulate
-from omnihinf.trajectories import CSVPath
+from omnihinf.estimation.filters import HInfKalmanFilter
+from omnihinf.model.equations import OmniModel
+from omnihinf.sim.faults import FaultConfig, saturate_heading
+from omnihinf.sim.plants import AnalyticPlant
+from omnihinf.sim.references import CSVPath
+from omnihinf.sim.simulate import simulate
 
-SETTINGS = settings(max_examples=30, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 fin = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 small = st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False)
 state = st.lists(small, min_size=6, max_size=6).map(np.array)
@@ -29,14 +28,14 @@ state = st.lists(small, min_size=6, max_size=6).map(np.array)
 def robots(draw):
     """Robots within a factor of ~3 of the default, in every parameter."""
     base = RobotParams()
-    f = {k: draw(st.floats(0.4, 2.5)) for k in ("M", "J", "r", "d", "I", "Bv", "Bw", "Cv",
-                                                 "u_max")}
+    f = {k: draw(st.floats(0.4, 2.5)) for k in ("M", "J", "r", "d", "I", "Bv", "Bw", "Cv", "u_max")}
     return base.scaled(**f)
 
 
 @SETTINGS
-@given(p=robots(), x=state, xr=state, saturate=st.booleans(),
-       backend=st.sampled_from(["c", "numpy"]))
+@given(
+    p=robots(), x=state, xr=state, saturate=st.booleans(), backend=st.sampled_from(["c", "numpy"])
+)
 def test_controller_step_finite_and_bounded(p, x, xr, saturate, backend):
     try:
         c = HInfController(OmniModel(p), dt=1e-3, saturate=saturate, backend=backend)
@@ -51,18 +50,21 @@ def test_controller_step_finite_and_bounded(p, x, xr, saturate, backend):
 
 
 @SETTINGS
-@given(u=st.lists(fin, min_size=4, max_size=4).map(np.array),
-       lim=st.floats(1e-4, 10.0))
+@given(u=st.lists(fin, min_size=4, max_size=4).map(np.array), lim=st.floats(1e-4, 10.0))
 def test_saturate_heading_bounded(u, lim):
     v = saturate_heading(u, lim)
     assert np.all(np.isfinite(v)) and np.all(np.abs(v) <= lim * (1 + 1e-12))
 
 
 @SETTINGS
-@given(x0=state, ys=st.lists(st.lists(st.one_of(small, st.just(np.nan)), min_size=3,
-                                      max_size=3), min_size=1, max_size=8),
-       us=st.lists(small, min_size=4, max_size=4).map(lambda v: 0.1 * np.array(v)),
-       theta=st.sampled_from([0.0, 0.002, 0.5, 5.0]))
+@given(
+    x0=state,
+    ys=st.lists(
+        st.lists(st.one_of(small, st.just(np.nan)), min_size=3, max_size=3), min_size=1, max_size=8
+    ),
+    us=st.lists(small, min_size=4, max_size=4).map(lambda v: 0.1 * np.array(v)),
+    theta=st.sampled_from([0.0, 0.002, 0.5, 5.0]),
+)
 def test_filter_finite_or_typed_error(x0, ys, us, theta):
     try:
         f = HInfKalmanFilter(OmniModel(), 1e-3, theta=theta)
@@ -86,25 +88,45 @@ def csv_refs(draw):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(ref=csv_refs(), p=robots(), seed=st.integers(0, 2**31 - 1),
-       dropout=st.sampled_from([0.0, 0.3]), outliers=st.sampled_from([0.0, 0.05]),
-       wheel=st.sampled_from([None, 1, 2, 3, 4]), aware=st.booleans(),
-       saturation=st.sampled_from(["clip", "heading"]), estimator=st.booleans())
-def test_simulator_finite_within_limit(ref, p, seed, dropout, outliers, wheel, aware,
-                                       saturation, estimator):
-    from omnihinf.experiments import RunConfig, build_estimator
+@given(
+    ref=csv_refs(),
+    p=robots(),
+    seed=st.integers(0, 2**31 - 1),
+    dropout=st.sampled_from([0.0, 0.3]),
+    outliers=st.sampled_from([0.0, 0.05]),
+    wheel=st.sampled_from([None, 1, 2, 3, 4]),
+    aware=st.booleans(),
+    saturation=st.sampled_from(["clip", "heading"]),
+    estimator=st.booleans(),
+)
+def test_simulator_finite_within_limit(
+    ref, p, seed, dropout, outliers, wheel, aware, saturation, estimator
+):
+    from omnihinf.sim.experiment import RunConfig, build_estimator
 
-    faults = FaultConfig(dropout=dropout if estimator else 0.0,
-                         outliers=outliers if estimator else 0.0,
-                         wheel_faults=((f"wheel{wheel}-off@0.1",) if wheel else ()),
-                         fault_aware=aware and wheel is not None, saturation=saturation)
+    faults = FaultConfig(
+        dropout=dropout if estimator else 0.0,
+        outliers=outliers if estimator else 0.0,
+        wheel_faults=((f"wheel{wheel}-off@0.1",) if wheel else ()),
+        fault_aware=aware and wheel is not None,
+        saturation=saturation,
+    )
     sensor = est = None
     if estimator:
         sensor, est = build_estimator(RunConfig(params=p, estimator="hinf", seed=seed))
     try:
-        res = simulate(ref, HInfController(OmniModel(p), dt=2e-3), AnalyticPlant(OmniModel(p)),
-                       dt=2e-3, duration=0.3, sensor=sensor, estimator=est,
-                       actuator_limit=p.u_max, seed=seed, faults=faults)
+        res = simulate(
+            ref,
+            HInfController(OmniModel(p), dt=2e-3),
+            AnalyticPlant(OmniModel(p)),
+            dt=2e-3,
+            duration=0.3,
+            sensor=sensor,
+            estimator=est,
+            actuator_limit=p.u_max,
+            seed=seed,
+            faults=faults,
+        )
     except OmniHinfError:
         return
     assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.x_hat))
@@ -115,11 +137,19 @@ def test_simulator_finite_within_limit(ref, p, seed, dropout, outliers, wheel, a
 
 
 @SETTINGS
-@given(ys=st.lists(st.lists(st.one_of(st.floats(-1e6, 1e6), st.just(np.nan),
-                                      st.just(np.inf), st.just(-np.inf)),
-                            min_size=3, max_size=3), min_size=1, max_size=10))
+@given(
+    ys=st.lists(
+        st.lists(
+            st.one_of(st.floats(-1e6, 1e6), st.just(np.nan), st.just(np.inf), st.just(-np.inf)),
+            min_size=3,
+            max_size=3,
+        ),
+        min_size=1,
+        max_size=10,
+    )
+)
 def test_guarded_filter_survives_any_measurement(ys):
-    from omnihinf.faults import GuardedEstimator
+    from omnihinf.sim.faults import GuardedEstimator
 
     g = GuardedEstimator(HInfKalmanFilter(OmniModel(), 1e-3))
     g.reset(np.zeros(6))

@@ -14,10 +14,11 @@ from click.testing import CliRunner
 from omnihinf.cli import main
 from omnihinf.errors import ConfigError
 
-plotly = pytest.importorskip("plotly", reason="plotly not installed (pip install "
-                             "'omnihinf[report]')")
+plotly = pytest.importorskip(
+    "plotly", reason="plotly not installed (pip install 'omnihinf[report]')"
+)
 
-from omnihinf.report import detect_kind, report_or_reason, write_report  # noqa: E402
+from omnihinf.studies.report import detect_kind, report_or_reason, write_report  # noqa: E402
 
 pytestmark = pytest.mark.report
 
@@ -33,20 +34,67 @@ def folders(tmp_path_factory):
     """One small output folder of each command (reused by every test of this module)."""
     base = tmp_path_factory.mktemp("report")
     d = {k: base / k for k in ("simulate", "reproduce", "compare", "montecarlo")}
-    _cli(["simulate", "--path", "path2", "--duration", "1", "--estimator", "hinf",
-          "--out", str(d["simulate"]), "--plot", "--animate"])
+    _cli(
+        [
+            "simulate",
+            "--path",
+            "path2",
+            "--duration",
+            "1",
+            "--estimator",
+            "hinf",
+            "--out",
+            str(d["simulate"]),
+            "--plot",
+            "--animate",
+        ]
+    )
     write_report(d["simulate"])
-    out = _cli(["reproduce", "--out", str(d["reproduce"]), "--duration", "0.2", "--no-plots",
-                "--jobs", "1"])
+    out = _cli(
+        [
+            "reproduce",
+            "--out",
+            str(d["reproduce"]),
+            "--duration",
+            "0.2",
+            "--no-plots",
+            "--jobs",
+            "1",
+        ]
+    )
     assert "report.html" in out
     # one figure so the report's figure gallery is exercised without plotting every case
     (d["reproduce"] / "figures").mkdir(exist_ok=True)
     shutil.copy(d["simulate"] / "path2_xy.png", d["reproduce"] / "figures" / "path2_xy.png")
     write_report(d["reproduce"])
-    _cli(["compare", "--controllers", "hinf,lqr", "--scenarios", "nominal,noise", "--paths",
-          "path1,path2", "--duration", "0.3", "--out", str(d["compare"])])
-    _cli(["montecarlo", "--robots", "6", "--chunk", "3", "--duration", "0.3",
-          "--out", str(d["montecarlo"])])
+    _cli(
+        [
+            "compare",
+            "--controllers",
+            "hinf,lqr",
+            "--scenarios",
+            "nominal,noise",
+            "--paths",
+            "path1,path2",
+            "--duration",
+            "0.3",
+            "--out",
+            str(d["compare"]),
+        ]
+    )
+    _cli(
+        [
+            "montecarlo",
+            "--robots",
+            "6",
+            "--chunk",
+            "3",
+            "--duration",
+            "0.3",
+            "--out",
+            str(d["montecarlo"]),
+        ]
+    )
     return d
 
 
@@ -79,23 +127,31 @@ def test_report_is_self_contained(folders, kind):
 
 def test_simulate_report_has_units_paper_and_linked_axes(folders):
     page = (folders["simulate"] / "report.html").read_text()
-    for s in ("x1 RMSE, tracking (m)", "energy (N^2 m^2 s)", "paper Table 1 (tracking)",
-              "error (mm)", "error (mrad)", "torque (N m)", "t (s)"):
+    for s in (
+        "x1 RMSE, tracking (m)",
+        "energy (N^2 m^2 s)",
+        "paper Table 1 (tracking)",
+        "error (mm)",
+        "error (mrad)",
+        "torque (N m)",
+        "t (s)",
+    ):
         assert s in page, s
     # every subplot of the time-series figure follows the first one's time axis
     assert page.count('"matches":"x10"') == 9
 
 
 def test_reproduce_report_has_paper_values_and_checks(folders):
-    from omnihinf.reproduce import PAPER_TABLE1
+    from omnihinf.studies.reproduce import PAPER_TABLE1
 
     page = (folders["reproduce"] / "report.html").read_text()
     assert "RMSE x1 (m)" in page and "RMSE x6 (rad/s)" in page
     assert repr(PAPER_TABLE1["path5"][0]) in page  # the paper's value, kept raw in data-v
     assert "Acceptance checks" in page and "data:image/png;base64," in page
     # the table CSVs carry a units row; Markdown headers carry units
-    assert (folders["reproduce"] / "table1.csv").read_text().splitlines()[1] == \
-        "unit,,m,m/s,m,m/s,rad,rad/s"
+    assert (folders["reproduce"] / "table1.csv").read_text().splitlines()[
+        1
+    ] == "unit,,m,m/s,m,m/s,rad,rad/s"
     assert "RMSE x5 (rad)" in (folders["reproduce"] / "table1.md").read_text()
 
 
@@ -109,8 +165,18 @@ def test_compare_and_montecarlo_reports(folders):
 
 
 def test_no_report_flag_and_missing_plotly(tmp_path, monkeypatch, folders):
-    _cli(["montecarlo", "--robots", "2", "--duration", "0.2", "--out", str(tmp_path / "m"),
-          "--no-report"])
+    _cli(
+        [
+            "montecarlo",
+            "--robots",
+            "2",
+            "--duration",
+            "0.2",
+            "--out",
+            str(tmp_path / "m"),
+            "--no-report",
+        ]
+    )
     assert (tmp_path / "m" / "robots.csv").exists()
     assert not (tmp_path / "m" / "report.html").exists()
     monkeypatch.setitem(__import__("sys").modules, "plotly", None)
@@ -135,8 +201,9 @@ def test_animate_cli(folders, tmp_path):
         assert im.n_frames > 5
     traj = str(folders["simulate"] / "trajectory.csv")
     out = tmp_path / "a.gif"
-    r = CliRunner().invoke(main, ["animate", traj, "--out", str(out), "--speed", "4",
-                                  "--fps", "5", "--dpi", "30"])
+    r = CliRunner().invoke(
+        main, ["animate", traj, "--out", str(out), "--speed", "4", "--fps", "5", "--dpi", "30"]
+    )
     assert r.exit_code == 0, r.output
     with Image.open(out) as im:
         assert im.size == (150, 150) and im.n_frames == 3  # t = 0, 0.8 s and the last row
@@ -159,19 +226,36 @@ def _browser():
         from selenium.webdriver.chrome.service import Service
     except ImportError:
         pytest.skip("selenium not installed (pip install 'omnihinf[test]')")
-    binary = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
-                   if shutil.which(n)), None)
+    binary = next(
+        (
+            shutil.which(n)
+            for n in ("chromium", "chromium-browser", "google-chrome")
+            if shutil.which(n)
+        ),
+        None,
+    )
     driver = shutil.which("chromedriver") or next(
-        (p for p in ("/usr/lib/chromium/chromedriver", "/usr/bin/chromedriver")
-         if Path(p).exists()), None)
+        (
+            p
+            for p in ("/usr/lib/chromium/chromedriver", "/usr/bin/chromedriver")
+            if Path(p).exists()
+        ),
+        None,
+    )
     if binary is None or driver is None:
-        pytest.skip("no Chromium and chromedriver found (apt-get install chromium "
-                    "chromium-driver)")
+        pytest.skip("no Chromium and chromedriver found (apt-get install chromium chromium-driver)")
     opts = webdriver.ChromeOptions()
     opts.binary_location = binary
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-              "--window-size=1300,1000", "--disable-extensions",
-              "--disable-background-networking", "--no-first-run"):
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--window-size=1300,1000",
+        "--disable-extensions",
+        "--disable-background-networking",
+        "--no-first-run",
+    ):
         opts.add_argument(a)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
     return webdriver.Chrome(service=Service(executable_path=driver), options=opts)
@@ -272,10 +356,11 @@ def test_browser_table_sort(browser, folders):
     th = browser.find_elements("css selector", "table.sortable th")[col]
 
     def column():
-        return browser.execute_script(
+        js = (
             "return Array.from(document.querySelector('table.sortable').tBodies[0].rows)"
-            ".map(function(r){return parseFloat(r.cells[arguments[0]].getAttribute('data-v'))})"
-            .replace("arguments[0]", str(col)))
+            ".map(function(r){return parseFloat(r.cells[COL].getAttribute('data-v'))})"
+        )
+        return browser.execute_script(js.replace("COL", str(col)))
 
     before = column()
     th.click()
@@ -295,8 +380,10 @@ def test_units_row_is_skipped_by_the_report(folders):
 def test_browser_checks_catch_a_bad_page(browser, tmp_path):
     """The checks above can fail: a network request and a console error are seen."""
     bad = tmp_path / "bad.html"
-    bad.write_text('<!DOCTYPE html><html><body><img src="http://127.0.0.1:9/x.png">'
-                   "<script>console.error('boom')</script></body></html>")
+    bad.write_text(
+        '<!DOCTYPE html><html><body><img src="http://127.0.0.1:9/x.png">'
+        "<script>console.error('boom')</script></body></html>"
+    )
     _open(browser, bad)
     assert any("boom" in e["message"] for e in _console_errors(browser))
     assert "http://127.0.0.1:9/x.png" in _external_requests(browser)

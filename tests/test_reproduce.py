@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from omnihinf import ConfigError
-from omnihinf.reproduce import (
+from omnihinf.sim.references import PATHS, SETPOINTS
+from omnihinf.studies.reproduce import (
     BW_CHANGES,
     PAPER_TABLE1,
     PAPER_TABLE3,
@@ -15,7 +16,6 @@ from omnihinf.reproduce import (
     reproduce,
     write_tables,
 )
-from omnihinf.trajectories import PATHS, SETPOINTS
 
 
 def test_case_list_covers_tables_and_figures():
@@ -54,8 +54,10 @@ def _fake_summary():
     summ = {}
     names = list(PATHS) + list(SETPOINTS) + [f"{TABLE2_PATH}_bw{p}" for p in BW_CHANGES[1:]]
     for n in names:
-        d = {k: {f"x{i}": float(v) for i, v in enumerate(rng.uniform(1e-4, 1e-3, 6), 1)}
-             for k in ("rmse", "estimation_rmse", "ekf_estimation_rmse")}
+        d = {
+            k: {f"x{i}": float(v) for i, v in enumerate(rng.uniform(1e-4, 1e-3, 6), 1)}
+            for k in ("rmse", "estimation_rmse", "ekf_estimation_rmse")
+        }
         d["noise_pos_std"] = 2e-3
         summ[n] = d
     return summ
@@ -68,8 +70,7 @@ def test_tables_have_paper_values_beside_ours(tmp_path):
     t3 = (tmp_path / "table3.csv").read_text().splitlines()
     assert t3[0] == "path,source,x1,x2,x3,x4,x5,x6"
     assert any(r.startswith("path6,ekf,") for r in t3)
-    assert any(r.startswith("path6,paper,") and f"{PAPER_TABLE3['path6'][0]:.6e}" in r
-               for r in t3)
+    assert any(r.startswith("path6,paper,") and f"{PAPER_TABLE3['path6'][0]:.6e}" in r for r in t3)
     t2 = (tmp_path / "table2.csv").read_text()
     assert "60%,ours," in t2 and "60%,paper," in t2
     assert all(v["pass"] for v in checks.values())

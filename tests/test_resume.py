@@ -14,21 +14,49 @@ from pathlib import Path
 import pytest
 
 from omnihinf.io import atomic_write_text
-from omnihinf.reproduce import case_configs
+from omnihinf.studies.reproduce import case_configs
 
-TABLES = ("table1.md", "table1.csv", "table2.md", "table2.csv", "table3.md", "table3.csv",
-          "table3_bw.md", "table3_bw.csv", "setpoints.md", "summary.md")
+TABLES = (
+    "table1.md",
+    "table1.csv",
+    "table2.md",
+    "table2.csv",
+    "table3.md",
+    "table3.csv",
+    "table3_bw.md",
+    "table3_bw.csv",
+    "setpoints.md",
+    "summary.md",
+)
 DURATION = "0.3"  # s per case (hidden option of the CLI, for tests)
 
 
 def _cmd(out: Path) -> list[str]:
-    return [sys.executable, "-m", "omnihinf", "reproduce", "--out", str(out), "--seed", "7",
-            "--no-plots", "--jobs", "1", "--duration", DURATION]
+    return [
+        sys.executable,
+        "-m",
+        "omnihinf",
+        "reproduce",
+        "--out",
+        str(out),
+        "--seed",
+        "7",
+        "--no-plots",
+        "--jobs",
+        "1",
+        "--duration",
+        DURATION,
+    ]
 
 
 def _env() -> dict:
-    return {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-            "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    return {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "NUMBA_NUM_THREADS": "1",
+    }
 
 
 def _cases(out: Path) -> dict[str, bytes]:
@@ -39,8 +67,7 @@ def _cases(out: Path) -> dict[str, bytes]:
 def test_sigkill_and_resume_gives_identical_tables(tmp_path):
     total = len(case_configs(7))
     a, b = tmp_path / "interrupted", tmp_path / "straight"
-    p = subprocess.Popen(_cmd(a), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         env=_env())
+    p = subprocess.Popen(_cmd(a), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
     t0 = time.monotonic()
     while time.monotonic() - t0 < 45:
         if p.poll() is not None or len(_cases(a)) >= 3:
@@ -55,8 +82,9 @@ def test_sigkill_and_resume_gives_identical_tables(tmp_path):
         json.loads(blob)
     assert not (a / "table1.md").exists()
 
-    subprocess.run(_cmd(a), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=_env())
+    subprocess.run(
+        _cmd(a), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env()
+    )
     after = _cases(a)
     assert len(after) == total
     for name, blob in before.items():  # finished cases were not redone
@@ -64,8 +92,9 @@ def test_sigkill_and_resume_gives_identical_tables(tmp_path):
     settings = json.loads((a / "settings.json").read_text())
     assert settings["cases_run_in_last_run"] == total - len(before)
 
-    subprocess.run(_cmd(b), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=_env())
+    subprocess.run(
+        _cmd(b), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env()
+    )
     for t in TABLES:
         assert (a / t).read_bytes() == (b / t).read_bytes(), t
 

@@ -3,9 +3,9 @@ import pytest
 import scipy.linalg as sla
 
 from omnihinf import OmniModel, RiccatiError
-from omnihinf.linearisation import linearise
+from omnihinf.control.tuning import tune
+from omnihinf.model.linearisation import linearise
 from omnihinf.riccati import NewtonStats, residual, rho_min, riccati_S, solve_hinf_care
-from omnihinf.tuning import tune
 
 rng = np.random.default_rng(3)
 W = tune(OmniModel().params, 1e-3)
@@ -23,8 +23,9 @@ def test_backends_agree_and_verify(method):
     for seed in range(5):
         A, B = problem(seed)
         Pref = solve_hinf_care(A, B, W.Q, W.r, W.rho, method="schur")
-        P = solve_hinf_care(A, B, W.Q, W.r, W.rho, method=method,
-                            P0=Pref * 1.01 if method == "newton" else None)
+        P = solve_hinf_care(
+            A, B, W.Q, W.r, W.rho, method=method, P0=Pref * 1.01 if method == "newton" else None
+        )
         np.testing.assert_allclose(P, Pref, rtol=1e-8, atol=1e-10 * np.abs(Pref).max())
         assert np.allclose(P, P.T)
         assert np.linalg.eigvalsh(P).min() > 0

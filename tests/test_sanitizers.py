@@ -8,11 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from omnihinf.codegen import generate
+from omnihinf.core.codegen import generate
 
 CC = shutil.which("gcc") or shutil.which("cc")
-pytestmark = [pytest.mark.core,
-              pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH")]
+pytestmark = [
+    pytest.mark.core,
+    pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH"),
+]
 LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
 FUZZ = Path(__file__).parent / "c" / "fuzz_main.c"
 
@@ -20,11 +22,24 @@ FUZZ = Path(__file__).parent / "c" / "fuzz_main.c"
 def _sanitizer_build(folder, float32=False):
     generate(folder, float32=float32)
     shutil.copy(FUZZ, folder / "fuzz_main.c")
-    flags = ["-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-pedantic",
-             "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-             "-fno-omit-frame-pointer"]
-    r = subprocess.run([CC, *flags, "-o", "fuzz", "fuzz_main.c", *LIB_SRC, "-lm"],
-                       cwd=folder, capture_output=True, text=True)
+    flags = [
+        "-std=c99",
+        "-O1",
+        "-g",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-pedantic",
+        "-fsanitize=address,undefined",
+        "-fno-sanitize-recover=all",
+        "-fno-omit-frame-pointer",
+    ]
+    r = subprocess.run(
+        [CC, *flags, "-o", "fuzz", "fuzz_main.c", *LIB_SRC, "-lm"],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+    )
     if r.returncode and "sanitize" in r.stderr:
         pytest.skip(f"the compiler cannot build with sanitizers: {r.stderr[:200]}")
     assert r.returncode == 0, r.stderr
@@ -34,10 +49,11 @@ def _sanitizer_build(folder, float32=False):
 @pytest.mark.parametrize("float32", [False, True])
 def test_loop_and_fuzz_clean_under_asan_ubsan(tmp_path, float32):
     exe = _sanitizer_build(tmp_path, float32)
-    env = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
-           "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
-    r = subprocess.run([str(exe), "20000"], capture_output=True, text=True, timeout=300,
-                       env=env)
+    env = {
+        "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
+        "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
+    }
+    r = subprocess.run([str(exe), "20000"], capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "runtime error" not in r.stderr and "AddressSanitizer" not in r.stderr
     assert "every torque finite" in r.stdout

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from omnihinf import RunConfig, run
-from omnihinf.metrics import compute_metrics
-from omnihinf.model import OmniModel
-from omnihinf.params import RobotParams
-from omnihinf.plants import integrate
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import RobotParams
+from omnihinf.sim.metrics import compute_metrics
+from omnihinf.sim.plants import integrate
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +45,8 @@ def test_log_is_consistent_with_the_model(short_run):
 
 
 def test_same_seed_same_numbers_with_disturbance():
-    from omnihinf.experiments import build
-    from omnihinf.simulation import simulate
+    from omnihinf.sim.experiment import build
+    from omnihinf.sim.simulate import simulate
 
     cfg = RunConfig(path="path1", duration=0.3)
     out = []
@@ -63,11 +63,13 @@ def test_csv_header_and_rows(short_run, tmp_path):
     f = tmp_path / "trajectory.csv"
     short_run.to_csv(f)
     lines = f.read_text().splitlines()
-    assert lines[0] == ("t,x1,x2,x3,x4,x5,x6,xd1,xd2,xd3,xd4,xd5,xd6,"
-                        "xhat1,xhat2,xhat3,xhat4,xhat5,xhat6,u1,u2,u3,u4")
+    assert lines[0] == (
+        "t,x1,x2,x3,x4,x5,x6,xd1,xd2,xd3,xd4,xd5,xd6,"
+        "xhat1,xhat2,xhat3,xhat4,xhat5,xhat6,u1,u2,u3,u4"
+    )
     assert len(lines) == len(short_run.t) + 1
     row = np.array(lines[10].split(","), dtype=float)
-    # 9 significant digits (omnihinf.trajio): relative rounding <= 5e-9
+    # 9 significant digits (omnihinf.sim.trajio): relative rounding <= 5e-9
     np.testing.assert_allclose(row[1:7], short_run.x[9], rtol=5e-9, atol=0)
 
 

@@ -15,8 +15,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _study():
-    spec = importlib.util.spec_from_file_location("default_study",
-                                                  ROOT / "examples" / "default_study.py")
+    spec = importlib.util.spec_from_file_location(
+        "default_study", ROOT / "examples" / "default_study.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

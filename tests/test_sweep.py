@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from omnihinf import ConfigError
-from omnihinf.studies import Chunk, Point, chunks_of, run_chunk
-from omnihinf.sweep import make_points, parse_grid, parse_ranges
+from omnihinf.studies.points import Chunk, Point, chunks_of, run_chunk
+from omnihinf.studies.sweep import make_points, parse_grid, parse_ranges
 
 pytestmark = pytest.mark.dist  # Parquet (pyarrow) and pandas come with the 'dist' extra
 
@@ -38,12 +38,15 @@ def test_grid_and_latin_hypercube_points():
     assert all(isinstance(p.delay, int) for p in a)
 
 
-@pytest.mark.parametrize("args, match", [
-    (dict(texts=["rho=1,2"]), "unknown sweep key 'rho'; did you mean 'rho_ratio'"),
-    (dict(texts=["q_scale="]), "empty list"),
-    (dict(texts=["q_scale=1,a"]), "not a number"),
-    (dict(texts=["q_scale"]), "KEY=v1"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (dict(texts=["rho=1,2"]), "unknown sweep key 'rho'; did you mean 'rho_ratio'"),
+        (dict(texts=["q_scale="]), "empty list"),
+        (dict(texts=["q_scale=1,a"]), "not a number"),
+        (dict(texts=["q_scale"]), "KEY=v1"),
+    ],
+)
 def test_bad_grid_names_the_field(args, match):
     with pytest.raises(ConfigError, match=match):
         parse_grid(args["texts"], "grid")
@@ -90,7 +93,7 @@ def test_delay_changes_the_result_and_is_recorded():
 
 def test_sweep_dataset_resume_and_settings(tmp_path):
     pd = pytest.importorskip("pandas")
-    from omnihinf.sweep import part_name, read_dataset, run_sweep
+    from omnihinf.studies.sweep import part_name, read_dataset, run_sweep
 
     pts = make_points(parse_grid(["q_scale=0.5,1", "path=path1,path4"]))
     out = tmp_path / "s"
@@ -111,8 +114,9 @@ def test_sweep_dataset_resume_and_settings(tmp_path):
     assert last["chunks_run"] == 2
     for c, blob in kept.items():
         assert (out / "dataset" / part_name(c)).read_bytes() == blob
-    pd.testing.assert_frame_equal(read_dataset(out).drop(columns="wall_s"),
-                                  df.drop(columns="wall_s"))
+    pd.testing.assert_frame_equal(
+        read_dataset(out).drop(columns="wall_s"), df.drop(columns="wall_s")
+    )
     with pytest.raises(ConfigError, match="^out: .*other settings"):
         run_sweep(pts, out, robots=4, chunk=2, duration=DUR)
     assert not list(out.rglob("*.tmp"))
@@ -121,7 +125,7 @@ def test_sweep_dataset_resume_and_settings(tmp_path):
 def test_report_front_and_frontier():
     import pandas as pd
 
-    from omnihinf.sweep_report import feasible_frontier, pareto_front
+    from omnihinf.studies.sweep_report import feasible_frontier, pareto_front
 
     e = np.array([1.0, 2.0, 3.0, 2.5, 1.5])
     p = np.array([5.0, 2.0, 1.0, 3.0, 6.0])
@@ -131,16 +135,26 @@ def test_report_front_and_frontier():
         for d in (0, 2):
             for path in ("path1", "path2"):
                 bad = (sp >= 0.4) or (d == 2 and sp >= 0.2 and path == "path2")
-                rows.append({"spread": sp, "delay": d, "path": path, "robots": 5,
-                             "diverged": 0, "divergence_rate": 0.0,
-                             "rmse_pos_p90": 2e-3 if bad else 5e-4, "rmse_pos_max": 0,
-                             "rmse_pos_median": 0, "energy_median": 0})
+                rows.append(
+                    {
+                        "spread": sp,
+                        "delay": d,
+                        "path": path,
+                        "robots": 5,
+                        "diverged": 0,
+                        "divergence_rate": 0.0,
+                        "rmse_pos_p90": 2e-3 if bad else 5e-4,
+                        "rmse_pos_max": 0,
+                        "rmse_pos_median": 0,
+                        "energy_median": 0,
+                    }
+                )
     fr = feasible_frontier(pd.DataFrame(rows), "spread", "delay", tol=1e-3)
     assert fr == {0: 0.2, 2: 0.0}
 
 
 def test_robot_toml_axis_sets_the_nominal_robot(tmp_path):
-    from omnihinf.params import RobotParams
+    from omnihinf.model.params import RobotParams
 
     heavy = tmp_path / "heavy.toml"
     heavy.write_text(f"M = {RobotParams().M * 1.5}\n")
@@ -149,7 +163,7 @@ def test_robot_toml_axis_sets_the_nominal_robot(tmp_path):
     assert b["M"][0] == pytest.approx(1.5 * a["M"][0]) and b["robot"] == [str(heavy)]
     assert b["rmse_x1"] != a["rmse_x1"]
     pts = make_points(parse_grid([f"robot={heavy},{tmp_path / 'missing.toml'}"]))
-    from omnihinf.sweep import check_sweep
+    from omnihinf.studies.sweep import check_sweep
 
     with pytest.raises(ConfigError, match="missing.toml"):
         check_sweep(pts, tmp_path / "o", 1, 1, 0, 1e-3, DUR, "hinf")

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from omnihinf import BUILTIN, ConfigError, CSVPath, get_reference
-from omnihinf.angles import wrap
+from omnihinf.model.angles import wrap
 
 
 @pytest.mark.parametrize("name", list(BUILTIN))
@@ -51,13 +51,16 @@ def test_csv_path_interpolates_and_unwraps(tmp_path):
     assert ref.duration == 10.0
 
 
-@pytest.mark.parametrize("content, match", [
-    ("t,x,y\n0,0,0\n1,0,0\n2,0,0\n3,0,0\n", "missing column.*theta"),
-    ("t,x,y,theta\n0,0,0,0\n1,0,0,0\n2,0,nan,0\n3,0,0,0\n", "row 4.*not finite"),
-    ("t,x,y,theta\n0,0,0,0\n1,0,0,0\n1,0,0,0\n3,0,0,0\n", "strictly increasing"),
-    ("t,x,y,theta\n0,0,0,0\n1,0,0,0\n2,0,0,0\n", "at least 4"),
-    ("t,x,y,theta\n0,0,0,0\n1,0,abc,0\n2,0,0,0\n3,0,0,0\n", "row 3, column 'y'.*not a number"),
-])
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        ("t,x,y\n0,0,0\n1,0,0\n2,0,0\n3,0,0\n", "missing column.*theta"),
+        ("t,x,y,theta\n0,0,0,0\n1,0,0,0\n2,0,nan,0\n3,0,0,0\n", "row 4.*not finite"),
+        ("t,x,y,theta\n0,0,0,0\n1,0,0,0\n1,0,0,0\n3,0,0,0\n", "strictly increasing"),
+        ("t,x,y,theta\n0,0,0,0\n1,0,0,0\n2,0,0,0\n", "at least 4"),
+        ("t,x,y,theta\n0,0,0,0\n1,0,abc,0\n2,0,0,0\n3,0,0,0\n", "row 3, column 'y'.*not a number"),
+    ],
+)
 def test_csv_bad_input(tmp_path, content, match):
     f = tmp_path / "bad.csv"
     f.write_text(content)

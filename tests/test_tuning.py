@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from omnihinf import PRESETS, HInfController, HInfWeights, OmniModel
-from omnihinf.linearisation import linearise
+from omnihinf.control.tuning import TuningWarning, closed_loop_poles, target_bandwidth, tune
+from omnihinf.model.linearisation import linearise
 from omnihinf.riccati import rho_min
-from omnihinf.tuning import TuningWarning, closed_loop_poles, target_bandwidth, tune
 
 
 @pytest.mark.parametrize("name", list(PRESETS))

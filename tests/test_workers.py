@@ -16,15 +16,21 @@ from pathlib import Path
 
 import pytest
 
-from omnihinf.workers import StudyInterrupted, exit_status, remove_partial
+from omnihinf.studies.workers import StudyInterrupted, exit_status, remove_partial
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
-                                reason="process-table checks read /proc (Linux)")
+pytestmark = pytest.mark.skipif(
+    not Path("/proc/self/stat").exists(), reason="process-table checks read /proc (Linux)"
+)
 
 
 def _env() -> dict:
-    return {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-            "MKL_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    return {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+        "NUMBA_NUM_THREADS": "1",
+    }
 
 
 def _group(pgid: int) -> list[int]:
@@ -37,7 +43,7 @@ def _group(pgid: int) -> list[int]:
             stat = (d / "stat").read_text()
         except OSError:
             continue
-        fields = stat[stat.rindex(")") + 2:].split()
+        fields = stat[stat.rindex(")") + 2 :].split()
         if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
             pids.append(int(d.name))
     return pids
@@ -54,9 +60,13 @@ def _wait_gone(pgid: int, limit: float = 15.0) -> list[int]:
 
 
 def _start(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "omnihinf", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env(),
-                            start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "omnihinf", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=_env(),
+        start_new_session=True,
+    )
 
 
 def _wait_for(p: subprocess.Popen, cond, limit: float = 90.0) -> None:
@@ -85,8 +95,9 @@ def _cases(out: Path) -> dict[str, bytes]:
 
 
 def _reproduce_args(out: Path, plots: bool = False) -> list[str]:
-    return ["reproduce", "--out", str(out), "--jobs", "2", "--duration", "8", "--seed", "3"] \
-        + ([] if plots else ["--no-plots"])
+    return ["reproduce", "--out", str(out), "--jobs", "2", "--duration", "8", "--seed", "3"] + (
+        [] if plots else ["--no-plots"]
+    )
 
 
 def test_sigkill_leaves_no_worker_behind(tmp_path):
@@ -129,8 +140,19 @@ def test_stop_signal_keeps_finished_cases(tmp_path, sig):
 
 def test_compare_sigterm_stops_with_status(tmp_path):
     out = tmp_path / "c"
-    p = _start(["compare", "--controllers", "hinf,lqr", "--scenarios", "nominal",
-                "--duration", "6", "--out", str(out)])
+    p = _start(
+        [
+            "compare",
+            "--controllers",
+            "hinf,lqr",
+            "--scenarios",
+            "nominal",
+            "--duration",
+            "6",
+            "--out",
+            str(out),
+        ]
+    )
     try:
         _wait_for(p, lambda: len(list((out / "cases").glob("*.json"))) >= 1)
         os.kill(p.pid, signal.SIGTERM)
@@ -147,7 +169,7 @@ def test_compare_sigterm_stops_with_status(tmp_path):
 
 _ORPHAN_SCRIPT = """
 import os, signal, sys, time
-from omnihinf.workers import WorkerPool
+from omnihinf.studies.workers import WorkerPool
 if __name__ == "__main__":
     pool = WorkerPool(2)
     futs = [pool.submit(time.sleep, 60) for _ in range(4)]
@@ -158,8 +180,12 @@ if __name__ == "__main__":
 
 
 def test_pool_workers_exit_when_parent_is_killed(tmp_path):
-    p = subprocess.Popen([sys.executable, "-c", _ORPHAN_SCRIPT], stdout=subprocess.PIPE,
-                         env=_env(), start_new_session=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", _ORPHAN_SCRIPT],
+        stdout=subprocess.PIPE,
+        env=_env(),
+        start_new_session=True,
+    )
     try:
         line, _ = p.communicate(timeout=60)
         assert p.returncode == -signal.SIGKILL

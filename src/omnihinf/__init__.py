@@ -3,24 +3,45 @@
 See ``docs/ARCHITECTURE.md`` for the modules and the data flow.
 """
 
-from .controllers import Controller, HInfController, check_controller
-from .errors import ConfigError, FilterError, OmniHinfError, RiccatiError
-from .experiments import RunConfig, run
-from .metrics import compute_metrics, rmse
-from .model import OmniModel
-from .params import PRESETS, RobotParams
-from .planning import plan
-from .plants import AnalyticPlant, Plant
-from .simulation import SimResult, simulate
-from .trajectories import BUILTIN, PATHS, SETPOINTS, CSVPath, get_reference
-from .tuning import HInfWeights, tune
+from omnihinf.control import Controller, HInfController, check_controller
+from omnihinf.control.tuning import HInfWeights, tune
+from omnihinf.errors import ConfigError, FilterError, OmniHinfError, RiccatiError
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import PRESETS, RobotParams
+from omnihinf.planning.plan import plan
+from omnihinf.sim.experiment import RunConfig, run
+from omnihinf.sim.metrics import compute_metrics, rmse
+from omnihinf.sim.plants import AnalyticPlant, Plant
+from omnihinf.sim.references import BUILTIN, PATHS, SETPOINTS, CSVPath, get_reference
+from omnihinf.sim.simulate import SimResult, simulate
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "BUILTIN", "PATHS", "PRESETS", "SETPOINTS", "AnalyticPlant", "CSVPath", "ConfigError",
-    "Controller", "FilterError", "HInfController", "HInfWeights", "OmniHinfError",
-    "OmniModel", "Plant", "RiccatiError", "RobotParams", "RunConfig", "SimResult",
-    "check_controller", "compute_metrics", "get_reference", "plan", "rmse", "run", "simulate",
+    "BUILTIN",
+    "PATHS",
+    "PRESETS",
+    "SETPOINTS",
+    "AnalyticPlant",
+    "CSVPath",
+    "ConfigError",
+    "Controller",
+    "FilterError",
+    "HInfController",
+    "HInfWeights",
+    "OmniHinfError",
+    "OmniModel",
+    "Plant",
+    "RiccatiError",
+    "RobotParams",
+    "RunConfig",
+    "SimResult",
+    "check_controller",
+    "compute_metrics",
+    "get_reference",
+    "plan",
+    "rmse",
+    "run",
+    "simulate",
     "tune",
 ]

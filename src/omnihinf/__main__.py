@@ -1,3 +1,3 @@
-from .cli import main
+from omnihinf.cli import main
 
 main()

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import ConfigError
+from omnihinf.errors import ConfigError
 
 
 def as_array(value, name: str, shape: Sequence[int | None] | None = None) -> np.ndarray:
@@ -37,9 +37,7 @@ def as_array(value, name: str, shape: Sequence[int | None] | None = None) -> np.
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{name}: not a numeric array ({exc}); pass numbers only") from None
     if shape is not None:
-        ok = arr.ndim == len(shape) and all(
-            s is None or s == n for s, n in zip(shape, arr.shape)
-        )
+        ok = arr.ndim == len(shape) and all(s is None or s == n for s, n in zip(shape, arr.shape))
         if not ok:
             want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
             raise ConfigError(f"{name}: expected shape {want}, got {arr.shape}")
@@ -83,9 +81,7 @@ def check_psd(Q: np.ndarray, name: str, strict: bool = False) -> np.ndarray:
     lam = np.linalg.eigvalsh(Q)
     tol = 1e-12 * scale
     if strict and lam.min() <= tol:
-        raise ConfigError(
-            f"{name}: must be positive definite, smallest eigenvalue {lam.min():.3g}"
-        )
+        raise ConfigError(f"{name}: must be positive definite, smallest eigenvalue {lam.min():.3g}")
     if lam.min() < -tol:
         raise ConfigError(
             f"{name}: must be positive semi-definite, smallest eigenvalue {lam.min():.3g}"

@@ -39,8 +39,11 @@ def code_hash() -> str:
     relative path and contents in sorted order; computed once per process."""
     root = Path(__file__).resolve().parent
     h = hashlib.sha256()
-    files = sorted(p for p in root.rglob("*") if p.suffix in CODE_SUFFIXES and p.is_file()
-                   and "__pycache__" not in p.parts)
+    files = sorted(
+        p
+        for p in root.rglob("*")
+        if p.suffix in CODE_SUFFIXES and p.is_file() and "__pycache__" not in p.parts
+    )
     for p in files:
         h.update(p.relative_to(root).as_posix().encode())
         h.update(b"\0")
@@ -74,8 +77,9 @@ def result_key(settings) -> str:
     """Hash (hex, 16 digits) of ``settings`` (a dataclass, mapping or JSON-able value)
     together with :func:`code_stamp`: two results share a key only if the same settings
     were computed by the same code."""
-    blob = json.dumps({"settings": _jsonable(settings), "code": code_stamp()},
-                      sort_keys=True, default=repr)
+    blob = json.dumps(
+        {"settings": _jsonable(settings), "code": code_stamp()}, sort_keys=True, default=repr
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from .errors import ConfigError, RiccatiError
+from omnihinf.errors import ConfigError, RiccatiError
 
 METHODS = ("schur", "scipy", "newton", "slycot")
 
@@ -73,11 +73,7 @@ def check_solution(
             "increase rho or the weights Q"
         ) from None
     res = np.abs(residual(A, S, Q, P)).max()
-    ref = (
-        np.abs(Q).max()
-        + 2 * np.abs(A).max() * scale
-        + np.abs(S).max() * scale * scale
-    )
+    ref = np.abs(Q).max() + 2 * np.abs(A).max() * scale + np.abs(S).max() * scale * scale
     if res > rtol * max(ref, 1e-300) * P.shape[0]:
         raise RiccatiError(f"Riccati residual too large ({res:.2e}, scale {ref:.2e})")
     return P

@@ -16,17 +16,28 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised without the extra
     raise ImportError("omnihinf.gym needs gymnasium: pip install 'omnihinf[gym]'") from exc
 
-from .env import OBS_BOUND, OBS_DIM, OmniRobotEnv
-from .policy import HInfPolicy, split_observation
-from .vector import OmniRobotVectorEnv
-from .wrappers import ResidualHInf
+from omnihinf.gym.env import OBS_BOUND, OBS_DIM, OmniRobotEnv
+from omnihinf.gym.policy import HInfPolicy, split_observation
+from omnihinf.gym.vector import OmniRobotVectorEnv
+from omnihinf.gym.wrappers import ResidualHInf
 
 #: The registered environment id.
 ENV_ID = "omnihinf/OmniRobot-v0"
 
 if ENV_ID not in _gymnasium.registry:
-    _gymnasium.register(id=ENV_ID, entry_point="omnihinf.gym.env:OmniRobotEnv",
-                        vector_entry_point="omnihinf.gym.vector:OmniRobotVectorEnv")
+    _gymnasium.register(
+        id=ENV_ID,
+        entry_point="omnihinf.gym.env:OmniRobotEnv",
+        vector_entry_point="omnihinf.gym.vector:OmniRobotVectorEnv",
+    )
 
-__all__ = ["ENV_ID", "OBS_BOUND", "OBS_DIM", "HInfPolicy", "OmniRobotEnv",
-           "OmniRobotVectorEnv", "ResidualHInf", "split_observation"]
+__all__ = [
+    "ENV_ID",
+    "OBS_BOUND",
+    "OBS_DIM",
+    "HInfPolicy",
+    "OmniRobotEnv",
+    "OmniRobotVectorEnv",
+    "ResidualHInf",
+    "split_observation",
+]

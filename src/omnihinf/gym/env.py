@@ -1,7 +1,7 @@
 r"""``OmniRobotEnv``: the closed loop of :func:`omnihinf.simulate` with the controller cut out.
 
 One environment step is one control period ``dt``, in exactly the order of
-:func:`omnihinf.simulation.simulate`: at ``t_k = k dt`` the sensor measures ``x_k``, the
+:func:`omnihinf.sim.simulate.simulate`: at ``t_k = k dt`` the sensor measures ``x_k``, the
 estimator updates (the observation is taken here), the agent returns the action, the
 torques are applied, the estimator predicts with them and the plant advances over
 ``[t_k, t_k + dt)`` with the torques held (zero-order hold).
@@ -19,7 +19,7 @@ Reward
     The paper's quadratic cost over the step, negated:
     ``r_k = -(1/2) (e_k' Q e_k + r u_k' u_k) dt`` with ``e_k = x_k - x_ref(t_k)`` (true
     state, heading wrapped) and ``Q``, ``r`` the controller's default weights
-    (:func:`omnihinf.tuning.tune` of the nominal robot and ``dt``).
+    (:func:`omnihinf.control.tuning.tune` of the nominal robot and ``dt``).
 ``terminated``
     The position error ``hypot(e_x, e_y)`` exceeds ``max_position_error`` (m), the
     wrapped heading error exceeds ``max_heading_error`` (rad), or the state is not
@@ -30,7 +30,7 @@ Reward
 ``reset(seed=s)`` makes the episode's seed ``s`` (otherwise the next integer drawn from
 the environment's generator): the sensor noise is that of ``omnihinf simulate --seed
 s`` and, with ``randomize > 0``, the plant's parameters are
-:func:`omnihinf.montecarlo.draw_params` ``(nominal, randomize, s, 0)``.
+:func:`omnihinf.studies.montecarlo.draw_params` ``(nominal, randomize, s, 0)``.
 ``options={"path": ..., "params": ...}`` switches the path or the nominal robot from
 this episode on.
 """
@@ -42,14 +42,14 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from .._validation import as_positive
-from ..angles import state_error
-from ..errors import ConfigError
-from ..experiments import RunConfig, build_estimator
-from ..model import OmniModel
-from ..params import RobotParams
-from ..trajectories import Reference, get_reference
-from ..tuning import tune
+from omnihinf._validation import as_positive
+from omnihinf.control.tuning import tune
+from omnihinf.errors import ConfigError
+from omnihinf.model.angles import state_error
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import RobotParams
+from omnihinf.sim.experiment import RunConfig, build_estimator
+from omnihinf.sim.references import Reference, get_reference
 
 #: Bound of every observation entry; a state beyond it is a divergence.
 OBS_BOUND = 1.0e4
@@ -62,7 +62,7 @@ MAX_HEADING_ERROR = math.pi / 2
 def as_params(value, name: str = "params") -> RobotParams:
     """``RobotParams`` from ``None`` (defaults), a ``RobotParams``, a preset name or a
     TOML file."""
-    from ..params import PRESETS
+    from omnihinf.model.params import PRESETS
 
     if value is None:
         return RobotParams()
@@ -72,12 +72,13 @@ def as_params(value, name: str = "params") -> RobotParams:
         return PRESETS[value]
     if isinstance(value, str) or hasattr(value, "__fspath__"):
         return RobotParams.from_toml(value)
-    raise ConfigError(f"{name}: expected RobotParams, a preset name or a TOML file, "
-                      f"got {type(value).__name__}")
+    raise ConfigError(
+        f"{name}: expected RobotParams, a preset name or a TOML file, got {type(value).__name__}"
+    )
 
 
 def as_reference(value, name: str = "path") -> Reference:
-    """A :class:`~omnihinf.trajectories.Reference` from itself, a built-in name or a CSV."""
+    """A :class:`~omnihinf.sim.references.Reference` from itself, a built-in name or a CSV."""
     if isinstance(value, Reference):
         return value
     if not isinstance(value, str) and not hasattr(value, "__fspath__"):
@@ -112,7 +113,7 @@ class OmniRobotEnv(gym.Env):
         Sensor noise ``(position std m, heading std rad)``; needs an estimator.
     estimator : {"none", "hinf", "ekf"}
         The filter whose estimate is observed (``"none"``: the true state).
-    faults : omnihinf.faults.FaultConfig or None
+    faults : omnihinf.sim.faults.FaultConfig or None
         Measurement, actuator and timing faults (the controller-side ``riccati_fail``
         and ``fault_aware`` belong to the policy and are refused here).
     randomize : float or bool
@@ -133,27 +134,48 @@ class OmniRobotEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
 
-    def __init__(self, path="path1", params=None, dt: float = 1e-3, noise=None,
-                 estimator: str = "none", faults=None, randomize=0.0, model: str = "rigid",
-                 plant: str = "rigid", duration: float | None = None, substeps: int = 4,
-                 max_position_error: float = MAX_POSITION_ERROR,
-                 max_heading_error: float = MAX_HEADING_ERROR,
-                 render_mode: str | None = None) -> None:
+    def __init__(
+        self,
+        path="path1",
+        params=None,
+        dt: float = 1e-3,
+        noise=None,
+        estimator: str = "none",
+        faults=None,
+        randomize=0.0,
+        model: str = "rigid",
+        plant: str = "rigid",
+        duration: float | None = None,
+        substeps: int = 4,
+        max_position_error: float = MAX_POSITION_ERROR,
+        max_heading_error: float = MAX_HEADING_ERROR,
+        render_mode: str | None = None,
+    ) -> None:
         self.dt = as_positive(dt, "dt")
         self.spread = check_randomize(randomize)
         self.max_position_error = as_positive(max_position_error, "max_position_error")
         self.max_heading_error = as_positive(max_heading_error, "max_heading_error")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"render_mode: unknown {render_mode!r}; use 'rgb_array', "
-                              "'human' or None")
-        if faults is not None and (getattr(faults, "riccati_fail", 0.0)
-                                   or getattr(faults, "fault_aware", False)):
-            raise ConfigError("faults: riccati_fail and fault_aware act on the controller, "
-                              "which is the agent here; leave them off in the environment")
+            raise ConfigError(
+                f"render_mode: unknown {render_mode!r}; use 'rgb_array', 'human' or None"
+            )
+        if faults is not None and (
+            getattr(faults, "riccati_fail", 0.0) or getattr(faults, "fault_aware", False)
+        ):
+            raise ConfigError(
+                "faults: riccati_fail and fault_aware act on the controller, "
+                "which is the agent here; leave them off in the environment"
+            )
         self.render_mode = render_mode
-        self._opts = dict(noise=None if noise is None else tuple(noise), estimator=estimator,
-                          faults=faults, model=model, plant=plant, duration=duration,
-                          substeps=int(substeps))
+        self._opts = dict(
+            noise=None if noise is None else tuple(noise),
+            estimator=estimator,
+            faults=faults,
+            model=model,
+            plant=plant,
+            duration=duration,
+            substeps=int(substeps),
+        )
         self._configure(as_reference(path), as_params(params))
         self._check_config()
         hi = np.full(OBS_DIM, OBS_BOUND)
@@ -166,12 +188,14 @@ class OmniRobotEnv(gym.Env):
     def _configure(self, reference: Reference, params: RobotParams) -> None:
         self.reference, self.params = reference, params
         duration = self._opts["duration"]
-        self.duration = reference.duration if duration is None else \
-            as_positive(duration, "duration")
+        self.duration = (
+            reference.duration if duration is None else as_positive(duration, "duration")
+        )
         self.n_steps = int(round(self.duration / self.dt))
         if self.n_steps < 1:
-            raise ConfigError(f"dt: {self.dt:g} s is longer than the run "
-                              f"({self.duration:g} s); reduce dt")
+            raise ConfigError(
+                f"dt: {self.dt:g} s is longer than the run ({self.duration:g} s); reduce dt"
+            )
         w = tune(params, self.dt, self._opts["model"])
         self.Q, self.r = w.Q, w.r
         self.u_max = params.u_max
@@ -179,29 +203,38 @@ class OmniRobotEnv(gym.Env):
         self._xr, self._dxr = reference.sample(t)
 
     def run_config(self, seed: int, plant_params: RobotParams | None = None) -> RunConfig:
-        """The :class:`~omnihinf.experiments.RunConfig` of an episode with this seed (the
+        """The :class:`~omnihinf.sim.experiment.RunConfig` of an episode with this seed (the
         one ``omnihinf simulate`` runs for the same settings)."""
         o = self._opts
-        return RunConfig(path=self.reference.name, params=self.params,
-                         plant_params=plant_params, model=o["model"], plant=o["plant"],
-                         dt=self.dt, duration=o["duration"], seed=int(seed),
-                         substeps=o["substeps"], estimator=o["estimator"], noise=o["noise"],
-                         faults=o["faults"])
+        return RunConfig(
+            path=self.reference.name,
+            params=self.params,
+            plant_params=plant_params,
+            model=o["model"],
+            plant=o["plant"],
+            dt=self.dt,
+            duration=o["duration"],
+            seed=int(seed),
+            substeps=o["substeps"],
+            estimator=o["estimator"],
+            noise=o["noise"],
+            faults=o["faults"],
+        )
 
     def _check_config(self) -> None:
         cfg = self.run_config(0)
         if cfg.faults is not None:
-            from ..faults import check_faults
+            from omnihinf.sim.faults import check_faults
 
             check_faults(cfg.faults, self.dt, cfg.estimator != "none")
 
     def _make_plant(self, pp: RobotParams):
         o = self._opts
         if o["plant"] == "mujoco":
-            from ..mujoco_plant import MujocoPlant
+            from omnihinf.mujoco.plant import MujocoPlant
 
             return MujocoPlant(pp)
-        from ..plants import AnalyticPlant
+        from omnihinf.sim.plants import AnalyticPlant
 
         return AnalyticPlant(OmniModel(pp, o["plant"]), substeps=o["substeps"])
 
@@ -214,12 +247,14 @@ class OmniRobotEnv(gym.Env):
         if unknown:
             raise ConfigError(f"options: unknown key(s) {sorted(unknown)}; use 'path', 'params'")
         if options:
-            self._configure(as_reference(options.get("path", self.reference)),
-                            as_params(options.get("params", self.params), "options['params']"))
+            self._configure(
+                as_reference(options.get("path", self.reference)),
+                as_params(options.get("params", self.params), "options['params']"),
+            )
         ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
         self.episode_seed = ep_seed
         if self.spread > 0.0:
-            from ..montecarlo import draw_params
+            from omnihinf.studies.montecarlo import draw_params
 
             self.plant_params = draw_params(self.params, self.spread, ep_seed, 0)
         else:
@@ -229,13 +264,14 @@ class OmniRobotEnv(gym.Env):
         self.plant = self._make_plant(self.plant_params)
         self._fr = None
         if cfg.faults is not None:
-            from ..faults import FaultRuntime, GuardedEstimator
+            from omnihinf.sim.faults import FaultRuntime, GuardedEstimator
 
             self._fr = FaultRuntime(cfg.faults, ep_seed, self.dt)
             if self.estimator is not None:
                 f = cfg.faults
-                self.estimator = GuardedEstimator(self.estimator, f.gate, f.gate_alpha,
-                                                  f.gate_reset)
+                self.estimator = GuardedEstimator(
+                    self.estimator, f.gate, f.gate_alpha, f.gate_reset
+                )
                 self._fr.estimator = self.estimator
         self.x = self.plant.reset(self.reference.initial_state())
         if self.sensor is not None:
@@ -306,13 +342,20 @@ class OmniRobotEnv(gym.Env):
 
     def _beyond_bounds(self) -> bool:
         e = state_error(self.x, self._xr[self._k])
-        return bool(math.hypot(e[0], e[2]) > self.max_position_error
-                    or abs(e[4]) > self.max_heading_error)
+        return bool(
+            math.hypot(e[0], e[2]) > self.max_position_error or abs(e[4]) > self.max_heading_error
+        )
 
     def _info(self) -> dict:
         k = self._k
-        return {"t": self._t, "step": k, "x": self.x.copy(), "x_ref": self._xr[k].copy(),
-                "error": state_error(self.x, self._xr[k]), "episode_seed": self.episode_seed}
+        return {
+            "t": self._t,
+            "step": k,
+            "x": self.x.copy(),
+            "x_ref": self._xr[k].copy(),
+            "error": state_error(self.x, self._xr[k]),
+            "episode_seed": self.episode_seed,
+        }
 
     @property
     def model(self) -> OmniModel:
@@ -325,15 +368,17 @@ class OmniRobotEnv(gym.Env):
             gym.logger.warn("render: no render_mode was given at construction")
             return None
         if self._renderer is None:
-            from .render import TopView
+            from omnihinf.gym.render import TopView
 
-            self._renderer = TopView(human=self.render_mode == "human",
-                                     fps=self.metadata["render_fps"])
+            self._renderer = TopView(
+                human=self.render_mode == "human", fps=self.metadata["render_fps"]
+            )
         if self._k is None:
             raise ConfigError("render: call reset() before render()")
         ref_xy = self._xr[:, [0, 2]]
-        return self._renderer.draw(self.x, self._xr[self._k], ref_xy, np.array(self._trail),
-                                   self.params.d, self._t)
+        return self._renderer.draw(
+            self.x, self._xr[self._k], ref_xy, np.array(self._trail), self.params.d, self._t
+        )
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -2,10 +2,10 @@
 
 The policy reads ``x_hat``, ``x_ref``, ``dx_ref`` and the last applied action from the
 observation (:mod:`omnihinf.gym.env`), tells its
-:class:`~omnihinf.controllers.HInfController` the torques the environment applied last
+:class:`~omnihinf.control.HInfController` the torques the environment applied last
 (``u_max * a_prev``, the next linearisation point) and returns
 ``clip(u / u_max, -1, 1)``. With the environment's plant and the controller built as
-:func:`omnihinf.experiments.build` builds them, an episode is the run of ``omnihinf
+:func:`omnihinf.sim.experiment.build` builds them, an episode is the run of ``omnihinf
 simulate`` with the same settings (tested on path1..6).
 """
 
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controllers import HInfController
-from ..errors import ConfigError
+from omnihinf.control import HInfController
+from omnihinf.errors import ConfigError
 
 
 def split_observation(obs):
@@ -34,7 +34,7 @@ class HInfPolicy:
         The environment (wrappers allowed); its nominal robot, model form and ``dt``
         define the controller.
     **controller_kw
-        Passed to :class:`~omnihinf.controllers.HInfController` (``weights``,
+        Passed to :class:`~omnihinf.control.HInfController` (``weights``,
         ``method``, ``feedforward``, ``saturate``, ``backend``, ...).
 
     Call :meth:`reset` at the start of each episode (it rebuilds the controller when
@@ -62,8 +62,12 @@ class HInfPolicy:
         """The controller's torques (N m) for one observation, before normalisation."""
         x_hat, x_ref, dx_ref, a_prev = split_observation(obs)
         self.controller.applied(self.u_max * a_prev)
-        u = self.controller.step(self.t, np.ascontiguousarray(x_hat),
-                                 np.ascontiguousarray(x_ref), np.ascontiguousarray(dx_ref))
+        u = self.controller.step(
+            self.t,
+            np.ascontiguousarray(x_hat),
+            np.ascontiguousarray(x_ref),
+            np.ascontiguousarray(dx_ref),
+        )
         self.t += self.env.dt
         return u
 

@@ -53,12 +53,23 @@ class TopView:
         ax.fill(body[:, 0], body[:, 1], color="C0", alpha=0.35)
         ax.plot(body[:, 0], body[:, 1], color="C0", lw=1)
         wl, ww = 0.35 * d, 0.12 * d
-        for centre, along in (((d, 0), (0, 1)), ((0, d), (1, 0)), ((-d, 0), (0, 1)),
-                              ((0, -d), (1, 0))):
+        for centre, along in (
+            ((d, 0), (0, 1)),
+            ((0, d), (1, 0)),
+            ((-d, 0), (0, 1)),
+            ((0, -d), (1, 0)),
+        ):
             c, a = np.array(centre, float), np.array(along, float)
             n = np.array([-a[1], a[0]])
-            box = np.array([c + wl * a + ww * n, c - wl * a + ww * n, c - wl * a - ww * n,
-                            c + wl * a - ww * n, c + wl * a + ww * n])
+            box = np.array(
+                [
+                    c + wl * a + ww * n,
+                    c - wl * a + ww * n,
+                    c - wl * a - ww * n,
+                    c + wl * a - ww * n,
+                    c + wl * a + ww * n,
+                ]
+            )
             wb = (R @ box.T).T + p
             ax.fill(wb[:, 0], wb[:, 1], color="0.15")
         nose = p + R @ np.array([1.2 * h, 0.0])

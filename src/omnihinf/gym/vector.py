@@ -7,8 +7,8 @@ truncation, ``reset(seed=s)`` seeding copy ``i`` with ``s + i`` (as
 :class:`gymnasium.vector.SyncVectorEnv` does) and next-step autoreset
 (``metadata["autoreset_mode"]``).
 
-The plants advance together: one classical RK4 (:func:`omnihinf.plants.integrate`) on
-the ``(N, 6)`` state array through :class:`~omnihinf.model.OmniModel`'s broadcasting,
+The plants advance together: one classical RK4 (:func:`omnihinf.sim.plants.integrate`) on
+the ``(N, 6)`` state array through :class:`~omnihinf.model.equations.OmniModel`'s broadcasting,
 the rewards and observations as array expressions. With ``randomize > 0`` every copy has
 its own plant parameters and the model is evaluated copy by copy (correct, but without
 the speed-up); with an estimator each copy's filter is updated in turn. The analytic
@@ -23,12 +23,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..angles import state_error
-from ..errors import ConfigError
-from ..experiments import build_estimator
-from ..model import OmniModel
-from ..plants import integrate
-from .env import OBS_BOUND, OBS_DIM, OmniRobotEnv
+from omnihinf.errors import ConfigError
+from omnihinf.gym.env import OBS_BOUND, OBS_DIM, OmniRobotEnv
+from omnihinf.model.angles import state_error
+from omnihinf.model.equations import OmniModel
+from omnihinf.sim.experiment import build_estimator
+from omnihinf.sim.plants import integrate
 
 
 class OmniRobotVectorEnv(VectorEnv):
@@ -37,19 +37,28 @@ class OmniRobotVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None,
-                 max_episode_steps: int | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        render_mode: str | None = None,
+        max_episode_steps: int | None = None,
+        **kwargs,
+    ) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ConfigError(f"num_envs: need a whole number >= 1, got {num_envs!r}")
         if render_mode is not None:
-            raise ConfigError("render_mode: the vector environment does not render; "
-                              "render a single OmniRobotEnv")
+            raise ConfigError(
+                "render_mode: the vector environment does not render; render a single OmniRobotEnv"
+            )
         if kwargs.get("faults") is not None:
-            raise ConfigError("faults: not offered by the vector environment; use "
-                              "OmniRobotEnv (gymnasium.make) for fault runs")
+            raise ConfigError(
+                "faults: not offered by the vector environment; use "
+                "OmniRobotEnv (gymnasium.make) for fault runs"
+            )
         if kwargs.get("plant", "rigid") not in ("rigid", "paper"):
-            raise ConfigError("plant: the vector environment runs the analytic plants; "
-                              "use 'rigid' or 'paper'")
+            raise ConfigError(
+                "plant: the vector environment runs the analytic plants; use 'rigid' or 'paper'"
+            )
         self.max_episode_steps = max_episode_steps
         # one template environment: validation, configuration and the per-copy recipe
         self.template = OmniRobotEnv(**kwargs)
@@ -77,7 +86,7 @@ class OmniRobotVectorEnv(VectorEnv):
         ep = int(seed) if seed is not None else int(self._gens[i].integers(0, 2**31 - 1))
         self.seeds[i] = ep
         if tpl.spread > 0.0:
-            from ..montecarlo import draw_params
+            from omnihinf.studies.montecarlo import draw_params
 
             pp = draw_params(tpl.params, tpl.spread, ep, 0)
         else:
@@ -99,8 +108,7 @@ class OmniRobotVectorEnv(VectorEnv):
         if self._ests[0] is None:
             self.X_hat[idx] = self.X[idx]
         k = self.k[idx]
-        obs = np.concatenate([self.X_hat[idx], self._xr[k], self._dxr[k], self.A_prev[idx]],
-                             axis=1)
+        obs = np.concatenate([self.X_hat[idx], self._xr[k], self._dxr[k], self.A_prev[idx]], axis=1)
         return np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND)
 
     # ------------------------------------------------------------ API
@@ -152,8 +160,11 @@ class OmniRobotVectorEnv(VectorEnv):
             sel = slice(None) if run.size == N else run  # basic indexing when all run
             U = self.u_max * a[sel]
             E = state_error(self.X[sel], self._xr[self.k[sel]])
-            rew[sel] = -0.5 * (np.einsum("ni,ij,nj->n", E, self.Q, E)
-                               + self.r * np.einsum("ni,ni->n", U, U)) * self.dt
+            rew[sel] = (
+                -0.5
+                * (np.einsum("ni,ij,nj->n", E, self.Q, E) + self.r * np.einsum("ni,ni->n", U, U))
+                * self.dt
+            )
             if self._ests[0] is not None:
                 for j, i in enumerate(run):
                     self._ests[i].predict(U[j])
@@ -173,8 +184,9 @@ class OmniRobotVectorEnv(VectorEnv):
                 osel = slice(None) if ok.size == N else ok
                 obs[osel] = self._observe(ok if ok.size < N else np.arange(N))
                 E = state_error(self.X[osel], self._xr[self.k[osel]])
-                term[osel] = ((np.hypot(E[:, 0], E[:, 2]) > tpl.max_position_error)
-                              | (np.abs(E[:, 4]) > tpl.max_heading_error))
+                term[osel] = (np.hypot(E[:, 0], E[:, 2]) > tpl.max_position_error) | (
+                    np.abs(E[:, 4]) > tpl.max_heading_error
+                )
             term[run[bad]] = True
             trunc[sel] = ~term[sel] & (self.k[sel] >= self.n_steps)
         reset_idx = np.flatnonzero(done)
@@ -189,9 +201,14 @@ class OmniRobotVectorEnv(VectorEnv):
 
     def _infos(self, idx) -> dict:
         k = self.k[idx]
-        out = {"t": k * self.dt, "step": k.copy(), "x": self.X[idx].copy(),
-               "x_ref": self._xr[k].copy(), "error": state_error(self.X[idx], self._xr[k]),
-               "episode_seed": self.seeds[idx].copy()}
+        out = {
+            "t": k * self.dt,
+            "step": k.copy(),
+            "x": self.X[idx].copy(),
+            "x_ref": self._xr[k].copy(),
+            "error": state_error(self.X[idx], self._xr[k]),
+            "episode_seed": self.seeds[idx].copy(),
+        }
         mask = np.ones(len(idx), dtype=bool)
         out.update({f"_{key}": mask for key in list(out)})
         return out

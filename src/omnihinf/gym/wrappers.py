@@ -11,8 +11,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from .._validation import as_positive
-from .policy import HInfPolicy
+from omnihinf._validation import as_positive
+from omnihinf.gym.policy import HInfPolicy
 
 
 class ResidualHInf(gym.ActionWrapper):

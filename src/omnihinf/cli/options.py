@@ -1,0 +1,144 @@
+"""Options and records shared by the ``omnihinf`` commands (used by :mod:`omnihinf.cli`).
+
+* :func:`deprecated_alias`: keep an old option name for one release, hidden, with a
+  warning on stderr.
+* :func:`reference_options` / :func:`check_reference_option`: the reference plausibility
+  check of :mod:`omnihinf.sim.refcheck` with ``--no-reference-check`` and
+  ``--reference-limits``.
+* :func:`run_record`: what ``metrics.json`` records about a run beyond its metrics.
+* :func:`start_warning`: the warning for a reference that does not start at rest.
+"""
+
+from __future__ import annotations
+
+import functools
+import shlex
+import sys
+
+import click
+
+from omnihinf.errors import ConfigError
+
+
+def warn(message: str) -> None:
+    """One line ``warning: <message>`` on stderr."""
+    click.echo(f"warning: {message}", err=True)
+
+
+def deprecated_alias(
+    old: str, new: str, dest: str, *, is_flag: bool = False, type=None, default=None
+):
+    """Decorator: a hidden option ``old`` that sets the command's parameter ``dest`` (the
+    option ``new``) with a deprecation warning; giving both with different values is an
+    error. Put it below the ``click.option`` of ``new`` and above the function."""
+    alias = "_deprecated_" + old.lstrip("-").replace("-", "_")
+
+    def deco(fn):
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            value = kwargs.pop(alias, None)
+            given = value if not is_flag else (value or None)
+            if given is not None:
+                warn(f"{old} is deprecated and will be removed in the next release; use {new}")
+                current = kwargs.get(dest, default)
+                if current not in (default, given):
+                    raise click.UsageError(
+                        f"{old}: a deprecated alias of {new}, given with a "
+                        f"different value; give {new} only"
+                    )
+                kwargs[dest] = given
+            return fn(*args, **kwargs)
+
+        opt = click.option(
+            old,
+            alias,
+            is_flag=is_flag,
+            default=None if not is_flag else False,
+            type=None if is_flag else type,
+            hidden=True,
+            help=f"Deprecated alias of {new}.",
+        )
+        return opt(wrapper)
+
+    return deco
+
+
+def reference_options(fn):
+    """``--no-reference-check`` and ``--reference-limits`` (:mod:`omnihinf.sim.refcheck`)."""
+    fn = click.option(
+        "--reference-limits",
+        "reference_limits",
+        default=None,
+        metavar="SPEED,YAW_RATE,ACCEL,YAW_ACCEL",
+        help="Plausibility bounds of the reference in m/s, rad/s, m/s^2, "
+        "rad/s^2 (empty fields keep the defaults: 5 m/s, 2 pi rad/s, 3x the "
+        "robot's torque-limited accelerations).",
+    )(fn)
+    fn = click.option(
+        "--no-reference-check",
+        "no_reference_check",
+        is_flag=True,
+        help="Run references beyond the plausibility bounds too.",
+    )(fn)
+    return fn
+
+
+def check_reference_option(ref, params, no_check: bool, limits: str | None) -> None:
+    """Run :func:`omnihinf.sim.refcheck.check_reference` as the CLI options say; the error
+    names the flags that override it."""
+    from omnihinf.sim.refcheck import ReferenceBounds, ReferenceError, check_reference
+
+    if no_check:
+        return
+    try:
+        bounds = ReferenceBounds.parse(limits, params) if limits else None
+    except ConfigError as exc:
+        raise ConfigError(f"--reference-limits: {exc}") from None
+    try:
+        check_reference(ref, params, bounds)
+    except ReferenceError as exc:
+        raise ConfigError(
+            f"--path: {exc}; if it is meant, raise --reference-limits or add --no-reference-check"
+        ) from None
+
+
+def start_warning(ref, res, u_max: float) -> str | None:
+    """The warning for a run whose reference does not start at rest on the robot's pose,
+    with the peak commanded torque of the first second against the rest of the run."""
+    from omnihinf.sim.refcheck import START_WINDOW, start_cost, start_mismatch
+
+    what = start_mismatch(ref)
+    if what is None:
+        return None
+    p0, p1 = start_cost(res)
+    rest = f", against {p1:.3g} N m afterwards" if p1 == p1 else ""
+    return (
+        f"the reference does not start at rest on the robot's pose ({what}); the start "
+        f"cost a peak torque of {p0:.3g} N m ({100 * p0 / u_max:.0f} % of u_max) in the "
+        f"first {START_WINDOW:g} s{rest}"
+    )
+
+
+def run_record(cfg, res, argv=None) -> dict:
+    """What ``metrics.json`` records about the run besides its metrics: the robot (and
+    plant) parameters, the tuning the controller used, the package version and code hash,
+    and the command line."""
+    from omnihinf.provenance import code_stamp
+
+    info = res.info
+    rec = {"robot": cfg.params.as_dict()}
+    if cfg.plant_params is not None:
+        rec["plant_robot"] = cfg.plant_params.as_dict()
+    rec["tuning"] = {
+        "Q": info.get("Q"),
+        "r_weight": info.get("r_weight"),
+        "rho": info.get("rho"),
+        "rho_min": info.get("rho_min"),
+        "omega_c": info.get("omega_c"),
+    }
+    stamp = code_stamp()
+    rec["omnihinf_version"] = stamp["version"]
+    rec["code_hash"] = stamp["code_hash"]
+    args = list(sys.argv if argv is None else argv)
+    rec["command_line"] = " ".join(shlex.quote(a) for a in ["omnihinf"] + args[1:])
+    return rec

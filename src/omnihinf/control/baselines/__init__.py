@@ -1,0 +1,1 @@
+"""Baseline controllers of ``omnihinf compare``."""

@@ -1,0 +1,361 @@
+r"""The paper's nonlinear H-infinity controller (Sections 3-4).
+
+Every step:
+
+1. linearise the internal model at the present state ``x_hat`` and the last applied
+   input ``u*``: ``A = df/dx + sum_i dg_i/dx u*_i``, ``B = g(x_hat)`` (eqs. (32)-(33));
+2. solve ``A'P + PA + Q - P((2/r) B B' - (1/rho^2) I) P = 0`` (eq. (52)) for a
+   symmetric positive definite ``P``;
+3. apply ``u = -(1/r) B' P e`` with ``e = x_hat - x_ref``, heading error wrapped to
+   (-pi, pi] (eq. (53)).
+
+Options beyond the paper (all off by default, so the default is the faithful law):
+
+``feedforward``
+    Adds ``u_ff = pinv(g_d) (dx_ref - f(x_ref))`` restricted to the acceleration rows
+    (2, 4, 6): the minimum-norm torques that make the model follow the reference
+    exactly (the pseudo-inverse allocates the three body wrenches to four wheels).
+``saturate``
+    Clips each torque to ``[-u_max, u_max]``.
+
+When a Riccati solve fails, the last good ``P`` is reused and the event counted in
+``stats.fallbacks``.
+
+Backends (``backend=``): ``"c"`` runs the whole step (linearisation, warm-started
+Newton-Kleinman, its LAPACK-free cold solve, gain, clip) in the compiled core
+(:mod:`omnihinf.core`, ``oh_ctrl_step``); ``"numpy"`` is the readable reference path;
+``"auto"`` (default) picks ``"c"`` when the core is built and ``method="newton"``.
+On both backends the public attributes (``weights``, ``P``, ``K``, ``u_last``,
+``wheel_mask``) are the controller's state: reading them reads the core's, setting
+them takes effect at the next step.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from omnihinf import core as _c
+from omnihinf.control.tuning import HInfWeights, check_bandwidth, tune
+from omnihinf.errors import ConfigError, RiccatiError
+from omnihinf.model.angles import state_error
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.linearisation import linearise
+from omnihinf.riccati import NewtonStats, solve_hinf_care
+from omnihinf.riccati import rho_min as _rho_min
+
+ACCEL_ROWS = (1, 3, 5)
+_F64 = np.dtype(np.float64)
+
+
+@dataclass
+class ControllerStats:
+    """Counters a run reports (``metrics.json``)."""
+
+    steps: int = 0
+    fallbacks: int = 0
+    newton: NewtonStats = field(default_factory=NewtonStats)
+
+
+def feedforward_torque(model: OmniModel, x_ref, dx_ref, mask=None) -> np.ndarray:
+    """Minimum-norm torques with ``f(x_ref) + g(x_ref) u = dx_ref`` on rows 2, 4, 6.
+
+    The three acceleration rows ``G`` of ``g`` are mutually orthogonal (squared norms
+    ``2 (I/(M r))^2``, ``2 (I/(M r))^2``, ``4 (d I/(J r))^2`` at any heading), so the
+    pseudo-inverse is ``G' diag(1/|G_i|^2)`` in closed form.
+    """
+    rows = list(ACCEL_ROWS)
+    need = np.asarray(dx_ref, dtype=float)[rows] - model.f(x_ref)[rows]
+    G = model.g(x_ref)[rows, :]
+    if mask is not None:  # failed wheels (omnihinf.sim.faults): pseudo-inverse of the rest
+        return np.linalg.pinv(G * mask) @ need
+    return G.T @ (need / np.einsum("ij,ij->i", G, G))
+
+
+class HInfController:
+    """Nonlinear H-infinity tracking controller.
+
+    Parameters
+    ----------
+    model : OmniModel
+        Internal model (its ``form`` is the controller's ``--model``).
+    dt : float
+        Control period, s; used by the default tuning and the bandwidth check.
+    weights : HInfWeights, optional
+        ``Q``, ``r``, ``rho``; by default :func:`omnihinf.control.tuning.tune` of the model's
+        parameters and ``dt``.
+    method : str
+        Riccati backend (``"newton"``: warm-started Newton-Kleinman with a Schur
+        fallback; ``"schur"``, ``"scipy"``, ``"slycot"``: cold solve every step).
+    feedforward, saturate : bool
+        Options beyond the paper (see the module docstring).
+    smooth_friction : bool
+        Linearise the Coulomb terms through ``tanh`` instead of ``sign``.
+    backend : {"auto", "c", "numpy"}
+        Implementation of the step (module docstring); ``"c"`` needs
+        ``method="newton"`` and the compiled core.
+    """
+
+    name = "hinf"
+    #: ``None`` (all wheels work) or a (4,) 0/1 array of working wheels
+    #: (:meth:`set_wheel_mask`).
+    wheel_mask = None
+
+    def __init__(
+        self,
+        model: OmniModel | None = None,
+        dt: float = 1e-3,
+        weights: HInfWeights | None = None,
+        method: str = "newton",
+        feedforward: bool = False,
+        saturate: bool = False,
+        smooth_friction: bool = False,
+        backend: str = "auto",
+    ) -> None:
+        self.model = model if model is not None else OmniModel()
+        self.lin_model = self.model.smooth() if smooth_friction else self.model
+        self.dt = dt
+        self.method = method
+        self.feedforward = feedforward
+        self.saturate = saturate
+        if feedforward:
+            self.name = "hinf-ff"
+        self.backend = resolve_backend(backend, method)
+        self._cb = _c.CtrlBuffer() if self.backend == "c" else None
+        self.weights = (
+            weights if weights is not None else tune(self.model.params, dt, self.model.form)
+        )
+        if weights is not None:
+            check_rho(self.model, self.weights)
+            check_bandwidth(self.model, self.weights, dt)
+        self.reset()
+
+    # ---------------------------------------------------------------- state
+    @property
+    def weights(self) -> HInfWeights:
+        """``Q``, ``r``, ``rho`` in use; assigning new weights takes effect at the next
+        step (on the C backend they are written into the core's configuration)."""
+        return self._weights
+
+    @weights.setter
+    def weights(self, value: HInfWeights) -> None:
+        self._weights = value
+        if self._cb is not None:
+            self._cb.configure(self.lin_model, value.Q, value.r, value.rho, self._ulim())
+
+    def _ulim(self) -> float:
+        """The clip the core applies: ``u_max`` when saturating without feed-forward
+        (with feed-forward the clip comes after the feed-forward, in Python)."""
+        return self.model.params.u_max if (self.saturate and not self.feedforward) else np.inf
+
+    @property
+    def P(self):
+        """Last Riccati solution ``P`` (6, 6) (``None`` before the first step)."""
+        if self._cb is not None:
+            return None if int(self._cb.factored) < 0 else self._cb.P.copy()
+        return self._P
+
+    @P.setter
+    def P(self, value) -> None:
+        if self._cb is not None:
+            if value is None:
+                self._cb.factored[()] = -1
+            else:
+                self._cb.P[:] = np.asarray(value, dtype=float)
+                self._cb.factored[()] = 0
+            return
+        self._P = value
+
+    @property
+    def K(self):
+        """Last gain ``K = (1/r) B'P`` (4, 6) (``None`` before the first step)."""
+        if self._cb is not None:
+            return None if int(self._cb.factored) < 0 else self._cb.K.copy()
+        return self._K
+
+    @K.setter
+    def K(self, value) -> None:
+        if self._cb is not None:
+            if value is not None:
+                self._cb.K[:] = value
+            return
+        self._K = value
+
+    @property
+    def u_last(self) -> np.ndarray:
+        """The last applied input (the next linearisation point), N m."""
+        if self._cb is not None:
+            return self._cb.u_last.copy()
+        return self._u_last
+
+    @u_last.setter
+    def u_last(self, value) -> None:
+        if self._cb is not None:
+            self._cb.u_last[:] = value
+        else:
+            self._u_last = np.asarray(value, dtype=float)
+
+    def reset(self) -> None:
+        """Forget the last input and the warm start."""
+        if self._cb is not None:
+            _c._core.ctrl_reset(self._cb.buf)
+            self._cb.set_ulim(self._ulim())
+        self.u_last = np.zeros(4)
+        self.P = None
+        self.K = None
+        self.stats = ControllerStats()
+        self._cold_seen = 0
+
+    def set_wheel_mask(self, mask) -> None:
+        """Declare failed wheels: ``mask[i] = 0`` removes wheel ``i + 1`` (column ``i`` of
+        ``B`` is zeroed in the linearisation, so the Riccati equation and the gain use
+        the remaining wheels). ``None`` or all ones: every wheel works. The C step
+        applies the same mask (``cfg.mask`` of ``oh_ctrl``)."""
+        if mask is None:
+            m = None
+        else:
+            m = np.asarray(mask, dtype=float)
+            if m.shape != (4,) or not np.all((m == 0.0) | (m == 1.0)) or m.sum() < 3:
+                raise ConfigError(
+                    f"wheel_mask: expected four 0/1 entries with at least three ones, got {mask!r}"
+                )
+        self.wheel_mask = None if m is None or m.min() == 1.0 else m
+        if self._cb is not None:
+            self._cb.mask[:] = 1.0 if self.wheel_mask is None else self.wheel_mask
+
+    def gain(self, x_hat) -> np.ndarray:
+        """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
+        if self._cb is not None:
+            x_hat = np.ascontiguousarray(x_hat, dtype=float)
+            self._check(_c._core.ctrl_gain(self._cb.buf, x_hat), x_hat)
+            return self._cb.K.copy()
+        w = self.weights
+        A, B = linearise(self.lin_model, x_hat, self.u_last)
+        if self.wheel_mask is not None:
+            B = B * self.wheel_mask
+        try:
+            P = solve_hinf_care(
+                A, B, w.Q, w.r, w.rho, method=self.method, P0=self.P, stats=self.stats.newton
+            )
+        except (RiccatiError, np.linalg.LinAlgError) as exc:
+            if self.P is None:
+                raise RiccatiError(f"first Riccati solve failed: {exc}") from exc
+            self.stats.fallbacks += 1
+            P = self.P
+        self.P = P
+        self.K = (B.T @ P) / w.r
+        return self.K
+
+    def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
+        """One control step; returns the motor torques (N m), shape ``(4,)``."""
+        if self._cb is not None:
+            return self._c_step(x_hat, x_ref, dx_ref)
+        x_hat = np.asarray(x_hat, dtype=float)
+        K = self.gain(x_hat)
+        u = -K @ state_error(x_hat, x_ref)
+        return self._finish(u, x_ref, dx_ref, clip=self.saturate)
+
+    def _finish(self, u, x_ref, dx_ref, clip: bool) -> np.ndarray:
+        """Add the feed-forward (when on), clip at ``u_max`` (when ``clip``), count."""
+        if self.feedforward:
+            if dx_ref is None:
+                warnings.warn("feedforward needs dx_ref; skipped", stacklevel=3)
+            else:
+                u = u + feedforward_torque(
+                    self.model, np.asarray(x_ref, float), dx_ref, self.wheel_mask
+                )
+        if clip:
+            lim = self.model.params.u_max
+            u = np.clip(u, -lim, lim)
+        self.stats.steps += 1
+        self.u_last = u
+        return u
+
+    def applied(self, u) -> None:
+        """Tell the controller what the actuators applied (the next linearisation point)."""
+        self.u_last = np.asarray(u, dtype=float)
+
+    # ------------------------------------------------------------ C backend
+    @property
+    def core_buffer(self):
+        """The core's controller struct (:class:`omnihinf.core.CtrlBuffer`) when the whole
+        step runs in C (C backend, no feed-forward), else ``None``: the capability the
+        compiled loop (:func:`omnihinf.sim.batch.compiled_loop`) uses."""
+        return self._cb if (self._cb is not None and not self.feedforward) else None
+
+    def _check(self, st: int, x_hat) -> None:
+        """Book-keeping of one core solve (the counters of the NumPy path)."""
+        cb = self._cb
+        ns = self.stats.newton
+        ns.calls += 1
+        if st == _c.ERR_NONFINITE:
+            raise ConfigError(f"x_hat, x_ref: not finite ({x_hat!r})")
+        cold = cb.counter("cold_solves")
+        if cold != self._cold_seen:
+            ns.fallbacks += cold - self._cold_seen
+            self._cold_seen = cold
+        else:
+            ns.iterations += cb.counter("last_iters")
+        if st == _c.ERR_NO_GAIN:
+            raise RiccatiError(
+                "first Riccati solve failed: no stabilising solution "
+                "(rho below its feasible minimum?)"
+            )
+        if st != _c.OK:
+            self.stats.fallbacks += 1
+
+    _cold_seen = 0
+
+    def _c_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
+        if not (type(x_hat) is np.ndarray and x_hat.dtype is _F64 and x_hat.flags.c_contiguous):
+            x_hat = np.ascontiguousarray(x_hat, dtype=float)
+        if not (type(x_ref) is np.ndarray and x_ref.dtype is _F64 and x_ref.flags.c_contiguous):
+            x_ref = np.ascontiguousarray(x_ref, dtype=float)
+        cb = self._cb
+        u = np.empty(4)
+        self._check(_c._core.ctrl_step(cb.buf, x_hat, x_ref, u), x_hat)
+        if not self.feedforward:
+            self.stats.steps += 1
+            return u
+        return self._finish(u, x_ref, dx_ref, clip=self.saturate)
+
+
+def check_rho(model: OmniModel, weights: HInfWeights) -> float:
+    """Raise :class:`ConfigError` when ``weights.rho`` is not above ``rho_min`` of
+    ``(Q, r)`` at the tuning point (the model at rest, linearised with the Coulomb
+    slope zero as in :mod:`omnihinf.control.tuning` and through ``tanh`` as in
+    :func:`omnihinf.control.tuning.check_bandwidth`; the larger of the two); return ``rho_min``."""
+    rmin = 0.0
+    try:
+        for lin in (OmniModel(model.params, model.form, "sign"), model.smooth()):
+            A, B = linearise(lin, np.zeros(6), np.zeros(4))
+            rmin = max(rmin, float(_rho_min(A, B, weights.Q, weights.r)))
+    except RiccatiError as exc:
+        raise ConfigError(f"Q, r: no feasible rho ({exc}); weight every state in Q") from None
+    if weights.rho <= rmin:
+        raise ConfigError(
+            f"rho: {weights.rho:.6g} is below the feasible minimum rho_min = "
+            f"{rmin:.6g} for this Q and r; use rho > {rmin:.6g} "
+            f"(the default is 2 rho_min = {2 * rmin:.6g})"
+        )
+    return rmin
+
+
+def resolve_backend(backend: str, method: str = "newton") -> str:
+    """``"c"`` or ``"numpy"`` for a requested ``backend`` and Riccati ``method``."""
+    if backend == "auto":
+        return "c" if (_c.HAVE_CORE and method == "newton") else "numpy"
+    if backend == "c":
+        if not _c.HAVE_CORE:
+            raise ConfigError(
+                "backend: 'c' needs the compiled core (omnihinf._core), which "
+                "is not built here; use 'numpy'"
+            )
+        if method != "newton":
+            raise ConfigError(f"backend: 'c' runs method='newton' only, got {method!r}")
+        return "c"
+    if backend == "numpy":
+        return "numpy"
+    raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'c' or 'numpy'")

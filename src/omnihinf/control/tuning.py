@@ -1,0 +1,275 @@
+r"""Default weights ``Q``, ``r``, ``rho`` derived from the robot and the sample time.
+
+The paper gives no values for ``Q``, ``r`` and ``rho``. A fixed choice would be fast on a
+light robot and sluggish on a heavy one, or too fast for a slow sampling rate. The rule
+here makes the same defaults work on any robot:
+
+1. **Target bandwidth** ``omega_c = min(omega_cap, kappa / dt)`` rad/s, with
+   ``omega_cap = 60 rad/s`` and ``kappa = 0.06`` (at least ``2 pi / 0.06 = 105`` samples
+   per period of the fastest closed-loop mode; 60 rad/s at ``dt = 1 ms``). Without
+   feed-forward the faithful law balances friction and inertia with the tracking error
+   alone, so the error scales like ``(C/J + accel) / omega_c^2``; 60 rad/s keeps the
+   Coulomb-induced heading error of light robots (``Cw/J`` of 2 rad/s^2) below 1e-3.
+2. **Normalised weights** ``Q = diag(q_t, q_t/omega_c^2, q_t, q_t/omega_c^2, q_w,
+   q_w/omega_c^2)`` with ``q_t = (M r / I)^2`` and ``q_w = (J r / (d I))^2``: each
+   axis is weighted by the torque it needs per unit of acceleration, so translation and
+   rotation get the same closed-loop speed, and velocity errors are weighted like the
+   position errors they turn into within ``1/omega_c`` seconds.
+3. **Attenuation** ``rho = margin * rho_min`` (``margin = 2``), ``rho_min`` the smallest
+   value with a positive definite solution (the paper's maximum-robustness choice),
+   found by :func:`omnihinf.riccati.rho_min`.
+4. **Scale.** ``r = 1`` and ``Q`` is scaled until the fastest closed-loop pole of
+   ``A - (1/r) B B' P`` (the model linearised at rest, Coulomb slope zero as in the
+   paper's Jacobian) has modulus ``omega_c``. Scaling ``Q`` and ``r`` together changes
+   nothing once ``rho`` is rescaled, so fixing ``r`` loses no generality.
+
+:func:`check_bandwidth` warns when a user-supplied tuning puts poles faster than
+``0.1 / dt`` (ten times past the rule above is not; ``|lambda| dt > 0.1`` is).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from omnihinf._validation import as_positive, check_psd
+from omnihinf.errors import ConfigError, RiccatiError
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.linearisation import linearise
+from omnihinf.model.params import RobotParams
+from omnihinf.riccati import rho_min as _rho_min
+from omnihinf.riccati import solve_hinf_care
+
+OMEGA_CAP = 60.0
+KAPPA = 0.06
+MARGIN = 2.0
+#: ``|lambda| * dt`` above which :func:`check_bandwidth` warns.
+FAST_POLE_LIMIT = 0.1
+
+
+class TuningWarning(UserWarning):
+    """Closed-loop poles are too fast for the sample time."""
+
+
+@dataclass(frozen=True, eq=False)
+class HInfWeights:
+    """Weights of the Riccati equation (52).
+
+    Attributes
+    ----------
+    Q : ndarray (6, 6)
+        State-error weight, symmetric positive semi-definite (units 1/state^2 times
+        the units of ``r u^2``).
+    r : float
+        Input weight; the law is ``u = -(1/r) B' P e``.
+    rho : float
+        Attenuation level of the disturbance ``L d~`` (``L = I``).
+    omega_c : float
+        Target bandwidth the rule aimed at, rad/s (informational; ``nan`` when given
+        by the user).
+    rho_min : float
+        Smallest feasible ``rho`` at the tuning point (``nan`` when not computed).
+    """
+
+    Q: np.ndarray
+    r: float
+    rho: float
+    omega_c: float = float("nan")
+    rho_min: float = float("nan")
+    source: str = field(default="user")
+
+    def __post_init__(self) -> None:
+        Q = check_psd(self.Q, "Q")
+        if Q.shape != (6, 6):
+            raise ConfigError(f"Q: expected a 6x6 matrix, got {Q.shape}")
+        object.__setattr__(self, "Q", Q)
+        object.__setattr__(self, "r", as_positive(self.r, "r"))
+        object.__setattr__(self, "rho", as_positive(self.rho, "rho"))
+
+
+def target_bandwidth(dt: float, omega_cap: float = OMEGA_CAP, kappa: float = KAPPA) -> float:
+    """``omega_c = min(omega_cap, kappa / dt)`` in rad/s."""
+    dt = as_positive(dt, "dt")
+    return min(omega_cap, kappa / dt)
+
+
+def normalised_Q(params: RobotParams, omega_c: float) -> np.ndarray:
+    """Step 2 of the rule: per-axis torque-normalised weights."""
+    qt = (params.M * params.r / params.I) ** 2
+    qw = (params.J * params.r / (params.d * params.I)) ** 2
+    w2 = omega_c * omega_c
+    return np.diag([qt, qt / w2, qt, qt / w2, qw, qw / w2])
+
+
+def closed_loop_poles(A, B, Q, r, rho) -> np.ndarray:
+    """Eigenvalues of ``A - (1/r) B B' P`` (the paper's law on the linear model)."""
+    P = solve_hinf_care(A, B, Q, r, rho, method="schur")
+    return np.linalg.eigvals(A - (B @ B.T @ P) / r)
+
+
+@lru_cache(maxsize=64)
+def _tune_cached(params: RobotParams, dt: float, form: str, margin: float, omega_c: float):
+    # Coulomb terms enter the tuning linearisation through sign (zero slope), as in the
+    # paper's printed Jacobian.
+    model = OmniModel(params, form, "sign")
+    A, B = linearise(model, np.zeros(6), np.zeros(4))
+    Qn = normalised_Q(params, omega_c)
+    r = 1.0
+    # Scaling Q and r together by a leaves the gain unchanged when rho^2 scales by 1/a,
+    # so r = 1 is kept and the scale of Q is calibrated. The fastest pole grows like
+    # scale**(1/4) (double-integrator LQR; q_t b_t^2 = 1, so scale = omega_c^4 is
+    # the first guess); each iteration recomputes rho_min for that scale.
+    scale = omega_c**4
+    rho = rmin = float("nan")
+    for _ in range(40):
+        Q = scale * Qn
+        rmin = _rho_min(A, B, Q, r)
+        rho = margin * rmin
+        w = np.abs(closed_loop_poles(A, B, Q, r, rho)).max()
+        ratio = omega_c / w
+        if abs(ratio - 1.0) < 1e-3:
+            break
+        scale *= ratio**4
+    return scale * Qn, r, rho, rmin
+
+
+def tune(
+    params: RobotParams,
+    dt: float,
+    form: str = "rigid",
+    margin: float = MARGIN,
+    omega_c: float | None = None,
+) -> HInfWeights:
+    """Default weights for ``params`` sampled at ``dt`` (see the module docstring).
+
+    Parameters
+    ----------
+    params : RobotParams
+    dt : float
+        Control period, s.
+    form : {"rigid", "paper"}
+        Model form used for the tuning linearisation (at rest both forms coincide).
+    margin : float
+        ``rho = margin * rho_min``; must be > 1.
+    omega_c : float, optional
+        Override the target bandwidth (rad/s).
+    """
+    dt = as_positive(dt, "dt")
+    margin = as_positive(margin, "margin")
+    if margin <= 1.0:
+        raise ConfigError(f"margin: must be > 1 so that rho > rho_min, got {margin}")
+    w = target_bandwidth(dt) if omega_c is None else as_positive(omega_c, "omega_c")
+    Q, r, rho, rmin = _tune_cached(params, float(dt), form, float(margin), float(w))
+    return HInfWeights(Q.copy(), r, rho, omega_c=w, rho_min=rmin, source="tune")
+
+
+def check_bandwidth(model: OmniModel, weights: HInfWeights, dt: float) -> float:
+    """Warn (``TuningWarning``) when ``max |lambda| * dt > 0.1``; return that product."""
+    A, B = linearise(model.smooth(), np.zeros(6), np.zeros(4))
+    lam = np.abs(closed_loop_poles(A, B, weights.Q, weights.r, weights.rho)).max()
+    prod = float(lam * dt)
+    if prod > FAST_POLE_LIMIT:
+        warnings.warn(
+            f"closed-loop poles up to {lam:.3g} rad/s are too fast for dt = {dt:g} s "
+            f"(|lambda| dt = {prod:.2f} > {FAST_POLE_LIMIT}); increase r or reduce dt",
+            TuningWarning,
+            stacklevel=3,
+        )
+    return prod
+
+
+#: Keys of the ``[controller]`` table of a params TOML.
+CONTROLLER_KEYS = ("Q", "r", "rho")
+
+
+def controller_table(path) -> dict:
+    """The ``[controller]`` table of a params TOML (``{}`` when absent).
+
+    Keys: ``Q`` (six diagonal values or a 6x6 list of lists), ``r``, ``rho``; unknown
+    keys are an error naming the nearest valid one.
+    """
+    from pathlib import Path
+
+    from omnihinf._suggest import nearest
+    from omnihinf.model.params import read_toml
+
+    path = Path(path)
+    data = read_toml(path)
+    table = data.get("controller", {})
+    if not isinstance(table, dict):
+        raise ConfigError(
+            f"{path}: 'controller' must be a table [controller] with keys "
+            f"{', '.join(CONTROLLER_KEYS)}"
+        )
+    for k in table:
+        if k not in CONTROLLER_KEYS:
+            near = nearest(str(k), CONTROLLER_KEYS)
+            hint = f"; did you mean {near!r}?" if near else ""
+            raise ConfigError(
+                f"{path}: [controller] unknown key {k!r}{hint} (valid keys: "
+                f"{', '.join(CONTROLLER_KEYS)})"
+            )
+    return dict(table)
+
+
+def user_weights(
+    params: RobotParams,
+    dt: float,
+    form: str = "rigid",
+    Q=None,
+    r: float | None = None,
+    rho: float | None = None,
+) -> HInfWeights | None:
+    """Weights with the user's ``Q`` (6 diagonal values or 6x6), ``r`` and ``rho``.
+
+    Entries left ``None`` keep the default tuning (:func:`tune`); when ``Q`` or ``r``
+    is given without ``rho``, ``rho = MARGIN * rho_min`` of the new ``Q``, ``r``.
+    Returns ``None`` when nothing is given. ``rho <= rho_min`` is refused by the
+    controller (:func:`omnihinf.control.hinf.check_rho`).
+
+    Raises
+    ------
+    ConfigError
+        ``Q`` not 6 values / 6x6, not symmetric positive semi-definite, ``r <= 0``,
+        ``rho <= 0``.
+    """
+    if Q is None and r is None and rho is None:
+        return None
+    base = tune(params, dt, form)
+    if Q is not None:
+        from omnihinf._validation import as_array
+
+        Qa = as_array(Q, "Q")
+        if Qa.shape == (6,):
+            if np.any(Qa < 0):
+                raise ConfigError(
+                    "Q: diagonal entries must be >= 0 (positive "
+                    "semi-definite); use non-negative weights"
+                )
+            Qa = np.diag(Qa)
+        elif Qa.shape != (6, 6):
+            raise ConfigError(
+                f"Q: expected 6 diagonal values or a 6x6 matrix, got shape {Qa.shape}"
+            )
+        Q = check_psd(Qa, "Q")
+    else:
+        Q = base.Q
+    r = base.r if r is None else as_positive(r, "r")
+    if rho is None:
+        if Q is base.Q and r == base.r:
+            rho = base.rho
+        else:
+            model = OmniModel(params, form, "sign")
+            A, B = linearise(model, np.zeros(6), np.zeros(4))
+            try:
+                rho = MARGIN * _rho_min(A, B, Q, r)
+            except RiccatiError as exc:  # nothing stabilises
+                raise ConfigError(
+                    f"Q, r: no feasible rho ({exc}); weight every state in Q"
+                ) from None
+    else:
+        rho = as_positive(rho, "rho")
+    return HInfWeights(Q, r, rho, source="user")

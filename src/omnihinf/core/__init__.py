@@ -1,0 +1,245 @@
+r"""The compiled C core (``csrc/``) and its binding (``omnihinf._core``).
+
+The C99 core holds the model, its linearisation, the RK4 plant, the warm-started
+Newton-Kleinman H-infinity Riccati solve with its LAPACK-free cold solve (matrix sign
+function), the controller step and the H-infinity Kalman filter; ``omnihinf codegen``
+exports the same sources for a robot. The NumPy modules (:mod:`omnihinf.model.equations`,
+:mod:`omnihinf.model.linearisation`, :mod:`omnihinf.riccati`, :mod:`omnihinf.estimation.filters`)
+stay the readable reference the tests check the core against.
+
+Every C object (controller, filter, robot of the closed loop) lives in a float64 array
+owned by Python; :data:`LAYOUT` gives its size and the byte offsets of its fields, read
+from the compiled structs (``offsetof``), so the layout has one source: ``oh_core.h``.
+
+Without the extension (a platform where it could not be compiled, or
+``OMNIHINF_NO_CORE=1`` in the environment) :data:`HAVE_CORE` is ``False``, one
+:class:`CoreMissingWarning` is issued at import and every caller uses the NumPy path
+(:func:`omnihinf.sim.batch.simulate_batch` then runs the robots one by one).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+
+if os.environ.get("OMNIHINF_NO_CORE") == "1":  # run the NumPy path on purpose (tests)
+    _core = None
+    _IMPORT_ERROR = "disabled by OMNIHINF_NO_CORE=1"
+else:
+    try:
+        from omnihinf import _core
+    except ImportError as _exc:  # pragma: no cover - depends on the build
+        _core = None
+        _IMPORT_ERROR = str(_exc)
+    else:
+        _IMPORT_ERROR = ""
+
+
+class CoreMissingWarning(RuntimeWarning):
+    """The compiled core is not available: omnihinf runs on the (slower) NumPy path."""
+
+
+HAVE_CORE = _core is not None
+if not HAVE_CORE:  # pragma: no cover - depends on the build
+    warnings.warn(
+        "omnihinf: the compiled C core (omnihinf._core) is not available "
+        f"({_IMPORT_ERROR}); running on the NumPy reference path, much slower "
+        "per step. Reinstall with a C compiler present to build it.",
+        CoreMissingWarning,
+        stacklevel=2,
+    )
+
+#: Status codes of the core (``oh_core.h``).
+OK, ERR_NONFINITE, ERR_MAXITER, ERR_NOT_POSDEF, ERR_RESIDUAL = 0, -1, -2, -3, -4
+ERR_UNSTABLE, ERR_SINGULAR, ERR_NO_GAIN, ERR_INFEASIBLE, WARN_THETA = -5, -6, -7, -8, 1
+STATUS = {
+    OK: "ok",
+    ERR_NONFINITE: "input not finite",
+    ERR_MAXITER: "iteration cap hit",
+    ERR_NOT_POSDEF: "P not positive definite",
+    ERR_RESIDUAL: "residual too large",
+    ERR_UNSTABLE: "A - S P not Hurwitz",
+    ERR_SINGULAR: "singular linear system",
+    ERR_NO_GAIN: "no Riccati solution yet",
+    ERR_INFEASIBLE: "filter infeasible",
+    WARN_THETA: "theta reduced",
+}
+
+#: Sizes (bytes) and field offsets (bytes) of the C structs.
+LAYOUT: dict[str, int] = _core.layout() if HAVE_CORE else {}
+#: Order of the controller's counters at ``ctrl.counters``.
+CTRL_COUNTERS = (
+    "steps",
+    "calls",
+    "iterations",
+    "factorisations",
+    "cold_solves",
+    "fallbacks",
+    "last_iters",
+    "last_status",
+)
+#: Loop options (``oh_loop.h``).
+OPT_DIST, OPT_SENSOR, OPT_FILTER, OPT_STORE_X, OPT_STORE_ALL, OPT_TIMING, OPT_SUBSTEPS = range(7)
+OPT_END = 7
+#: Robot status in the closed loop.
+LOOP_RUN, LOOP_DIVERGED, LOOP_NO_GAIN = 0, 1, 2
+#: Model block: physical parameters, derived ones, eps, paper, smooth (reals).
+MODEL_FIELDS = (
+    "M",
+    "J",
+    "r",
+    "d",
+    "I",
+    "Bv",
+    "Bvn",
+    "Bw",
+    "Cv",
+    "Cvn",
+    "Cw",
+    "iM",
+    "iJ",
+    "k",
+    "kw",
+    "eps",
+    "paper",
+    "smooth",
+)
+
+
+def require() -> None:
+    """Raise :class:`ImportError` when the extension is missing."""
+    if not HAVE_CORE:
+        raise ImportError(f"omnihinf._core is not available ({_IMPORT_ERROR})")
+
+
+def new(kind: str, n: int | None = None) -> np.ndarray:
+    """A zeroed float64 buffer for one (``n=None``) or ``n`` stacked C objects of
+    ``kind`` (``"ctrl"``, ``"filter"``, ``"robot"``, ``"model"``)."""
+    size = LAYOUT[f"{kind}_size"]
+    if size % 8:
+        raise RuntimeError(f"{kind}: struct size {size} is not a multiple of 8")
+    return np.zeros(size // 8 if n is None else (n, size // 8))
+
+
+def view(buf: np.ndarray, key: str, shape=(), base: int = 0) -> np.ndarray:
+    """Float64 view of field ``key`` (e.g. ``"ctrl.P"``) of the object at byte ``base`` of
+    ``buf``."""
+    off = base + LAYOUT[key]
+    if off % 8:
+        raise RuntimeError(f"{key}: offset {off} is not 8-byte aligned")
+    n = int(np.prod(shape)) if shape else 1
+    v = buf.reshape(-1)[off // 8 : off // 8 + n]
+    return v.reshape(shape) if shape else v
+
+
+def model_block(model) -> np.ndarray:
+    """The ``oh_model`` values of an :class:`~omnihinf.model.equations.OmniModel` (float64 vector;
+    the derived entries computed by the core's ``oh_model_derive``)."""
+    p = model.params
+    v = np.zeros(LAYOUT["model_size"] // 8)
+    v[:11] = [p.M, p.J, p.r, p.d, p.I, p.Bv, p.Bvn, p.Bw, p.Cv, p.Cvn, p.Cw]
+    v[15] = float(model.eps)
+    v[16] = 1.0 if model.form == "paper" else 0.0
+    v[17] = 1.0 if model.friction == "tanh" else 0.0
+    _core.model_derive(v)
+    return v
+
+
+def set_model(buf: np.ndarray, key: str, model, base: int = 0) -> None:
+    """Write ``model`` into the ``oh_model`` field ``key`` of ``buf``."""
+    blk = model_block(model)
+    view(buf, key, (blk.size,), base)[:] = blk
+
+
+class CtrlBuffer:
+    """One ``oh_ctrl`` in a float64 array with named views (used by
+    :class:`~omnihinf.control.HInfController`)."""
+
+    def __init__(self, buf: np.ndarray | None = None) -> None:
+        self.buf = new("ctrl") if buf is None else buf
+        _core.ctrl_defaults(self.buf)
+        _core.ctrl_reset(self.buf)
+        b = self.buf
+        self.Q = view(b, "ctrl.Q", (6, 6))
+        self.P = view(b, "ctrl.P", (6, 6))
+        self.K = view(b, "ctrl.K", (4, 6))
+        self.A = view(b, "ctrl.A", (6, 6))
+        self.B = view(b, "ctrl.B", (6, 4))
+        self.S = view(b, "ctrl.S", (6, 6))
+        self.u = view(b, "ctrl.u", (4,))
+        self.u_last = view(b, "ctrl.u_last", (4,))
+        self.mask = view(b, "ctrl.mask", (4,))
+        self.counters = view(b, "ctrl.counters", (len(CTRL_COUNTERS),))
+        self.factored = np.ndarray((), dtype=np.int32, buffer=b, offset=LAYOUT["ctrl.factored"])
+
+    def configure(self, model, Q, r: float, rho: float, ulim: float = np.inf) -> None:
+        """Write the internal model, weights and output clip."""
+        set_model(self.buf, "ctrl.model", model)
+        self.Q[:] = np.asarray(Q, dtype=float)
+        view(self.buf, "ctrl.r")[0] = float(r)
+        view(self.buf, "ctrl.rho")[0] = float(rho)
+        self.set_ulim(ulim)
+
+    def set_ulim(self, ulim: float) -> None:
+        """Clip of the returned torque (``inf``: none)."""
+        view(self.buf, "ctrl.ulim")[0] = min(float(ulim), 1e300)
+
+    def counter(self, name: str) -> int:
+        """One of :data:`CTRL_COUNTERS`."""
+        return int(self.counters[CTRL_COUNTERS.index(name)])
+
+
+FILTER_OUT = {
+    "x": (6,),
+    "P": (6, 6),
+    "x_prior": (6,),
+    "P_prior": (6, 6),
+    "P_upd": (6, 6),
+    "x_post": (6,),
+    "P_post": (6, 6),
+    "F": (6, 6),
+    "K": (6, 3),
+    "nu": (3,),
+}
+
+
+class FilterBuffer:
+    """One ``oh_filter`` in a float64 array with named views (used by
+    :class:`~omnihinf.estimation.filters.HInfKalmanFilter` and the EKF's prediction)."""
+
+    def __init__(self, buf: np.ndarray | None = None, base: int = 0) -> None:
+        self.buf = new("filter") if buf is None else buf
+        self.base = base
+        self.v = {k: view(self.buf, "filter." + k, s, base) for k, s in FILTER_OUT.items()}
+        self.theta_used = view(self.buf, "filter.theta_used", (1,), base)
+        self.counters = view(self.buf, "filter.counters", (3,), base)
+
+    def configure(
+        self,
+        model,
+        Q,
+        W,
+        CtRiC,
+        R_inv,
+        theta: float,
+        dt: float,
+        zoh: bool,
+        extended: bool,
+        substeps: int,
+    ) -> None:
+        """Write the filter's model, matrices and options."""
+        b, o = self.buf, self.base
+        set_model(b, "filter.model", model, o)
+        view(b, "filter.Q", (6, 6), o)[:] = Q
+        view(b, "filter.W", (6, 6), o)[:] = W
+        view(b, "filter.CtRiC", (6, 6), o)[:] = CtRiC
+        view(b, "filter.Rinv", (3, 3), o)[:] = R_inv
+        view(b, "filter.theta", (5,), o)[:] = [
+            theta,
+            dt,
+            float(zoh),
+            float(extended),
+            float(substeps),
+        ]

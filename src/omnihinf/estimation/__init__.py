@@ -1,0 +1,1 @@
+"""State estimators: the paper's H-infinity Kalman filter, an EKF, gating."""

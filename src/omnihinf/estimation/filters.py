@@ -1,0 +1,915 @@
+r"""State estimators: the paper's H-infinity Kalman filter (Section 5) and an EKF.
+
+Both filters measure ``y = C x + v`` with ``C`` of eq. (29) (x1, x3, x5) and follow the
+:class:`omnihinf.sim.simulate.Estimator` protocol (``reset(x0)``, ``update(y) -> x_post``,
+``predict(u) -> x_prior``) and the filterpy naming (``x``, ``P``, ``x_prior``,
+``P_prior``, ``x_post``, ``P_post``, ``K``, ``y`` the innovation, ``F`` the discrete
+transition matrix, ``Q``, ``R``).
+
+H-infinity Kalman filter, eqs. (64)-(65)
+-----------------------------------------
+Measurement update, with the heading component of the innovation wrapped to (-pi, pi]:
+
+.. math::
+    D(k) = [I - \theta W P^-(k) + C^T R^{-1} C P^-(k)]^{-1}, \qquad
+    K(k) = P^-(k) D(k) C^T R^{-1},
+
+    \hat x(k) = \hat x^-(k) + K(k)\,\mathrm{wrap}(y(k) - C \hat x^-(k)), \qquad
+    P(k) = P^-(k) D(k) = (P^-(k)^{-1} - \theta W + C^T R^{-1} C)^{-1}.
+
+Time update, propagating the *estimate* (ERRATA.md; the print shows ``x(k)``):
+
+.. math::
+    \hat x^-(k+1) = \Phi(\hat x(k), u(k)), \qquad
+    P^-(k+1) = F(k) P^-(k) D(k) F^T(k) + Q .
+
+With ``theta = 0`` this is the ordinary Kalman filter: ``P^- D = (P^{-1} + C^T R^{-1}
+C)^{-1}`` and ``K = P^- C^T (C P^- C^T + R)^{-1}`` (tested to rounding).
+
+Feasibility: ``M - theta W > 0`` with ``M = inv(P^-) + C^T inv(R) C`` holds exactly for
+``theta < theta_max = 1 / lambda_max(W, M)`` (generalised eigenvalue, via the Cholesky
+factor of ``M``), computed at every update. ``on_infeasible="raise"`` raises
+:class:`~omnihinf.errors.FilterError` when ``theta >= theta_max``. ``"reduce"``
+(default) uses ``theta_k = min(theta, theta_max / 10)`` for that step and counts the
+steps where this bites in ``stats.theta_reductions``: then ``M - theta_k W >= 0.9 M``,
+so the posterior covariance is at most 1/0.9 times the Kalman one of that step
+(merely staying feasible, ``theta -> theta_max``, makes ``P`` arbitrarily large, and
+the inflation compounds from step to step). The
+user's ``theta`` is never changed; ``theta_used`` and ``theta_max`` hold the last
+step's values.
+
+The discrete-time model
+-----------------------
+Every ``predict(u)`` linearises the filter's model at ``(x_post, u)`` (eqs. (32)-(33)):
+``A = df/dx + sum_i dg_i/dx u_i``, and uses the affine Taylor model about that point,
+``xdot ~ c + A (x - x_post)`` with ``c = f(x_post) + g(x_post) u``. Over one period
+``dt`` with ``u`` held (zero-order hold):
+
+.. math::
+    \exp\!\left(\begin{bmatrix} A & c \\ 0 & 0 \end{bmatrix} dt\right)
+    = \begin{bmatrix} F & \Gamma c \\ 0 & 1 \end{bmatrix}, \qquad
+    \Gamma = \int_0^{dt} e^{A s} ds,
+
+so ``F = e^{A dt}`` and the state prediction is ``x_post + Gamma c``.
+``discretisation="zoh"`` (default) evaluates this 7x7 exponential exactly (scaling and
+squaring of a degree-12 Taylor series; agrees with ``scipy.linalg.expm`` to about
+1e-14, which is far slower on this machine); ``"euler"`` uses ``F = I + A dt`` and
+``x_post + c dt`` (first order in ``dt``; at ``dt = 1 ms`` the two differ by
+``O(|A|^2 dt^2)``, about 1e-4 relative).
+
+This is the paper's ``A x_hat + B u`` written in deviations from the operating point:
+in absolute coordinates the linear model drops the Taylor constant ``f(x*) - A x*``,
+whose heading terms grow with the (unbounded) heading of a spinning robot, so the
+literal form is only exact for a linear model (:class:`LinearModel`, where both agree).
+
+``prediction="extended"`` replaces the state prediction by an RK4 integration of the
+full nonlinear model over ``dt`` (``substeps`` steps); ``F`` and the covariance are the
+same. This is the usual "extended" filter.
+
+Process noise ``Q`` (discrete, per period) and measurement noise ``R`` are given
+directly, or built by :func:`default_filter_tuning` (white acceleration noise).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from omnihinf import core as _c
+from omnihinf._validation import as_array, as_positive, check_psd
+from omnihinf.errors import ConfigError, FilterError
+from omnihinf.model.angles import wrap
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.linearisation import linearise
+from omnihinf.model.params import RobotParams
+from omnihinf.sim.plants import integrate
+from omnihinf.sim.sensors import C as C_MEAS
+
+_F64 = np.dtype(np.float64)
+#: Default measurement noise (position std in m, heading std in rad); see README.
+DEFAULT_NOISE = (2e-3, 2e-3)
+#: Default white-acceleration densities of the filters' process noise, as fractions
+#: of the robot's peak linear / angular acceleration (see :func:`default_filter_tuning`).
+DEFAULT_ACCEL_FRACTION = 0.02
+#: ``on_infeasible="reduce"`` keeps ``theta <= REDUCE_MARGIN * theta_max`` at each step.
+REDUCE_MARGIN = 0.1
+#: Default theta of the H-infinity filter (dimensionless with the default ``W="auto"``).
+DEFAULT_THETA = 0.002
+
+_TAYLOR_ORDER = 12
+
+
+def expm_small(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a degree-12 Taylor series.
+
+    After scaling ``M / 2^s`` to 1-norm <= 0.5 the truncation error is below
+    ``0.5^13 / 13! ~ 2e-14`` (relative); the series stops early once a term is below
+    1e-18 (at ``dt = 1 ms`` the 7x7 ZOH matrix has norm ~1e-3, so 5 terms suffice).
+    The compiled core runs the same algorithm (``oh_filter_predict``).
+    """
+    n = M.shape[0]
+    norm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(n):
+            col += abs(M[i, j])
+        norm = max(norm, col)
+    s = 0
+    while norm > 0.5:
+        norm *= 0.5
+        s += 1
+    X = M / (2.0**s)
+    E = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, _TAYLOR_ORDER + 1):
+        term = term @ X / k
+        E = E + term
+        if np.max(np.abs(term)) < 1e-18:
+            break
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+def discretise(
+    A: np.ndarray, c: np.ndarray, dt: float, method: str = "zoh"
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(F, delta)`` of ``xdot = c + A (x - x*)`` over ``dt`` with the input held.
+
+    ``F = e^{A dt}``, ``delta = int_0^dt e^{A s} ds c`` (``"zoh"``) or ``F = I + A dt``,
+    ``delta = c dt`` (``"euler"``). ``c`` has the units of ``xdot``; ``delta`` of ``x``.
+    """
+    n = A.shape[0]
+    if method == "zoh":
+        Maug = np.zeros((n + 1, n + 1))
+        Maug[:n, :n] = A * dt
+        Maug[:n, n] = c * dt
+        E = expm_small(Maug)
+        return E[:n, :n], E[:n, n]
+    if method == "euler":
+        return np.eye(n) + A * dt, c * dt
+    raise ConfigError(f"discretisation: unknown method {method!r}; use 'zoh' or 'euler'")
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A linear model ``xdot = A x + B u`` usable by the filters (tests, users).
+
+    Parameters
+    ----------
+    A : (n, n) array
+    B : (n, m) array
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+
+    def dynamics(self, x, u):
+        """``A x + B u``."""
+        return self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float)
+
+    def linearise(self, x, u):
+        """``(A, B)``, independent of the operating point."""
+        return self.A, self.B
+
+
+def _jacobians(model, x, u):
+    if hasattr(model, "linearise"):
+        return model.linearise(x, u)
+    return linearise(model, x, u)
+
+
+def default_filter_tuning(
+    params: RobotParams,
+    dt: float,
+    noise=DEFAULT_NOISE,
+    accel_fraction: float = DEFAULT_ACCEL_FRACTION,
+    min_std: float = 1e-4,
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""Default ``(Q, R)`` of the filters for a robot, period and sensor noise.
+
+    ``R = diag(sp^2, sp^2, sh^2)`` with the sensor's standard deviations ``(sp, sh)``
+    (each at least ``min_std``, so that ``R`` is invertible for a noiseless sensor).
+
+    ``Q`` models an unknown acceleration held over each period (piecewise-constant
+    white acceleration) with standard deviation ``sa = accel_fraction * a_max`` on x and
+    y (``a_max = 2 I u_max / (r M)``, m/s^2, two wheels pushing) and ``sw =
+    accel_fraction * alpha_max`` on the heading (``alpha_max = 4 d I u_max / (r J)``,
+    rad/s^2); per axis
+
+    .. math:: Q_{axis} = \sigma^2 \begin{bmatrix} dt^4/4 & dt^3/2 \\ dt^3/2 & dt^2
+              \end{bmatrix}.
+    """
+    dt = as_positive(dt, "dt")
+    sp, sh = (max(float(v), min_std) for v in noise)
+    a_max = 2.0 * params.I * params.u_max / (params.r * params.M)
+    al_max = 4.0 * params.d * params.I * params.u_max / (params.r * params.J)
+    Q = np.zeros((6, 6))
+    for i, sig in (
+        (0, accel_fraction * a_max),
+        (2, accel_fraction * a_max),
+        (4, accel_fraction * al_max),
+    ):
+        Q[i : i + 2, i : i + 2] = sig**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+    R = np.diag([sp**2, sp**2, sh**2])
+    return Q, R
+
+
+@dataclass
+class FilterStats:
+    """Counters of one filter run."""
+
+    predicts: int = 0
+    updates: int = 0
+    skipped_updates: int = 0
+    theta_reductions: int = 0
+
+
+class _KalmanBase:
+    """Shared model, discretisation and prediction of the two filters."""
+
+    name = "kf"
+
+    def __init__(
+        self,
+        model=None,
+        dt: float = 1e-3,
+        Q=None,
+        R=None,
+        P0=None,
+        C=None,
+        prediction: str = "linear",
+        discretisation: str = "zoh",
+        substeps: int = 4,
+        wrap_index: int | None = 2,
+        backend: str = "auto",
+    ) -> None:
+        self.model = model if model is not None else OmniModel()
+        self.dt = as_positive(dt, "dt")
+        if prediction not in ("linear", "extended"):
+            raise ConfigError(
+                f"prediction: unknown option {prediction!r}; use 'linear' or 'extended'"
+            )
+        if discretisation not in ("zoh", "euler"):
+            raise ConfigError(
+                f"discretisation: unknown method {discretisation!r}; use 'zoh' or 'euler'"
+            )
+        if prediction == "extended" and not isinstance(self.model, OmniModel):
+            raise ConfigError("prediction: 'extended' needs an OmniModel; use 'linear'")
+        self.prediction, self.discretisation = prediction, discretisation
+        self.substeps = int(substeps)
+        self.C = C_MEAS.copy() if C is None else as_array(C, "C", (None, None))
+        n, m = self.C.shape[1], self.C.shape[0]
+        self.n, self.m = n, m
+        if Q is None or R is None:
+            params = getattr(self.model, "params", RobotParams())
+            Qd, Rd = default_filter_tuning(params, self.dt)
+        self.Q = check_psd(Qd if Q is None else as_array(Q, "Q", (n, n)), "Q")
+        self.R = check_psd(Rd if R is None else as_array(R, "R", (m, m)), "R", strict=True)
+        self.P0 = None if P0 is None else check_psd(as_array(P0, "P0", (n, n)), "P0", strict=True)
+        if wrap_index is not None and not 0 <= wrap_index < m:
+            raise ConfigError(
+                f"wrap_index: {wrap_index} is not a measurement index "
+                f"(0..{m - 1}); use None for no angle"
+            )
+        self.wrap_index = wrap_index
+        if backend not in ("auto", "c", "numpy"):
+            raise ConfigError(f"backend: unknown option {backend!r}; use auto, c or numpy")
+        omni = isinstance(self.model, OmniModel) and n == 6
+        if backend == "c" and not (_c.HAVE_CORE and omni):
+            raise ConfigError(
+                "backend: 'c' needs the compiled core and an OmniModel; use 'numpy' or 'auto'"
+            )
+        self.backend = "c" if (backend != "numpy" and _c.HAVE_CORE and omni) else "numpy"
+        self._pfb = _c.FilterBuffer() if self.backend == "c" else None
+        self.Ct = np.ascontiguousarray(self.C.T)
+        self._P_ss = None
+        self.reset(np.zeros(n))
+
+    # ---------------------------------------------------------------- protocol
+    def default_P0(self) -> np.ndarray:
+        """Default initial covariance: the Kalman steady state at rest
+        (:func:`steady_state_prior`), computed once per filter."""
+        if self._P_ss is None:
+            self._P_ss = steady_state_prior(self)
+        return self._P_ss.copy()
+
+    def diffuse_P0(self) -> np.ndarray:
+        """A diffuse start: ``R`` on the measured states, (0.05 units/s)^2 elsewhere."""
+        P0 = np.eye(self.n) * 0.05**2
+        for j in range(self.m):
+            i = int(np.argmax(np.abs(self.C[j])))
+            P0[i, i] = self.R[j, j]
+        return P0
+
+    def reset(self, x0) -> None:
+        """Start at ``x0`` with covariance ``P0``; clear the counters."""
+        x0 = as_array(x0, "x0", (self.n,))
+        self.x = x0.copy()
+        self.P = (self.P0 if self.P0 is not None else self.default_P0()).copy()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.x_post, self.P_post = self.x.copy(), self.P.copy()
+        self.F = np.eye(self.n)
+        self.K = np.zeros((self.n, self.m))
+        self.y = np.zeros(self.m)
+        self.stats = FilterStats()
+
+    def innovation(self, z: np.ndarray) -> np.ndarray:
+        """``z - C x_prior`` with the angle component wrapped to (-pi, pi]."""
+        nu = z - self.C @ self.x_prior
+        if self.wrap_index is not None:
+            nu[self.wrap_index] = wrap(nu[self.wrap_index])
+        return nu
+
+    def _measurement(self, z) -> np.ndarray | None:
+        if z is None:
+            return None
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self.m,):
+            raise ConfigError(f"y: expected shape ({self.m},), got {z.shape}")
+        if not math.isfinite(float(z.sum())):
+            if np.isnan(z).any():
+                return None
+            raise ConfigError("y: measurement contains infinity; pass finite values or NaN")
+        return z
+
+    def update(self, y) -> np.ndarray:
+        """Measurement update with ``y`` (``None`` or NaN: no update); returns ``x_post``."""
+        z = self._measurement(y)
+        # arrays are never modified in place, so the attributes may share them
+        self.x_prior, self.P_prior = self.x, self.P
+        if z is None:
+            self.stats.skipped_updates += 1
+            self.x_post, self.P_post = self.x, self.P
+            return self.x_post.copy()
+        self._correct(z)
+        self.stats.updates += 1
+        self.x, self.P = self.x_post, self.P_post
+        return self.x_post.copy()
+
+    def predict(self, u) -> np.ndarray:
+        """Time update over one period with the input ``u`` held; returns ``x_prior``."""
+        u = np.asarray(u, dtype=float)
+        x = self.x
+        if self._pfb is not None:
+            return self._c_predict(x, u)
+        A, _ = _jacobians(self.model, x, u)
+        c = self.model.dynamics(x, u)
+        F, delta = discretise(A, c, self.dt, self.discretisation)
+        if self.prediction == "extended":
+            x_new = integrate(self.model, x, u, self.dt, self.substeps)
+        else:
+            x_new = x + delta
+        P_new = F @ self.P @ F.T + self.Q
+        self.F = F
+        self.x = x_new
+        self.P = 0.5 * (P_new + P_new.T)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.stats.predicts += 1
+        return self.x_prior.copy()
+
+    def _c_predict(self, x, u) -> np.ndarray:
+        """:meth:`predict` in the compiled core (``oh_filter_predict``, the same
+        arithmetic as the NumPy path to rounding)."""
+        fb = self._pfb
+        if u.shape != (4,):
+            raise ConfigError(f"u: expected shape (4,), got {u.shape}")
+        if self._pfb_key != self._cfg_version:
+            fb.configure(
+                self.model,
+                self.Q,
+                np.zeros((6, 6)),
+                np.zeros((6, 6)),
+                np.zeros((3, 3)),
+                0.0,
+                self.dt,
+                self.discretisation == "zoh",
+                self.prediction == "extended",
+                self.substeps,
+            )
+            self._pfb_key = self._cfg_version
+        fb.v["x"][:] = x
+        fb.v["P"][:] = self.P
+        if _c._core.filter_predict(fb.buf, np.ascontiguousarray(u, dtype=float)) != 0:
+            raise ConfigError("u: not finite; pass finite torques")
+        self.F = fb.v["F"].copy()
+        self.x = fb.v["x"].copy()
+        self.P = fb.v["P"].copy()
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+        self.stats.predicts += 1
+        return self.x_prior.copy()
+
+    # ---------------------------------------------------------------- configuration
+    # Q, R and dt are the filter's state: assigning them takes effect at the next call
+    # on every backend; the arrays are read-only, so an in-place edit is an error
+    # instead of a change that one backend would not see.
+    _cfg_version = 0
+    _pfb_key = -1
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Discrete process-noise covariance per period (read-only array; assign to
+        change)."""
+        return self._Q
+
+    @Q.setter
+    def Q(self, value) -> None:
+        self._Q = _frozen(check_psd(as_array(value, "Q", (self.n, self.n)), "Q"))
+        self._cfg_version += 1
+
+    @property
+    def R(self) -> np.ndarray:
+        """Measurement covariance (read-only array; assign to change)."""
+        return self._R
+
+    @R.setter
+    def R(self, value) -> None:
+        R = check_psd(as_array(value, "R", (self.m, self.m)), "R", strict=True)
+        self._R = _frozen(R)
+        self.R_inv = _frozen(np.linalg.inv(R))
+        self._cfg_version += 1
+        self._derive()
+
+    def _derive(self) -> None:
+        """Recompute what depends on ``R`` (subclasses)."""
+
+    @property
+    def dt(self) -> float:
+        """Sampling period, s."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value) -> None:
+        self._dt = as_positive(value, "dt")
+        self._cfg_version += 1
+
+    def _correct(self, z: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class ExtendedKalmanFilter(_KalmanBase):
+    r"""Extended Kalman filter on the same model and discretisation.
+
+    Update: ``S = C P^- C^T + R``, ``K = P^- C^T S^{-1}``, ``x = x^- + K wrap(y - C x^-)``,
+    ``P = (I - K C) P^- (I - K C)^T + K R K^T`` (Joseph form). Prediction as in the
+    module docstring; with ``prediction="extended"`` the state is propagated through
+    the nonlinear model (the textbook EKF).
+
+    Parameters
+    ----------
+    model : OmniModel or LinearModel
+        The filter's model (nominal parameters).
+    dt : float
+        Sampling period, s.
+    Q : (6, 6) array, optional
+        Discrete process-noise covariance per period (default
+        :func:`default_filter_tuning`).
+    R : (3, 3) array, optional
+        Measurement covariance (m^2, m^2, rad^2).
+    P0 : (6, 6) array, optional
+        Initial covariance (default :meth:`default_P0`).
+    C : (m, n) array, optional
+        Measurement matrix (default eq. (29)).
+    prediction : {"linear", "extended"}
+    discretisation : {"zoh", "euler"}
+    substeps : int
+        RK4 substeps of the extended prediction.
+    wrap_index : int or None
+        Measurement component that is an angle (default 2, the heading).
+    """
+
+    name = "ekf"
+
+    def _correct(self, z: np.ndarray) -> None:
+        nu = self.innovation(z)
+        self.x_post, self.P_post, self.K = _py_ekf_update(self.P, self.x_prior, nu, self.C, self.R)
+        self.y = nu
+
+
+class HInfKalmanFilter(_KalmanBase):
+    r"""The paper's H-infinity Kalman filter, eqs. (64)-(65).
+
+    Parameters
+    ----------
+    model, dt, Q, R, P0, C, prediction, discretisation, substeps, wrap_index
+        As :class:`ExtendedKalmanFilter`.
+    theta : float
+        Attenuation parameter ``theta >= 0`` (units of 1/W; default
+        :data:`DEFAULT_THETA`). ``0`` gives the Kalman filter.
+    W : (6, 6) array or "auto"
+        Weight of the estimation error in the H-infinity criterion, symmetric positive
+        semi-definite. ``"auto"`` (default): the Kalman filter's steady-state posterior
+        information at rest (:func:`steady_state_weight`), which scales each state
+        by its own uncertainty (an identity in SI units would weigh a 1e-4 m position
+        error like a 1e-4 rad/s rate error). ``theta`` is then dimensionless, the
+        fraction of the typical information removed at each update (the condition
+        holds at the Kalman steady state for ``theta < 1``). Applied every period the
+        removal compounds: measured on the default robot at ``dt = 1 ms``, ``theta =
+        0.002`` (default) widens the steady-state standard deviations by about 5 %,
+        ``0.003`` by 12-15 %, and from ``0.01`` the covariance runs up to the
+        feasibility limit (estimates barely filtered). Scale ``theta`` with ``dt``.
+    backend : {"auto", "c", "numpy"}
+        ``"auto"``: the compiled core when it is built and the model is an
+        :class:`~omnihinf.model.equations.OmniModel`, else NumPy (same results to rounding).
+    on_infeasible : {"reduce", "raise"}
+        What to do when ``inv(P^-) - theta W + C^T inv(R) C`` is not positive definite
+        (module docstring).
+    """
+
+    name = "hinf"
+
+    def __init__(
+        self,
+        model=None,
+        dt: float = 1e-3,
+        Q=None,
+        R=None,
+        P0=None,
+        C=None,
+        prediction: str = "linear",
+        discretisation: str = "zoh",
+        substeps: int = 4,
+        wrap_index: int | None = 2,
+        theta=DEFAULT_THETA,
+        W="auto",
+        on_infeasible: str = "reduce",
+        backend: str = "auto",
+    ) -> None:
+        if on_infeasible not in ("reduce", "raise"):
+            raise ConfigError(
+                f"on_infeasible: unknown option {on_infeasible!r}; use 'reduce' or 'raise'"
+            )
+        self.on_infeasible = on_infeasible
+        super().__init__(
+            model, dt, Q, R, P0, C, prediction, discretisation, substeps, wrap_index, backend
+        )
+        if isinstance(W, str):
+            if W != "auto":
+                raise ConfigError(f"W: expected a (6, 6) matrix or 'auto', got {W!r}")
+            W = np.linalg.inv(self.default_P0()) + self.CtRiC
+            W = 0.5 * (W + W.T)
+        self.W = W
+        self.theta = theta
+        self.theta_used = self.theta
+        self.theta_max = np.inf
+
+    def _derive(self) -> None:
+        self.CtRiC = _frozen(self.C.T @ self.R_inv @ self.C)
+
+    @property
+    def W(self) -> np.ndarray:
+        """Weight of the estimation error (read-only array; assign to change)."""
+        return self._W
+
+    @W.setter
+    def W(self, value) -> None:
+        self._W = _frozen(check_psd(as_array(value, "W", (self.n, self.n)), "W"))
+        self._cfg_version += 1
+
+    @property
+    def theta(self) -> float:
+        """Attenuation parameter (``>= 0``); assigning it takes effect at the next
+        update."""
+        return self._theta
+
+    @theta.setter
+    def theta(self, value) -> None:
+        self._theta = as_positive(value, "theta", allow_zero=True)
+        self._cfg_version += 1
+
+    def theta_bound(self, P_prior: np.ndarray | None = None) -> float:
+        """``theta_max = 1 / lambda_max(W, M)``, ``M = inv(P^-) + C^T inv(R) C``: the
+        condition ``M - theta W > 0`` holds exactly for ``theta < theta_max``."""
+        P = self.P if P_prior is None else P_prior
+        return float(_py_theta_bound(np.asarray(P, dtype=float), self.W, self.CtRiC))
+
+    def feasible(self, theta: float, P_prior: np.ndarray | None = None) -> bool:
+        """Whether ``inv(P^-) - theta W + C^T inv(R) C`` is positive definite."""
+        return theta < self.theta_bound(P_prior)
+
+    def _correct(self, z: np.ndarray) -> None:
+        P = self.P
+        theta = self.theta
+        if theta > 0:
+            bound = self.theta_bound(P)
+            self.theta_max = bound
+            if self.on_infeasible == "raise" and theta >= bound:
+                raise FilterError(
+                    f"theta: {theta:.4g} violates inv(P-) - theta W + C' inv(R) C > 0 at "
+                    f"update {self.stats.updates} (largest feasible theta {bound:.4g}); "
+                    "lower theta, scale W down, or use on_infeasible='reduce'"
+                )
+            if self.on_infeasible == "reduce" and theta > REDUCE_MARGIN * bound:
+                theta = REDUCE_MARGIN * bound
+                self.stats.theta_reductions += 1
+        self.theta_used = theta
+        nu = self.innovation(z)
+        self.x_post, self.P_post, self.K = _py_hinf_update(
+            P, self.x_prior, nu, float(theta), self.W, self.CtRiC, self.Ct, self.R_inv
+        )
+        self.y = nu
+
+    # ------------------------------------------------------------ C path
+    # update()/predict() in the compiled core (oh_filter_update / oh_filter_predict) when
+    # _lean() holds; the code above stays the reference they are tested equal to, and
+    # runs every other configuration. On the C path the public state (x, P, x_prior,
+    # P_prior, x_post, P_post, K, y, F, theta_used, theta_max) lives in the core's
+    # struct: reading an attribute copies it out, assigning x or P writes it in.
+    _where = "py"  # where the state lives: "py" (__dict__) or "c" (the core's struct)
+    _fb = None
+    _lean_key = None
+    _lean_ok = False
+    _theta_stale = False
+    _theta_max_c = np.inf
+
+    def _lean(self) -> bool:
+        """Whether the core implements this filter's options (C backend, an
+        OmniModel, the default ``C`` with the heading wrapped, ``on_infeasible="reduce"``);
+        (re)writes the core's configuration when any of them changed."""
+        key = (
+            self._cfg_version,
+            self.on_infeasible,
+            self.wrap_index,
+            self.backend,
+            self.discretisation,
+            self.prediction,
+            self.substeps,
+            id(self.C),
+            id(self.model),
+        )
+        if key != self._lean_key:
+            self._lean_key = key
+            ok = (
+                self.backend == "c"
+                and self.on_infeasible == "reduce"
+                and self.wrap_index == 2
+                and isinstance(self.model, OmniModel)
+                and self.C.shape == (3, 6)
+                and bool(np.array_equal(self.C, C_MEAS))
+            )
+            if ok:
+                if self._fb is None:
+                    self._fb = _c.FilterBuffer()
+                self._fb.configure(
+                    self.model,
+                    self.Q,
+                    self.W,
+                    self.CtRiC,
+                    self.R_inv,
+                    float(self.theta),
+                    self.dt,
+                    self.discretisation == "zoh",
+                    self.prediction == "extended",
+                    self.substeps,
+                )
+            self._move("c" if ok else "py")
+            self._lean_ok = ok
+        return self._lean_ok
+
+    def _move(self, where: str) -> None:
+        """Move the public state between ``__dict__`` and the core's struct."""
+        if where == self._where:
+            return
+        if where == "c":
+            d = self.__dict__
+            for name in _C_STATE:
+                if "_s_" + name in d:
+                    self._c_set(name, d["_s_" + name])
+            self._where = "c"
+        else:
+            vals = {name: self._c_get(name) for name in _C_STATE}
+            self._where = "py"
+            self.__dict__["_s_theta_max"] = self.theta_max
+            for name, val in vals.items():
+                self.__dict__["_s_" + name] = val
+
+    def _c_get(self, name: str):
+        if name == "theta_used":
+            return float(self._fb.theta_used[0])
+        return self._fb.v[_C_FIELD.get(name, name)].copy()
+
+    def _c_set(self, name: str, value) -> None:
+        if name == "theta_used":
+            self._fb.theta_used[0] = value
+        else:
+            self._fb.v[_C_FIELD.get(name, name)][:] = value
+
+    @property
+    def theta_max(self) -> float:
+        """Last update's ``theta_max`` (on the C path computed on first read)."""
+        if self._where == "c":
+            if self._theta_stale:
+                b = _c._core.filter_theta_bound(self._fb.buf, self._fb.v["P_upd"].copy())
+                self._theta_max_c = np.inf if b >= 1e299 else (b if b > 0 else np.nan)
+                self._theta_stale = False
+            return self._theta_max_c
+        return self.__dict__.get("_s_theta_max", np.inf)
+
+    @theta_max.setter
+    def theta_max(self, value: float) -> None:
+        if self._where == "c":
+            self._theta_max_c = value
+            self._theta_stale = False
+        else:
+            self.__dict__["_s_theta_max"] = value
+
+    def update(self, y) -> np.ndarray:
+        if not self._lean():
+            return super().update(y)
+        z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
+        st = _c._core.filter_update(self._fb.buf, _NAN3 if z is None else np.ascontiguousarray(z))
+        if st == _c.ERR_NONFINITE:
+            self.stats.skipped_updates += 1
+        elif st < 0:
+            raise FilterError(
+                f"filter update failed: {_c.STATUS.get(st, st)} at update "
+                f"{self.stats.updates}; check Q, R and P0"
+            )
+        else:
+            self.stats.updates += 1
+            if st == _c.WARN_THETA:
+                self.stats.theta_reductions += 1
+            self._theta_stale = self.theta > 0
+        return self._fb.v["x_post"].copy()
+
+    def predict(self, u) -> np.ndarray:
+        if not self._lean():
+            return super().predict(u)
+        if not (type(u) is np.ndarray and u.dtype is _F64 and u.flags.c_contiguous):
+            u = np.ascontiguousarray(u, dtype=float)
+        if u.shape != (4,):
+            raise ConfigError(f"u: expected shape (4,), got {u.shape}")
+        if _c._core.filter_predict(self._fb.buf, u) != 0:
+            raise ConfigError("u: not finite; pass finite torques")
+        self.stats.predicts += 1
+        return self._fb.v["x"].copy()
+
+    def reset(self, x0) -> None:
+        super().reset(x0)
+        if self._where == "c":
+            self._theta_stale = False
+            self._theta_max_c = np.inf
+
+    def core_filter(self):
+        """The core's filter struct (:class:`omnihinf.core.FilterBuffer`) when the C path
+        runs this filter, else ``None`` (the capability the compiled loop uses)."""
+        return self._fb if self._lean() else None
+
+
+#: Public state kept in the core's struct on the C path (``y`` is its ``nu``).
+_C_STATE = ("x", "P", "x_prior", "P_prior", "x_post", "P_post", "K", "y", "F", "theta_used")
+_C_FIELD = {"y": "nu"}
+_NAN3 = np.full(3, np.nan)
+
+
+def _state_property(name: str) -> property:
+    """A public filter attribute that lives in the core's struct on the C path."""
+    key = "_s_" + name
+
+    def fget(self):
+        if self._where == "c":
+            return self._c_get(name)
+        try:
+            return self.__dict__[key]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def fset(self, value) -> None:
+        if self._where == "c":
+            self._c_set(name, value)
+        else:
+            self.__dict__[key] = value
+
+    return property(fget, fset, doc=f"``{name}`` (see the class docstring).")
+
+
+for _name in _C_STATE:
+    setattr(HInfKalmanFilter, _name, _state_property(_name))
+del _name
+
+
+def _frozen(a) -> np.ndarray:
+    """A read-only float copy (configuration matrices are changed by assignment)."""
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
+
+
+def steady_state_prior(filt: _KalmanBase, x=None) -> np.ndarray:
+    """Steady-state prior covariance ``P^-_ss`` of the Kalman filter at rest.
+
+    ``P^-_ss`` solves the filter DARE ``P = F P F^T - F P C^T (C P C^T + R)^{-1} C P F^T
+    + Q`` (``scipy.linalg.solve_discrete_are``; a fixed-point iteration if that fails)
+    with ``F`` the discrete model at ``x`` (default the origin) and zero input. It is
+    the filters' default ``P0`` (the robot starts at rest on a known pose, so the
+    filter starts converged rather than from a diffuse covariance).
+    """
+    x = np.zeros(filt.n) if x is None else as_array(x, "x", (filt.n,))
+    B = getattr(filt.model, "B", None)
+    u0 = np.zeros(4 if B is None else np.shape(B)[1])
+    A, _ = _jacobians(filt.model, x, u0)
+    F, _ = discretise(np.asarray(A, float), np.zeros(filt.n), filt.dt, filt.discretisation)
+    C, R, Q = filt.C, filt.R, filt.Q
+    try:
+        P = solve_discrete_are(F.T, C.T, Q, R)
+        if not np.all(np.isfinite(P)) or np.linalg.eigvalsh(0.5 * (P + P.T)).min() <= 0:
+            raise np.linalg.LinAlgError("DARE solution not positive definite")
+    except (np.linalg.LinAlgError, ValueError):
+        P = filt.diffuse_P0()
+        for _ in range(20000):
+            PCt = P @ C.T
+            K = np.linalg.solve(C @ PCt + R, PCt.T).T
+            Pn = F @ ((np.eye(filt.n) - K @ C) @ P) @ F.T + Q
+            Pn = 0.5 * (Pn + Pn.T)
+            done = np.allclose(Pn, P, rtol=1e-10, atol=0)
+            P = Pn
+            if done:
+                break
+    return 0.5 * (P + P.T)
+
+
+def steady_state_weight(filt: _KalmanBase, x=None) -> np.ndarray:
+    """Posterior information ``inv(P^-_ss) + C^T inv(R) C`` of the Kalman filter at rest
+    (:func:`steady_state_prior`).
+
+    The default ``W`` of :class:`HInfKalmanFilter`; it makes ``theta`` dimensionless:
+    ``theta W`` removes the fraction ``theta`` of the typical information of every
+    state.
+    """
+    P = steady_state_prior(filt, x)
+    Mi = np.linalg.inv(P) + filt.C.T @ np.linalg.inv(filt.R) @ filt.C
+    return 0.5 * (Mi + Mi.T)
+
+
+def theta_bound(filt: HInfKalmanFilter, P_prior=None) -> float:
+    """Largest ``theta`` with ``inv(P^-) - theta W + C^T inv(R) C > 0`` at ``P_prior``.
+
+    ``1 / lambda_max`` of the generalised eigenproblem ``W v = lambda M v`` with ``M =
+    inv(P^-) + C^T inv(R) C`` (``P_prior`` defaults to the filter's present ``P``);
+    ``inf`` when ``W = 0``.
+    """
+    P = filt.P if P_prior is None else as_array(P_prior, "P_prior", (filt.n, filt.n))
+    Mi = np.linalg.inv(P) + filt.CtRiC
+    L = np.linalg.cholesky(0.5 * (Mi + Mi.T))
+    Li = np.linalg.inv(L)
+    lam = float(np.linalg.eigvalsh(Li @ filt.W @ Li.T).max())
+    return np.inf if lam <= 0 else 1.0 / lam
+
+
+ESTIMATORS = ("none", "hinf", "ekf")
+
+
+def make_estimator(
+    kind: str,
+    model: OmniModel,
+    dt: float,
+    noise=DEFAULT_NOISE,
+    theta: float = DEFAULT_THETA,
+    prediction: str = "linear",
+):
+    """Build the named estimator (``"hinf"``, ``"ekf"``; ``"none"`` gives ``None``) with
+    the default tuning of :func:`default_filter_tuning` for the given sensor noise."""
+    if kind not in ESTIMATORS:
+        raise ConfigError(f"--estimator: unknown estimator {kind!r}; use none, hinf or ekf")
+    if kind == "none":
+        return None
+    Q, R = default_filter_tuning(model.params, dt, noise)
+    if kind == "ekf":
+        return ExtendedKalmanFilter(model, dt, Q, R, prediction=prediction)
+    return HInfKalmanFilter(model, dt, Q, R, prediction=prediction, theta=theta)
+
+
+# --------------------------------------------------------------------------- NumPy updates
+def _py_theta_bound(P, W, CtRiC):
+    Mi = np.linalg.inv(P) + CtRiC
+    L = np.linalg.cholesky(0.5 * (Mi + Mi.T))
+    Li = np.linalg.inv(L)
+    G = Li @ W @ Li.T
+    lam = np.linalg.eigvalsh(0.5 * (G + G.T))[-1]
+    if lam <= 0.0:
+        return np.inf
+    return 1.0 / lam
+
+
+def _py_hinf_update(P, x_prior, nu, theta, W, CtRiC, Ct, Rinv):
+    n = P.shape[0]
+    D = np.linalg.inv(np.eye(n) - theta * (W @ P) + CtRiC @ P)
+    PD = P @ D
+    K = PD @ Ct @ Rinv
+    x_post = x_prior + K @ nu
+    Pp = 0.5 * (PD + PD.T)
+    return x_post, Pp, K
+
+
+def _py_ekf_update(P, x_prior, nu, C, R):
+    n = P.shape[0]
+    PCt = P @ C.T
+    S = C @ PCt + R
+    K = PCt @ np.linalg.inv(S)
+    IKC = np.eye(n) - K @ C
+    Pp = IKC @ P @ IKC.T + K @ R @ K.T
+    Pp = 0.5 * (Pp + Pp.T)
+    return x_prior + K @ nu, Pp, K

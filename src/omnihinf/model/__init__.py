@@ -1,0 +1,1 @@
+"""The robot: parameters, the equations in both forms, their linearisation."""

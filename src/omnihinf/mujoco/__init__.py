@@ -1,0 +1,1 @@
+"""The MuJoCo robot (extra ``mujoco``), its validation and identification."""

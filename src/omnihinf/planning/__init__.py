@@ -1,0 +1,1 @@
+"""Time-optimal references from waypoints (extra ``plan``, toppra)."""

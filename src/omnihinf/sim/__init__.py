@@ -1,0 +1,1 @@
+"""Closed-loop simulation: plants, sensors, references, faults, batch runs, metrics."""

@@ -1,0 +1,147 @@
+"""Plants: what the controller drives. The analytic plant integrates the model.
+
+A plant follows :class:`Plant`: ``reset(x0)``, then ``advance(u, dt)`` holds the motor
+torques ``u`` constant (zero-order hold) for ``dt`` seconds and returns the new state.
+A physics-engine plant (MuJoCo) plugs in here with the same two methods.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from omnihinf import core as _c
+from omnihinf.errors import ConfigError
+from omnihinf.model.equations import OmniModel
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """Structural type of a plant."""
+
+    name: str
+
+    def reset(self, x0: np.ndarray) -> np.ndarray: ...
+
+    def advance(self, u: np.ndarray, dt: float) -> np.ndarray: ...
+
+
+def rk4_step(fun, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+    """One classical Runge-Kutta step of ``xdot = fun(x, u)`` with ``u`` held."""
+    k1 = fun(x, u)
+    k2 = fun(x + 0.5 * h * k1, u)
+    k3 = fun(x + 0.5 * h * k2, u)
+    k4 = fun(x + h * k3, u)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def integrate(
+    model: OmniModel, x, u, dt: float, substeps: int = 4, method: str = "rk4", external=None
+) -> np.ndarray:
+    """Integrate the model over one control period with ``u`` held constant.
+
+    ``method="rk4"``: ``substeps`` fixed RK4 steps. ``method="adaptive"``: scipy's
+    RK45 with ``rtol=1e-9, atol=1e-12``. ``external`` is an optional constant additive
+    acceleration (disturbance), shape ``(6,)``.
+    """
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if external is None:
+        fun = model.dynamics
+    else:
+        ext = np.asarray(external, dtype=float)
+
+        def fun(xx, uu):
+            return model.dynamics(xx, uu) + ext
+
+    if method == "rk4":
+        h = dt / substeps
+        for _ in range(substeps):
+            x = rk4_step(fun, x, u, h)
+        return x
+    if method == "adaptive":
+        sol = solve_ivp(lambda _t, xx: fun(xx, u), (0.0, dt), x, rtol=1e-9, atol=1e-12)
+        return sol.y[:, -1]
+    raise ConfigError(f"integrator: unknown method {method!r}; use 'rk4' or 'adaptive'")
+
+
+class AnalyticPlant:
+    """The robot model as the plant (``--plant rigid|paper``).
+
+    Parameters
+    ----------
+    model : OmniModel
+        Plant model; its parameters may differ from the controller's (robustness).
+    substeps : int
+        RK4 substeps per control period.
+    integrator : {"rk4", "adaptive"}
+    backend : {"auto", "c", "numpy"}
+        RK4 implementation: the compiled core's ``oh_rk4`` or the numpy
+        :func:`integrate` (the reference); ``"auto"`` uses the core when it is built
+        (``"adaptive"`` always runs scipy).
+    """
+
+    def __init__(
+        self, model: OmniModel, substeps: int = 4, integrator: str = "rk4", backend: str = "auto"
+    ) -> None:
+        if int(substeps) < 1:
+            raise ConfigError(f"substeps: must be >= 1, got {substeps}")
+        if integrator not in ("rk4", "adaptive"):
+            raise ConfigError(f"integrator: unknown method {integrator!r}; use 'rk4' or 'adaptive'")
+        self.model, self.substeps, self.integrator = model, int(substeps), integrator
+        self.name = model.form
+        self.x = np.zeros(6)
+        self.disturbance = None
+        if backend not in ("auto", "c", "numpy"):
+            raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'c' or 'numpy'")
+        if backend == "c" and not _c.HAVE_CORE:
+            raise ConfigError(
+                "backend: 'c' needs the compiled core (omnihinf._core), which "
+                "is not built here; use 'numpy'"
+            )
+        fast = (
+            backend != "numpy"
+            and _c.HAVE_CORE
+            and integrator == "rk4"
+            and isinstance(model, OmniModel)
+        )
+        self.backend = "c" if fast else "numpy"
+        if fast:
+            self._m = _c.model_block(model)
+            self._ws = np.empty(30)
+
+    @property
+    def core_model(self):
+        """The core's model block of this plant when it integrates in C (the capability
+        the compiled loop uses), else ``None``."""
+        return self._m if self.backend == "c" else None
+
+    def reset(self, x0) -> np.ndarray:
+        self.x = np.array(x0, dtype=float)
+        return self.x.copy()
+
+    def advance(self, u, dt: float) -> np.ndarray:
+        if self.backend == "c":
+            ext = (
+                None
+                if self.disturbance is None
+                else np.ascontiguousarray(self.disturbance, dtype=float)
+            )
+            out = np.empty(6)
+            _c._core.rk4(
+                self._m,
+                self.x,
+                np.ascontiguousarray(u, dtype=float),
+                ext,
+                float(dt),
+                self.substeps,
+                out,
+            )
+            self.x = out
+            return out.copy()
+        self.x = integrate(
+            self.model, self.x, u, dt, self.substeps, self.integrator, self.disturbance
+        )
+        return self.x.copy()

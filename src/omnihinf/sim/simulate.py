@@ -1,0 +1,251 @@
+"""Closed-loop simulation: reference -> controller -> plant -> sensor -> estimator.
+
+Zero-order-hold control at period ``dt``; the plant advances between samples (RK4
+with substeps, or an adaptive solver). One row is logged per control step ``k``:
+the state ``x_k`` at ``t_k = k dt``, the reference, the state the controller used
+(``x_hat``), and the torques ``u_k`` actually applied over ``[t_k, t_k + dt)``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from omnihinf._validation import as_array, as_positive
+from omnihinf.errors import ConfigError
+from omnihinf.sim.references import Reference
+
+
+class Estimator(Protocol):
+    """Structural type of a state estimator (see :mod:`omnihinf.estimation.filters`)."""
+
+    name: str
+
+    def reset(self, x0: np.ndarray) -> None: ...
+
+    def update(self, y: np.ndarray | None) -> np.ndarray: ...
+
+    def predict(self, u: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class SimResult:
+    """Every logged signal of one run (arrays have one row per control step).
+
+    Attributes
+    ----------
+    t : (K,) s.  x, x_ref, dx_ref, x_hat : (K, 6).  u, u_cmd : (K, 4) N m (applied,
+    commanded).  y : (K, 3) measurements or NaN.  step_time : (K,) s, wall time of each
+    ``controller.step`` call (compiled loop: the monotonic clock read in C around the
+    core's step, see :func:`omnihinf.sim.batch.compiled_loop`).  x_final : (6,) state at
+    ``t_K``.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_ref: np.ndarray
+    dx_ref: np.ndarray
+    x_hat: np.ndarray
+    u: np.ndarray
+    u_cmd: np.ndarray
+    y: np.ndarray
+    step_time: np.ndarray
+    x_final: np.ndarray
+    dt: float
+    u_max: float
+    info: dict = field(default_factory=dict)
+
+    HEADER = (
+        ["t"]
+        + [f"x{i}" for i in range(1, 7)]
+        + [f"xd{i}" for i in range(1, 7)]
+        + [f"xhat{i}" for i in range(1, 7)]
+        + [f"u{i}" for i in range(1, 5)]
+    )
+
+    def table(self) -> np.ndarray:
+        """Rows of ``trajectory.csv``."""
+        return np.column_stack([self.t, self.x, self.x_ref, self.x_hat, self.u])
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write ``trajectory.csv`` (header ``t,x1..x6,xd1..xd6,xhat1..xhat6,u1..u4``)."""
+        from omnihinf.io import atomic_write_text
+
+        lines = [",".join(self.HEADER)]
+        lines += [",".join(f"{v:.9g}" for v in row) for row in self.table()]  # trajio.py
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def simulate(
+    reference: Reference,
+    controller,
+    plant,
+    dt: float = 1e-3,
+    duration: float | None = None,
+    sensor=None,
+    estimator: Estimator | None = None,
+    x0=None,
+    actuator_limit: float | None = None,
+    disturbance_std=None,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+    faults=None,
+    loop: str = "auto",
+) -> SimResult:
+    """Run one closed loop.
+
+    Parameters
+    ----------
+    reference : Reference
+    controller : Controller
+    plant : Plant
+    dt : float
+        Control period, s.
+    duration : float, optional
+        Run length, s (default: the reference's duration).
+    sensor : Sensor, optional
+        Produces ``y = [x, y, theta] + noise``; needed by an estimator.
+    estimator : Estimator, optional
+        When given, the controller acts on its estimate; otherwise on the true state.
+    x0 : array_like (6,), optional
+        Initial state; default: at rest on the reference's initial pose.
+    actuator_limit : float, optional
+        The plant clips each torque to this magnitude, N m (``None``: no limit).
+    disturbance_std : array_like (3,), optional
+        Standard deviations of a random body force ``(Fx, Fy, Tz)`` (N, N, N m), in the
+        inertial frame, drawn each period and held (seeded).
+    seed : int
+        Seed of the disturbance generator.
+    progress : callable, optional
+        ``progress(k, K)`` called every 1000 steps.
+    faults : omnihinf.sim.faults.FaultConfig, optional
+        Faults injected during the run (:mod:`omnihinf.sim.faults`); their counts go to
+        ``info["faults"]``.
+    loop : {"auto", "python", "compiled"}
+        ``"auto"``: the compiled whole-loop kernel (:func:`omnihinf.sim.batch.compiled_loop`)
+        when the set-up allows it (analytic RK4 plant and H-infinity controller on the
+        C backends, no feedforward, no faults, no estimator or the H-infinity KF on its
+        C path), else this Python loop; ``"compiled"`` requires the core.
+        Both give the same results (``tests/test_batch.py``); ``info["loop"]`` says
+        which ran, and in the compiled loop ``step_time`` is read from the monotonic
+        counter around the controller call (see ``compiled_loop``).
+    """
+    dt = as_positive(dt, "dt")
+    duration = reference.duration if duration is None else as_positive(duration, "duration")
+    K = int(round(duration / dt))
+    if K < 1:
+        raise ConfigError(f"--dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
+    if estimator is not None and sensor is None:
+        raise ConfigError("estimator: needs a sensor (measurements of x, y, theta)")
+    t = np.arange(K) * dt
+    x_ref, dx_ref = reference.sample(t)
+    x = reference.initial_state() if x0 is None else as_array(x0, "x0", (6,))
+    rng = np.random.default_rng(seed)
+    dist = None if disturbance_std is None else as_array(disturbance_std, "disturbance_std", (3,))
+    M = getattr(getattr(plant, "model", None), "params", None)
+    fr = None
+    if faults is not None:  # fault stages (omnihinf.sim.faults)
+        from omnihinf.sim.faults import FaultRuntime
+
+        fr = FaultRuntime(faults, seed, dt)
+        controller, estimator = fr.wrap(controller, estimator)
+
+    X = np.empty((K, 6))
+    Xh = np.empty((K, 6))
+    U = np.empty((K, 4))
+    Uc = np.empty((K, 4))
+    Y = np.full((K, 3), np.nan)
+    T = np.empty(K)
+    x = plant.reset(x)
+    controller.reset()
+    if sensor is not None:
+        sensor.reset()
+    if estimator is not None:
+        estimator.reset(x.copy())
+    perf = time.perf_counter
+    fast = None  # compiled whole loop (omnihinf.sim.batch), additive
+    if loop not in ("auto", "python", "compiled"):
+        raise ConfigError(f"loop: unknown {loop!r}; use 'auto', 'python' or 'compiled'")
+    if loop != "python" and fr is None:
+        from omnihinf.sim.batch import compiled_loop
+
+        fast = compiled_loop(
+            reference,
+            controller,
+            plant,
+            dt,
+            K,
+            x_ref,
+            x,
+            sensor,
+            estimator,
+            actuator_limit,
+            dist if M is not None else None,
+            rng,
+            progress,
+        )
+        if fast is not None:
+            X, Xh, U, Uc, Y, T, x = fast
+    if fast is None and loop == "compiled":
+        raise ConfigError(
+            "loop: 'compiled' needs the analytic plant and H-infinity "
+            "controller on the C core (see omnihinf.sim.batch.compiled_loop)"
+        )
+    for k in range(K if fast is None else 0):
+        X[k] = x
+        if sensor is not None:
+            Y[k] = y_k = sensor.measure(x)
+            if fr is not None:
+                y_k = fr.measure(y_k)
+                Y[k] = np.where(np.isfinite(y_k), y_k, np.nan)
+        x_hat = estimator.update(y_k if fr is not None else Y[k]) if estimator is not None else x
+        if fr is not None:
+            fr.before_control(t[k])
+        t0 = perf()
+        u_cmd = controller.step(t[k], x_hat, x_ref[k], dx_ref[k])
+        T[k] = perf() - t0
+        u = u_cmd
+        if fr is not None:
+            u = fr.act.limit(u_cmd, actuator_limit)
+            if np.any(u != u_cmd):
+                controller.applied(u)
+        elif actuator_limit is not None:
+            u = np.clip(u_cmd, -actuator_limit, actuator_limit)
+            if np.any(u != u_cmd):
+                controller.applied(u)
+        u_ctrl = u
+        if fr is not None:
+            u = fr.act.wheels(t[k], u)
+        Xh[k], Uc[k], U[k] = x_hat, u_cmd, u
+        if estimator is not None:
+            estimator.predict(u if fr is None or faults.fault_aware else u_ctrl)
+        if dist is not None and M is not None:
+            F = dist * rng.standard_normal(3)
+            plant.disturbance = np.array([0, F[0] / M.M, 0, F[1] / M.M, 0, F[2] / M.J])
+        x = plant.advance(u, dt if fr is None else fr.period())
+        if not np.all(np.isfinite(x)):
+            raise ConfigError(f"simulation diverged at t = {t[k]:.3f} s (state not finite)")
+        if progress is not None and (k % 1000 == 0 or k == K - 1):
+            progress(k + 1, K)
+    info = {
+        "reference": reference.name,
+        "controller": getattr(controller, "name", type(controller).__name__),
+        "plant": getattr(plant, "name", type(plant).__name__),
+        "estimator": getattr(estimator, "name", "none"),
+        "dt": dt,
+        "duration": duration,
+        "seed": seed,
+        "loop": "python" if fast is None else "compiled",
+    }
+    stats = getattr(controller, "stats", None)
+    if stats is not None:
+        info["controller_fallbacks"] = int(getattr(stats, "fallbacks", 0))
+    if fr is not None:
+        info["faults"] = fr.counts()
+    u_max = actuator_limit if actuator_limit is not None else (M.u_max if M is not None else np.inf)
+    return SimResult(t, X, x_ref, dx_ref, Xh, U, Uc, Y, T, x.copy(), dt, float(u_max), info)

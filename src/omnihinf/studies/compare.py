@@ -1,0 +1,744 @@
+r"""``omnihinf compare``: every controller on the same plant, references, limits, sensors.
+
+Grid
+----
+controllers (:data:`omnihinf.control.CONTROLLERS`) x scenarios (:data:`SCENARIOS`)
+x paths (default ``path1..path6``). Each case is one closed loop of
+:func:`omnihinf.sim.simulate.simulate`; its metrics are written to
+``<out>/cases/<controller>__<scenario>__<path>.json`` (atomically) as soon as it
+finishes, and a rerun with the same settings skips the cases already there. The
+tables are assembled from those files: ``comparison.csv``, ``comparison.md`` and
+bar charts ``fig_rmse.png``, ``fig_timing.png``, ``fig_energy.png``.
+
+Defaults and time budget (2 CPU cores)
+--------------------------------------
+* Control period ``dt = 2 ms`` (500 Hz) for every controller, ``duration = 6 s`` per
+  case (the 3 s start-up ramp of the path and 3 s at full speed). NMPC with IPOPT
+  costs about 10-20 ms per step on a loaded 2-core machine, so it is run in the
+  ``nominal`` scenario only by default (``ipopt_scenarios``); ``nmpc-sqp`` solves the
+  same optimal control problem and runs in every scenario. Every case measures the
+  controller step time on every step (``perf_counter`` around ``controller.step``).
+* The plant is :class:`~omnihinf.sim.plants.AnalyticPlant`: the rigid-body model with the
+  exact ``sign`` Coulomb law, RK4 with 4 substeps per period (in the compiled core).
+
+Scenarios (:data:`SCENARIOS`)
+-----------------------------
+``nominal``
+    Plant = controller model (nominal parameters), torque limit ``u_max`` (0.15 N m,
+    never reached: the paths need <= 0.0085 N m), full state feedback.
+``bw+60``, ``mj+30``, ``mj-30``
+    Plant only: ``Bw x 1.6``; ``M, J x 1.3``; ``M, J x 0.7``. Controllers keep the
+    nominal model.
+``noise``
+    Measurements ``y = [x, y, theta] + v`` with ``std = 2 mm, 2 mrad`` (seeded) and
+    the H-infinity Kalman filter of :mod:`omnihinf.estimation.filters` (default tuning for
+    that noise) in the loop; every controller acts on the estimate.
+``torque``
+    Actuator limit ``0.0075 N m`` (:data:`TORQUE_LIMIT`): inside the range of peak
+    model-inverse torques the paths need (0.0064-0.0078 N m over the first 6 s), so
+    ``path2`` cannot be followed exactly and the others keep 4-17 % margin. NMPC is
+    told the limit (its bound); the other laws are not, the plant clips and
+    ``controller.applied`` reports the clipped torques (PID freezes its integral).
+
+Fair tuning procedure (:func:`tune_baselines`)
+----------------------------------------------
+1. **Shared weights.** H-infinity, LQR and NMPC use the same ``Q`` and ``r`` of
+   :func:`omnihinf.control.tuning.tune` (target bandwidth ``omega_c = min(60, 0.06/dt)`` rad/s,
+   30 rad/s at 2 ms): H-infinity as the paper (``rho = 2 rho_min``), LQR with ``R = r
+   I``, NMPC with stage cost ``h (e'Qe + r |u - u_ref|^2)``.
+2. **Shared bandwidth.** Computed torque imposes ``e'' + 2 omega_c e' + omega_c^2 e =
+   0``; no search.
+3. **Seeded search** (``seed = 0``) for the two laws whose gains have no shared
+   meaning, PID and SMC: ``n_search = 12`` log-uniform draws plus the default point,
+   each run on :data:`TRAIN_PATH` (not one of the evaluation paths) for 6 s in the
+   nominal scenario; the objective is ``rmse_pos + d rmse_heading`` (``d = 0.2 m``, the
+   wheel lever arm, turns a heading error into a wheel-contact displacement), a draw
+   whose commanded torque exceeds ``u_max`` is rejected. Every rate is capped at
+   ``omega_c`` (PID poles ``omega <= omega_c``, SMC ``lambda, eta <= omega_c``) so no
+   law is allowed a faster loop than the H-infinity tuning aims at. The chosen gains
+   are written to ``<out>/tuning.json`` and reused on rerun.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from omnihinf.control import CONTROLLERS
+from omnihinf.control.tuning import target_bandwidth
+from omnihinf.errors import ConfigError, OmniHinfError
+from omnihinf.io import atomic_savefig, atomic_write_json, atomic_write_text
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import RobotParams
+from omnihinf.provenance import code_stamp
+from omnihinf.sim.metrics import compute_metrics
+from omnihinf.sim.plants import AnalyticPlant
+from omnihinf.sim.references import PATHS, Harmonic, PhasePath, Reference, get_reference
+
+#: Position RMSE a controller must reach in the nominal scenario, m.
+TRACK_TOL = 1e-2
+#: Actuator limit of the ``torque`` scenario, N m.
+TORQUE_LIMIT = 0.0075
+#: Measurement noise of the ``noise`` scenario: position std (m), heading std (rad).
+NOISE = (2e-3, 2e-3)
+DEFAULT_DT = 2e-3
+DEFAULT_DURATION = 6.0
+DEFAULT_PATHS = tuple(PATHS)
+#: Scenarios in which ``nmpc-ipopt`` runs by default (time budget, module docstring).
+IPOPT_SCENARIOS = ("nominal",)
+
+#: Training path of the gain search: not one of path1..path6.
+TRAIN_PATH = PhasePath(
+    "train",
+    Harmonic(0.0, 0.0, ((0.8, 1.0, 0.0), (0.15, 3.0, 0.4))),
+    Harmonic(0.0, 0.0, ((0.6, 2.0, 0.3),)),
+    Harmonic(0.0, 0.3, ((0.4, 1.3, 0.0),)),
+    omega0=0.5,
+    description="training path: two-harmonic loop with heading sway and drift",
+)
+
+CSV_COLUMNS = (
+    "controller",
+    "scenario",
+    "path",
+    "status",
+    "tracks",
+    "rmse_pos",
+    "rmse_heading",
+    "max_pos_error",
+    "energy",
+    "peak_torque",
+    "saturation_time",
+    "step_us_first",
+    "step_us_median",
+    "step_us_p95",
+    "step_us_max",
+    "note",
+)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experimental condition.
+
+    Attributes
+    ----------
+    name, description : str
+    plant_scale : tuple of (field, factor)
+        Multipliers of the plant's parameters (the controllers keep the nominal ones).
+    noise : bool
+        Noisy measurements and the H-infinity Kalman filter in the loop.
+    torque_limit : float or None
+        Actuator limit, N m (``None``: the robot's ``u_max``).
+    """
+
+    name: str
+    description: str
+    plant_scale: tuple[tuple[str, float], ...] = ()
+    noise: bool = False
+    torque_limit: float | None = None
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("nominal", "plant = model, limit u_max, state feedback"),
+        Scenario("bw+60", "plant Bw x 1.6", (("Bw", 1.6),)),
+        Scenario("mj+30", "plant M, J x 1.3", (("M", 1.3), ("J", 1.3))),
+        Scenario("mj-30", "plant M, J x 0.7", (("M", 0.7), ("J", 0.7))),
+        Scenario("noise", "2 mm / 2 mrad noise, H-inf KF in the loop", noise=True),
+        Scenario("torque", f"actuator limit {TORQUE_LIMIT} N m", torque_limit=TORQUE_LIMIT),
+    )
+}
+
+
+# --------------------------------------------------------------------------- plant
+# --------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class CompareSettings:
+    """Everything that defines a comparison run (hashed into every case file).
+
+    Attributes
+    ----------
+    dt : float
+        Control period, s (all controllers).
+    duration : float
+        Run length per case, s.
+    seed : int
+        Seed of the sensor noise and of the gain search.
+    n_search : int
+        Random draws per searched controller (PID, SMC).
+    ipopt_scenarios : tuple of str
+        Scenarios in which ``nmpc-ipopt`` runs.
+    faults : omnihinf.sim.faults.FaultConfig or None
+        Faults injected in every case (``None``: none; then left out of the key, so
+        case files written before faults existed stay valid).
+    plant : {"rigid", "mujoco"}
+        The plant of every case: :class:`~omnihinf.sim.plants.AnalyticPlant` (the rigid
+        model) or the MuJoCo
+        robot of :mod:`omnihinf.mujoco.plant` (extra ``mujoco``).
+    """
+
+    dt: float = DEFAULT_DT
+    duration: float = DEFAULT_DURATION
+    seed: int = 0
+    n_search: int = 12
+    ipopt_scenarios: tuple[str, ...] = IPOPT_SCENARIOS
+    params: dict = field(default_factory=lambda: RobotParams().as_dict())
+    faults: object = None
+    plant: str = "rigid"
+
+    def key(self) -> str:
+        """Short hash of what determines a case's result; a case file with another key is
+        recomputed (``ipopt_scenarios`` only selects cases, so it is left out: a rerun
+        with more IPOPT scenarios runs only the missing cases). The package version and
+        code hash (:func:`omnihinf.provenance.code_stamp`) are part of the key."""
+        d = asdict(self)
+        d.pop("ipopt_scenarios")
+        d["code"] = code_stamp()
+        faults = d.pop("faults")
+        if faults is not None:
+            d["faults"] = self.faults.as_dict()
+        blob = json.dumps(d, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+# --------------------------------------------------------------------------- one case
+def controller_options(name: str, scenario: Scenario, reference: Reference, tuned: dict) -> dict:
+    """Keyword options handed to ``CONTROLLERS[name](model, dt, **opts)``."""
+    opts = dict(tuned.get(name, {}))
+    if name.startswith("nmpc"):
+        opts["reference"] = reference
+        if scenario.torque_limit is not None:
+            opts["u_bound"] = scenario.torque_limit
+    return opts
+
+
+def simulate_case(
+    controller: str,
+    scenario: Scenario,
+    reference: Reference,
+    settings: CompareSettings,
+    tuned: dict | None = None,
+    duration: float | None = None,
+):
+    """Build and run one case; returns ``(SimResult, controller object)``.
+
+    Raises :class:`~omnihinf.errors.ConfigError` when the loop diverges.
+    """
+    from omnihinf.sim.sensors import Sensor
+    from omnihinf.sim.simulate import simulate
+
+    if controller not in CONTROLLERS:
+        raise ConfigError(
+            f"--controllers: unknown controller {controller!r}; use {', '.join(CONTROLLERS)}"
+        )
+    params = RobotParams(**settings.params)
+    model = OmniModel(params, "rigid")
+    plant_params = params.scaled(**dict(scenario.plant_scale)) if scenario.plant_scale else params
+    if settings.plant == "mujoco":
+        from omnihinf.mujoco.plant import MujocoPlant
+
+        plant = MujocoPlant(plant_params)
+    else:
+        plant = AnalyticPlant(OmniModel(plant_params, "rigid", "sign"), substeps=4)
+    opts = controller_options(controller, scenario, reference, tuned or {})
+    ctrl = CONTROLLERS[controller](model, settings.dt, **opts)
+    sensor = estimator = None
+    if scenario.noise:
+        try:
+            from omnihinf.estimation.filters import make_estimator
+        except ImportError as exc:  # pragma: no cover - depends on the checkout
+            raise ConfigError(f"noise scenario needs omnihinf.estimation.filters ({exc})") from None
+        sensor = Sensor(NOISE[0], NOISE[1], seed=settings.seed)
+        estimator = make_estimator("hinf", model, settings.dt, noise=NOISE)
+    limit = scenario.torque_limit if scenario.torque_limit is not None else params.u_max
+    res = simulate(
+        reference,
+        ctrl,
+        plant,
+        dt=settings.dt,
+        duration=duration if duration is not None else settings.duration,
+        sensor=sensor,
+        estimator=estimator,
+        actuator_limit=limit,
+        seed=settings.seed,
+        faults=settings.faults,
+    )
+    return res, ctrl
+
+
+def case_metrics(controller: str, scenario: Scenario, path: str, res, ctrl) -> dict:
+    """One row of ``comparison.csv`` (plus extra detail) from a finished run."""
+    m = compute_metrics(res)
+    st = m["step_time_us"]
+    row = {
+        "controller": controller,
+        "scenario": scenario.name,
+        "path": path,
+        "status": "ok",
+        "rmse_pos": m["rmse_pos"],
+        "rmse_heading": m["rmse_heading"],
+        "max_pos_error": m["max_position_error"],
+        "energy": m["energy"],
+        "peak_torque": m["peak_torque"],
+        "saturation_time": m["saturation_time"],
+        "step_us_first": st["first"],
+        "step_us_median": st["median"],
+        "step_us_p95": st["p95"],
+        "step_us_max": st["max"],
+        "max_abs_heading": float(np.abs(res.x[:, 4]).max()),
+        "estimator": m.get("estimator", "none"),
+    }
+    if "faults" in m:  # fault counts of an injected-fault run (omnihinf.sim.faults)
+        row["faults"] = m["faults"]
+    row["tracks"] = bool(row["rmse_pos"] <= TRACK_TOL)
+    notes = []
+    stats = getattr(ctrl, "stats", None)
+    if stats is not None and hasattr(stats, "capped"):
+        row["nmpc_failures"] = int(stats.failures)
+        row["nmpc_capped"] = int(stats.capped)
+        row["nmpc_iter_mean"] = stats.iterations / max(stats.steps, 1)
+        if stats.failures:
+            notes.append(f"{stats.failures} solver failures")
+    elif stats is not None and hasattr(stats, "fallbacks"):
+        row["riccati_fallbacks"] = int(stats.fallbacks)
+        if stats.fallbacks:
+            notes.append(f"{stats.fallbacks} Riccati fallbacks")
+    if not row["tracks"]:
+        notes.append(f"rmse_pos {row['rmse_pos']:.2e} > {TRACK_TOL:g} m")
+        if row["saturation_time"] > 0:
+            notes.append(f"saturated {row['saturation_time']:.2f} s")
+        if controller.startswith("lqr"):
+            notes.append(
+                f"heading reached {row['max_abs_heading']:.2f} rad from the "
+                "gain's operating point 0 (fixed gain mis-directs the force)"
+            )
+    row["note"] = "; ".join(notes)
+    return row
+
+
+# --------------------------------------------------------------------------- tuning
+def _train_cost(controller: str, opts: dict, settings: CompareSettings) -> float:
+    sc = SCENARIOS["nominal"]
+    try:
+        res, _ = simulate_case(controller, sc, TRAIN_PATH, settings, {controller: opts})
+    except OmniHinfError:
+        return math.inf
+    m = compute_metrics(res)
+    if m["peak_torque_cmd"] > RobotParams(**settings.params).u_max or not np.isfinite(
+        m["rmse_pos"]
+    ):
+        return math.inf
+    d = RobotParams(**settings.params).d
+    return float(m["rmse_pos"] + d * m["rmse_heading"])
+
+
+def search_space(controller: str, wc: float, rng: np.random.Generator) -> dict:
+    """One log-uniform draw of the searched gains (rates capped at ``wc``, rad/s)."""
+
+    def lu(lo, hi):
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+    if controller == "pid":
+        return {"omega": lu(0.15 * wc, wc), "alpha_i": lu(0.1, 2.0), "alpha_d": lu(0.5, 2.0)}
+    if controller == "smc":
+        ks = lu(0.3, 3.0)
+        return {
+            "lam": lu(0.15 * wc, wc),
+            "eta": lu(0.15 * wc, wc),
+            "k": [0.5 * ks, 0.5 * ks, 2.0 * ks],
+        }
+    raise ConfigError(f"no search space for {controller!r}")
+
+
+def tune_baselines(
+    settings: CompareSettings,
+    controllers: Sequence[str] = ("pid", "smc"),
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Seeded random search of PID / SMC gains on :data:`TRAIN_PATH` (module docstring).
+
+    Returns ``{controller: {"opts": best_options, "cost": J, "trials": [...]}}``.
+    """
+    wc = target_bandwidth(settings.dt)
+    out = {}
+    for i, name in enumerate(controllers):
+        rng = np.random.default_rng([settings.seed, i])
+        cand = [{}] + [search_space(name, wc, rng) for _ in range(settings.n_search)]
+        trials = []
+        for opts in cand:
+            J = _train_cost(name, opts, settings)
+            trials.append({"opts": opts, "cost": J if np.isfinite(J) else None})
+            if progress:
+                progress(name)
+        best = min(
+            range(len(cand)),
+            key=lambda k: trials[k]["cost"] if trials[k]["cost"] is not None else math.inf,
+        )
+        out[name] = {"opts": cand[best], "cost": trials[best]["cost"], "trials": trials}
+    return out
+
+
+# --------------------------------------------------------------------------- runner
+def case_list(
+    controllers: Sequence[str],
+    scenarios: Sequence[str],
+    paths: Sequence[str],
+    settings: CompareSettings,
+) -> list[tuple[str, str, str]]:
+    """The ``(controller, scenario, path)`` cases to run, in order."""
+    cases = []
+    for sc in scenarios:
+        for c in controllers:
+            if c == "nmpc-ipopt" and sc not in settings.ipopt_scenarios:
+                continue
+            for p in paths:
+                cases.append((c, sc, p))
+    return cases
+
+
+def _reusable(f: Path, key: str) -> bool:
+    """Whether case file ``f`` holds a result computed under ``key``."""
+    try:
+        return json.loads(f.read_text()).get("key") == key
+    except (OSError, ValueError):
+        return False
+
+
+def _case_file(out: Path, c: str, sc: str, p: str) -> Path:
+    safe = p.replace("/", "_").replace("\\", "_")
+    return out / "cases" / f"{c}__{sc}__{safe}.json"
+
+
+def run_compare(
+    out: str | Path = "comparison",
+    controllers: Sequence[str] | None = None,
+    scenarios: Sequence[str] | None = None,
+    paths: Sequence[str] | None = None,
+    settings: CompareSettings | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+    fresh: bool = False,
+    on_start: Callable[[int, int], None] | None = None,
+) -> list[dict]:
+    """Run (or resume) the comparison and write every output into ``out``.
+
+    Parameters
+    ----------
+    out : path
+        Output folder.
+    controllers, scenarios, paths : sequences of str, optional
+        Subsets (default: all controllers, all scenarios, ``path1..path6``). A path may
+        be a CSV file with header ``t,x,y,theta``.
+    settings : CompareSettings, optional
+    progress : callable, optional
+        ``progress(label, done, total)`` after the tuning and after every case.
+    fresh : bool
+        Recompute the tuning and every case, even those on disk (otherwise a case file
+        is reused when its key, :meth:`CompareSettings.key`, matches).
+    on_start : callable, optional
+        ``on_start(reused, total)`` once, before the tuning and the cases run.
+
+    Returns
+    -------
+    rows : list of dict
+        One per case (the rows of ``comparison.csv``).
+    """
+    settings = settings or CompareSettings()
+    controllers = list(controllers or CONTROLLERS)
+    scenarios = list(scenarios or SCENARIOS)
+    paths = list(paths or DEFAULT_PATHS)
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ConfigError(
+                f"--controllers: unknown controller {c!r}; use {', '.join(CONTROLLERS)}"
+            )
+    for s in scenarios:
+        if s not in SCENARIOS:
+            raise ConfigError(f"--scenarios: unknown scenario {s!r}; use {', '.join(SCENARIOS)}")
+    refs = {p: get_reference(p) for p in paths}
+    out = Path(out)
+    (out / "cases").mkdir(parents=True, exist_ok=True)
+    key = settings.key()
+    cases = case_list(controllers, scenarios, paths, settings)
+    total = len(cases)
+    if on_start:
+        on_start(0 if fresh else sum(_reusable(_case_file(out, *c), key) for c in cases), total)
+
+    # tuning (cached)
+    tuned_file = out / "tuning.json"
+    searched = [c for c in ("pid", "smc") if c in controllers]
+    tuning = None
+    if tuned_file.exists() and not fresh:
+        data = json.loads(tuned_file.read_text())
+        if data.get("key") == key and all(c in data["result"] for c in searched):
+            tuning = data["result"]
+    if tuning is None:
+        tuning = tune_baselines(settings, searched) if searched else {}
+        atomic_write_json(
+            tuned_file,
+            {
+                "key": key,
+                "settings": asdict(settings),
+                "train_path": TRAIN_PATH.description,
+                "result": tuning,
+            },
+        )
+    tuned = {c: v["opts"] for c, v in tuning.items()}
+    if progress:
+        progress("tuning done", 0, total)
+
+    rows = []
+    for i, (c, sc, p) in enumerate(cases):
+        f = _case_file(out, c, sc, p)
+        row = None
+        if f.exists() and not fresh:
+            data = json.loads(f.read_text())
+            if data.get("key") == key:
+                row = data["row"]
+        if row is None:
+            scen = SCENARIOS[sc]
+            t0 = time.perf_counter()
+            try:
+                res, ctrl = simulate_case(c, scen, refs[p], settings, tuned)
+                row = case_metrics(c, scen, p, res, ctrl)
+                row["wall_s"] = time.perf_counter() - t0
+            except OmniHinfError as exc:
+                row = {
+                    "controller": c,
+                    "scenario": sc,
+                    "path": p,
+                    "status": "failed",
+                    "tracks": False,
+                    "note": str(exc),
+                }
+            atomic_write_json(f, {"key": key, "row": row})
+        rows.append(row)
+        if progress:
+            progress(f"{c} {sc} {p}", i + 1, total)
+    write_outputs(out, rows, settings, tuned)
+    return rows
+
+
+# --------------------------------------------------------------------------- outputs
+def _fmt(v, spec=".2e") -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    return format(v, spec)
+
+
+def comparison_csv(rows: list[dict]) -> str:
+    """``comparison.csv`` text (columns :data:`CSV_COLUMNS`)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(
+        buf, fieldnames=list(CSV_COLUMNS), extrasaction="ignore", lineterminator="\n"
+    )
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
+    return buf.getvalue()
+
+
+def _by(rows, **match):
+    return [r for r in rows if all(r.get(k) == v for k, v in match.items())]
+
+
+def comparison_markdown(
+    rows: list[dict], settings: CompareSettings, tuned: dict | None = None
+) -> str:
+    """``comparison.md``: nominal table per path, robustness table, timing, failures."""
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    scens = list(dict.fromkeys(r["scenario"] for r in rows))
+    paths = list(dict.fromkeys(r["path"] for r in rows))
+    L = [
+        f"# Controller comparison (dt = {settings.dt * 1e3:g} ms, {settings.duration:g} s "
+        f"per case, seed {settings.seed}, plant: {settings.plant})",
+        "",
+    ]
+    if "nominal" in scens:
+        L += [
+            "## Nominal: position RMSE per path (m)",
+            "",
+            "| controller | " + " | ".join(paths) + " | heading RMSE max (rad) | "
+            "energy mean (N^2 m^2 s) | peak torque max (N m) | tracks all |",
+            "|---|" + "---|" * (len(paths) + 4),
+        ]
+        for c in ctrls:
+            rs = _by(rows, controller=c, scenario="nominal")
+            if not rs:
+                continue
+            get = {r["path"]: r for r in rs}
+            ok = [r for r in rs if r.get("status") == "ok"]
+            cells = [_fmt(get[p].get("rmse_pos")) if p in get else "-" for p in paths]
+            L.append(
+                f"| {c} | "
+                + " | ".join(cells)
+                + " | "
+                + _fmt(max((r["rmse_heading"] for r in ok), default=None))
+                + " | "
+                + _fmt(float(np.mean([r["energy"] for r in ok])) if ok else None)
+                + " | "
+                + _fmt(max((r["peak_torque"] for r in ok), default=None), ".4f")
+                + " | "
+                + ("yes" if all(r.get("tracks") for r in rs) else "**no**")
+                + " |"
+            )
+        L.append("")
+    L += [
+        "## Worst-path position RMSE per scenario (m)",
+        "",
+        "| controller | " + " | ".join(scens) + " |",
+        "|---|" + "---|" * len(scens),
+    ]
+    for c in ctrls:
+        cells = []
+        for s in scens:
+            rs = _by(rows, controller=c, scenario=s)
+            vals = [r.get("rmse_pos") for r in rs]
+            if not rs:
+                cells.append("not run")
+            elif any(v is None for v in vals):
+                cells.append("failed")
+            else:
+                cells.append(_fmt(max(vals)))
+        L.append(f"| {c} | " + " | ".join(cells) + " |")
+    L += [
+        "",
+        "## Controller step time (us), all cases of each controller, same run",
+        "",
+        "| controller | median | p95 | max | cold first step (median over cases) |",
+        "|---|---|---|---|---|",
+    ]
+    for c in ctrls:
+        ok = [r for r in _by(rows, controller=c) if r.get("status") == "ok"]
+        if not ok:
+            continue
+        L.append(
+            f"| {c} | {np.median([r['step_us_median'] for r in ok]):.0f} | "
+            f"{np.median([r['step_us_p95'] for r in ok]):.0f} | "
+            f"{max(r['step_us_max'] for r in ok):.0f} | "
+            f"{np.median([r['step_us_first'] for r in ok]):.0f} |"
+        )
+    L += [
+        "",
+        "(median and p95: the median over cases of each case's median / p95; max: the "
+        "largest single step of all cases.)",
+        "",
+    ]
+    bad = [r for r in rows if not r.get("tracks")]
+    L += ["## Cases above the tracking tolerance (1e-2 m) or failed", ""]
+    if bad:
+        L += ["| controller | scenario | path | rmse_pos (m) | reason |", "|---|---|---|---|---|"]
+        for r in bad:
+            L.append(
+                f"| {r['controller']} | {r['scenario']} | {r['path']} | "
+                f"{_fmt(r.get('rmse_pos'))} | {r.get('note', '')} |"
+            )
+    else:
+        L.append("none")
+    if tuned:
+        L += ["", "## Tuned gains (seeded search on the training path)", ""]
+        for c, o in tuned.items():
+            L.append(f"- {c}: " + json.dumps(o, default=float))
+    return "\n".join(L) + "\n"
+
+
+def _save_chart(plt, fig, ax, path: Path) -> Path:
+    """Grid, layout, write at 120 dpi, close; returns ``path``."""
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    atomic_savefig(fig, path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def bar_charts(out: Path, rows: list[dict]) -> list[Path]:
+    """Grouped bar charts: worst-path RMSE per scenario, step times, nominal energy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
+    scens = list(dict.fromkeys(r["scenario"] for r in rows))
+    files = []
+    x = np.arange(len(ctrls))
+    fig, ax = plt.subplots(figsize=(10, 4))
+    wdt = 0.8 / max(len(scens), 1)
+    for j, s in enumerate(scens):
+        vals = []
+        for c in ctrls:
+            v = [r.get("rmse_pos") for r in _by(rows, controller=c, scenario=s)]
+            vals.append(max(v) if v and all(e is not None for e in v) else np.nan)
+        ax.bar(x + (j - (len(scens) - 1) / 2) * wdt, vals, wdt, label=s)
+    ax.axhline(TRACK_TOL, color="k", ls="--", lw=0.8, label="1e-2 m")
+    ax.set_yscale("log")
+    ax.set_xticks(x, ctrls)
+    ax.set_ylabel("worst-path position RMSE (m)")
+    ax.legend(fontsize=7, ncol=4)
+    files.append(_save_chart(plt, fig, ax, out / "fig_rmse.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for j, (key, lab) in enumerate(
+        (("step_us_median", "median"), ("step_us_p95", "p95"), ("step_us_first", "cold first"))
+    ):
+        vals = []
+        for c in ctrls:
+            ok = [r[key] for r in _by(rows, controller=c) if r.get("status") == "ok"]
+            vals.append(float(np.median(ok)) if ok else np.nan)
+        ax.bar(x + (j - 1) * 0.27, vals, 0.27, label=lab)
+    ax.set_yscale("log")
+    ax.set_xticks(x, ctrls)
+    ax.set_ylabel("controller step time (us)")
+    ax.legend(fontsize=8)
+    files.append(_save_chart(plt, fig, ax, out / "fig_timing.png"))
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    vals = []
+    for c in ctrls:
+        ok = [
+            r["energy"]
+            for r in _by(rows, controller=c, scenario="nominal")
+            if r.get("status") == "ok"
+        ]
+        vals.append(float(np.mean(ok)) if ok else np.nan)
+    ax.bar(x, vals, 0.6)
+    ax.set_xticks(x, ctrls)
+    ax.set_ylabel("control energy, nominal mean (N^2 m^2 s)")
+    files.append(_save_chart(plt, fig, ax, out / "fig_energy.png"))
+    return files
+
+
+def write_outputs(
+    out: Path,
+    rows: list[dict],
+    settings: CompareSettings,
+    tuned: dict | None = None,
+    plots: bool = True,
+) -> None:
+    """Write ``comparison.csv``, ``comparison.md``, ``settings.json`` and the charts."""
+    out = Path(out)
+    atomic_write_text(out / "comparison.csv", comparison_csv(rows))
+    atomic_write_text(out / "comparison.md", comparison_markdown(rows, settings, tuned))
+    atomic_write_json(
+        out / "settings.json",
+        {
+            **asdict(settings),
+            "key": settings.key(),
+            "track_tol": TRACK_TOL,
+            "torque_limit": TORQUE_LIMIT,
+            "noise": NOISE,
+            "scenarios": {k: v.description for k, v in SCENARIOS.items()},
+        },
+    )
+    if plots and rows:
+        bar_charts(out, rows)

@@ -1,0 +1,291 @@
+"""Figures of one run: xy plane, states with their errors, the four wheel torques.
+
+Colours follow the paper: reference red, real blue, estimate green. Tracking errors of
+a few tenths of a millimetre are invisible on a metre-scale plot, so every state plot
+has an error panel beneath it (``x - x_ref`` and, with an estimator, ``x_hat - x``, in
+mm or mrad), the xy plot marks the heading at intervals, and the torques get one small
+panel per wheel with the limit ``u_max`` drawn (or its distance stated when it is far
+off scale) and, for runs with noisy measurements, a light zero-phase low-pass beside
+the raw signal.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from omnihinf.io import atomic_savefig  # noqa: E402
+from omnihinf.model.angles import state_error  # noqa: E402
+
+REF, REAL, EST = "tab:red", "tab:blue", "tab:green"
+#: Cut-off of the low-pass drawn over the torques of noisy runs, Hz.
+LOWPASS_HZ = 5.0
+#: Number of heading arrows along the xy path.
+N_ARROWS = 12
+#: (label, unit, scale to the error unit) of x1..x6's errors.
+ERROR_UNITS = (
+    ("x", "mm", 1e3),
+    ("xdot", "mm/s", 1e3),
+    ("y", "mm", 1e3),
+    ("ydot", "mm/s", 1e3),
+    ("theta", "mrad", 1e3),
+    ("thetadot", "mrad/s", 1e3),
+)
+STATE_LABELS = (
+    "x1 = x (m)",
+    "x2 = xdot (m/s)",
+    "x3 = y (m)",
+    "x4 = ydot (m/s)",
+    "x5 = theta (rad)",
+    "x6 = thetadot (rad/s)",
+)
+
+
+def has_estimate(res) -> bool:
+    """Whether the run's controller acted on an estimate (not the true state)."""
+    est = res.info.get("estimator", "none")
+    return est not in ("none", None) and not np.array_equal(res.x_hat, res.x)
+
+
+def is_noisy(res) -> bool:
+    """Whether the run used noisy measurements (an estimator or a noise level)."""
+    return has_estimate(res) or bool(res.info.get("noise_pos_std", 0))
+
+
+def lowpass(t, u, cutoff_hz: float = LOWPASS_HZ) -> np.ndarray:
+    r"""Zero-phase second-order Butterworth low-pass of the columns of ``u``.
+
+    Parameters
+    ----------
+    t : (K,) s, uniform sampling.
+    u : (K, m) signal.
+    cutoff_hz : float
+        -3 dB frequency, Hz (clipped to 0.4 of the Nyquist frequency).
+
+    Returns
+    -------
+    (K, m) ndarray
+        Filtered forward and backward (``scipy.signal.sosfiltfilt``): no lag; the input
+        itself when there are too few samples to filter.
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    u = np.asarray(u, dtype=float)
+    if t.size < 16:
+        return u.copy()
+    fs = 1.0 / float(np.median(np.diff(t)))
+    wn = min(cutoff_hz, 0.4 * fs / 2) / (fs / 2)
+    sos = butter(2, wn, output="sos")
+    return sosfiltfilt(sos, u, axis=0, padlen=min(3 * 6, t.size - 1))
+
+
+def arrow_indices(x, n: int, lever: float = 0.2) -> np.ndarray:
+    """``n`` samples evenly spaced along the path (``x``: ``(K, 6)`` states).
+
+    The spacing measure is ``ds = |d(x, y)| + lever |d theta|`` (m): arc length plus the
+    arc a wheel ``lever`` m from the centre sweeps, so turning on the spot counts too.
+    """
+    dx = np.diff(x[:, [0, 2]], axis=0)
+    ds = np.hypot(dx[:, 0], dx[:, 1]) + lever * np.abs(np.diff(x[:, 4]))
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    if s[-1] <= 0:
+        return np.linspace(0, x.shape[0] - 1, n).astype(int)
+    return np.searchsorted(s, np.linspace(0.0, s[-1], n)).clip(0, x.shape[0] - 1)
+
+
+def _title(res, what: str, title: str) -> str:
+    return title or f"{res.info.get('reference', '')}: {what}"
+
+
+def _save(fig, path: str | Path) -> None:
+    try:
+        atomic_savefig(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
+
+
+def plot_xy(res, path: str | Path, title: str = "", show_estimate: bool = True) -> None:
+    """Write :func:`xy_figure` to ``path``."""
+    _save(xy_figure(res, title, show_estimate), path)
+
+
+def plot_states(res, path: str | Path, title: str = "", states=(0, 2, 4)) -> None:
+    """Write :func:`states_figure` to ``path``."""
+    _save(states_figure(res, title, states), path)
+
+
+def plot_inputs(res, path: str | Path, title: str = "") -> None:
+    """Write :func:`inputs_figure` to ``path``."""
+    _save(inputs_figure(res, title), path)
+
+
+def xy_figure(res, title: str = "", show_estimate: bool = True):
+    """Tracking in the xy plane, heading arrows at intervals, start and end marked.
+
+    The arrows (length 8 % of the path's extent) point along the robot's true heading
+    ``x5`` at :data:`N_ARROWS` points evenly spaced along the path (:func:`arrow_indices`).
+    Returns the matplotlib figure.
+    """
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ax.plot(res.x_ref[:, 0], res.x_ref[:, 2], color=REF, lw=2.5, alpha=0.6, label="reference")
+    ax.plot(res.x[:, 0], res.x[:, 2], color=REAL, lw=1.2, label="real")
+    if show_estimate and has_estimate(res):
+        ax.plot(res.x_hat[:, 0], res.x_hat[:, 2], color=EST, lw=0.8, ls="--", label="estimate")
+    ext = max(np.ptp(res.x[:, 0]), np.ptp(res.x[:, 2]), 0.05)
+    idx = arrow_indices(res.x, N_ARROWS)
+    L = 0.08 * ext
+    ax.quiver(
+        res.x[idx, 0],
+        res.x[idx, 2],
+        L * np.cos(res.x[idx, 4]),
+        L * np.sin(res.x[idx, 4]),
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        color="k",
+        width=0.004,
+        alpha=0.8,
+        label="heading (real)",
+        zorder=4,
+    )
+    ax.plot(*res.x[0, [0, 2]], "o", ms=9, mfc="white", mec="k", mew=1.5, label="start", zorder=5)
+    ax.plot(*res.x[-1, [0, 2]], "s", ms=8, color="k", label="end", zorder=5)
+    e = state_error(res.x, res.x_ref)
+    pe = np.hypot(e[:, 0], e[:, 2])
+    ax.text(
+        0.02,
+        0.02,
+        f"position error: RMS {np.sqrt(np.mean(pe**2)) * 1e3:.3g} mm, max {pe.max() * 1e3:.3g} mm",
+        transform=ax.transAxes,
+        fontsize=8,
+        bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
+    )
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title(_title(res, "xy tracking", title))
+    fig.tight_layout()
+    return fig
+
+
+def states_figure(res, title: str = "", states=(0, 2, 4)):
+    """States (real / estimated / reference) against time, each with an error panel.
+
+    Under each state the tracking error ``x_i - x_ref,i`` (heading wrapped) and, with an
+    estimator, the estimation error ``x_hat,i - x_i`` are drawn in mm, mm/s, mrad or
+    mrad/s on a linear scale, with their RMS in the legend.
+    """
+    n = len(states)
+    fig, axes = plt.subplots(
+        2 * n,
+        1,
+        figsize=(7.5, 2.6 * n + 0.6),
+        sharex=True,
+        gridspec_kw={"height_ratios": [2, 1.2] * n},
+    )
+    est = has_estimate(res)
+    e_trk = state_error(res.x, res.x_ref)
+    e_est = state_error(res.x_hat, res.x)
+    for j, i in enumerate(states):
+        ax, ae = axes[2 * j], axes[2 * j + 1]
+        ax.plot(res.t, res.x_ref[:, i], color=REF, lw=2.5, alpha=0.6, label="reference")
+        ax.plot(res.t, res.x[:, i], color=REAL, lw=1.2, label="real")
+        if est:
+            ax.plot(res.t, res.x_hat[:, i], color=EST, lw=0.8, ls="--", label="estimate")
+        ax.set_ylabel(STATE_LABELS[i], fontsize=8)
+        ax.grid(alpha=0.3)
+        name, unit, k = ERROR_UNITS[i]
+        et = e_trk[:, i] * k
+        ae.plot(
+            res.t,
+            et,
+            color=REAL,
+            lw=0.9,
+            label=f"real - ref (RMS {np.sqrt(np.mean(et**2)):.3g} {unit})",
+        )
+        if est:
+            ee = e_est[:, i] * k
+            ae.plot(
+                res.t,
+                ee,
+                color=EST,
+                lw=0.7,
+                alpha=0.8,
+                label=f"estimate - real (RMS {np.sqrt(np.mean(ee**2)):.3g} {unit})",
+            )
+        ae.axhline(0.0, color="k", lw=0.6)
+        ae.set_ylabel(f"error {name} ({unit})", fontsize=8)
+        ae.grid(alpha=0.3)
+        ae.legend(loc="upper left", fontsize=6.5, ncol=2)
+    axes[0].legend(loc="best", fontsize=7)
+    axes[-1].set_xlabel("t (s)")
+    axes[0].set_title(_title(res, "states and errors", title))
+    fig.tight_layout()
+    return fig
+
+
+def inputs_figure(res, title: str = ""):
+    """The four wheel torques, one small panel each, with the limit ``u_max``.
+
+    ``+-u_max`` is drawn as dashed lines when it lies within three times the plotted
+    range; otherwise the panel states the peak as a fraction of ``u_max``. For noisy runs
+    (:func:`is_noisy`) the raw torque is drawn light and :func:`lowpass` over it.
+    """
+    fig, axes = plt.subplots(2, 2, figsize=(8, 4.8), sharex=True, sharey=True)
+    noisy = is_noisy(res)
+    smooth = lowpass(res.t, res.u) if noisy else None
+    umax = float(res.u_max)
+    peak = float(np.abs(res.u).max()) or 1e-12
+    show_limit = np.isfinite(umax) and umax <= 3 * peak
+    for i, ax in enumerate(axes.flat):
+        col = f"C{i}"
+        if noisy:
+            ax.plot(res.t, res.u[:, i], color=col, lw=0.5, alpha=0.3, label="raw")
+            ax.plot(res.t, smooth[:, i], color=col, lw=1.4, label=f"low-pass {LOWPASS_HZ:g} Hz")
+        else:
+            ax.plot(res.t, res.u[:, i], color=col, lw=1.1)
+        if show_limit:
+            for s in (-1, 1):
+                ax.axhline(s * umax, color="k", ls="--", lw=0.8, label="+-u_max" if s > 0 else None)
+        elif np.isfinite(umax):
+            pk = float(np.abs(res.u[:, i]).max())
+            ax.text(
+                0.98,
+                0.04,
+                f"peak {pk:.3g} N m = {100 * pk / umax:.0f} % of u_max ({umax:g} N m)",
+                transform=ax.transAxes,
+                ha="right",
+                fontsize=7,
+                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
+            )
+        ax.axhline(0.0, color="k", lw=0.4)
+        ax.set_title(f"wheel {i + 1}", fontsize=9)
+        ax.grid(alpha=0.3)
+        if noisy or show_limit:
+            ax.legend(loc="upper right", fontsize=6.5)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("torque u (N m)", fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("t (s)")
+    fig.suptitle(_title(res, "wheel torques", title), fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_run(res, out_dir: str | Path, stem: str = "") -> list[Path]:
+    """All three figures of one run into ``out_dir``; returns the files written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = stem or res.info.get("reference", "run")
+    files = [out / f"{stem}_xy.png", out / f"{stem}_states.png", out / f"{stem}_inputs.png"]
+    plot_xy(res, files[0])
+    plot_states(res, files[1])
+    plot_inputs(res, files[2])
+    return files
