@@ -1,0 +1,354 @@
+"""``omnihinf simulate`` and ``omnihinf plan``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from omnihinf.cli.app import (
+    INVOCATION,
+    SEED_HELP,
+    _parse_noise,
+    _precheck,
+    console,
+    fault_options,
+    faults_from_options,
+    friendly_errors,
+    main,
+    make_progress,
+    metrics_table,
+)
+from omnihinf.cli.options import (
+    check_reference_option,
+    deprecated_alias,
+    reference_options,
+    start_warning,
+    warn,
+)
+from omnihinf.cli.plan import plan_from_options, plan_options
+from omnihinf.io import atomic_write_json
+from omnihinf.model.params import RobotParams
+from omnihinf.sim.experiment import RunConfig, run
+from omnihinf.sim.metrics import compute_metrics
+
+
+@main.command()
+@click.option(
+    "--path",
+    "path",
+    default=None,
+    help="Built-in path (path1..6, setpoint1..6) "
+    "or a CSV file with header t,x,y,theta (or give --waypoints).",
+)
+@click.option(
+    "--waypoints",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Route CSV x,y[,theta]: plan a time-optimal reference through it "
+    "(see 'omnihinf plan') and track it.",
+)
+@click.option(
+    "--params",
+    "params_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).",
+)
+@click.option(
+    "--model",
+    type=click.Choice(["rigid", "paper"]),
+    default="rigid",
+    show_default=True,
+    help="Controller's internal model form.",
+)
+@click.option(
+    "--plant",
+    type=click.Choice(["rigid", "paper", "mujoco"]),
+    default="rigid",
+    show_default=True,
+    help="Plant model form, or the MuJoCo robot (needs the 'mujoco' extra).",
+)
+@click.option("--duration", type=float, default=None, help="Run length, s.")
+@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
+@click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Write trajectory.csv and metrics.json here.",
+)
+@click.option(
+    "--every",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Write every N-th step to the trajectory file (metrics use every step).",
+)
+@click.option(
+    "--trajectory-format",
+    type=click.Choice(["csv", "parquet"]),
+    default="csv",
+    show_default=True,
+    help="trajectory.csv (9 significant digits) or trajectory.parquet (needs pyarrow).",
+)
+@click.option("--plot", is_flag=True, help="Write figures (into --out, or the current dir).")
+@click.option(
+    "--animate",
+    "animate_run",
+    is_flag=True,
+    help="Write <path>.gif, the robot seen from above (into --out, or the current "
+    "dir; see 'omnihinf animate' for MP4 and speed).",
+)
+@click.option(
+    "--feedforward", is_flag=True, help="Add the model-inverse feed-forward (beyond the paper)."
+)
+@click.option(
+    "--controller-clip",
+    "saturate",
+    is_flag=True,
+    help="The controller clips its own torques at u_max (and linearises at the clipped input).",
+)
+@click.option(
+    "--estimator",
+    type=click.Choice(["none", "hinf", "ekf"]),
+    default="none",
+    show_default=True,
+    help="Act on a filter's estimate from noisy x, y, theta "
+    "(hinf: the paper's H-infinity Kalman filter; none: the true state).",
+)
+@click.option(
+    "--noise",
+    default=None,
+    metavar="POS_STD,HEADING_STD",
+    help="Measurement noise std in m and rad (default 0.002,0.002 with an estimator).",
+)
+@click.option(
+    "--theta",
+    type=float,
+    default=None,
+    help="H-infinity filter theta (default 0.002; must be feasible).",
+)
+@click.option(
+    "--rho",
+    type=float,
+    default=None,
+    help="Controller attenuation rho (> rho_min; default 2 rho_min).",
+)
+@click.option(
+    "--r-weight",
+    "r_weight",
+    type=float,
+    default=None,
+    help="Controller input weight r of the cost (not the wheel radius).",
+)
+@reference_options
+@plan_options
+@fault_options
+@deprecated_alias("--r", "--r-weight", "r_weight", type=float)
+@deprecated_alias("--saturate", "--controller-clip", "saturate", is_flag=True, default=False)
+@friendly_errors
+def simulate(
+    path,
+    params_file,
+    model,
+    plant,
+    duration,
+    dt,
+    seed,
+    out,
+    plot,
+    feedforward,
+    saturate,
+    estimator="none",
+    noise=None,
+    theta=None,
+    rho=None,
+    r_weight=None,
+    dropout=0.0,
+    outliers=0.0,
+    nonfinite=0.0,
+    delay=0,
+    jitter=0.0,
+    wheel_faults=(),
+    fault_aware=False,
+    saturation="clip",
+    riccati_fail=0.0,
+    every=1,
+    trajectory_format="csv",
+    no_reference_check=False,
+    reference_limits=None,
+    animate_run=False,
+    waypoints=None,
+    vmax=1.0,
+    amax=None,
+    wmax=2.0,
+    alphamax=None,
+    torque_margin=0.8,
+    heading=None,
+) -> None:
+    """Run one closed loop and report its metrics."""
+    from omnihinf.control.tuning import controller_table, user_weights
+    from omnihinf.errors import ConfigError
+
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    if not dt > 0:
+        raise ConfigError(f"--dt: must be > 0, got {dt:g}")
+    table = controller_table(params_file) if params_file else {}
+    weights = user_weights(
+        params,
+        dt,
+        model,
+        Q=table.get("Q"),
+        r=r_weight if r_weight is not None else table.get("r"),
+        rho=rho if rho is not None else table.get("rho"),
+    )
+    faults = faults_from_options(
+        dropout,
+        outliers,
+        nonfinite,
+        delay,
+        jitter,
+        wheel_faults,
+        fault_aware,
+        saturation,
+        riccati_fail,
+    )
+    try:
+        noise_v = _parse_noise(noise)
+    except click.BadParameter as exc:
+        raise ConfigError(f"--noise: {exc.message}") from None
+    if (path is None) == (waypoints is None):
+        raise ConfigError(
+            "--path / --waypoints: give exactly one (a reference, or a route to plan)"
+        )
+    cfg = RunConfig(
+        path=path if path is not None else str(waypoints),
+        params=params,
+        model=model,
+        plant=plant,
+        dt=dt,
+        duration=duration,
+        seed=seed,
+        feedforward=feedforward,
+        saturate=saturate,
+        estimator=estimator,
+        noise=noise_v,
+        theta=theta,
+        faults=faults,
+        weights=weights,
+    )
+    from omnihinf.sim.references import get_reference
+
+    planned = None
+    if waypoints is not None:  # plan first (omnihinf.planning.plan), then track the plan
+        planned = plan_from_options(
+            waypoints, params, vmax, amax, wmax, alphamax, torque_margin, heading
+        )
+    ref = planned.reference if planned is not None else get_reference(path)
+    dur = duration if duration is not None else ref.duration
+    if dt >= dur:
+        raise ConfigError(
+            f"--dt: {dt:g} s is not shorter than the run ({dur:g} s); "
+            "reduce --dt or lengthen --duration"
+        )
+    check_reference_option(ref, params, no_reference_check, reference_limits)
+    _precheck(cfg)
+    with make_progress() as prog:
+        task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
+        res = run(cfg, reference=ref, progress=lambda k, K: prog.update(task, completed=k, total=K))
+    m = compute_metrics(res)
+    if planned is not None:
+        m["plan"] = {**planned.summary(), "peak_torque_run_ratio": m["peak_torque"] / res.u_max}
+    start = start_warning(ref, res, res.u_max)
+    if start:
+        warn(start)
+    traj = f"trajectory.{trajectory_format}"
+    if out:
+        from omnihinf.cli.options import run_record
+        from omnihinf.sim.trajio import write_trajectory
+
+        outp = Path(out)
+        write_trajectory(res, outp / traj, every=every, fmt=trajectory_format)
+        m.update(run_record(cfg, res, INVOCATION or None))
+        m["trajectory_every"] = every
+        atomic_write_json(outp / "metrics.json", m)
+    if plot:
+        from omnihinf.studies.plotting import plot_run
+
+        plot_run(res, Path(out) if out else Path("."), stem=ref.name)
+        if planned is not None:
+            from omnihinf.planning.result import plot_plan
+
+            plot_plan(planned, (Path(out) if out else Path(".")) / f"{ref.name}_plan.png")
+    if animate_run:
+        from omnihinf.studies.animate import animate as _animate
+
+        gif = _animate(res, (Path(out) if out else Path(".")) / f"{ref.name}.gif")
+        console.print(f"wrote {gif}", markup=False, highlight=False)
+    console.print(metrics_table({ref.name: m}, "omnihinf simulate"))
+    if out:
+        console.print(f"wrote {Path(out) / traj} and metrics.json")
+
+
+@main.command()
+@click.option(
+    "--waypoints",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Route CSV with header x,y[,theta] (m, m, rad).",
+)
+@click.option(
+    "--params",
+    "params_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).",
+)
+@plan_options
+@click.option(
+    "--sample-dt",
+    type=float,
+    default=0.005,
+    show_default=True,
+    help="Sample period of the output CSV, s (every waypoint is sampled too).",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Output t,x,y,theta CSV (for --path); <out>.png and <out>.plan.json beside it.",
+)
+@click.option("--no-plot", is_flag=True, help="Skip the figure.")
+@friendly_errors
+def plan(
+    waypoints,
+    params_file,
+    vmax,
+    amax,
+    wmax,
+    alphamax,
+    torque_margin,
+    heading,
+    sample_dt,
+    out,
+    no_plot,
+) -> None:
+    """Plan a time-optimal reference through a route under the motors' torque limits."""
+    from omnihinf.cli.plan import write_plan
+
+    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    pl = plan_from_options(waypoints, params, vmax, amax, wmax, alphamax, torque_margin, heading)
+    s = write_plan(pl, out, sample_dt=sample_dt, figure=not no_plot)
+    console.print(
+        f"planned {s['waypoints']} waypoints, {s['path_length']:.3f} m in "
+        f"{s['duration']:.3f} s; peak torque {s['peak_torque_ratio']:.3f} u_max; "
+        f"a limit active {100 * s['active_fraction']:.0f}% of the time",
+        markup=False,
+        highlight=False,
+    )
+    console.print(
+        f"wrote {out}" + ("" if no_plot else f" and {Path(out).with_suffix('.png')}"),
+        markup=False,
+        highlight=False,
+    )

@@ -1,0 +1,608 @@
+"""``omnihinf reproduce``, ``compare``, ``montecarlo`` and ``sweep``."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import click
+from rich.table import Table
+
+from omnihinf.cli.app import (
+    SEED_HELP,
+    _flags,
+    console,
+    engine_options,
+    fault_options,
+    faults_from_options,
+    friendly_errors,
+    main,
+    make_progress,
+    metrics_table,
+    stoppable,
+)
+from omnihinf.cli.options import (
+    check_reference_option,
+    reference_options,
+)
+from omnihinf.model.params import RobotParams
+from omnihinf.provenance import reuse_message
+
+
+@main.command()
+@click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
+@click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@click.option(
+    "--no-report",
+    is_flag=True,
+    help="Skip report.html (the interactive HTML report; needs the 'report' extra).",
+)
+@click.option(
+    "--plant",
+    type=click.Choice(["rigid", "mujoco"]),
+    default="rigid",
+    show_default=True,
+    help="Plant of every case: the rigid model, or the MuJoCo "
+    "robot (needs the 'mujoco' extra; controller and filter keep the model).",
+)
+@click.option("--fresh", is_flag=True, help="Recompute every case, even those already in --out.")
+@click.option(
+    "--jobs",
+    type=click.IntRange(1, 64),
+    default=None,
+    help="Worker processes (default min(2, CPUs)).",
+)
+@click.option(
+    "--duration",
+    type=float,
+    default=None,
+    hidden=True,
+    help="Shorten every case to this many seconds (tests).",
+)
+@fault_options
+@stoppable
+@friendly_errors
+def reproduce(
+    out,
+    seed,
+    no_plots,
+    jobs=None,
+    duration=None,
+    plant="rigid",
+    fresh=False,
+    no_report=False,
+    **fault_kw,
+) -> None:
+    """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
+    control on the six paths, six setpoint runs and the Bw robustness runs."""
+    import time as _time
+
+    from omnihinf.studies.reproduce import case_configs, write_tables
+    from omnihinf.studies.reproduce import reproduce as _reproduce
+
+    t0 = _time.perf_counter()
+    with make_progress() as prog:
+        overall = prog.add_task("reproduce (cases)", total=len(case_configs(seed)))
+
+        def cb(name, k, K):
+            prog.update(overall, completed=k, total=K, description=f"reproduce: {name}")
+
+        def started(reused, total, workers):
+            say = functools.partial(
+                prog.console.print, markup=False, highlight=False, soft_wrap=True
+            )
+            if reused:
+                say(reuse_message(reused, total, f"{out}/"))
+            if reused < total:
+                say(
+                    f"running {total - reused} cases on {workers} worker"
+                    f"{'s' if workers > 1 else ''} (plant: {plant}) ..."
+                )
+
+        summary = _reproduce(
+            out,
+            seed=seed,
+            plots=not no_plots,
+            progress=cb,
+            jobs=jobs,
+            duration=duration,
+            faults=faults_from_options(**fault_kw),
+            plant=plant,
+            fresh=fresh,
+            on_start=started,
+        )
+    console.print(
+        metrics_table(
+            {k: summary[k] for k in summary if "_bw" not in k},
+            "omnihinf reproduce (estimation-based control, H-inf KF)",
+        )
+    )
+    for check, v in write_tables(Path(out), summary).items():
+        console.print(
+            f"{'PASS' if v['pass'] else 'FAIL'}  {check}: {v['value']}",
+            markup=False,
+            highlight=False,
+        )
+    what = "tables" if no_plots else "tables and figures"
+    console.print(f"{what} in {out}/ ({_time.perf_counter() - t0:.0f} s)")
+    _report(out, no_report)
+
+
+@main.command()
+@click.option(
+    "--paths",
+    "paths",
+    default=None,
+    help="Comma-separated paths (default path1..path6; CSV files allowed).",
+)
+@click.option(
+    "--controllers",
+    "controllers",
+    default=None,
+    help="Comma-separated controllers (default all: hinf, hinf-ff, lqr, ctc, smc, "
+    "pid, nmpc-ipopt, nmpc-sqp).",
+)
+@click.option(
+    "--scenarios",
+    "scenarios",
+    default=None,
+    help="Comma-separated scenarios (default all: nominal, bw+60, mj+30, mj-30, noise, torque).",
+)
+@click.option("--out", type=click.Path(file_okay=False), default="comparison", show_default=True)
+@click.option("--dt", type=float, default=2e-3, show_default=True, help="Control period, s.")
+@click.option(
+    "--duration", type=float, default=6.0, show_default=True, help="Run length per case, s."
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help=SEED_HELP + " Also seeds the PID/SMC gain search.",
+)
+@click.option(
+    "--ipopt-scenarios",
+    default="nominal",
+    show_default=True,
+    help="Scenarios in which nmpc-ipopt runs ('all' for every one).",
+)
+@click.option(
+    "--no-report",
+    is_flag=True,
+    help="Skip report.html (the interactive HTML report; needs the 'report' extra).",
+)
+@click.option(
+    "--plant",
+    type=click.Choice(["rigid", "mujoco"]),
+    default="rigid",
+    show_default=True,
+    help="Plant of every case: the rigid model, or the MuJoCo robot (needs the 'mujoco' extra).",
+)
+@click.option(
+    "--fresh",
+    is_flag=True,
+    help="Recompute the tuning and every case, even those already in --out.",
+)
+@reference_options
+@fault_options
+@stoppable
+@friendly_errors
+def compare(
+    paths,
+    controllers,
+    scenarios,
+    out,
+    dt,
+    duration,
+    seed,
+    ipopt_scenarios,
+    plant="rigid",
+    fresh=False,
+    no_reference_check=False,
+    reference_limits=None,
+    no_report=False,
+    **fault_kw,
+) -> None:
+    """Run every controller on the same plant, paths, limits and sensors."""
+    from omnihinf.studies.compare import SCENARIOS, CompareSettings, run_compare
+
+    def split(v):
+        return [p.strip() for p in v.split(",") if p.strip()] if v else None
+
+    if dt <= 0:
+        raise click.BadParameter("must be > 0", param_hint="--dt")
+    if duration <= dt:
+        raise click.BadParameter("must be longer than --dt", param_hint="--duration")
+    ipopt = tuple(SCENARIOS) if ipopt_scenarios == "all" else tuple(split(ipopt_scenarios) or ())
+    settings = CompareSettings(
+        dt=dt,
+        duration=duration,
+        seed=seed,
+        ipopt_scenarios=ipopt,
+        faults=faults_from_options(**fault_kw),
+        plant=plant,
+    )
+    from omnihinf.sim.references import get_reference
+
+    for p in split(paths) or ():
+        check_reference_option(
+            get_reference(p), RobotParams(**settings.params), no_reference_check, reference_limits
+        )
+    with make_progress() as prog:
+        task = prog.add_task("tuning PID/SMC on the training path", total=None)
+
+        def cb(label, done, total):
+            prog.update(task, description=label, completed=done, total=total)
+
+        def started(reused, total):
+            say = functools.partial(
+                prog.console.print, markup=False, highlight=False, soft_wrap=True
+            )
+            if reused:
+                say(reuse_message(reused, total, f"{out}/"))
+            if reused < total:
+                say(f"running {total - reused} cases (plant: {plant}) ...")
+
+        rows = run_compare(
+            out,
+            split(controllers),
+            split(scenarios),
+            split(paths),
+            settings,
+            progress=cb,
+            fresh=fresh,
+            on_start=started,
+        )
+    bad = [r for r in rows if not r.get("tracks")]
+    console.print(Path(out, "comparison.md").read_text(), markup=False, highlight=False)
+    console.print(
+        f"{len(rows)} cases ({len(bad)} above 1e-2 m or failed); wrote "
+        f"{Path(out) / 'comparison.csv'}, comparison.md and fig_*.png"
+    )
+    _report(out, no_report)
+
+
+@main.command()
+@click.option(
+    "--path",
+    "path",
+    default="path3",
+    show_default=True,
+    help="Built-in path (path1..6, setpoint1..6) or a CSV file.",
+)
+@click.option(
+    "--robots",
+    type=int,
+    default=1000,
+    show_default=True,
+    help="Number of robots (parameter samples).",
+)
+@click.option(
+    "--spread",
+    type=float,
+    default=0.2,
+    show_default=True,
+    help="Uniform half-width of the M, J and friction draws, fraction of nominal.",
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seed of every draw: robot i's parameters and sensor noise come from "
+    "default_rng([seed, i]).",
+)
+@click.option(
+    "--estimator",
+    type=click.Choice(["hinf", "none"]),
+    default="hinf",
+    show_default=True,
+    help="Control on the H-inf KF estimate, or the true state.",
+)
+@click.option(
+    "--chunk",
+    type=int,
+    default=250,
+    show_default=True,
+    help="Robots per batch and per resumable chunk file.",
+)
+@click.option(
+    "--duration", type=float, default=None, help="Run length, s (default: the path's own duration)."
+)
+@click.option(
+    "--params",
+    "params_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="TOML file with the nominal robot parameters.",
+)
+@click.option("--out", type=click.Path(file_okay=False), default="montecarlo", show_default=True)
+@click.option(
+    "--no-report",
+    is_flag=True,
+    help="Skip report.html (the interactive HTML report; needs the 'report' extra).",
+)
+@click.option("--fresh", is_flag=True, help="Recompute every chunk, even those already in --out.")
+@reference_options
+@engine_options
+@stoppable
+@friendly_errors
+def montecarlo(
+    path,
+    robots,
+    spread,
+    seed,
+    estimator,
+    chunk,
+    duration,
+    params_file,
+    out,
+    fresh=False,
+    no_reference_check=False,
+    reference_limits=None,
+    no_report=False,
+    workers=None,
+    scheduler=None,
+) -> None:
+    """Monte-Carlo robustness study on the batch simulator: nominal controller and
+    filter, each plant with M, J and friction drawn within +-spread (resumable)."""
+    from omnihinf.sim.references import get_reference
+    from omnihinf.studies.montecarlo import check_inputs, monte_carlo
+
+    check_inputs(robots, spread, chunk, duration, estimator)  # before the progress bar
+    nominal = RobotParams.from_toml(params_file) if params_file else None
+    check_reference_option(
+        get_reference(path), nominal or RobotParams(), no_reference_check, reference_limits
+    )
+    with make_progress() as prog:
+        task = prog.add_task("montecarlo (robots)", total=robots)
+
+        def started(reused, total):
+            say = functools.partial(
+                prog.console.print, markup=False, highlight=False, soft_wrap=True
+            )
+            if reused:
+                say(reuse_message(reused, total, f"{out}/", unit="robots"))
+            if reused < total:
+                say(f"running {total - reused} robots in chunks of {chunk} ...")
+            clock[:] = [_time.perf_counter(), reused]
+
+        import time as _time
+
+        from omnihinf.studies.dist import dashboard_link
+
+        steps = round((duration or get_reference(path).duration) / 1e-3)
+        clock = [_time.perf_counter(), 0]
+
+        def step(k, n):
+            el = _time.perf_counter() - clock[0]
+            rate = (k - clock[1]) * steps / el if el > 0 else 0.0
+            prog.update(
+                task,
+                completed=k,
+                total=n,
+                description=f"montecarlo: {k}/{n} robots, {rate:,.0f} robot-steps/s",
+            )
+
+        def on_client(client):
+            clock[0] = _time.perf_counter()  # the rate counts from the engine's start
+            if client is not None:
+                prog.console.print(
+                    f"on Dask (dashboard {dashboard_link(client)})",
+                    markup=False,
+                    highlight=False,
+                    soft_wrap=True,
+                )
+
+        s = monte_carlo(
+            path,
+            robots,
+            spread,
+            seed,
+            out,
+            chunk,
+            duration=duration,
+            estimator=estimator,
+            nominal=nominal,
+            progress=step,
+            fresh=fresh,
+            on_start=started,
+            workers=workers,
+            scheduler=scheduler,
+            on_client=on_client,
+        )
+    pos, head = s["rmse_position_m"], s["rmse_heading_rad"]
+    console.print(
+        f"{s['robots']} robots, {s['diverged']} diverged; position RMSE "
+        f"median {pos['p50']:.3g} m, p99 {pos['p99']:.3g} m, max "
+        f"{pos['p100']:.3g} m; heading RMSE median {head['p50']:.3g} rad, "
+        f"max {head['p100']:.3g} rad",
+        markup=False,
+        highlight=False,
+    )
+    console.print(f"robots.csv and summary.json in {out}/ ({s['wall_s_last_run']:.1f} s)")
+    _report(out, no_report)
+
+
+@main.command()
+@click.option(
+    "--grid",
+    "grid",
+    multiple=True,
+    metavar="KEY=V1,V2,...",
+    help="Swept values of a key (repeat for more keys; every combination runs). "
+    "Keys: q_scale, r, rho_ratio, theta, spread, noise, delay, path, robot.",
+)
+@click.option(
+    "--lhs",
+    "lhs",
+    multiple=True,
+    metavar="KEY=LO:HI",
+    help="Latin-hypercube range of a numeric key (repeat; with --samples).",
+)
+@click.option("--samples", type=int, default=0, help="Latin-hypercube points (seeded by --seed).")
+@click.option(
+    "--paths", default=None, help="Comma-separated paths swept (built-in or CSV; default path3)."
+)
+@click.option(
+    "--robot-files",
+    default=None,
+    help="Comma-separated robot TOML files swept (nominal robots; default the built-in one).",
+)
+@click.option(
+    "--robots",
+    type=int,
+    default=100,
+    show_default=True,
+    help="Robots per point (the same robots at every point).",
+)
+@click.option(
+    "--spread",
+    type=float,
+    default=0.2,
+    show_default=True,
+    help="M, J and friction spread of the robots where not swept.",
+)
+@click.option(
+    "--chunk",
+    type=int,
+    default=25,
+    show_default=True,
+    help="Robots per chunk (per task and per dataset file).",
+)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
+@click.option(
+    "--duration",
+    type=float,
+    default=None,
+    help="Run length, s (default: each path's own duration).",
+)
+@click.option(
+    "--estimator",
+    type=click.Choice(["hinf", "none"]),
+    default="hinf",
+    show_default=True,
+    help="Control on the H-inf KF estimate, or the true state.",
+)
+@click.option("--out", type=click.Path(file_okay=False), default="sweep", show_default=True)
+@click.option("--no-plots", is_flag=True, help="Skip the figures.")
+@engine_options
+@stoppable
+@friendly_errors
+def sweep(
+    grid,
+    lhs,
+    samples,
+    paths,
+    robot_files,
+    robots,
+    spread,
+    chunk,
+    seed,
+    dt,
+    duration,
+    estimator,
+    out,
+    no_plots,
+    workers=None,
+    scheduler=None,
+) -> None:
+    """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset, with a
+    summary table, the accuracy-energy Pareto front and robustness maps (resumable)."""
+    from omnihinf.studies.dist import eta_s, probe_scheduler
+    from omnihinf.studies.sweep import check_sweep, make_points, parse_grid, parse_ranges, run_sweep
+
+    try:
+        g = parse_grid(grid, "--grid")
+        for key, text in (("path", paths), ("robot", robot_files)):
+            if text is not None:
+                if key in g:
+                    raise click.BadParameter(
+                        f"{key} is also in --grid; give it once", param_hint=f"--{key}s"
+                    )
+                g.update(
+                    parse_grid([f"{key}={text}"], "--paths" if key == "path" else "--robot-files")
+                )
+        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, {"spread": spread})
+        check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers)
+        if scheduler is not None:
+            probe_scheduler(scheduler)
+    except Exception as exc:
+        raise _flags(exc) from None
+    with make_progress() as prog:
+        task = prog.add_task("sweep (chunks)", total=None)
+        say = functools.partial(prog.console.print, markup=False, highlight=False, soft_wrap=True)
+
+        def cb(info):
+            el, sd, st = info["elapsed_s"], info["robot_steps_done"], info["robot_steps_total"]
+            rate = sd / el if el > 0 else 0.0
+            eta = eta_s(sd, st, el)
+            prog.update(
+                task,
+                completed=info["chunks_done"],
+                total=info["chunks_total"],
+                description=f"sweep: {info['chunks_done']}/{info['chunks_total']} "
+                f"chunks, {rate:,.0f} robot-steps/s, ETA "
+                f"{'-' if eta == float('inf') else f'{eta:.0f} s'}",
+            )
+
+        def on_client(client):
+            from omnihinf.studies.dist import dashboard_link
+
+            say(
+                f"{len(pts)} points x {robots} robots on "
+                + (
+                    f"Dask (dashboard {dashboard_link(client)})"
+                    if client is not None
+                    else "this process"
+                )
+            )
+
+        try:
+            summary = run_sweep(
+                pts,
+                out,
+                robots,
+                chunk,
+                seed,
+                dt,
+                duration,
+                estimator,
+                scheduler,
+                workers,
+                progress=cb,
+                on_client=on_client,
+                report=True,
+            )
+        except Exception as exc:
+            raise _flags(exc) from None
+    from omnihinf.studies.sweep_report import swept
+
+    cols = [
+        "point",
+        *swept(summary),
+        "divergence_rate",
+        "rmse_pos_median",
+        "rmse_pos_p90",
+        "energy_median",
+    ]
+    tab = Table(title=f"omnihinf sweep ({len(summary)} points)")
+    for c in cols:
+        tab.add_column(c, justify="right")
+    for _, r in summary.head(40).iterrows():
+        tab.add_row(*[f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols])
+    console.print(tab)
+    console.print(
+        f"dataset/, summary.csv, summary.md and figures in {out}/", markup=False, highlight=False
+    )
+
+
+def _report(out, no_report: bool) -> None:
+    """Write ``<out>/report.html`` unless ``--no-report``; say so (or why it was skipped)."""
+    if no_report:
+        return
+    from omnihinf.studies.report import report_or_reason
+
+    console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
