@@ -1,4 +1,4 @@
-"""The figures of ``docs/core.md`` from the stored runs in ``benchmarks/results/``.
+"""The figures of ``docs/core.md`` from the stored runs in ``benchmarks/runs/``.
 
 ``python benchmarks/core_docs.py`` rewrites the section between the ``core-figures``
 markers; ``python benchmarks/core_docs.py --check`` exits 1 when the page differs from
@@ -6,9 +6,9 @@ what the stored results give (``tests/test_core_docs.py`` runs the same check).
 
 Stored runs (each written by the command in its ``"command"`` key):
 
-- ``bench.json``: ``omnihinf bench --json``, this release;
-- ``bench_numba.json``: the previous release's ``omnihinf bench --json`` (numba kernels),
-  run at the same time as ``bench.json``, one per core;
+- ``bench.json``: ``omnihinf bench --json``, this release, both cores;
+- ``bench_side.json`` and ``bench_numba.json``: this release and the previous one (numba
+  kernels) run at the same time, each pinned to one core;
 - ``embedded.json``: ``python benchmarks/embedded.py --json``;
 - ``soak.json``: ``python benchmarks/soak.py``;
 - ``cold_start.json``: ``python benchmarks/cold_start.py``.
@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
+RESULTS = ROOT / "benchmarks" / "runs"
 DOC = ROOT / "docs" / "core.md"
 BEGIN, END = "<!-- core-figures:begin -->", "<!-- core-figures:end -->"
 
@@ -37,11 +37,12 @@ def _f(v, fmt: str = ".2f") -> str:
 
 def render() -> str:
     """The Markdown of the figures section."""
-    b, old = _load("bench.json"), _load("bench_numba.json")
+    b, old, side = _load("bench.json"), _load("bench_numba.json"), _load("bench_side.json")
     emb, soak, cold = _load("embedded.json"), _load("soak.json"), _load("cold_start.json")
     out = []
     if b:
         cs = b["controller_step_in_loop_us"] or {}
+        core = b["details"].get("core_step", {})
         fc = b.get("filter_in_c_us") or {}
         rows = [
             (
@@ -50,10 +51,21 @@ def render() -> str:
                 "median <= 2, p99 <= 1.5x, max <= 5x median",
             ),
             (
-                "p99 / median, max / median",
+                "p99 / median, max / median (that run)",
                 f"{_f(b.get('controller_step_in_loop_p99_over_median'))}, "
                 f"{_f(b.get('controller_step_in_loop_max_over_median'))}",
                 "<= 1.5, <= 5",
+            ),
+            (
+                "steps above 5x the median in that run",
+                f"{core.get('steps_over_5x_median')} of {core.get('steps')}",
+                "",
+            ),
+            (
+                f"max over the steps of each step's fastest of {core.get('repeats')} "
+                "repetitions / median",
+                _f(b.get("controller_step_in_loop_max_of_step_min_over_median")),
+                "<= 5",
             ),
             (
                 "controller step called from Python: median / p99 (us)",
@@ -170,11 +182,13 @@ def render() -> str:
             f"{_f(cold['first_reproduce_s'], '.1f')} s (target <= 20 s); the install "
             f"itself {_f(cold['install_s'], '.0f')} s.",
         ]
-    if b and old:
+    if side and old:
+        b = side
         out += [
             "",
             "Side by side with the previous release (numba kernels), both installed "
-            "and run at the same time, one per core:",
+            "and run at the same time, each pinned to one core (the batch rows are one "
+            "core each):",
             "",
             "| measure | numba (previous) | C core (this) |",
             "|---|---|---|",
@@ -241,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     new = page(text, render())
     if "--check" in argv:
         if new != text:
-            print("docs/core.md differs from benchmarks/results/ (run benchmarks/core_docs.py)")
+            print("docs/core.md differs from benchmarks/runs/ (run benchmarks/core_docs.py)")
             return 1
         return 0
     DOC.write_text(new)
