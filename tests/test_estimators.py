@@ -5,13 +5,12 @@ import pytest
 from scipy.linalg import expm, solve_discrete_are
 
 from omnihinf import ConfigError, FilterError, RunConfig, run
+from omnihinf.estimation.discretise import LinearModel, expm_small
 from omnihinf.estimation.filters import (
     ExtendedKalmanFilter,
     HInfKalmanFilter,
-    LinearModel,
     default_filter_tuning,
     discretise,
-    expm_small,
     make_estimator,
     steady_state_prior,
 )

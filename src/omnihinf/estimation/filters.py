@@ -76,146 +76,28 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from omnihinf import core as _c
 from omnihinf._validation import as_array, as_positive, check_psd
 from omnihinf.errors import ConfigError, FilterError
+from omnihinf.estimation.core_path import CorePath
+from omnihinf.estimation.discretise import _jacobians, discretise
+from omnihinf.estimation.tuning import (
+    DEFAULT_NOISE,
+    default_filter_tuning,
+    steady_state_prior,
+)
 from omnihinf.model.angles import wrap
 from omnihinf.model.equations import OmniModel
-from omnihinf.model.linearisation import linearise
 from omnihinf.model.params import RobotParams
 from omnihinf.sim.plants import integrate
 from omnihinf.sim.sensors import C as C_MEAS
 
 _F64 = np.dtype(np.float64)
-#: Default measurement noise (position std in m, heading std in rad); see README.
-DEFAULT_NOISE = (2e-3, 2e-3)
-#: Default white-acceleration densities of the filters' process noise, as fractions
-#: of the robot's peak linear / angular acceleration (see :func:`default_filter_tuning`).
-DEFAULT_ACCEL_FRACTION = 0.02
 #: ``on_infeasible="reduce"`` keeps ``theta <= REDUCE_MARGIN * theta_max`` at each step.
 REDUCE_MARGIN = 0.1
 #: Default theta of the H-infinity filter (dimensionless with the default ``W="auto"``).
 DEFAULT_THETA = 0.002
-
-_TAYLOR_ORDER = 12
-
-
-def expm_small(M: np.ndarray) -> np.ndarray:
-    """Matrix exponential by scaling and squaring of a degree-12 Taylor series.
-
-    After scaling ``M / 2^s`` to 1-norm <= 0.5 the truncation error is below
-    ``0.5^13 / 13! ~ 2e-14`` (relative); the series stops early once a term is below
-    1e-18 (at ``dt = 1 ms`` the 7x7 ZOH matrix has norm ~1e-3, so 5 terms suffice).
-    The compiled core runs the same algorithm (``oh_filter_predict``).
-    """
-    n = M.shape[0]
-    norm = 0.0
-    for j in range(n):
-        col = 0.0
-        for i in range(n):
-            col += abs(M[i, j])
-        norm = max(norm, col)
-    s = 0
-    while norm > 0.5:
-        norm *= 0.5
-        s += 1
-    X = M / (2.0**s)
-    E = np.eye(n)
-    term = np.eye(n)
-    for k in range(1, _TAYLOR_ORDER + 1):
-        term = term @ X / k
-        E = E + term
-        if np.max(np.abs(term)) < 1e-18:
-            break
-    for _ in range(s):
-        E = E @ E
-    return E
-
-
-def discretise(
-    A: np.ndarray, c: np.ndarray, dt: float, method: str = "zoh"
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(F, delta)`` of ``xdot = c + A (x - x*)`` over ``dt`` with the input held.
-
-    ``F = e^{A dt}``, ``delta = int_0^dt e^{A s} ds c`` (``"zoh"``) or ``F = I + A dt``,
-    ``delta = c dt`` (``"euler"``). ``c`` has the units of ``xdot``; ``delta`` of ``x``.
-    """
-    n = A.shape[0]
-    if method == "zoh":
-        Maug = np.zeros((n + 1, n + 1))
-        Maug[:n, :n] = A * dt
-        Maug[:n, n] = c * dt
-        E = expm_small(Maug)
-        return E[:n, :n], E[:n, n]
-    if method == "euler":
-        return np.eye(n) + A * dt, c * dt
-    raise ConfigError(f"discretisation: unknown method {method!r}; use 'zoh' or 'euler'")
-
-
-@dataclass(frozen=True)
-class LinearModel:
-    """A linear model ``xdot = A x + B u`` usable by the filters (tests, users).
-
-    Parameters
-    ----------
-    A : (n, n) array
-    B : (n, m) array
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-
-    def dynamics(self, x, u):
-        """``A x + B u``."""
-        return self.A @ np.asarray(x, float) + self.B @ np.asarray(u, float)
-
-    def linearise(self, x, u):
-        """``(A, B)``, independent of the operating point."""
-        return self.A, self.B
-
-
-def _jacobians(model, x, u):
-    if hasattr(model, "linearise"):
-        return model.linearise(x, u)
-    return linearise(model, x, u)
-
-
-def default_filter_tuning(
-    params: RobotParams,
-    dt: float,
-    noise=DEFAULT_NOISE,
-    accel_fraction: float = DEFAULT_ACCEL_FRACTION,
-    min_std: float = 1e-4,
-) -> tuple[np.ndarray, np.ndarray]:
-    r"""Default ``(Q, R)`` of the filters for a robot, period and sensor noise.
-
-    ``R = diag(sp^2, sp^2, sh^2)`` with the sensor's standard deviations ``(sp, sh)``
-    (each at least ``min_std``, so that ``R`` is invertible for a noiseless sensor).
-
-    ``Q`` models an unknown acceleration held over each period (piecewise-constant
-    white acceleration) with standard deviation ``sa = accel_fraction * a_max`` on x and
-    y (``a_max = 2 I u_max / (r M)``, m/s^2, two wheels pushing) and ``sw =
-    accel_fraction * alpha_max`` on the heading (``alpha_max = 4 d I u_max / (r J)``,
-    rad/s^2); per axis
-
-    .. math:: Q_{axis} = \sigma^2 \begin{bmatrix} dt^4/4 & dt^3/2 \\ dt^3/2 & dt^2
-              \end{bmatrix}.
-    """
-    dt = as_positive(dt, "dt")
-    sp, sh = (max(float(v), min_std) for v in noise)
-    a_max = 2.0 * params.I * params.u_max / (params.r * params.M)
-    al_max = 4.0 * params.d * params.I * params.u_max / (params.r * params.J)
-    Q = np.zeros((6, 6))
-    for i, sig in (
-        (0, accel_fraction * a_max),
-        (2, accel_fraction * a_max),
-        (4, accel_fraction * al_max),
-    ):
-        Q[i : i + 2, i : i + 2] = sig**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-    R = np.diag([sp**2, sp**2, sh**2])
-    return Q, R
 
 
 @dataclass
@@ -489,7 +371,7 @@ class ExtendedKalmanFilter(_KalmanBase):
         self.y = nu
 
 
-class HInfKalmanFilter(_KalmanBase):
+class HInfKalmanFilter(CorePath, _KalmanBase):
     r"""The paper's H-infinity Kalman filter, eqs. (64)-(65).
 
     Parameters
@@ -612,236 +494,12 @@ class HInfKalmanFilter(_KalmanBase):
         )
         self.y = nu
 
-    # ------------------------------------------------------------ C path
-    # update()/predict() in the compiled core (oh_filter_update / oh_filter_predict) when
-    # _lean() holds; the code above stays the reference they are tested equal to, and
-    # runs every other configuration. On the C path the public state (x, P, x_prior,
-    # P_prior, x_post, P_post, K, y, F, theta_used, theta_max) lives in the core's
-    # struct: reading an attribute copies it out, assigning x or P writes it in.
-    _where = "py"  # where the state lives: "py" (__dict__) or "c" (the core's struct)
-    _fb = None
-    _lean_key = None
-    _lean_ok = False
-    _theta_stale = False
-    _theta_max_c = np.inf
-
-    def _lean(self) -> bool:
-        """Whether the core implements this filter's options (C backend, an
-        OmniModel, the default ``C`` with the heading wrapped, ``on_infeasible="reduce"``);
-        (re)writes the core's configuration when any of them changed."""
-        key = (
-            self._cfg_version,
-            self.on_infeasible,
-            self.wrap_index,
-            self.backend,
-            self.discretisation,
-            self.prediction,
-            self.substeps,
-            id(self.C),
-            id(self.model),
-        )
-        if key != self._lean_key:
-            self._lean_key = key
-            ok = (
-                self.backend == "c"
-                and self.on_infeasible == "reduce"
-                and self.wrap_index == 2
-                and isinstance(self.model, OmniModel)
-                and self.C.shape == (3, 6)
-                and bool(np.array_equal(self.C, C_MEAS))
-            )
-            if ok:
-                if self._fb is None:
-                    self._fb = _c.FilterBuffer()
-                self._fb.configure(
-                    self.model,
-                    self.Q,
-                    self.W,
-                    self.CtRiC,
-                    self.R_inv,
-                    float(self.theta),
-                    self.dt,
-                    self.discretisation == "zoh",
-                    self.prediction == "extended",
-                    self.substeps,
-                )
-            self._move("c" if ok else "py")
-            self._lean_ok = ok
-        return self._lean_ok
-
-    def _move(self, where: str) -> None:
-        """Move the public state between ``__dict__`` and the core's struct."""
-        if where == self._where:
-            return
-        if where == "c":
-            d = self.__dict__
-            for name in _C_STATE:
-                if "_s_" + name in d:
-                    self._c_set(name, d["_s_" + name])
-            self._where = "c"
-        else:
-            vals = {name: self._c_get(name) for name in _C_STATE}
-            self._where = "py"
-            self.__dict__["_s_theta_max"] = self.theta_max
-            for name, val in vals.items():
-                self.__dict__["_s_" + name] = val
-
-    def _c_get(self, name: str):
-        if name == "theta_used":
-            return float(self._fb.theta_used[0])
-        return self._fb.v[_C_FIELD.get(name, name)].copy()
-
-    def _c_set(self, name: str, value) -> None:
-        if name == "theta_used":
-            self._fb.theta_used[0] = value
-        else:
-            self._fb.v[_C_FIELD.get(name, name)][:] = value
-
-    @property
-    def theta_max(self) -> float:
-        """Last update's ``theta_max`` (on the C path computed on first read)."""
-        if self._where == "c":
-            if self._theta_stale:
-                b = _c._core.filter_theta_bound(self._fb.buf, self._fb.v["P_upd"].copy())
-                self._theta_max_c = np.inf if b >= 1e299 else (b if b > 0 else np.nan)
-                self._theta_stale = False
-            return self._theta_max_c
-        return self.__dict__.get("_s_theta_max", np.inf)
-
-    @theta_max.setter
-    def theta_max(self, value: float) -> None:
-        if self._where == "c":
-            self._theta_max_c = value
-            self._theta_stale = False
-        else:
-            self.__dict__["_s_theta_max"] = value
-
-    def update(self, y) -> np.ndarray:
-        if not self._lean():
-            return super().update(y)
-        z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
-        st = _c._core.filter_update(self._fb.buf, _NAN3 if z is None else np.ascontiguousarray(z))
-        if st == _c.ERR_NONFINITE:
-            self.stats.skipped_updates += 1
-        elif st < 0:
-            raise FilterError(
-                f"filter update failed: {_c.STATUS.get(st, st)} at update "
-                f"{self.stats.updates}; check Q, R and P0"
-            )
-        else:
-            self.stats.updates += 1
-            if st == _c.WARN_THETA:
-                self.stats.theta_reductions += 1
-            self._theta_stale = self.theta > 0
-        return self._fb.v["x_post"].copy()
-
-    def predict(self, u) -> np.ndarray:
-        if not self._lean():
-            return super().predict(u)
-        if not (type(u) is np.ndarray and u.dtype is _F64 and u.flags.c_contiguous):
-            u = np.ascontiguousarray(u, dtype=float)
-        if u.shape != (4,):
-            raise ConfigError(f"u: expected shape (4,), got {u.shape}")
-        if _c._core.filter_predict(self._fb.buf, u) != 0:
-            raise ConfigError("u: not finite; pass finite torques")
-        self.stats.predicts += 1
-        return self._fb.v["x"].copy()
-
-    def reset(self, x0) -> None:
-        super().reset(x0)
-        if self._where == "c":
-            self._theta_stale = False
-            self._theta_max_c = np.inf
-
-    def core_filter(self):
-        """The core's filter struct (:class:`omnihinf.core.FilterBuffer`) when the C path
-        runs this filter, else ``None`` (the capability the compiled loop uses)."""
-        return self._fb if self._lean() else None
-
-
-#: Public state kept in the core's struct on the C path (``y`` is its ``nu``).
-_C_STATE = ("x", "P", "x_prior", "P_prior", "x_post", "P_post", "K", "y", "F", "theta_used")
-_C_FIELD = {"y": "nu"}
-_NAN3 = np.full(3, np.nan)
-
-
-def _state_property(name: str) -> property:
-    """A public filter attribute that lives in the core's struct on the C path."""
-    key = "_s_" + name
-
-    def fget(self):
-        if self._where == "c":
-            return self._c_get(name)
-        try:
-            return self.__dict__[key]
-        except KeyError:
-            raise AttributeError(name) from None
-
-    def fset(self, value) -> None:
-        if self._where == "c":
-            self._c_set(name, value)
-        else:
-            self.__dict__[key] = value
-
-    return property(fget, fset, doc=f"``{name}`` (see the class docstring).")
-
-
-for _name in _C_STATE:
-    setattr(HInfKalmanFilter, _name, _state_property(_name))
-del _name
-
 
 def _frozen(a) -> np.ndarray:
     """A read-only float copy (configuration matrices are changed by assignment)."""
     out = np.array(a, dtype=float)
     out.flags.writeable = False
     return out
-
-
-def steady_state_prior(filt: _KalmanBase, x=None) -> np.ndarray:
-    """Steady-state prior covariance ``P^-_ss`` of the Kalman filter at rest.
-
-    ``P^-_ss`` solves the filter DARE ``P = F P F^T - F P C^T (C P C^T + R)^{-1} C P F^T
-    + Q`` (``scipy.linalg.solve_discrete_are``; a fixed-point iteration if that fails)
-    with ``F`` the discrete model at ``x`` (default the origin) and zero input. It is
-    the filters' default ``P0`` (the robot starts at rest on a known pose, so the
-    filter starts converged rather than from a diffuse covariance).
-    """
-    x = np.zeros(filt.n) if x is None else as_array(x, "x", (filt.n,))
-    B = getattr(filt.model, "B", None)
-    u0 = np.zeros(4 if B is None else np.shape(B)[1])
-    A, _ = _jacobians(filt.model, x, u0)
-    F, _ = discretise(np.asarray(A, float), np.zeros(filt.n), filt.dt, filt.discretisation)
-    C, R, Q = filt.C, filt.R, filt.Q
-    try:
-        P = solve_discrete_are(F.T, C.T, Q, R)
-        if not np.all(np.isfinite(P)) or np.linalg.eigvalsh(0.5 * (P + P.T)).min() <= 0:
-            raise np.linalg.LinAlgError("DARE solution not positive definite")
-    except (np.linalg.LinAlgError, ValueError):
-        P = filt.diffuse_P0()
-        for _ in range(20000):
-            PCt = P @ C.T
-            K = np.linalg.solve(C @ PCt + R, PCt.T).T
-            Pn = F @ ((np.eye(filt.n) - K @ C) @ P) @ F.T + Q
-            Pn = 0.5 * (Pn + Pn.T)
-            done = np.allclose(Pn, P, rtol=1e-10, atol=0)
-            P = Pn
-            if done:
-                break
-    return 0.5 * (P + P.T)
-
-
-def steady_state_weight(filt: _KalmanBase, x=None) -> np.ndarray:
-    """Posterior information ``inv(P^-_ss) + C^T inv(R) C`` of the Kalman filter at rest
-    (:func:`steady_state_prior`).
-
-    The default ``W`` of :class:`HInfKalmanFilter`; it makes ``theta`` dimensionless:
-    ``theta W`` removes the fraction ``theta`` of the typical information of every
-    state.
-    """
-    P = steady_state_prior(filt, x)
-    Mi = np.linalg.inv(P) + filt.C.T @ np.linalg.inv(filt.R) @ filt.C
-    return 0.5 * (Mi + Mi.T)
 
 
 def theta_bound(filt: HInfKalmanFilter, P_prior=None) -> float:

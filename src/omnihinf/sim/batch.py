@@ -321,7 +321,7 @@ def simulate_batch(
         the core) fed by a :class:`~omnihinf.sim.sensors.Sensor`.
     noise : (2,) or (N, 2), optional
         Sensor ``(position std m, heading std rad)`` (default
-        :data:`omnihinf.estimation.filters.DEFAULT_NOISE`).
+        :data:`omnihinf.estimation.tuning.DEFAULT_NOISE`).
     sensor_seeds : int or (N,) ints, optional
         Sensor generator seeds (default ``1000 + n``).
     theta : float, optional

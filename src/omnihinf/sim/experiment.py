@@ -52,7 +52,7 @@ class RunConfig:
         State estimator the controller acts on (``"none"``: the true state).
     noise : (float, float) or None
         Measurement noise ``(position std m, heading std rad)`` of the seeded sensor
-        (``None``: :data:`omnihinf.estimation.filters.DEFAULT_NOISE` when an estimator is on).
+        (``None``: :data:`omnihinf.estimation.tuning.DEFAULT_NOISE` when an estimator is on).
     theta : float or None
         H-infinity filter ``theta`` (``None``: :data:`omnihinf.estimation.filters.DEFAULT_THETA`).
     filter_prediction : {"linear", "extended"}
@@ -143,7 +143,7 @@ def build_estimator(cfg: RunConfig):
     """``(sensor, estimator)`` of a configuration (``(None, None)`` without estimator).
 
     The filter uses the controller's nominal model and parameters and the default
-    tuning of :func:`omnihinf.estimation.filters.default_filter_tuning` for the sensor's noise;
+    tuning of :func:`omnihinf.estimation.tuning.default_filter_tuning` for the sensor's noise;
     the sensor's seed is derived from ``cfg.seed`` (its own stream).
     """
     if cfg.estimator == "none":

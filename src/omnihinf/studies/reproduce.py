@@ -2,7 +2,7 @@
 
 Every case is a closed loop with **estimation-based control**: the controller acts on
 the H-infinity Kalman filter's estimate built from noisy measurements of x, y and
-heading (:data:`omnihinf.estimation.filters.DEFAULT_NOISE`), as in the paper.
+heading (:data:`omnihinf.estimation.tuning.DEFAULT_NOISE`), as in the paper.
 
 Cases
 -----
@@ -44,13 +44,13 @@ import numpy as np
 
 from omnihinf.errors import ConfigError
 from omnihinf.estimation.filters import (
-    DEFAULT_ACCEL_FRACTION,
     DEFAULT_NOISE,
     DEFAULT_THETA,
     REDUCE_MARGIN,
     ExtendedKalmanFilter,
     default_filter_tuning,
 )
+from omnihinf.estimation.tuning import DEFAULT_ACCEL_FRACTION
 from omnihinf.io import atomic_write_json, atomic_write_text
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import RobotParams
