@@ -282,7 +282,7 @@ class HInfController:
     def core_buffer(self):
         """The core's controller struct (:class:`omnihinf.core.CtrlBuffer`) when the whole
         step runs in C (C backend, no feed-forward), else ``None``: the capability the
-        compiled loop (:func:`omnihinf.sim.batch.compiled_loop`) uses."""
+        compiled loop (:func:`omnihinf.sim.loop.compiled_loop`) uses."""
         return self._cb if (self._cb is not None and not self.feedforward) else None
 
     def _check(self, st: int, x_hat) -> None:

@@ -42,7 +42,7 @@ class SimResult:
     t : (K,) s.  x, x_ref, dx_ref, x_hat : (K, 6).  u, u_cmd : (K, 4) N m (applied,
     commanded).  y : (K, 3) measurements or NaN.  step_time : (K,) s, wall time of each
     ``controller.step`` call (compiled loop: the monotonic clock read in C around the
-    core's step, see :func:`omnihinf.sim.batch.compiled_loop`).  x_final : (6,) state at
+    core's step, see :func:`omnihinf.sim.loop.compiled_loop`).  x_final : (6,) state at
     ``t_K``.
     """
 
@@ -127,7 +127,7 @@ def simulate(
         Faults injected during the run (:mod:`omnihinf.sim.faults`); their counts go to
         ``info["faults"]``.
     loop : {"auto", "python", "compiled"}
-        ``"auto"``: the compiled whole-loop kernel (:func:`omnihinf.sim.batch.compiled_loop`)
+        ``"auto"``: the compiled whole-loop kernel (:func:`omnihinf.sim.loop.compiled_loop`)
         when the set-up allows it (analytic RK4 plant and H-infinity controller on the
         C backends, no feedforward, no faults, no estimator or the H-infinity KF on its
         C path), else this Python loop; ``"compiled"`` requires the core.
@@ -172,7 +172,7 @@ def simulate(
     if loop not in ("auto", "python", "compiled"):
         raise ConfigError(f"loop: unknown {loop!r}; use 'auto', 'python' or 'compiled'")
     if loop != "python" and fr is None:
-        from omnihinf.sim.batch import compiled_loop
+        from omnihinf.sim.loop import compiled_loop
 
         fast = compiled_loop(
             reference,
@@ -194,7 +194,7 @@ def simulate(
     if fast is None and loop == "compiled":
         raise ConfigError(
             "loop: 'compiled' needs the analytic plant and H-infinity "
-            "controller on the C core (see omnihinf.sim.batch.compiled_loop)"
+            "controller on the C core (see omnihinf.sim.loop.compiled_loop)"
         )
     for k in range(K if fast is None else 0):
         X[k] = x
