@@ -19,7 +19,7 @@ def test_forms_differ_exactly_by_rotating_frame_terms():
 
 
 def test_errata_corrected_coefficients():
-    """The corrected eq. (23)/(25)/(27) coefficients of ERRATA.md, term by term."""
+    """The corrected eq. (23)/(25)/(27) coefficients of docs/errata.md, term by term."""
     p = RobotParams(Cv=0, Cvn=0, Cw=0)
     m = OmniModel(p)
     th = 0.7

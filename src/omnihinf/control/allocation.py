@@ -11,7 +11,7 @@ torque (N m), the motor torques ``u`` (N m) produce
     E = \begin{bmatrix} 0 & -1 & 0 & 1 \\ 1 & 0 & -1 & 0 \end{bmatrix}
 
 (``F_v = (I/r)(u_4 - u_2)``, ``F_vn = (I/r)(u_1 - u_3)``, ``T_z = d (I/r) sum u_i``,
-ERRATA.md; ``R(theta)`` rotates body to inertial). The rows of ``E`` and ``1'`` are
+docs/errata.md; ``R(theta)`` rotates body to inertial). The rows of ``E`` and ``1'`` are
 mutually orthogonal and ``R`` is orthogonal, so ``W W' = (I/r)^2 diag(2, 2, 4 d^2)`` and
 the Moore-Penrose pseudo-inverse is available in closed form:
 

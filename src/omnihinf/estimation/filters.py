@@ -17,7 +17,7 @@ Measurement update, with the heading component of the innovation wrapped to (-pi
     \hat x(k) = \hat x^-(k) + K(k)\,\mathrm{wrap}(y(k) - C \hat x^-(k)), \qquad
     P(k) = P^-(k) D(k) = (P^-(k)^{-1} - \theta W + C^T R^{-1} C)^{-1}.
 
-Time update, propagating the *estimate* (ERRATA.md; the print shows ``x(k)``):
+Time update, propagating the *estimate* (docs/errata.md; the print shows ``x(k)``):
 
 .. math::
     \hat x^-(k+1) = \Phi(\hat x(k), u(k)), \qquad

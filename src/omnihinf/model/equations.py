@@ -7,7 +7,7 @@ the body-frame velocities are
 .. math::
     v = c x_2 + s x_4, \qquad v_n = -s x_2 + c x_4 .
 
-Body-frame forces (wheel traction ``f_i = (I/r) u_i``, ERRATA.md):
+Body-frame forces (wheel traction ``f_i = (I/r) u_i``, docs/errata.md):
 
 .. math::
     F_v = \tfrac{I}{r}(u_4 - u_2) - B_v v - C_v\,\sigma(v), \quad
@@ -21,7 +21,7 @@ and the yaw torque ``T = d I/r (u1+u2+u3+u4) - Bw x6 - Cw sigma(x6)``.
 ``form="paper"`` (the paper's eqs. (6), (11), (16)): Newton's law on the body-frame
 components without the rotating-frame terms, which adds ``-x4*x6`` to ``xddot`` and
 ``+x2*x6`` to ``yddot``; nothing else differs (the printed sign errors of eqs. (23),
-(25), (27) are corrected, see ERRATA.md).
+(25), (27) are corrected, see docs/errata.md).
 
 ``sigma`` is ``sign`` (``friction="sign"``, the plant default) or the smooth
 ``tanh(v / eps)`` (``friction="tanh"``), used by default for the linearisation.

@@ -2,7 +2,7 @@
 
 The symbols are the paper's (Section 2). Wheels 2 and 4 push along the body's
 longitudinal axis, wheels 1 and 3 along its lateral axis, and all four turn it
-(``../shared/paper/ERRATA.md``).
+(``docs/errata.md``).
 
 Default values
 --------------
