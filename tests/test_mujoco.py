@@ -16,7 +16,7 @@ def plant():
 
 
 def test_model_builds_with_effective_inertias(plant):
-    from omnihinf.mujoco.plant import _effective_inertias
+    from omnihinf.mujoco.mjcf import _effective_inertias
 
     m = plant.model
     assert m.nu == 4 and m.nbody == 1 + 1 + 4 * (2 + plant.opts.n_rollers)

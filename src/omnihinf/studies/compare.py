@@ -61,14 +61,11 @@ Fair tuning procedure (:func:`tune_baselines`)
 
 from __future__ import annotations
 
-import csv
-import hashlib
-import io
 import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -76,140 +73,58 @@ import numpy as np
 from omnihinf.control import CONTROLLERS
 from omnihinf.control.tuning import target_bandwidth
 from omnihinf.errors import ConfigError, OmniHinfError
-from omnihinf.io import atomic_savefig, atomic_write_json, atomic_write_text
+from omnihinf.io import atomic_write_json
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import RobotParams
-from omnihinf.provenance import code_stamp
 from omnihinf.sim.metrics import compute_metrics
 from omnihinf.sim.plants import AnalyticPlant
-from omnihinf.sim.references import PATHS, Harmonic, PhasePath, Reference, get_reference
-
-#: Position RMSE a controller must reach in the nominal scenario, m.
-TRACK_TOL = 1e-2
-#: Actuator limit of the ``torque`` scenario, N m.
-TORQUE_LIMIT = 0.0075
-#: Measurement noise of the ``noise`` scenario: position std (m), heading std (rad).
-NOISE = (2e-3, 2e-3)
-DEFAULT_DT = 2e-3
-DEFAULT_DURATION = 6.0
-DEFAULT_PATHS = tuple(PATHS)
-#: Scenarios in which ``nmpc-ipopt`` runs by default (time budget, module docstring).
-IPOPT_SCENARIOS = ("nominal",)
-
-#: Training path of the gain search: not one of path1..path6.
-TRAIN_PATH = PhasePath(
-    "train",
-    Harmonic(0.0, 0.0, ((0.8, 1.0, 0.0), (0.15, 3.0, 0.4))),
-    Harmonic(0.0, 0.0, ((0.6, 2.0, 0.3),)),
-    Harmonic(0.0, 0.3, ((0.4, 1.3, 0.0),)),
-    omega0=0.5,
-    description="training path: two-harmonic loop with heading sway and drift",
+from omnihinf.sim.references import Reference, get_reference
+from omnihinf.studies.compare_catalogue import (
+    DEFAULT_DT,
+    DEFAULT_DURATION,
+    DEFAULT_PATHS,
+    IPOPT_SCENARIOS,
+    NOISE,
+    SCENARIOS,
+    TORQUE_LIMIT,
+    TRACK_TOL,
+    TRAIN_PATH,
+    CompareSettings,
+    Scenario,
+)
+from omnihinf.studies.compare_tables import (
+    CSV_COLUMNS,
+    bar_charts,
+    comparison_csv,
+    comparison_markdown,
+    write_outputs,
 )
 
-CSV_COLUMNS = (
-    "controller",
-    "scenario",
-    "path",
-    "status",
-    "tracks",
-    "rmse_pos",
-    "rmse_heading",
-    "max_pos_error",
-    "energy",
-    "peak_torque",
-    "saturation_time",
-    "step_us_first",
-    "step_us_median",
-    "step_us_p95",
-    "step_us_max",
-    "note",
-)
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One experimental condition.
-
-    Attributes
-    ----------
-    name, description : str
-    plant_scale : tuple of (field, factor)
-        Multipliers of the plant's parameters (the controllers keep the nominal ones).
-    noise : bool
-        Noisy measurements and the H-infinity Kalman filter in the loop.
-    torque_limit : float or None
-        Actuator limit, N m (``None``: the robot's ``u_max``).
-    """
-
-    name: str
-    description: str
-    plant_scale: tuple[tuple[str, float], ...] = ()
-    noise: bool = False
-    torque_limit: float | None = None
-
-
-SCENARIOS: dict[str, Scenario] = {
-    s.name: s
-    for s in (
-        Scenario("nominal", "plant = model, limit u_max, state feedback"),
-        Scenario("bw+60", "plant Bw x 1.6", (("Bw", 1.6),)),
-        Scenario("mj+30", "plant M, J x 1.3", (("M", 1.3), ("J", 1.3))),
-        Scenario("mj-30", "plant M, J x 0.7", (("M", 0.7), ("J", 0.7))),
-        Scenario("noise", "2 mm / 2 mrad noise, H-inf KF in the loop", noise=True),
-        Scenario("torque", f"actuator limit {TORQUE_LIMIT} N m", torque_limit=TORQUE_LIMIT),
-    )
-}
-
-
-# --------------------------------------------------------------------------- plant
-# --------------------------------------------------------------------------- settings
-@dataclass(frozen=True)
-class CompareSettings:
-    """Everything that defines a comparison run (hashed into every case file).
-
-    Attributes
-    ----------
-    dt : float
-        Control period, s (all controllers).
-    duration : float
-        Run length per case, s.
-    seed : int
-        Seed of the sensor noise and of the gain search.
-    n_search : int
-        Random draws per searched controller (PID, SMC).
-    ipopt_scenarios : tuple of str
-        Scenarios in which ``nmpc-ipopt`` runs.
-    faults : omnihinf.sim.faults.FaultConfig or None
-        Faults injected in every case (``None``: none; then left out of the key, so
-        case files written before faults existed stay valid).
-    plant : {"rigid", "mujoco"}
-        The plant of every case: :class:`~omnihinf.sim.plants.AnalyticPlant` (the rigid
-        model) or the MuJoCo
-        robot of :mod:`omnihinf.mujoco.plant` (extra ``mujoco``).
-    """
-
-    dt: float = DEFAULT_DT
-    duration: float = DEFAULT_DURATION
-    seed: int = 0
-    n_search: int = 12
-    ipopt_scenarios: tuple[str, ...] = IPOPT_SCENARIOS
-    params: dict = field(default_factory=lambda: RobotParams().as_dict())
-    faults: object = None
-    plant: str = "rigid"
-
-    def key(self) -> str:
-        """Short hash of what determines a case's result; a case file with another key is
-        recomputed (``ipopt_scenarios`` only selects cases, so it is left out: a rerun
-        with more IPOPT scenarios runs only the missing cases). The package version and
-        code hash (:func:`omnihinf.provenance.code_stamp`) are part of the key."""
-        d = asdict(self)
-        d.pop("ipopt_scenarios")
-        d["code"] = code_stamp()
-        faults = d.pop("faults")
-        if faults is not None:
-            d["faults"] = self.faults.as_dict()
-        blob = json.dumps(d, sort_keys=True)
-        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+__all__ = [
+    "CSV_COLUMNS",
+    "DEFAULT_DT",
+    "DEFAULT_DURATION",
+    "DEFAULT_PATHS",
+    "IPOPT_SCENARIOS",
+    "NOISE",
+    "SCENARIOS",
+    "TORQUE_LIMIT",
+    "TRACK_TOL",
+    "TRAIN_PATH",
+    "CompareSettings",
+    "Scenario",
+    "bar_charts",
+    "case_list",
+    "case_metrics",
+    "comparison_csv",
+    "comparison_markdown",
+    "controller_options",
+    "run_compare",
+    "search_space",
+    "simulate_case",
+    "tune_baselines",
+    "write_outputs",
+]
 
 
 # --------------------------------------------------------------------------- one case
@@ -527,218 +442,3 @@ def run_compare(
             progress(f"{c} {sc} {p}", i + 1, total)
     write_outputs(out, rows, settings, tuned)
     return rows
-
-
-# --------------------------------------------------------------------------- outputs
-def _fmt(v, spec=".2e") -> str:
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
-        return "-"
-    return format(v, spec)
-
-
-def comparison_csv(rows: list[dict]) -> str:
-    """``comparison.csv`` text (columns :data:`CSV_COLUMNS`)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(
-        buf, fieldnames=list(CSV_COLUMNS), extrasaction="ignore", lineterminator="\n"
-    )
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_COLUMNS})
-    return buf.getvalue()
-
-
-def _by(rows, **match):
-    return [r for r in rows if all(r.get(k) == v for k, v in match.items())]
-
-
-def comparison_markdown(
-    rows: list[dict], settings: CompareSettings, tuned: dict | None = None
-) -> str:
-    """``comparison.md``: nominal table per path, robustness table, timing, failures."""
-    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
-    scens = list(dict.fromkeys(r["scenario"] for r in rows))
-    paths = list(dict.fromkeys(r["path"] for r in rows))
-    L = [
-        f"# Controller comparison (dt = {settings.dt * 1e3:g} ms, {settings.duration:g} s "
-        f"per case, seed {settings.seed}, plant: {settings.plant})",
-        "",
-    ]
-    if "nominal" in scens:
-        L += [
-            "## Nominal: position RMSE per path (m)",
-            "",
-            "| controller | " + " | ".join(paths) + " | heading RMSE max (rad) | "
-            "energy mean (N^2 m^2 s) | peak torque max (N m) | tracks all |",
-            "|---|" + "---|" * (len(paths) + 4),
-        ]
-        for c in ctrls:
-            rs = _by(rows, controller=c, scenario="nominal")
-            if not rs:
-                continue
-            get = {r["path"]: r for r in rs}
-            ok = [r for r in rs if r.get("status") == "ok"]
-            cells = [_fmt(get[p].get("rmse_pos")) if p in get else "-" for p in paths]
-            L.append(
-                f"| {c} | "
-                + " | ".join(cells)
-                + " | "
-                + _fmt(max((r["rmse_heading"] for r in ok), default=None))
-                + " | "
-                + _fmt(float(np.mean([r["energy"] for r in ok])) if ok else None)
-                + " | "
-                + _fmt(max((r["peak_torque"] for r in ok), default=None), ".4f")
-                + " | "
-                + ("yes" if all(r.get("tracks") for r in rs) else "**no**")
-                + " |"
-            )
-        L.append("")
-    L += [
-        "## Worst-path position RMSE per scenario (m)",
-        "",
-        "| controller | " + " | ".join(scens) + " |",
-        "|---|" + "---|" * len(scens),
-    ]
-    for c in ctrls:
-        cells = []
-        for s in scens:
-            rs = _by(rows, controller=c, scenario=s)
-            vals = [r.get("rmse_pos") for r in rs]
-            if not rs:
-                cells.append("not run")
-            elif any(v is None for v in vals):
-                cells.append("failed")
-            else:
-                cells.append(_fmt(max(vals)))
-        L.append(f"| {c} | " + " | ".join(cells) + " |")
-    L += [
-        "",
-        "## Controller step time (us), all cases of each controller, same run",
-        "",
-        "| controller | median | p95 | max | cold first step (median over cases) |",
-        "|---|---|---|---|---|",
-    ]
-    for c in ctrls:
-        ok = [r for r in _by(rows, controller=c) if r.get("status") == "ok"]
-        if not ok:
-            continue
-        L.append(
-            f"| {c} | {np.median([r['step_us_median'] for r in ok]):.0f} | "
-            f"{np.median([r['step_us_p95'] for r in ok]):.0f} | "
-            f"{max(r['step_us_max'] for r in ok):.0f} | "
-            f"{np.median([r['step_us_first'] for r in ok]):.0f} |"
-        )
-    L += [
-        "",
-        "(median and p95: the median over cases of each case's median / p95; max: the "
-        "largest single step of all cases.)",
-        "",
-    ]
-    bad = [r for r in rows if not r.get("tracks")]
-    L += ["## Cases above the tracking tolerance (1e-2 m) or failed", ""]
-    if bad:
-        L += ["| controller | scenario | path | rmse_pos (m) | reason |", "|---|---|---|---|---|"]
-        for r in bad:
-            L.append(
-                f"| {r['controller']} | {r['scenario']} | {r['path']} | "
-                f"{_fmt(r.get('rmse_pos'))} | {r.get('note', '')} |"
-            )
-    else:
-        L.append("none")
-    if tuned:
-        L += ["", "## Tuned gains (seeded search on the training path)", ""]
-        for c, o in tuned.items():
-            L.append(f"- {c}: " + json.dumps(o, default=float))
-    return "\n".join(L) + "\n"
-
-
-def _save_chart(plt, fig, ax, path: Path) -> Path:
-    """Grid, layout, write at 120 dpi, close; returns ``path``."""
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    atomic_savefig(fig, path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def bar_charts(out: Path, rows: list[dict]) -> list[Path]:
-    """Grouped bar charts: worst-path RMSE per scenario, step times, nominal energy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ctrls = list(dict.fromkeys(r["controller"] for r in rows))
-    scens = list(dict.fromkeys(r["scenario"] for r in rows))
-    files = []
-    x = np.arange(len(ctrls))
-    fig, ax = plt.subplots(figsize=(10, 4))
-    wdt = 0.8 / max(len(scens), 1)
-    for j, s in enumerate(scens):
-        vals = []
-        for c in ctrls:
-            v = [r.get("rmse_pos") for r in _by(rows, controller=c, scenario=s)]
-            vals.append(max(v) if v and all(e is not None for e in v) else np.nan)
-        ax.bar(x + (j - (len(scens) - 1) / 2) * wdt, vals, wdt, label=s)
-    ax.axhline(TRACK_TOL, color="k", ls="--", lw=0.8, label="1e-2 m")
-    ax.set_yscale("log")
-    ax.set_xticks(x, ctrls)
-    ax.set_ylabel("worst-path position RMSE (m)")
-    ax.legend(fontsize=7, ncol=4)
-    files.append(_save_chart(plt, fig, ax, out / "fig_rmse.png"))
-
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for j, (key, lab) in enumerate(
-        (("step_us_median", "median"), ("step_us_p95", "p95"), ("step_us_first", "cold first"))
-    ):
-        vals = []
-        for c in ctrls:
-            ok = [r[key] for r in _by(rows, controller=c) if r.get("status") == "ok"]
-            vals.append(float(np.median(ok)) if ok else np.nan)
-        ax.bar(x + (j - 1) * 0.27, vals, 0.27, label=lab)
-    ax.set_yscale("log")
-    ax.set_xticks(x, ctrls)
-    ax.set_ylabel("controller step time (us)")
-    ax.legend(fontsize=8)
-    files.append(_save_chart(plt, fig, ax, out / "fig_timing.png"))
-
-    fig, ax = plt.subplots(figsize=(8, 4))
-    vals = []
-    for c in ctrls:
-        ok = [
-            r["energy"]
-            for r in _by(rows, controller=c, scenario="nominal")
-            if r.get("status") == "ok"
-        ]
-        vals.append(float(np.mean(ok)) if ok else np.nan)
-    ax.bar(x, vals, 0.6)
-    ax.set_xticks(x, ctrls)
-    ax.set_ylabel("control energy, nominal mean (N^2 m^2 s)")
-    files.append(_save_chart(plt, fig, ax, out / "fig_energy.png"))
-    return files
-
-
-def write_outputs(
-    out: Path,
-    rows: list[dict],
-    settings: CompareSettings,
-    tuned: dict | None = None,
-    plots: bool = True,
-) -> None:
-    """Write ``comparison.csv``, ``comparison.md``, ``settings.json`` and the charts."""
-    out = Path(out)
-    atomic_write_text(out / "comparison.csv", comparison_csv(rows))
-    atomic_write_text(out / "comparison.md", comparison_markdown(rows, settings, tuned))
-    atomic_write_json(
-        out / "settings.json",
-        {
-            **asdict(settings),
-            "key": settings.key(),
-            "track_tol": TRACK_TOL,
-            "torque_limit": TORQUE_LIMIT,
-            "noise": NOISE,
-            "scenarios": {k: v.description for k, v in SCENARIOS.items()},
-        },
-    )
-    if plots and rows:
-        bar_charts(out, rows)
