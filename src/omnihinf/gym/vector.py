@@ -7,11 +7,13 @@ truncation, ``reset(seed=s)`` seeding copy ``i`` with ``s + i`` (as
 :class:`gymnasium.vector.SyncVectorEnv` does) and next-step autoreset
 (``metadata["autoreset_mode"]``).
 
-The plants advance together: one classical RK4 (:func:`omnihinf.sim.plants.integrate`) on
-the ``(N, 6)`` state array through :class:`~omnihinf.model.equations.OmniModel`'s broadcasting,
-the rewards and observations as array expressions. With ``randomize > 0`` every copy has
-its own plant parameters and the model is evaluated copy by copy (correct, but without
-the speed-up); with an estimator each copy's filter is updated in turn. The analytic
+The plants advance together: the compiled core's RK4 over the ``(N, 6)`` state array in
+one call (each copy with its own model block, so ``randomize > 0`` costs nothing extra;
+the same arithmetic as the single environment's plant), or without the core one NumPy
+RK4 (:func:`omnihinf.sim.plants.integrate`) through
+:class:`~omnihinf.model.equations.OmniModel`'s broadcasting; the rewards and
+observations are array expressions. With an estimator each copy's filter is updated in
+turn. The analytic
 plants (``plant="rigid"`` or ``"paper"``) only; faults and rendering are not offered here
 (use the single environment).
 """
@@ -23,6 +25,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from omnihinf import core as _c
 from omnihinf.errors import ConfigError
 from omnihinf.gym.env import OBS_BOUND, OBS_DIM, OmniRobotEnv
 from omnihinf.model.angles import state_error
@@ -32,8 +35,10 @@ from omnihinf.sim.plants import integrate
 
 
 class OmniRobotVectorEnv(VectorEnv):
-    """``num_envs`` robots on one path (module docstring); keyword arguments as
-    :class:`~omnihinf.gym.OmniRobotEnv`."""
+    """``num_envs`` robots on one path (module docstring).
+
+    Keyword arguments as :class:`~omnihinf.gym.OmniRobotEnv`.
+    """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
@@ -92,6 +97,8 @@ class OmniRobotVectorEnv(VectorEnv):
         else:
             pp = tpl.params
         self._models[i] = OmniModel(pp, tpl._opts["plant"])
+        if self._mblocks is not None:
+            self._mblocks[i] = _c.model_block(self._models[i])
         sensor, est = build_estimator(tpl.run_config(ep, pp))
         if sensor is not None:
             sensor.reset()
@@ -131,6 +138,8 @@ class OmniRobotVectorEnv(VectorEnv):
         self.Q, self.r, self.u_max, self.dt = tpl.Q, tpl.r, tpl.u_max, tpl.dt
         self.n_steps = tpl.n_steps
         self._models: list = [None] * N
+        # the plants' model blocks for the core's batched RK4 (the single env's plant)
+        self._mblocks = _c.new("model", N) if _c.HAVE_CORE else None
         self._sensors: list = [None] * N
         self._ests: list = [None] * N
         for i in range(N):
@@ -169,7 +178,18 @@ class OmniRobotVectorEnv(VectorEnv):
                 for j, i in enumerate(run):
                     self._ests[i].predict(U[j])
             sub = tpl._opts["substeps"]
-            if self._shared:
+            if self._mblocks is not None:  # the core's RK4, row by row (as AnalyticPlant)
+                Xn = np.empty((len(U), 6))
+                _c._core.rk4_batch(
+                    np.ascontiguousarray(self._mblocks[sel]),
+                    np.ascontiguousarray(self.X[sel]),
+                    np.ascontiguousarray(U),
+                    self.dt,
+                    sub,
+                    Xn,
+                )
+                self.X[sel] = Xn
+            elif self._shared:
                 self.X[sel] = integrate(self._models[0], self.X[sel], U, self.dt, sub)
             else:
                 for j, i in enumerate(run):
@@ -214,6 +234,7 @@ class OmniRobotVectorEnv(VectorEnv):
         return out
 
     def close_extras(self, **kwargs) -> None:
+        """Close the template environment (its renderer)."""
         self.template.close()
 
 

@@ -161,6 +161,50 @@ fail:
     return NULL;
 }
 
+/* rk4_batch(models, X, U, dt, substeps, out): oh_rk4 for each row of X (n x 6) with the
+ * torques of the same row of U (n x 4); models is one oh_model block or n of them. */
+static PyObject *py_rk4_batch(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[4];
+    oh_real *M, *X, *U, *out, ws[30];
+    double dt;
+    long sub;
+    Py_ssize_t n, nm, i, msz = (Py_ssize_t)(sizeof(oh_model) / sizeof(oh_real));
+    (void)self;
+    memset(b, 0, sizeof b);
+    ARGC(6);
+    dt = PyFloat_AsDouble(args[3]);
+    sub = PyLong_AsLong(args[4]);
+    if (PyErr_Occurred())
+        return NULL;
+    if (sub < 1) {
+        PyErr_SetString(PyExc_ValueError, "substeps: must be >= 1");
+        return NULL;
+    }
+    if (!(X = take(args[1], &b[1], 0, 0, 'd', "X")))
+        goto fail;
+    n = b[1].view.len / (Py_ssize_t)(6 * sizeof(oh_real));
+    if (!(M = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "models")) ||
+        !(U = take(args[2], &b[2], NEED(4 * n), 0, 'd', "U")) ||
+        !(out = take(args[5], &b[3], NEED(6 * n), 1, 'd', "out")))
+        goto fail;
+    nm = b[0].view.len / (Py_ssize_t)sizeof(oh_model);
+    if (nm != 1 && nm < n) {
+        PyErr_SetString(PyExc_ValueError, "models: give one model block or one per row");
+        goto fail;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (i = 0; i < n; i++)
+        oh_rk4((const oh_model *)(M + (nm == 1 ? 0 : i * msz)), X + 6 * i, U + 4 * i, 0,
+               (oh_real)dt, (int)sub, out + 6 * i, ws);
+    Py_END_ALLOW_THREADS
+    release(b, 4);
+    Py_RETURN_NONE;
+fail:
+    release(b, 4);
+    return NULL;
+}
+
 static PyObject *py_ctrl_reset(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     buf_t b[1];
@@ -526,6 +570,7 @@ static PyMethodDef methods[] = {
     {"dynamics", (PyCFunction)(void (*)(void))py_dynamics, METH_FASTCALL, "oh_dynamics."},
     {"linearise", (PyCFunction)(void (*)(void))py_linearise, METH_FASTCALL, "oh_linearise."},
     {"rk4", (PyCFunction)(void (*)(void))py_rk4, METH_FASTCALL, "oh_rk4."},
+    {"rk4_batch", (PyCFunction)(void (*)(void))py_rk4_batch, METH_FASTCALL, "oh_rk4 over rows."},
     {"ctrl_defaults", (PyCFunction)(void (*)(void))py_ctrl_defaults, METH_FASTCALL, "oh_ctrl_cfg_defaults."},
     {"ctrl_reset", (PyCFunction)(void (*)(void))py_ctrl_reset, METH_FASTCALL, "oh_ctrl_reset."},
     {"ctrl_step", (PyCFunction)(void (*)(void))py_ctrl_step, METH_FASTCALL, "oh_ctrl_step."},
