@@ -84,7 +84,7 @@ def test_reset_is_reproducible_and_options_switch_path_and_robot():
 
 
 def test_randomize_reuses_montecarlo_draws():
-    from omnihinf.studies.montecarlo import draw_params
+    from omnihinf.sim.randomize import draw_params
 
     env = og.OmniRobotEnv(duration=0.01, randomize=0.3)
     env.reset(seed=4)

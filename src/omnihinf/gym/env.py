@@ -30,7 +30,7 @@ Reward
 ``reset(seed=s)`` makes the episode's seed ``s`` (otherwise the next integer drawn from
 the environment's generator): the sensor noise is that of ``omnihinf simulate --seed
 s`` and, with ``randomize > 0``, the plant's parameters are
-:func:`omnihinf.studies.montecarlo.draw_params` ``(nominal, randomize, s, 0)``.
+:func:`omnihinf.sim.randomize.draw_params` ``(nominal, randomize, s, 0)``.
 ``options={"path": ..., "params": ...}`` switches the path or the nominal robot from
 this episode on.
 """
@@ -254,7 +254,7 @@ class OmniRobotEnv(gym.Env):
         ep_seed = int(seed) if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
         self.episode_seed = ep_seed
         if self.spread > 0.0:
-            from omnihinf.studies.montecarlo import draw_params
+            from omnihinf.sim.randomize import draw_params
 
             self.plant_params = draw_params(self.params, self.spread, ep_seed, 0)
         else:

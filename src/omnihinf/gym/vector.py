@@ -91,7 +91,7 @@ class OmniRobotVectorEnv(VectorEnv):
         ep = int(seed) if seed is not None else int(self._gens[i].integers(0, 2**31 - 1))
         self.seeds[i] = ep
         if tpl.spread > 0.0:
-            from omnihinf.studies.montecarlo import draw_params
+            from omnihinf.sim.randomize import draw_params
 
             pp = draw_params(tpl.params, tpl.spread, ep, 0)
         else:

@@ -36,26 +36,10 @@ from omnihinf.io import atomic_write_json, atomic_write_text
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import RobotParams
 from omnihinf.provenance import code_stamp
+from omnihinf.sim.randomize import VARIED, robot_draws
 
-#: The parameters each plant draws (uniform within ``±spread`` of nominal).
-VARIED = ("M", "J", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw")
 #: Percentiles of ``summary.json``.
 PERCENTILES = (50, 90, 99, 100)
-
-
-def robot_draws(nominal: RobotParams, spread: float, seed: int, i: int) -> tuple[RobotParams, int]:
-    """Robot ``i``'s plant parameters and sensor-noise seed, from its own generator
-    ``default_rng([seed, i])``: each of :data:`VARIED` times ``1 + spread * U`` with the
-    first eight draws ``U`` uniform on [-1, 1], then the seed (the ninth draw)."""
-    rng = np.random.default_rng([seed, i])
-    f = 1.0 + spread * rng.uniform(-1.0, 1.0, len(VARIED))
-    p = nominal.replace(**{k: getattr(nominal, k) * float(v) for k, v in zip(VARIED, f)})
-    return p, int(rng.integers(0, 2**31 - 1))
-
-
-def draw_params(nominal: RobotParams, spread: float, seed: int, i: int) -> RobotParams:
-    """Robot ``i``'s plant parameters (see :func:`robot_draws`)."""
-    return robot_draws(nominal, spread, seed, i)[0]
 
 
 def check_inputs(
@@ -164,8 +148,7 @@ def monte_carlo(
     fresh: bool = False,
     on_start: Callable[[int, int], None] | None = None,
 ) -> dict:
-    """Run (or resume) the study; write ``robots.csv`` and ``summary.json``; return the
-    summary.
+    """Run (or resume) the study; write ``robots.csv`` and ``summary.json``; return the summary.
 
     Parameters
     ----------
@@ -285,8 +268,11 @@ def monte_carlo(
 
 
 def summarise(rows: list[list]) -> dict:
-    """Percentiles of the position RMSE (``hypot`` of x1, x3) and heading RMSE (x5) over
-    the robots that did not diverge, and the number that did."""
+    """Percentiles of the position and heading RMSE over the robots.
+
+    Percentiles of the position RMSE (``hypot`` of x1, x3) and heading RMSE (x5) over the robots
+    that did not diverge, and the number that did.
+    """
     a = np.array([[float(v) for v in r[1 + len(VARIED) : 1 + len(VARIED) + 6]] for r in rows])
     div = np.array([int(r[-1]) for r in rows]) >= 0
     ok = a[~div] if a.size else a

@@ -10,7 +10,7 @@ heading std the same number in rad), the measurement ``delay`` (samples), the ``
 
 A **chunk** (:class:`Chunk`) is robots ``lo..hi-1`` of one point. Robot ``i`` draws its
 plant's mass, inertia and friction and its sensor seed from its own generator,
-:func:`omnihinf.studies.montecarlo.robot_draws` (``default_rng([seed, i])``), so every point
+:func:`omnihinf.sim.randomize.robot_draws` (``default_rng([seed, i])``), so every point
 sees the same robots (common random numbers) and a chunk's numbers depend only on its
 robots' seeds: the same bit for bit whichever process or machine runs it and in
 whatever order chunks finish. The controller and filter keep the nominal model.
@@ -34,7 +34,7 @@ import numpy as np
 
 from omnihinf.errors import ConfigError, OmniHinfError
 from omnihinf.model.params import RobotParams
-from omnihinf.studies.montecarlo import VARIED, robot_draws
+from omnihinf.sim.randomize import VARIED, robot_draws
 
 #: Sweepable keys and their defaults (the default tuning and the default sensor).
 DEFAULTS = {

@@ -298,7 +298,7 @@ def run_sweep(
     robots, chunk : int
         Robots per point, robots per chunk (results do not depend on ``chunk``).
     seed : int
-        Seed of every robot's draws (:func:`omnihinf.studies.montecarlo.robot_draws`).
+        Seed of every robot's draws (:func:`omnihinf.sim.randomize.robot_draws`).
     dt, duration : float
         Control period and run length, s (``None``: each path's own duration).
     estimator : {"hinf", "none"}
