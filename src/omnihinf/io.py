@@ -23,8 +23,11 @@ def _umask() -> int:
 
 
 def _public_mode(tmp: str) -> None:
-    """Give a ``mkstemp`` file (created 0600) the mode a plain ``open()`` would give it,
-    ``0o666 & ~umask``, before it is renamed into place."""
+    """Give a ``mkstemp`` file the mode a plain ``open()`` would give it.
+
+    Give a ``mkstemp`` file (created 0600) the mode a plain ``open()`` would give it, ``0o666 &
+    ~umask``, before it is renamed into place.
+    """
     os.chmod(tmp, 0o666 & ~_umask())
 
 

@@ -35,8 +35,11 @@ def package_version() -> str:
 
 @functools.lru_cache(maxsize=1)
 def code_hash() -> str:
-    """SHA-256 (hex, 16 digits) over the package's source files (:data:`CODE_SUFFIXES`),
-    relative path and contents in sorted order; computed once per process."""
+    """SHA-256 (hex, 16 digits) over the package's source files.
+
+    SHA-256 (hex, 16 digits) over the package's source files (:data:`CODE_SUFFIXES`), relative path
+    and contents in sorted order; computed once per process.
+    """
     root = Path(__file__).resolve().parent
     h = hashlib.sha256()
     files = sorted(
@@ -74,9 +77,11 @@ def _jsonable(obj):
 
 
 def result_key(settings) -> str:
-    """Hash (hex, 16 digits) of ``settings`` (a dataclass, mapping or JSON-able value)
-    together with :func:`code_stamp`: two results share a key only if the same settings
-    were computed by the same code."""
+    """Hash (hex, 16 digits) of ``settings`` together with :func:`code_stamp`.
+
+    ``settings`` is a dataclass, mapping or JSON-able value. Two results share a key only
+    if the same settings were computed by the same code.
+    """
     blob = json.dumps(
         {"settings": _jsonable(settings), "code": code_stamp()}, sort_keys=True, default=repr
     )

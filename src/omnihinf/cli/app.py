@@ -26,8 +26,11 @@ def _fail(message: str) -> None:
 
 
 def friendly_errors(fn):
-    """Turn omnihinf's typed errors (and click's parameter errors raised in a command)
-    into one line on stderr and exit code 2."""
+    """Decorator: typed errors as one line on stderr and an exit code.
+
+    Turn omnihinf's typed errors (and click's parameter errors raised in a command) into one line on
+    stderr and exit code 2.
+    """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -42,9 +45,11 @@ def friendly_errors(fn):
 
 
 def stoppable(fn):
-    """Ctrl-C (``SIGINT``) and ``SIGTERM`` stop a study command promptly: its worker
-    processes are stopped, the results already written are kept, one line on stderr and
-    exit status ``128 + signal number`` (:mod:`omnihinf.studies.workers`)."""
+    """Ctrl-C (``SIGINT``) and ``SIGTERM`` stop a study command promptly.
+
+    Its worker processes are stopped, the results already written are kept, one line on stderr and
+    exit status ``128 + signal number`` (:mod:`omnihinf.studies.workers`).
+    """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -131,8 +136,11 @@ INVOCATION: list[str] = []
 
 
 class OneLineErrors(click.Group):
-    """A group whose usage errors (bad option values found while parsing) print one
-    line ``error: <message>`` and exit with code 2, like :func:`friendly_errors`."""
+    """A click group whose usage errors are one line and exit code 2.
+
+    A group whose usage errors (bad option values found while parsing) print one line ``error:
+    <message>`` and exit with code 2, like :func:`friendly_errors`.
+    """
 
     def main(self, *args, **kwargs):  # noqa: D102 - click's entry point
         argv = args[0] if args else kwargs.get("args")
@@ -156,6 +164,7 @@ class OneLineErrors(click.Group):
 
 
 def make_progress() -> Progress:
+    """The progress bar of the study commands (description, bar, M of N, elapsed time)."""
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -168,6 +177,7 @@ def make_progress() -> Progress:
 
 
 def metrics_table(rows: dict[str, dict], title: str) -> Table:
+    """A rich table of per-case metrics (one row per case of ``rows``) titled ``title``."""
     tab = Table(title=title)
     for col in (
         "case",

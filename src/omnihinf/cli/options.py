@@ -28,9 +28,12 @@ def warn(message: str) -> None:
 def deprecated_alias(
     old: str, new: str, dest: str, *, is_flag: bool = False, type=None, default=None
 ):
-    """Decorator: a hidden option ``old`` that sets the command's parameter ``dest`` (the
-    option ``new``) with a deprecation warning; giving both with different values is an
-    error. Put it below the ``click.option`` of ``new`` and above the function."""
+    """Decorator: a hidden, deprecated alias ``old`` of the option ``new``.
+
+    Decorator: a hidden option ``old`` that sets the command's parameter ``dest`` (the option
+    ``new``) with a deprecation warning; giving both with different values is an error. Put it below
+    the ``click.option`` of ``new`` and above the function.
+    """
     alias = "_deprecated_" + old.lstrip("-").replace("-", "_")
 
     def deco(fn):
@@ -84,8 +87,10 @@ def reference_options(fn):
 
 
 def check_reference_option(ref, params, no_check: bool, limits: str | None) -> None:
-    """Run :func:`omnihinf.sim.refcheck.check_reference` as the CLI options say; the error
-    names the flags that override it."""
+    """Run :func:`omnihinf.sim.refcheck.check_reference` as the CLI options say.
+
+    The error names the flags that override it.
+    """
     from omnihinf.sim.refcheck import ReferenceBounds, ReferenceError, check_reference
 
     if no_check:
@@ -103,8 +108,11 @@ def check_reference_option(ref, params, no_check: bool, limits: str | None) -> N
 
 
 def start_warning(ref, res, u_max: float) -> str | None:
-    """The warning for a run whose reference does not start at rest on the robot's pose,
-    with the peak commanded torque of the first second against the rest of the run."""
+    """The warning for a run that does not start at rest on the robot's pose.
+
+    The warning for a run whose reference does not start at rest on the robot's pose, with the peak
+    commanded torque of the first second against the rest of the run.
+    """
     from omnihinf.sim.refcheck import START_WINDOW, start_cost, start_mismatch
 
     what = start_mismatch(ref)
@@ -120,9 +128,11 @@ def start_warning(ref, res, u_max: float) -> str | None:
 
 
 def run_record(cfg, res, argv=None) -> dict:
-    """What ``metrics.json`` records about the run besides its metrics: the robot (and
-    plant) parameters, the tuning the controller used, the package version and code hash,
-    and the command line."""
+    """What ``metrics.json`` records about the run besides its metrics.
+
+    The robot (and plant) parameters, the tuning the controller used, the package version and code
+    hash, and the command line.
+    """
     from omnihinf.provenance import code_stamp
 
     info = res.info

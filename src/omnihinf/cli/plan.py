@@ -1,6 +1,8 @@
-"""Command-line side of route planning: the options ``plan`` and ``simulate --waypoints``
-share, and what ``omnihinf plan`` writes (part of the CLI; the library does not import
-it)."""
+"""Command-line side of route planning.
+
+The options ``plan`` and ``simulate --waypoints`` share, and what ``omnihinf plan`` writes
+(part of the CLI; the library does not import it).
+"""
 
 from __future__ import annotations
 
@@ -116,8 +118,10 @@ def plan_from_options(
 
 @with_flags
 def write_plan(pl, out: str | Path, sample_dt: float = 0.005, figure: bool = True) -> dict:
-    """Write the ``t,x,y,theta`` CSV, ``<stem>.plan.json`` and ``<stem>.png``; returns
-    the summary."""
+    """Write the ``t,x,y,theta`` CSV, ``<stem>.plan.json`` and ``<stem>.png``.
+
+    Returns the summary.
+    """
     from omnihinf.io import atomic_write_json
     from omnihinf.planning.result import plot_plan
 

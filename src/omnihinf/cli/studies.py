@@ -74,8 +74,10 @@ def reproduce(
     no_report=False,
     **fault_kw,
 ) -> None:
-    """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12): estimation-based
-    control on the six paths, six setpoint runs and the Bw robustness runs."""
+    """Reproduce the paper's Section 6 (Tables 1-3, Figures 3-12).
+
+    Estimation-based control on the six paths, six setpoint runs and the Bw robustness runs.
+    """
     import time as _time
 
     from omnihinf.studies.reproduce import case_configs, write_tables
@@ -345,8 +347,11 @@ def montecarlo(
     workers=None,
     scheduler=None,
 ) -> None:
-    """Monte-Carlo robustness study on the batch simulator: nominal controller and
-    filter, each plant with M, J and friction drawn within +-spread (resumable)."""
+    """Monte-Carlo robustness study on the batch simulator.
+
+    Nominal controller and filter, each plant with M, J and friction drawn within +-spread
+    (resumable).
+    """
     from omnihinf.sim.references import get_reference
     from omnihinf.studies.montecarlo import check_inputs, monte_carlo
 
@@ -509,8 +514,10 @@ def sweep(
     workers=None,
     scheduler=None,
 ) -> None:
-    """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset, with a
-    summary table, the accuracy-energy Pareto front and robustness maps (resumable)."""
+    """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset.
+
+    With a summary table, the accuracy-energy Pareto front and robustness maps (resumable).
+    """
     from omnihinf.studies.dist import eta_s, probe_scheduler
     from omnihinf.studies.sweep import check_sweep, make_points, parse_grid, parse_ranges, run_sweep
 

@@ -29,8 +29,11 @@ from omnihinf.sim.experiment import RunConfig
 )
 @friendly_errors
 def report(folder, out_file) -> None:
-    """One self-contained HTML report (opens with no network) of an output folder of
-    simulate (--out), reproduce, compare or montecarlo."""
+    """One self-contained HTML report of an output folder.
+
+    One self-contained HTML report (opens with no network) of an output folder of simulate (--out),
+    reproduce, compare or montecarlo.
+    """
     from omnihinf.studies.report import write_report
 
     console.print(f"wrote {write_report(folder, out_file)}", markup=False, highlight=False)
@@ -70,8 +73,10 @@ def report(folder, out_file) -> None:
 )
 @friendly_errors
 def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
-    """Animate a trajectory.csv (from simulate --out): the robot from above with its
-    wheels, torque arrows, heading, the reference and the trail."""
+    """Animate a trajectory.csv (from simulate --out).
+
+    The robot from above with its wheels, torque arrows, heading, the reference and the trail.
+    """
     from omnihinf.errors import ConfigError
     from omnihinf.studies.animate import animate as _animate
 
@@ -278,8 +283,11 @@ def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @friendly_errors
 def certify(path, params_file, every, out, model, plant, estimator, duration, dt, seed) -> None:
-    """Check the H-infinity claim (gain from L d to Q^(1/2) e below rho, stability margin,
-    sampled-data spectral radius) at sampled steps of a run; CSV, JSON and a figure."""
+    """Check the H-infinity claim at sampled steps of a run.
+
+    Check the H-infinity claim (gain from L d to Q^(1/2) e below rho, stability margin, sampled-data
+    spectral radius) at sampled steps of a run; CSV, JSON and a figure.
+    """
     from omnihinf.control.tuning import controller_table, user_weights
     from omnihinf.errors import ConfigError
     from omnihinf.studies.certify import certify as _certify

@@ -135,8 +135,11 @@ class HInfController:
     # ---------------------------------------------------------------- state
     @property
     def weights(self) -> HInfWeights:
-        """``Q``, ``r``, ``rho`` in use; assigning new weights takes effect at the next
-        step (on the C backend they are written into the core's configuration)."""
+        """``Q``, ``r``, ``rho`` in use.
+
+        Assigning new weights takes effect at the next step (on the C backend they are written into
+        the core's configuration).
+        """
         return self._weights
 
     @weights.setter
@@ -146,8 +149,11 @@ class HInfController:
             self._cb.configure(self.lin_model, value.Q, value.r, value.rho, self._ulim())
 
     def _ulim(self) -> float:
-        """The clip the core applies: ``u_max`` when saturating without feed-forward
-        (with feed-forward the clip comes after the feed-forward, in Python)."""
+        """The clip the core applies (``u_max`` or none).
+
+        The clip the core applies: ``u_max`` when saturating without feed-forward (with feed-forward
+        the clip comes after the feed-forward, in Python).
+        """
         return self.model.params.u_max if (self.saturate and not self.feedforward) else np.inf
 
     @property
@@ -209,10 +215,12 @@ class HInfController:
         self._cold_seen = 0
 
     def set_wheel_mask(self, mask) -> None:
-        """Declare failed wheels: ``mask[i] = 0`` removes wheel ``i + 1`` (column ``i`` of
-        ``B`` is zeroed in the linearisation, so the Riccati equation and the gain use
-        the remaining wheels). ``None`` or all ones: every wheel works. The C step
-        applies the same mask (``cfg.mask`` of ``oh_ctrl``)."""
+        """Declare failed wheels.
+
+        ``mask[i] = 0`` removes wheel ``i + 1`` (column ``i`` of ``B`` is zeroed in the
+        linearisation, so the Riccati equation and the gain use the remaining wheels). ``None`` or
+        all ones: every wheel works. The C step applies the same mask (``cfg.mask`` of ``oh_ctrl``).
+        """
         if mask is None:
             m = None
         else:
@@ -280,9 +288,12 @@ class HInfController:
     # ------------------------------------------------------------ C backend
     @property
     def core_buffer(self):
-        """The core's controller struct (:class:`omnihinf.core.CtrlBuffer`) when the whole
-        step runs in C (C backend, no feed-forward), else ``None``: the capability the
-        compiled loop (:func:`omnihinf.sim.loop.compiled_loop`) uses."""
+        """The core's controller struct, or ``None``.
+
+        The core's controller struct (:class:`omnihinf.core.CtrlBuffer`) when the whole step runs in
+        C (C backend, no feed-forward), else ``None``: the capability the compiled loop
+        (:func:`omnihinf.sim.loop.compiled_loop`) uses.
+        """
         return self._cb if (self._cb is not None and not self.feedforward) else None
 
     def _check(self, st: int, x_hat) -> None:
@@ -323,10 +334,13 @@ class HInfController:
 
 
 def check_rho(model: OmniModel, weights: HInfWeights) -> float:
-    """Raise :class:`ConfigError` when ``weights.rho`` is not above ``rho_min`` of
-    ``(Q, r)`` at the tuning point (the model at rest, linearised with the Coulomb
-    slope zero as in :mod:`omnihinf.control.tuning` and through ``tanh`` as in
-    :func:`omnihinf.control.tuning.check_bandwidth`; the larger of the two); return ``rho_min``."""
+    """Raise :class:`ConfigError` unless ``rho > rho_min``; return ``rho_min``.
+
+    Raise :class:`ConfigError` when ``weights.rho`` is not above ``rho_min`` of ``(Q, r)`` at the
+    tuning point (the model at rest, linearised with the Coulomb slope zero as in
+    :mod:`omnihinf.control.tuning` and through ``tanh`` as in
+    :func:`omnihinf.control.tuning.check_bandwidth`; the larger of the two); return ``rho_min``.
+    """
     rmin = 0.0
     try:
         for lin in (OmniModel(model.params, model.form, "sign"), model.smooth()):

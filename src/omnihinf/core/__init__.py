@@ -115,8 +115,11 @@ def require() -> None:
 
 
 def new(kind: str, n: int | None = None) -> np.ndarray:
-    """A zeroed float64 buffer for one (``n=None``) or ``n`` stacked C objects of
-    ``kind`` (``"ctrl"``, ``"filter"``, ``"robot"``, ``"model"``)."""
+    """A zeroed float64 buffer for one or ``n`` stacked C objects of ``kind``.
+
+    A zeroed float64 buffer for one (``n=None``) or ``n`` stacked C objects of ``kind`` (``"ctrl"``,
+    ``"filter"``, ``"robot"``, ``"model"``).
+    """
     size = LAYOUT[f"{kind}_size"]
     if size % 8:
         raise RuntimeError(f"{kind}: struct size {size} is not a multiple of 8")
@@ -124,8 +127,10 @@ def new(kind: str, n: int | None = None) -> np.ndarray:
 
 
 def view(buf: np.ndarray, key: str, shape=(), base: int = 0) -> np.ndarray:
-    """Float64 view of field ``key`` (e.g. ``"ctrl.P"``) of the object at byte ``base`` of
-    ``buf``."""
+    """Float64 view of field ``key`` of the object at byte ``base`` of ``buf``.
+
+    ``key`` is a field of :data:`LAYOUT`, e.g. ``"ctrl.P"``.
+    """
     off = base + LAYOUT[key]
     if off % 8:
         raise RuntimeError(f"{key}: offset {off} is not 8-byte aligned")
@@ -135,8 +140,10 @@ def view(buf: np.ndarray, key: str, shape=(), base: int = 0) -> np.ndarray:
 
 
 def model_block(model) -> np.ndarray:
-    """The ``oh_model`` values of an :class:`~omnihinf.model.equations.OmniModel` (float64 vector;
-    the derived entries computed by the core's ``oh_model_derive``)."""
+    """The ``oh_model`` values of an :class:`~omnihinf.model.equations.OmniModel`.
+
+    Float64 vector; the derived entries computed by the core's ``oh_model_derive``.
+    """
     p = model.params
     v = np.zeros(LAYOUT["model_size"] // 8)
     v[:11] = [p.M, p.J, p.r, p.d, p.I, p.Bv, p.Bvn, p.Bw, p.Cv, p.Cvn, p.Cw]
@@ -154,8 +161,10 @@ def set_model(buf: np.ndarray, key: str, model, base: int = 0) -> None:
 
 
 class CtrlBuffer:
-    """One ``oh_ctrl`` in a float64 array with named views (used by
-    :class:`~omnihinf.control.HInfController`)."""
+    """One ``oh_ctrl`` in a float64 array with named views.
+
+    :class:`~omnihinf.control.HInfController`.
+    """
 
     def __init__(self, buf: np.ndarray | None = None) -> None:
         self.buf = new("ctrl") if buf is None else buf
@@ -206,8 +215,10 @@ FILTER_OUT = {
 
 
 class FilterBuffer:
-    """One ``oh_filter`` in a float64 array with named views (used by
-    :class:`~omnihinf.estimation.filters.HInfKalmanFilter` and the EKF's prediction)."""
+    """One ``oh_filter`` in a float64 array with named views.
+
+    :class:`~omnihinf.estimation.filters.HInfKalmanFilter` and the EKF's prediction.
+    """
 
     def __init__(self, buf: np.ndarray | None = None, base: int = 0) -> None:
         self.buf = new("filter") if buf is None else buf

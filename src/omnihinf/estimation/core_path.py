@@ -1,5 +1,6 @@
-"""The H-infinity KF's path through the compiled core (``oh_filter_update`` /
-``oh_filter_predict``).
+"""The H-infinity KF's path through the compiled core.
+
+The core's functions are ``oh_filter_update`` and ``oh_filter_predict``.
 
 :class:`CorePath` is mixed into :class:`~omnihinf.estimation.filters.HInfKalmanFilter`:
 when :meth:`CorePath._lean` holds (C backend, an OmniModel, the default ``C`` with the
@@ -38,9 +39,12 @@ class CorePath:
     _theta_max_c = np.inf
 
     def _lean(self) -> bool:
-        """Whether the core implements this filter's options (C backend, an
-        OmniModel, the default ``C`` with the heading wrapped, ``on_infeasible="reduce"``);
-        (re)writes the core's configuration when any of them changed."""
+        """Whether the core implements this filter's options.
+
+        Whether the core implements this filter's options (C backend, an OmniModel, the default
+        ``C`` with the heading wrapped, ``on_infeasible="reduce"``); (re)writes the core's
+        configuration when any of them changed.
+        """
         key = (
             self._cfg_version,
             self.on_infeasible,
@@ -129,6 +133,11 @@ class CorePath:
             self.__dict__["_s_theta_max"] = value
 
     def update(self, y) -> np.ndarray:
+        """Measurement update with ``y`` (``None`` or NaN: no update); returns ``x_post``.
+
+        Runs ``oh_filter_update`` in the core when :meth:`_lean` holds, else the NumPy
+        reference of the base class.
+        """
         if not self._lean():
             return super().update(y)
         z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
@@ -148,6 +157,11 @@ class CorePath:
         return self._fb.v["x_post"].copy()
 
     def predict(self, u) -> np.ndarray:
+        """Time update over one period with ``u`` held; returns ``x_prior``.
+
+        Runs ``oh_filter_predict`` in the core when :meth:`_lean` holds, else the NumPy
+        reference of the base class.
+        """
         if not self._lean():
             return super().predict(u)
         if not (type(u) is np.ndarray and u.dtype is _F64 and u.flags.c_contiguous):
@@ -160,14 +174,18 @@ class CorePath:
         return self._fb.v["x"].copy()
 
     def reset(self, x0) -> None:
+        """Start at ``x0`` with covariance ``P0``; clear the counters (and the core's struct)."""
         super().reset(x0)
         if self._where == "c":
             self._theta_stale = False
             self._theta_max_c = np.inf
 
     def core_filter(self):
-        """The core's filter struct (:class:`omnihinf.core.FilterBuffer`) when the C path
-        runs this filter, else ``None`` (the capability the compiled loop uses)."""
+        """The core's filter struct, or ``None``.
+
+        The core's filter struct (:class:`omnihinf.core.FilterBuffer`) when the C path runs this
+        filter, else ``None`` (the capability the compiled loop uses).
+        """
         return self._fb if self._lean() else None
 
 

@@ -173,8 +173,10 @@ class _KalmanBase:
 
     # ---------------------------------------------------------------- protocol
     def default_P0(self) -> np.ndarray:
-        """Default initial covariance: the Kalman steady state at rest
-        (:func:`steady_state_prior`), computed once per filter."""
+        """Default initial covariance.
+
+        The Kalman steady state at rest (:func:`steady_state_prior`), computed once per filter.
+        """
         if self._P_ss is None:
             self._P_ss = steady_state_prior(self)
         return self._P_ss.copy()
@@ -254,8 +256,10 @@ class _KalmanBase:
         return self.x_prior.copy()
 
     def _c_predict(self, x, u) -> np.ndarray:
-        """:meth:`predict` in the compiled core (``oh_filter_predict``, the same
-        arithmetic as the NumPy path to rounding)."""
+        """:meth:`predict` in the compiled core.
+
+        ``oh_filter_predict``, the same arithmetic as the NumPy path to rounding.
+        """
         fb = self._pfb
         if u.shape != (4,):
             raise ConfigError(f"u: expected shape (4,), got {u.shape}")
@@ -293,8 +297,7 @@ class _KalmanBase:
 
     @property
     def Q(self) -> np.ndarray:
-        """Discrete process-noise covariance per period (read-only array; assign to
-        change)."""
+        """Discrete process-noise covariance per period (read-only array; assign to change)."""
         return self._Q
 
     @Q.setter
@@ -453,8 +456,7 @@ class HInfKalmanFilter(CorePath, _KalmanBase):
 
     @property
     def theta(self) -> float:
-        """Attenuation parameter (``>= 0``); assigning it takes effect at the next
-        update."""
+        """Attenuation parameter (``>= 0``); assigning it takes effect at the next update."""
         return self._theta
 
     @theta.setter
@@ -463,8 +465,10 @@ class HInfKalmanFilter(CorePath, _KalmanBase):
         self._cfg_version += 1
 
     def theta_bound(self, P_prior: np.ndarray | None = None) -> float:
-        """``theta_max = 1 / lambda_max(W, M)``, ``M = inv(P^-) + C^T inv(R) C``: the
-        condition ``M - theta W > 0`` holds exactly for ``theta < theta_max``."""
+        """``theta_max = 1 / lambda_max(W, M)``, ``M = inv(P^-) + C^T inv(R) C``.
+
+        The condition ``M - theta W > 0`` holds exactly for ``theta < theta_max``.
+        """
         P = self.P if P_prior is None else P_prior
         return float(_py_theta_bound(np.asarray(P, dtype=float), self.W, self.CtRiC))
 
@@ -528,8 +532,11 @@ def make_estimator(
     theta: float = DEFAULT_THETA,
     prediction: str = "linear",
 ):
-    """Build the named estimator (``"hinf"``, ``"ekf"``; ``"none"`` gives ``None``) with
-    the default tuning of :func:`default_filter_tuning` for the given sensor noise."""
+    """Build the named estimator with the default tuning.
+
+    Build the named estimator (``"hinf"``, ``"ekf"``; ``"none"`` gives ``None``) with the default
+    tuning of :func:`default_filter_tuning` for the given sensor noise.
+    """
     if kind not in ESTIMATORS:
         raise ConfigError(f"--estimator: unknown estimator {kind!r}; use none, hinf or ekf")
     if kind == "none":

@@ -80,8 +80,10 @@ class GuardedEstimator:
         return float(nu @ np.linalg.solve(S, nu))
 
     def update(self, y) -> np.ndarray:
-        """Measurement update; missing, rejected or failed samples give a predict-only
-        step. Returns the posterior estimate."""
+        """Measurement update; missing, rejected or failed samples give a predict-only step.
+
+        Returns the posterior estimate.
+        """
         f = self.inner
         if y is None or not np.all(np.isfinite(y)):
             self.counts["missing"] += 1
@@ -107,9 +109,11 @@ class GuardedEstimator:
         return f.update(None)
 
     def _attempt(self, step, arg):
-        """Run ``step(arg)`` on the inner filter; return ``(out, x0, P0)`` with ``out``
-        None when it raised a numerical error or left a non-finite estimate (``x0``,
-        ``P0``: the estimate before the call, to restore)."""
+        """Run ``step(arg)`` on the inner filter.
+
+        Return ``(out, x0, P0)`` with ``out`` None when it raised a numerical error or left a
+        non-finite estimate (``x0``, ``P0``: the estimate before the call, to restore).
+        """
         f = self.inner
         x0, P0 = f.x.copy(), f.P.copy()
         try:

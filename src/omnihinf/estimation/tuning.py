@@ -91,7 +91,9 @@ def steady_state_prior(filt, x=None) -> np.ndarray:
 
 
 def steady_state_weight(filt, x=None) -> np.ndarray:
-    """Posterior information ``inv(P^-_ss) + C^T inv(R) C`` of the Kalman filter at rest
+    """Posterior information of the Kalman filter at rest.
+
+    Posterior information ``inv(P^-_ss) + C^T inv(R) C`` of the Kalman filter at rest
     (:func:`steady_state_prior`).
 
     The default ``W`` of :class:`HInfKalmanFilter`; it makes ``theta`` dimensionless:

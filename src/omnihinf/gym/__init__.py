@@ -1,5 +1,6 @@
-"""Gymnasium interface (extra ``gym``): ``import omnihinf.gym`` registers
-``"omnihinf/OmniRobot-v0"``.
+"""Gymnasium interface (extra ``gym``).
+
+``import omnihinf.gym`` registers ``"omnihinf/OmniRobot-v0"``.
 
 * :class:`OmniRobotEnv` (:mod:`omnihinf.gym.env`): the closed loop of
   :func:`omnihinf.simulate` with the controller as the agent;

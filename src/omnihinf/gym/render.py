@@ -41,6 +41,26 @@ class TopView:
         self.ax = self.fig.add_subplot(1, 1, 1)
 
     def draw(self, x, x_ref, ref_xy, trail, d: float, t: float):
+        """Draw the path, the trail, the reference point and the robot at time ``t`` (s).
+
+        Parameters
+        ----------
+        x, x_ref : ndarray, shape (6,)
+            Robot state and reference state ``[x, dx, y, dy, theta, dtheta]`` (m, m/s, rad, rad/s).
+        ref_xy : ndarray, shape (n, 2)
+            The whole reference path (m).
+        trail : ndarray, shape (k, 2)
+            The robot's positions so far (m).
+        d : float
+            Distance of the wheels from the robot's centre (m), the scale of the drawing.
+        t : float
+            Simulation time shown in the title (s).
+
+        Returns
+        -------
+        ndarray or None
+            The RGB frame, ``(height, width, 3)`` uint8; ``None`` in ``human`` mode.
+        """
         ax = self.ax
         ax.clear()
         ax.plot(ref_xy[:, 0], ref_xy[:, 1], color="0.7", lw=1, label="path")
@@ -96,5 +116,6 @@ class TopView:
         return frame
 
     def close(self) -> None:
+        """Close the figure's window (``human`` mode)."""
         if self.human:
             self._plt.close(self.fig)

@@ -34,18 +34,21 @@ class ResidualHInf(gym.ActionWrapper):
         self._obs = None
 
     def reset(self, **kwargs):
+        """Reset the environment and the H-infinity policy; returns ``(obs, info)``."""
         obs, info = self.env.reset(**kwargs)
         self.policy.reset()
         self._obs = obs
         return obs, info
 
     def step(self, action):
+        """Step with the residual ``action``; ``info["hinf_action"]`` is the policy's action."""
         obs, reward, terminated, truncated, info = super().step(action)
         info["hinf_action"] = self._last_base
         self._obs = obs
         return obs, reward, terminated, truncated, info
 
     def action(self, action):
+        """The applied action ``clip(u_hinf + scale * action, -1, 1)`` (normalised torques)."""
         self._last_base = self.policy(self._obs)
         a = self._last_base + self.scale * np.asarray(action, dtype=float)
         return np.clip(a, -1.0, 1.0)

@@ -78,6 +78,21 @@ class PlannedReference(Reference):
         return s, sd, sdd
 
     def pose(self, t):
+        """Pose ``q(s(t))`` and its time derivatives along the planned path.
+
+        By the chain rule, ``dq/dt = q'(s) sdot`` and
+        ``d2q/dt2 = q'(s) sddot + q''(s) sdot^2``.
+
+        Parameters
+        ----------
+        t : ndarray
+            Times (s), clipped to ``[0, duration]``.
+
+        Returns
+        -------
+        p, dp, ddp : ndarray, shape (len(t), 3)
+            ``(x, y, theta)`` (m, rad) and their first and second derivatives (per s, per s^2).
+        """
         s, sd, sdd = self.path_state(t)
         q, q1, q2 = self.spline(s), self.spline(s, 1), self.spline(s, 2)
         return q, q1 * sd[:, None], q1 * sdd[:, None] + q2 * (sd * sd)[:, None]
@@ -162,8 +177,10 @@ class Plan:
         return np.union1d(t[~near], self.t_waypoints)
 
     def torques(self, t) -> np.ndarray:
-        """Motor torques (N m, ``(len(t), 4)``) of the model's inverse dynamics along the
-        reference: :func:`inverse_dynamics`, not toppra's coefficients."""
+        """Motor torques (N m, ``(len(t), 4)``) of the model's inverse dynamics along the reference.
+
+        :func:`inverse_dynamics`, not toppra's coefficients.
+        """
         p, dp, ddp = self.reference.pose(np.atleast_1d(np.asarray(t, float)))
         return inverse_dynamics(self.model, p, dp, ddp)
 
@@ -185,8 +202,10 @@ class Plan:
         return {"t": t, "q": p, "dq": dp, "ddq": ddp, "u": u, "ratios": ratios}
 
     def active_fraction(self, tol: float = 0.02, dt: float = 0.005) -> float:
-        """Fraction of the duration during which some limit is within ``tol`` of its value
-        (measured on the inverse dynamics and derivatives of the reference)."""
+        """Fraction of the duration during which some limit is within ``tol`` of its value.
+
+        Measured on the inverse dynamics and derivatives of the reference.
+        """
         pr = self.profiles(dt)
         top = np.max(np.stack(list(pr["ratios"].values())), axis=0)
         active = top >= 1.0 - tol
@@ -216,8 +235,11 @@ class Plan:
         }
 
     def to_csv(self, path: str | Path, dt: float = 0.005) -> Path:
-        """Write ``t,x,y,theta`` (s, m, m, rad) samples every ``dt`` plus at every waypoint,
-        readable by :class:`omnihinf.sim.references.CSVPath` (``--path``)."""
+        """Write ``t,x,y,theta`` (s, m, m, rad) samples as a CSV path.
+
+        Write ``t,x,y,theta`` (s, m, m, rad) samples every ``dt`` plus at every waypoint, readable
+        by :class:`omnihinf.sim.references.CSVPath` (``--path``).
+        """
         from omnihinf.io import atomic_write_text
 
         t = self.sample_times(dt)
@@ -235,9 +257,12 @@ class Plan:
 
 
 def plot_plan(pl: Plan, path: str | Path, title: str = "") -> Path:
-    """Figure of a plan: the path with its waypoints, the speed and yaw rate against
-    their limits, the four motor torques against ``torque_margin u_max`` and ``u_max``,
-    and the ratio of each limit used (a ratio of 1: the limit is active)."""
+    """Figure of a plan.
+
+    The path with its waypoints, the speed and yaw rate against their limits, the four motor torques
+    against ``torque_margin u_max`` and ``u_max``, and the ratio of each limit used (a ratio of 1:
+    the limit is active).
+    """
     import matplotlib
 
     matplotlib.use("Agg")

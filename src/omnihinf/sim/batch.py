@@ -378,9 +378,11 @@ def _batch_numpy(
     theta,
     on_diverge,
 ) -> BatchResult:
-    """:func:`simulate_batch` without the core: every robot through
-    :func:`~omnihinf.sim.simulate.simulate` on the NumPy objects, one after the other (the
-    same set-up, generators and order of draws, so the same numbers to rounding)."""
+    """:func:`simulate_batch` without the core.
+
+    Every robot through :func:`~omnihinf.sim.simulate.simulate` on the NumPy objects, one after the
+    other (the same set-up, generators and order of draws, so the same numbers to rounding).
+    """
     from omnihinf.control.hinf import HInfController
     from omnihinf.estimation.filters import DEFAULT_NOISE, DEFAULT_THETA, make_estimator
     from omnihinf.sim.plants import AnalyticPlant

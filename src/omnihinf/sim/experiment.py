@@ -126,8 +126,10 @@ class RunConfig:
 
 
 def _as_params(value, name: str):
-    """``RobotParams`` from a ``RobotParams``, a TOML path or (``plant_params`` only)
-    ``None``; anything else is a :class:`ConfigError`."""
+    """``RobotParams`` from a ``RobotParams``, a TOML path or (``plant_params`` only) ``None``.
+
+    Anything else is a :class:`ConfigError`.
+    """
     from pathlib import Path
 
     if isinstance(value, RobotParams) or (value is None and name == "plant_params"):

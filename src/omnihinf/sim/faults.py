@@ -298,8 +298,11 @@ class ActuatorFaults:
 
 
 def check_faults(cfg: FaultConfig, dt: float, has_estimator: bool) -> None:
-    """Raise :class:`ConfigError` when ``cfg`` cannot run at ``dt`` (jitter too large)
-    or has measurement faults but no estimator."""
+    """Raise :class:`ConfigError` when ``cfg`` cannot run.
+
+    Raise :class:`ConfigError` when ``cfg`` cannot run at ``dt`` (jitter too large) or has
+    measurement faults but no estimator.
+    """
     if not isinstance(cfg, FaultConfig):
         raise ConfigError(f"faults: expected a FaultConfig, got {type(cfg).__name__}")
     if cfg.jitter >= 0.5 * dt:

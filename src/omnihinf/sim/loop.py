@@ -21,8 +21,11 @@ from omnihinf.sim.references import Reference
 
 
 class _Loop:
-    """The ``oh_robot`` structs of ``n`` robots (one row each) and the logs of ``K``
-    steps, with column views of their fields (see ``csrc/oh_loop.h``)."""
+    """The ``oh_robot`` structs of ``n`` robots and the logs of ``K`` steps.
+
+    The ``oh_robot`` structs of ``n`` robots (one row each) and the logs of ``K`` steps, with column
+    views of their fields (see ``csrc/oh_loop.h``).
+    """
 
     def __init__(
         self,
@@ -91,8 +94,10 @@ class _Loop:
         self.R[i, o : o + model_block.size] = model_block
 
     def run(self, k_end: int, k_noise: int, pool: ThreadPoolExecutor | None, threads: int) -> None:
-        """Every running robot from ``Kpos`` towards ``k_end`` (threads over slices of
-        robots, the GIL released in the core)."""
+        """Every running robot from ``Kpos`` towards ``k_end``.
+
+        Threads over slices of robots, the GIL released in the core.
+        """
         m = self.DNoise.shape[1] if self.opts[_c.OPT_DIST] else self.SNoise.shape[1]
 
         def span(i0: int, i1: int) -> None:
@@ -145,11 +150,13 @@ def _drive(
     after: Callable[[int, float], None] | None = None,
     diverged: np.ndarray | None = None,
 ) -> None:
-    """Run the core over the chunks ``[previous end, end)``; ``draw(k0, m)`` fills the
-    noise of the chunk, ``after(end, wall)`` runs after each chunk. A robot whose state
-    stops being finite raises :class:`_Diverged`, or, with ``diverged`` (an (N,) int
-    array, -1 for running), gets its step recorded there and is not advanced any
-    further. A robot whose first Riccati solve fails raises :class:`RiccatiError`."""
+    """Run the core over the chunks ``[previous end, end)``.
+
+    ``draw(k0, m)`` fills the noise of the chunk, ``after(end, wall)`` runs after each chunk. A
+    robot whose state stops being finite raises :class:`_Diverged`, or, with ``diverged`` (an (N,)
+    int array, -1 for running), gets its step recorded there and is not advanced any further. A
+    robot whose first Riccati solve fails raises :class:`RiccatiError`.
+    """
     k0 = 0
     perf = time.perf_counter
     for k1 in ends:
@@ -211,8 +218,10 @@ def compiled_loop(
     progress: Callable[[int, int], None] | None = None,
     timing: bool = True,
 ):
-    """The loop of :func:`omnihinf.sim.simulate.simulate` in the compiled core, or ``None``
-    when the set-up is not one it runs.
+    """The compiled loop of :func:`omnihinf.sim.simulate.simulate`, or ``None``.
+
+    The loop of :func:`omnihinf.sim.simulate.simulate` in the compiled core, or ``None`` when the
+    set-up is not one it runs.
 
     It runs when every object in the loop declares a core capability: the controller a
     ``core_buffer`` (:class:`~omnihinf.control.HInfController` on the C backend

@@ -14,8 +14,10 @@ def rmse(x, x_ref) -> np.ndarray:
 
 
 def timing_summary(step_time_s) -> dict:
-    """Controller step time in microseconds: first (cold) step, then median/p95/p99/max
-    of the remaining (warm) steps."""
+    """Controller step time in microseconds.
+
+    First (cold) step, then median/p95/p99/max of the remaining (warm) steps.
+    """
     us = np.asarray(step_time_s, dtype=float) * 1e6
     warm = us[1:] if us.size > 1 else us
     return {

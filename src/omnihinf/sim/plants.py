@@ -114,15 +114,25 @@ class AnalyticPlant:
 
     @property
     def core_model(self):
-        """The core's model block of this plant when it integrates in C (the capability
-        the compiled loop uses), else ``None``."""
+        """The core's model block of this plant, or ``None``.
+
+        The core's model block of this plant when it integrates in C (the capability the compiled
+        loop uses), else ``None``.
+        """
         return self._m if self.backend == "c" else None
 
     def reset(self, x0) -> np.ndarray:
+        """Set the state to ``x0`` (``[x, dx, y, dy, theta, dtheta]``); returns a copy."""
         self.x = np.array(x0, dtype=float)
         return self.x.copy()
 
     def advance(self, u, dt: float) -> np.ndarray:
+        """Integrate ``dx/dt = f(x, u) + d`` over ``dt`` (s) with ``u`` (N m) held.
+
+        Returns the new state (a copy). ``d`` is the plant's ``disturbance`` (``None``:
+        zero); the step is split into ``substeps`` steps of the plant's integrator (in the
+        core for RK4 on an OmniModel).
+        """
         if self.backend == "c":
             ext = (
                 None

@@ -51,16 +51,22 @@ class ReferenceError(ConfigError):
 
 
 def torque_limited_accel(params: RobotParams) -> tuple[float, float]:
-    """``(a_u, alpha_u)``: linear (m/s^2) and yaw (rad/s^2) acceleration at the torque
-    limit without friction (module docstring)."""
+    """``(a_u, alpha_u)``: acceleration at the torque limit.
+
+    ``(a_u, alpha_u)``: linear (m/s^2) and yaw (rad/s^2) acceleration at the torque limit without
+    friction (module docstring).
+    """
     k = params.I / params.r
     return 2.0 * k * params.u_max / params.M, 4.0 * params.d * k * params.u_max / params.J
 
 
 @dataclass(frozen=True)
 class ReferenceBounds:
-    """Largest plausible reference speed (m/s), yaw rate (rad/s), acceleration (m/s^2)
-    and yaw acceleration (rad/s^2)."""
+    """Largest plausible reference speed, yaw rate and accelerations.
+
+    Largest plausible reference speed (m/s), yaw rate (rad/s), acceleration (m/s^2) and yaw
+    acceleration (rad/s^2).
+    """
 
     speed: float = 5.0
     yaw_rate: float = 2.0 * math.pi
@@ -99,8 +105,10 @@ class ReferenceBounds:
 
 
 def _kinematics(ref):
-    """``(t, where, speed, yaw_rate, accel, yaw_accel, is_rows)``; ``where[i]`` labels
-    sample ``i`` (CSV: row number)."""
+    """``(t, where, speed, yaw_rate, accel, yaw_accel, is_rows)``.
+
+    ``where[i]`` labels sample ``i`` (CSV: row number).
+    """
     rows = getattr(ref, "rows", None)
     if rows is not None and len(rows) >= 3:
         t, p = rows[:, 0], rows[:, 1:4]
@@ -154,9 +162,12 @@ def _cause(ref, quantity: str) -> str:
 def check_reference(
     ref, params: RobotParams | None = None, bounds: ReferenceBounds | None = None
 ) -> None:
-    """Raise :class:`ReferenceError` when ``ref`` exceeds ``bounds`` (default
-    :meth:`ReferenceBounds.for_robot` of ``params``), naming the first offending row (CSV)
-    or time, the value, the bound and the likely cause."""
+    """Raise :class:`ReferenceError` when ``ref`` exceeds the plausible bounds.
+
+    Raise :class:`ReferenceError` when ``ref`` exceeds ``bounds`` (default
+    :meth:`ReferenceBounds.for_robot` of ``params``), naming the first offending row (CSV) or time,
+    the value, the bound and the likely cause.
+    """
     bounds = bounds if bounds is not None else ReferenceBounds.for_robot(params)
     t1, r1, speed, w, t2, r2, a, alpha, is_rows = _kinematics(ref)
     th = getattr(ref, "theta_given", None)
@@ -215,8 +226,11 @@ def start_mismatch(ref, x0=None, tol: float = 1e-3) -> str | None:
 
 
 def start_cost(res, window: float = START_WINDOW) -> tuple[float, float]:
-    """``(peak_start, peak_rest)``: largest commanded |torque| (N m) in the first
-    ``window`` seconds of a run and after it (``nan`` when the run is shorter)."""
+    """``(peak_start, peak_rest)``: the peak commanded torque at the start and after.
+
+    Largest commanded |torque| (N m) in the first ``window`` seconds of a run and after it (``nan``
+    when the run is shorter).
+    """
     start = res.t < window
     u = np.abs(res.u_cmd)
     p0 = float(u[start].max()) if start.any() else float("nan")

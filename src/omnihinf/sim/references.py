@@ -82,6 +82,7 @@ class Harmonic:
     terms: tuple[tuple[float, float, float], ...] = ()  # (a, w, b)
 
     def __call__(self, phi):
+        """``(v, dv/dphi, d2v/dphi2)`` of the harmonic series at the phase(s) ``phi`` (rad)."""
         v, d1, d2 = self.c0 + self.c1 * phi, np.full_like(phi, self.c1), np.zeros_like(phi)
         for a, w, b in self.terms:
             arg = w * phi + b
@@ -120,6 +121,11 @@ class PhasePath(Reference):
         return phi, dphi, ddphi
 
     def pose(self, t):
+        """``(p, dp, ddp)`` at times ``t`` (s), each ``(len(t), 3)`` for ``(x, y, theta)``.
+
+        The chain rule on the ramped phase: ``dp = h'(phi) dphi`` and
+        ``ddp = h''(phi) dphi^2 + h'(phi) ddphi``.
+        """
         phi, dphi, ddphi = self.phase(t)
         p, dp, ddp = (np.empty((t.size, 3)) for _ in range(3))
         for i, h in enumerate(self.coords):
@@ -145,6 +151,12 @@ class SetpointSequence(Reference):
         self.duration = len(self.poses) * t_hold + (len(self.poses) - 1) * t_move
 
     def pose(self, t):
+        """``(p, dp, ddp)`` at times ``t`` (s), each ``(len(t), 3)`` for ``(x, y, theta)``.
+
+        Each move from pose ``a`` to ``b`` follows the quintic ``a + (b - a) s(tau)`` with
+        ``s = 10 tau^3 - 15 tau^4 + 6 tau^5`` and ``tau = (t - t_start) / t_move``, zero
+        velocity and acceleration at both ends.
+        """
         seg = self.t_hold + self.t_move
         k = np.clip((t // seg).astype(int), 0, len(self.poses) - 1)
         tau = np.clip((t - k * seg - self.t_hold) / self.t_move, 0.0, 1.0)
@@ -185,6 +197,10 @@ class CSVPath(Reference):
         ]
 
     def pose(self, t):
+        """``(p, dp, ddp)`` at times ``t`` (s), each ``(len(t), 3)`` for ``(x, y, theta)``.
+
+        The splines and their first two derivatives, ``t`` clipped to ``[0, duration]``.
+        """
         tt = np.clip(t, 0.0, self.duration)
         p = np.stack([s(tt) for s in self.splines], axis=1)
         dp = np.stack([s(tt, 1) for s in self.splines], axis=1)

@@ -34,6 +34,7 @@ class Sensor:
         self.reset()
 
     def reset(self) -> None:
+        """Restart the noise generator from ``seed`` (the same noise sequence again)."""
         self.rng = np.random.default_rng(self.seed)
 
     @property

@@ -36,8 +36,11 @@ FORMATS = (".gif", ".mp4")
 
 
 def check_output(out: str | Path) -> str:
-    """The writer for ``out`` (``"pillow"`` or ``"ffmpeg"``); raises :class:`ConfigError`
-    when the suffix is not ``.gif`` / ``.mp4`` or ffmpeg is missing for ``.mp4``."""
+    """The writer for ``out`` (``"pillow"`` or ``"ffmpeg"``).
+
+    Raises :class:`ConfigError` when the suffix is not ``.gif`` / ``.mp4`` or ffmpeg is missing for
+    ``.mp4``.
+    """
     suffix = Path(out).suffix.lower()
     if suffix not in FORMATS:
         raise ConfigError(f"out: {out} must end in .gif or .mp4 (got {suffix or 'no suffix'!r})")

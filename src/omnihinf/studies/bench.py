@@ -1,5 +1,6 @@
-"""Benchmarks behind ``omnihinf bench``: every figure is a ratio to a reference measured
-in the same process (see ``benchmarks/README.md``).
+"""Benchmarks behind ``omnihinf bench``.
+
+Every figure is a ratio to a reference measured in the same process (see ``benchmarks/README.md``).
 
 Run ``python -m omnihinf.studies.bench [--json FILE] [--quick]``; ``omnihinf bench`` starts it
 in a subprocess with single-threaded BLAS/OpenMP pools (``OPENBLAS_NUM_THREADS=1``,
@@ -79,7 +80,8 @@ def bench_filter() -> dict:
 
     The three filters (our kernel call, our public API, filterpy) advance together,
     one period of each in turn, every period timed on its own: a change of machine
-    speed during the run then hits all three alike and the ratios stay honest."""
+    speed during the run then hits all three alike and the ratios stay honest.
+    """
     import numpy as np
 
     from omnihinf.model.equations import OmniModel
@@ -156,9 +158,12 @@ def _filterpy_filter(X, U):
 
 
 def _filter_kernel(f, Y, U):
-    """``step(k)``: one period of the core's filter (``oh_filter_update`` with ``Y[k]``,
-    ``oh_filter_predict`` with ``U[k]``, two direct binding calls) started from filter
-    ``f``'s state, or None without the core / for a filter it does not run."""
+    """``step(k)``: one period of the core's filter, or ``None``.
+
+    ``step(k)``: one period of the core's filter (``oh_filter_update`` with ``Y[k]``,
+    ``oh_filter_predict`` with ``U[k]``, two direct binding calls) started from filter ``f``'s
+    state, or None without the core / for a filter it does not run.
+    """
     from omnihinf import core as _c
 
     fb = f.core_filter() if hasattr(f, "core_filter") else None
@@ -175,9 +180,12 @@ def _filter_kernel(f, Y, U):
 
 
 def _filter_in_c(f, Y, U):
-    """Update + predict timed inside C (``oh_time_filter``: the monotonic clock read
-    around each period in C, no Python call), from filter ``f``'s state; three passes
-    over the sequence, the median pass."""
+    """Update + predict timed inside C, from filter ``f``'s state.
+
+    Update + predict timed inside C (``oh_time_filter``: the monotonic clock read around each period
+    in C, no Python call), from filter ``f``'s state; three passes over the sequence, the median
+    pass.
+    """
     import numpy as np
 
     from omnihinf import core as _c
@@ -195,9 +203,11 @@ def _filter_in_c(f, Y, U):
 
 
 def bench_core_step(seconds: float = 20.0, repeats: int = 5) -> dict:
-    """The C controller step (linearise + CARE + gain) inside the compiled loop over a
-    whole run (path1, state feedback, 1 ms): the monotonic clock read around each
-    ``oh_ctrl_step`` call in C, so no Python overhead is included.
+    """The C controller step timed inside the compiled loop over a whole run.
+
+    The C controller step (linearise + CARE + gain) inside the compiled loop over a whole run
+    (path1, state feedback, 1 ms): the monotonic clock read around each ``oh_ctrl_step`` call in C,
+    so no Python overhead is included.
 
     The run is repeated ``repeats`` times (the same deterministic sequence); besides the
     first run's percentiles and maximum, ``max_of_step_min`` is the maximum over the
@@ -287,9 +297,12 @@ def bench_closed_loop(seconds: float = 2.0) -> dict:
 def bench_batch(
     sizes=(1, 10, 100, 1000, 10000), quick: bool = False, estimator: str | None = None
 ) -> dict:
-    """Batch throughput (plant + controller, or with ``estimator="hinf"`` also sensor and
-    H-infinity KF) against the number of robots; ``robot_steps_per_cpu_s`` divides by
-    the process CPU time (all threads), which a loaded machine does not inflate."""
+    """Batch throughput against the number of robots.
+
+    Plant + controller, or with ``estimator="hinf"`` also sensor and H-infinity KF;
+    ``robot_steps_per_cpu_s`` divides by the process CPU time (all threads), which a
+    loaded machine does not inflate.
+    """
     from omnihinf import core as _c
 
     if not _c.HAVE_CORE:
@@ -424,9 +437,11 @@ ANCHORS_US = {"scipy_are_per_step": 475.0, "filterpy": 20.0}
 
 
 def _anchors(c: dict, f: dict) -> dict:
-    """The references as measured in this run against :data:`ANCHORS_US`: a
-    ``slowdown`` above 1 says this machine ran slower than the anchor machine during the
-    run (shared machines vary), which scales every absolute time in the table."""
+    """The references as measured in this run against :data:`ANCHORS_US`.
+
+    A ``slowdown`` above 1 says this machine ran slower than the anchor machine during the run
+    (shared machines vary), which scales every absolute time in the table.
+    """
     out = {}
     for key, meas in (
         ("scipy_are_per_step", (c.get("scipy") or {}).get("median")),

@@ -117,6 +117,7 @@ class Point:
         object.__setattr__(self, "robot", str(self.robot))
 
     def as_dict(self) -> dict:
+        """The point's fields as a plain dict."""
         return asdict(self)
 
     def is_default_tuning(self) -> bool:
@@ -139,6 +140,7 @@ class Chunk:
 
     @property
     def robots(self) -> int:
+        """Number of robots in the chunk, ``hi - lo``."""
         return self.hi - self.lo
 
 
@@ -168,8 +170,11 @@ def weights_for(point: Point, params: RobotParams, dt: float):
 
 
 def _effort(u: np.ndarray, u_max: float, dt: float) -> tuple[float, float, float]:
-    """Energy ``sum u_i^2 dt`` (N^2 m^2 s), peak ``|u_i|`` (N m) and the time (s) some
-    applied torque sat at the limit (the applied torque is the clipped command)."""
+    """Energy, peak torque and time at the limit of the applied torques.
+
+    Energy ``sum u_i^2 dt`` (N^2 m^2 s), peak ``|u_i|`` (N m) and the time (s) some applied torque
+    sat at the limit (the applied torque is the clipped command).
+    """
     sat = np.any(np.abs(u) >= u_max, axis=1)
     return float(np.sum(u * u) * dt), float(np.abs(u).max()), float(sat.sum() * dt)
 

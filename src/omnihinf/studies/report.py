@@ -114,13 +114,16 @@ class Page:
         self._n = 0
 
     def h(self, text: str, level: int = 2) -> None:
+        """Append a heading of ``level`` with the (escaped) ``text``."""
         self.parts.append(f"<h{level}>{html.escape(text)}</h{level}>")
 
     def p(self, text: str, cls: str = "") -> None:
+        """Append a paragraph with the (escaped) ``text`` and CSS class ``cls``."""
         c = f' class="{cls}"' if cls else ""
         self.parts.append(f"<p{c}>{html.escape(text)}</p>")
 
     def raw(self, markup: str) -> None:
+        """Append ``markup`` as given (not escaped)."""
         self.parts.append(markup)
 
     def figure(self, fig) -> None:
@@ -163,6 +166,7 @@ class Page:
         self.parts.append("".join(out))
 
     def image(self, path: Path) -> str:
+        """An ``<img>`` tag embedding the PNG at ``path`` as base64 data."""
         data = base64.b64encode(path.read_bytes()).decode()
         return (
             f'<img alt="{html.escape(path.name)}" title="{html.escape(path.name)}" '
@@ -170,6 +174,7 @@ class Page:
         )
 
     def render(self) -> str:
+        """The whole self-contained HTML page (plotly.js inlined)."""
         plotly = _plotly()
         js = plotly.offline.get_plotlyjs()
         return (

@@ -106,8 +106,7 @@ def _fmt(v: float) -> str:
 def table_markdown(
     rows: dict[str, list[float]], paper: dict[str, list[float]] | None, key: str = "path"
 ) -> str:
-    """Markdown table of RMSE x1..x6 (units in the header), with the paper's values beside
-    ours."""
+    """Markdown table of RMSE x1..x6 (units in the header), with the paper's values beside ours."""
     head = [key] + [f"RMSE x{i} ({u})" for i, u in enumerate(STATE_UNITS, 1)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     names = list(rows)
@@ -126,8 +125,11 @@ def table_markdown(
 def table_csv(
     rows: dict[str, list[float]], paper: dict[str, list[float]] | None, key: str = "path"
 ) -> str:
-    """CSV with columns ``<key>,source,x1..x6``; the second line is a units row
-    (``unit,,m,m/s,m,m/s,rad,rad/s``; e.g. ``pandas.read_csv(f, skiprows=[1])``)."""
+    """CSV with columns ``<key>,source,x1..x6``.
+
+    The second line is a units row (``unit,,m,m/s,m,m/s,rad,rad/s``; e.g. ``pandas.read_csv(f,
+    skiprows=[1])``).
+    """
     lines = [
         f"{key},source," + ",".join(f"x{i}" for i in range(1, 7)),
         "unit,," + ",".join(STATE_UNITS),
@@ -150,9 +152,11 @@ def case_configs(
     faults=None,
     plant: str = "rigid",
 ) -> dict[str, RunConfig]:
-    """Every case of the reproduction, by name (see the module docstring); ``faults``
-    (an :class:`omnihinf.sim.faults.FaultConfig`) is injected in every case; ``plant`` is
-    ``"rigid"`` (the analytic model) or ``"mujoco"`` (the MuJoCo robot)."""
+    """Every case of the reproduction, by name (see the module docstring).
+
+    ``faults`` (an :class:`omnihinf.sim.faults.FaultConfig`) is injected in every case; ``plant`` is
+    ``"rigid"`` (the analytic model) or ``"mujoco"`` (the MuJoCo robot).
+    """
     params = params if params is not None else RobotParams()
     base = RunConfig(
         params=params,
@@ -388,8 +392,10 @@ def reproduce(
 
 
 def write_tables(out: Path, summary: dict) -> dict:
-    """Tables 1-3 (Markdown and CSV) and ``summary.md`` from the case results; every
-    Markdown title names the plant the cases ran on."""
+    """Tables 1-3 (Markdown and CSV) and ``summary.md`` from the case results.
+
+    Every Markdown title names the plant the cases ran on.
+    """
     pl = f" (plant: {plant_label(summary)})"
     t1 = _rows(summary, PATHS)
     atomic_write_text(
@@ -454,8 +460,11 @@ def plant_label(summary: dict) -> str:
 
 
 def acceptance(summary: dict) -> dict:
-    """The reproduction's checks: Table 1 position/heading RMSE <= 2e-3, Table 3 H-inf KF
-    position estimation RMSE below the measurement std, Table 2 60 % <= 2 x 0 %."""
+    """The reproduction's checks.
+
+    Table 1 position/heading RMSE <= 2e-3, Table 3 H-inf KF position estimation RMSE below the
+    measurement std, Table 2 60 % <= 2 x 0 %.
+    """
     pos = max(max(summary[n]["rmse"]["x1"], summary[n]["rmse"]["x3"]) for n in PATHS)
     head = max(summary[n]["rmse"]["x5"] for n in PATHS)
     std = summary[next(iter(PATHS))].get("noise_pos_std", DEFAULT_NOISE[0])

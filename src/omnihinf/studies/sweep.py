@@ -250,8 +250,11 @@ def check_sweep(
     scheduler: str | None = None,
     workers: int | None = None,
 ) -> dict:
-    """Raise :class:`ConfigError` for a sweep that cannot run (bad settings, an ``out``
-    folder holding a sweep with other settings); returns the settings."""
+    """Raise :class:`ConfigError` for a sweep that cannot run; returns the settings.
+
+    Raise :class:`ConfigError` for a sweep that cannot run (bad settings, an ``out`` folder holding
+    a sweep with other settings); returns the settings.
+    """
     from omnihinf.studies.dist import check_engine
 
     points = list(points)

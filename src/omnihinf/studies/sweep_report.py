@@ -72,8 +72,11 @@ def swept(summary) -> list[str]:
 
 
 def worst_case(summary, by: list[str]):
-    """Per combination of ``by``: the largest divergence rate and p90 / max RMSE and
-    median energy over the other keys (e.g. over the paths)."""
+    """The worst case per combination of ``by``.
+
+    Per combination of ``by``: the largest divergence rate and p90 / max RMSE and median energy over
+    the other keys (e.g. over the paths).
+    """
     agg = {
         "divergence_rate": "max",
         "diverged": "sum",
@@ -87,8 +90,10 @@ def worst_case(summary, by: list[str]):
 
 
 def pareto_front(energy: np.ndarray, err: np.ndarray) -> np.ndarray:
-    """Indices of the non-dominated points (smaller energy and error both better),
-    ordered by energy."""
+    """Indices of the non-dominated points, ordered by energy.
+
+    A point is dominated when another has both smaller energy and smaller error.
+    """
     idx = [i for i in range(len(energy)) if np.isfinite(energy[i]) and np.isfinite(err[i])]
     front = [
         i
@@ -104,9 +109,12 @@ def pareto_front(energy: np.ndarray, err: np.ndarray) -> np.ndarray:
 
 
 def feasible_frontier(summary, x: str, y: str, tol: float = 1e-3) -> dict:
-    """For each value of ``y``: the largest ``x`` at which every point (worst case over
-    the other keys) has p90 position RMSE <= ``tol`` and no divergence, and every
-    smaller ``x`` too; ``None`` where even the smallest fails."""
+    """For each value of ``y``: the largest feasible ``x``.
+
+    For each value of ``y``: the largest ``x`` at which every point (worst case over the other keys)
+    has p90 position RMSE <= ``tol`` and no divergence, and every smaller ``x`` too; ``None`` where
+    even the smallest fails.
+    """
     wc = worst_case(summary, [x, y])
     out = {}
     for yv, g in wc.groupby(y, sort=True):
@@ -174,8 +182,10 @@ def plot_pareto(summary, path: Path) -> Path:
 
 
 def plot_map(summary, x: str, y: str, path: Path, tol: float = 1e-3) -> Path:
-    """Divergence rate and p90 position RMSE over ``x`` by ``y`` (worst case over the
-    other keys); cells meeting ``p90 <= tol`` with no divergence are outlined."""
+    """Divergence rate and p90 position RMSE over ``x`` by ``y`` (worst case over the other keys).
+
+    Cells meeting ``p90 <= tol`` with no divergence are outlined.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -228,8 +238,10 @@ def map_axes(summary) -> list[tuple[str, str]]:
 
 
 def write_report(out: str | Path, plots: bool = True):
-    """``summary.csv``, ``summary.md`` and the figures of the sweep in ``out``;
-    returns the summary."""
+    """``summary.csv``, ``summary.md`` and the figures of the sweep in ``out``.
+
+    Returns the summary.
+    """
     from omnihinf.studies.sweep import read_dataset
 
     out = Path(out)

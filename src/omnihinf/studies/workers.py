@@ -84,8 +84,11 @@ def _worker_init(
 
 
 def _guarded(fn: Callable, args: tuple, kwargs: dict):  # pragma: no cover - in the worker
-    """Run one task; a stop request ends the whole worker once the task has unwound
-    (so the executor never starts a queued task after a stop)."""
+    """Run one task.
+
+    A stop request ends the whole worker once the task has unwound (so the executor never starts a
+    queued task after a stop).
+    """
     try:
         return fn(*args, **kwargs)
     except _WorkerStop as exc:
@@ -160,9 +163,12 @@ class WorkerPool:
 
 @contextlib.contextmanager
 def stop_signals() -> Iterator[None]:
-    """Inside the block, ``SIGTERM`` raises :class:`StudyInterrupted` in the main thread
-    (as ``SIGINT`` raises :class:`KeyboardInterrupt`); the old handler comes back after.
-    Does nothing outside the main thread."""
+    """Context manager: ``SIGTERM`` raises :class:`StudyInterrupted` inside the block.
+
+    Inside the block, ``SIGTERM`` raises :class:`StudyInterrupted` in the main thread (as ``SIGINT``
+    raises :class:`KeyboardInterrupt`); the old handler comes back after. Does nothing outside the
+    main thread.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -178,17 +184,21 @@ def stop_signals() -> Iterator[None]:
 
 
 def exit_status(exc: BaseException) -> int:
-    """Conventional exit status of a command stopped by ``exc`` (130 for ``SIGINT``,
-    ``128 + signum`` for a :class:`StudyInterrupted`)."""
+    """Conventional exit status of a command stopped by ``exc``.
+
+    130 for ``SIGINT``, ``128 + signum`` for a :class:`StudyInterrupted`.
+    """
     if isinstance(exc, StudyInterrupted):
         return 128 + exc.signum
     return 128 + signal.SIGINT
 
 
 def remove_partial(folder: str | Path) -> list[Path]:
-    """Delete the temporary files (``.<name>.*.tmp``) that :mod:`omnihinf.io`'s atomic
-    writers leave when their process is killed mid-write, anywhere under ``folder``;
-    returns the removed paths."""
+    """Delete the temporary files that killed atomic writers leave under ``folder``.
+
+    Delete the temporary files (``.<name>.*.tmp``) that :mod:`omnihinf.io`'s atomic writers leave
+    when their process is killed mid-write, anywhere under ``folder``; returns the removed paths.
+    """
     removed = []
     folder = Path(folder)
     if not folder.is_dir():
