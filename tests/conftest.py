@@ -15,6 +15,7 @@ OPTIONAL = {
     "gym": "gymnasium",
     "plan": "toppra",
     "dist": "distributed",
+    "docs": "mkdocstrings",
 }
 
 

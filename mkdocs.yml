@@ -1,0 +1,78 @@
+site_name: omnihinf
+site_description: Nonlinear H-infinity control and H-infinity Kalman filtering of four-wheel omnidirectional robots
+docs_dir: docs
+site_dir: site
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    - scheme: default
+
+nav:
+  - Home: index.md
+  - Architecture: ARCHITECTURE.md
+  - Errata: errata.md
+  - Results:
+      - Reproducing Section 6: reproduce.md
+      - Comparison: compare.md
+      - Reliability and faults: faults.md
+      - Speed: speed.md
+  - Using it:
+      - Built-in references: paths.md
+      - Runs and outputs: runs.md
+      - Planning: planning.md
+      - Report and animation: report.md
+      - Studies on Dask: studies.md
+      - Ecosystem: ecosystem.md
+      - MuJoCo plant: mujoco.md
+      - The C core: core.md
+  - API reference:
+      - api/index.md
+      - The robot model: api/model.md
+      - The H-infinity controller: api/control.md
+      - Estimation: api/estimation.md
+      - Simulation: api/sim.md
+      - The C core: api/core.md
+      - Protocols: api/protocols.md
+      - Errors: api/errors.md
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.arithmatex:
+      generic: true
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+            merge_init_into_class: true
+            show_signature_annotations: false
+            separate_signature: true
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
