@@ -9,13 +9,15 @@ from omnihinf.errors import ConfigError, FilterError, OmniHinfError, RiccatiErro
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import PRESETS, RobotParams
 from omnihinf.planning.plan import plan
+from omnihinf.provenance import package_version
 from omnihinf.sim.experiment import RunConfig, run
 from omnihinf.sim.metrics import compute_metrics, rmse
 from omnihinf.sim.plants import AnalyticPlant, Plant
 from omnihinf.sim.references import BUILTIN, PATHS, SETPOINTS, CSVPath, get_reference
 from omnihinf.sim.simulate import SimResult, simulate
 
-__version__ = "0.1.0"
+#: The installed distribution's version; the number itself is written once, in pyproject.toml.
+__version__ = package_version()
 
 __all__ = [
     "BUILTIN",

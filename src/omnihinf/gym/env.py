@@ -60,8 +60,7 @@ MAX_HEADING_ERROR = math.pi / 2
 
 
 def as_params(value, name: str = "params") -> RobotParams:
-    """``RobotParams`` from ``None`` (defaults), a ``RobotParams``, a preset name or a
-    TOML file."""
+    """``RobotParams`` from ``None`` (defaults), a ``RobotParams``, a preset name or a TOML file."""
     from omnihinf.model.params import PRESETS
 
     if value is None:
@@ -203,8 +202,11 @@ class OmniRobotEnv(gym.Env):
         self._xr, self._dxr = reference.sample(t)
 
     def run_config(self, seed: int, plant_params: RobotParams | None = None) -> RunConfig:
-        """The :class:`~omnihinf.sim.experiment.RunConfig` of an episode with this seed (the
-        one ``omnihinf simulate`` runs for the same settings)."""
+        """The run configuration of an episode with this seed.
+
+        The :class:`~omnihinf.sim.experiment.RunConfig` of an episode with this seed (the one
+        ``omnihinf simulate`` runs for the same settings).
+        """
         o = self._opts
         return RunConfig(
             path=self.reference.name,
@@ -381,6 +383,7 @@ class OmniRobotEnv(gym.Env):
         )
 
     def close(self) -> None:
+        """Close the renderer's window, if one is open."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -109,10 +109,13 @@ class CompareSettings:
     plant: str = "rigid"
 
     def key(self) -> str:
-        """Short hash of what determines a case's result; a case file with another key is
-        recomputed (``ipopt_scenarios`` only selects cases, so it is left out: a rerun
-        with more IPOPT scenarios runs only the missing cases). The package version and
-        code hash (:func:`omnihinf.provenance.code_stamp`) are part of the key."""
+        """Short hash of what determines a case's result.
+
+        A case file with another key is recomputed (``ipopt_scenarios`` only selects
+        cases, so it is left out: a rerun with more IPOPT scenarios runs only the missing
+        cases). The package version and code hash
+        (:func:`omnihinf.provenance.code_stamp`) are part of the key.
+        """
         d = asdict(self)
         d.pop("ipopt_scenarios")
         d["code"] = code_stamp()
