@@ -18,6 +18,7 @@ nav:
   - Architecture: ARCHITECTURE.md
   - Errata: errata.md
   - Results:
+      - Measured results: results.md
       - Reproducing Section 6: reproduce.md
       - Comparison: compare.md
       - Reliability and faults: faults.md
@@ -41,6 +42,10 @@ nav:
       - Protocols: api/protocols.md
       - Errors: api/errors.md
 
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+
 markdown_extensions:
   - admonition
   - attr_list
@@ -60,6 +65,8 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - tools/griffe_rst.py:RstToMarkdown
             docstring_style: numpy
             show_source: false
             show_root_heading: true
