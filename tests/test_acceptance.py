@@ -3,11 +3,26 @@
 State feedback, no noise, default parameters and tuning.
 """
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from omnihinf import PATHS, PRESETS, CSVPath, RunConfig, run
 from omnihinf.sim.metrics import compute_metrics
+
+_GOLDEN = json.loads((Path(__file__).parent / "golden" / "acceptance.json").read_text())
+
+
+def _matches_golden(law: str, name: str, m: dict) -> None:
+    """The run equals ``tests/golden/acceptance.json`` to 1e-6 relative (regenerate with
+    ``python tests/golden/update.py --only acceptance``)."""
+    want = _GOLDEN[law][name]
+    got = [m["rmse"][f"x{i}"] for i in range(1, 7)]
+    assert got == pytest.approx(want["rmse"], rel=1e-6, abs=1e-15)
+    for k in ("rmse_pos", "rmse_heading", "max_position_error", "energy", "peak_torque_cmd"):
+        assert m[k] == pytest.approx(want[k], rel=1e-6), k
 
 
 @pytest.mark.slow
@@ -17,6 +32,7 @@ def test_faithful_law_tracks_builtin_paths(name):
     assert m["rmse"]["x1"] <= 1e-3 and m["rmse"]["x3"] <= 1e-3
     assert m["rmse"]["x5"] <= 1e-3
     assert m["peak_torque_cmd"] <= m["u_max"]
+    _matches_golden("faithful", name, m)
 
 
 @pytest.mark.slow
@@ -25,6 +41,7 @@ def test_feedforward_tracks_to_1e4(name):
     m = compute_metrics(run(RunConfig(path=name, feedforward=True)))
     assert m["rmse"]["x1"] <= 1e-4 and m["rmse"]["x3"] <= 1e-4
     assert m["peak_torque_cmd"] <= m["u_max"]
+    _matches_golden("feedforward", name, m)
 
 
 def random_smooth_path(seed: int, duration: float = 12.0) -> CSVPath:
