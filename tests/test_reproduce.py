@@ -74,3 +74,60 @@ def test_tables_have_paper_values_beside_ours(tmp_path):
     t2 = (tmp_path / "table2.csv").read_text()
     assert "60%,ours," in t2 and "60%,paper," in t2
     assert all(v["pass"] for v in checks.values())
+
+
+def _passes(summ):
+    """The acceptance checks on ``summ``: ``{name: passed}``."""
+    from omnihinf.studies.reproduce import acceptance
+
+    return {k: v["pass"] for k, v in acceptance(summ).items()}
+
+
+@pytest.mark.parametrize(
+    "check, case, key, state, value",
+    [
+        ("table1 max position RMSE", "path5", "rmse", "x1", 2.01e-3),
+        ("table1 max position RMSE", "path2", "rmse", "x3", 5e-3),
+        ("table1 max heading RMSE", "path6", "rmse", "x5", 2.01e-3),
+        ("table3 max H-inf KF position estimation RMSE", "path4", "estimation_rmse", "x1", 2e-3),
+        ("table3 max H-inf KF position estimation RMSE", "path1", "estimation_rmse", "x3", 1e-2),
+        ("table2 RMSE(+60 % Bw)", f"{TABLE2_PATH}_bw60", "rmse", "x5", None),
+    ],
+)
+def test_acceptance_reports_fail_for_each_check(tmp_path, check, case, key, state, value):
+    """Each check fails on data that violate it (and only that check); the boundary of
+    each check is where its message says; ``summary.md`` reads FAIL."""
+    summ = _fake_summary()
+    assert all(_passes(summ).values())
+    if value is None:  # Table 2: the +60 % run more than twice the 0 % run
+        value = 2.001 * summ[TABLE2_PATH][key][state]
+    summ[case][key][state] = value
+    got = _passes(summ)
+    failed = [k for k, ok in got.items() if not ok]
+    assert len(failed) == 1 and failed[0].startswith(check), got
+    write_tables(tmp_path, summ)
+    text = (tmp_path / "summary.md").read_text()
+    assert f"- {failed[0]}: FAIL" in text and text.count("FAIL") == 1
+
+
+def test_acceptance_boundaries():
+    """<= 2e-3 passes at exactly 2e-3; the estimation RMSE must be strictly below the
+    noise std; a +60 % ratio of exactly 2 passes."""
+    summ = _fake_summary()
+    summ["path1"]["rmse"]["x1"] = 2e-3
+    summ["path1"]["rmse"]["x5"] = 2e-3
+    summ[f"{TABLE2_PATH}_bw60"]["rmse"]["x3"] = 2.0 * summ[TABLE2_PATH]["rmse"]["x3"]
+    assert all(_passes(summ).values())
+    summ["path3"]["estimation_rmse"]["x1"] = summ["path3"]["noise_pos_std"]
+    got = _passes(summ)
+    assert [k for k, ok in got.items() if not ok] == [
+        "table3 max H-inf KF position estimation RMSE < noise std"
+    ]
+
+
+def test_acceptance_uses_the_runs_noise_std():
+    """The estimation check compares with the noise the cases ran with, not a constant."""
+    summ = _fake_summary()
+    for d in summ.values():
+        d["noise_pos_std"] = 5e-4  # below the fake estimation RMSE (1e-4..1e-3)
+    assert not _passes(summ)["table3 max H-inf KF position estimation RMSE < noise std"]
