@@ -279,7 +279,7 @@ def test_fault_options(runner, args, match):
 
 
 def test_fault_config_api():
-    with pytest.raises(ConfigError, match="--dropout"):
+    with pytest.raises(ConfigError, match="^faults.dropout: "):
         FaultConfig(dropout=1.0)
     with pytest.raises(ConfigError, match="wheel must be 1, 2, 3 or 4"):
         WheelFault(0, 1.0)

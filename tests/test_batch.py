@@ -187,6 +187,7 @@ def test_batch_with_filter_equals_one_by_one():
             x0=x0[i],
             sensor=Sensor(*noise, seed=5 + i),
             estimator=e,
+            actuator_limit=False,  # the batch applies no limit unless given one
         )
         assert r.info["loop"] == "compiled"
         np.testing.assert_array_equal(b.x[i], r.x)

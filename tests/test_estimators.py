@@ -226,13 +226,13 @@ def test_validation_messages():
         HInfKalmanFilter(OmniModel(), DT, theta=-1.0)
     with pytest.raises(ConfigError, match="on_infeasible"):
         HInfKalmanFilter(OmniModel(), DT, on_infeasible="ignore")
-    with pytest.raises(ConfigError, match="--estimator"):
+    with pytest.raises(ConfigError, match="^estimator: "):
         make_estimator("ukf", OmniModel(), DT)
-    with pytest.raises(ConfigError, match="--estimator"):
+    with pytest.raises(ConfigError, match="^estimator: "):
         RunConfig(estimator="ukf")
-    with pytest.raises(ConfigError, match="--noise"):
+    with pytest.raises(ConfigError, match="^noise: "):
         RunConfig(noise=(0.01, 0.01))
-    with pytest.raises(ConfigError, match="--noise"):
+    with pytest.raises(ConfigError, match="^noise "):
         RunConfig(estimator="hinf", noise=(-0.01, 0.01))
     f = ExtendedKalmanFilter(OmniModel(), DT)
     f.reset(np.zeros(6))

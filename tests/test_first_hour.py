@@ -465,7 +465,7 @@ def test_parquet_without_pyarrow_is_a_clear_error(short_run, tmp_path, monkeypat
 
     monkeypatch.setitem(sys.modules, "pyarrow", None)
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
-    with pytest.raises(DependencyNotInstalled, match="pip install pyarrow"):
+    with pytest.raises(DependencyNotInstalled, match=r"pip install 'omnihinf\[dist\]'"):
         write_trajectory(short_run, tmp_path / "t.parquet")
     r = runner.invoke(
         main,
@@ -481,7 +481,7 @@ def test_parquet_without_pyarrow_is_a_clear_error(short_run, tmp_path, monkeypat
             str(tmp_path / "o"),
         ],
     )
-    assert r.exit_code == 2 and "pyarrow" in r.output and "Traceback" not in r.output
+    assert r.exit_code == 4 and "pyarrow" in r.output and "Traceback" not in r.output
 
 
 def test_parquet_round_trip(short_run, tmp_path):

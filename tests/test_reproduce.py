@@ -45,7 +45,7 @@ def test_cases_written_resumed_and_deterministic(tmp_path):
     c = reproduce(tmp_path / "c", plots=False, **kw)  # fresh, same seed
     assert c["path1"]["rmse"] == a["path1"]["rmse"]
     assert c["path1"]["ekf_estimation_rmse"] == a["path1"]["ekf_estimation_rmse"]
-    with pytest.raises(ConfigError, match="--out"):
+    with pytest.raises(ConfigError, match="^out: "):
         reproduce(tmp_path / "a", plots=False, **{**kw, "seed": 2})
 
 

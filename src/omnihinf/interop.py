@@ -34,13 +34,9 @@ REF_NAMES = tuple(f"xr{i}" for i in range(1, 7))
 
 
 def _control():
-    try:
-        import control
-    except ImportError as exc:  # pragma: no cover - exercised without the extra
-        raise ImportError(
-            "omnihinf.interop needs python-control: pip install 'omnihinf[control]'"
-        ) from exc
-    return control
+    from omnihinf.errors import require
+
+    return require("control", "control", "omnihinf.interop")
 
 
 def _params(params) -> RobotParams:

@@ -110,10 +110,9 @@ def _scipy(A, B, Q, r, rho, L):
 
 
 def _slycot(A, S, Q):
-    try:
-        from slycot import sb02md
-    except ImportError:  # pragma: no cover - depends on the environment
-        raise ConfigError("method='slycot' needs slycot: pip install 'omnihinf[control]'") from None
+    from omnihinf.errors import require
+
+    sb02md = require("slycot", "control", "method='slycot'").sb02md
     n = A.shape[0]
     try:
         X, *_ = sb02md(n, A.copy(), S.copy(), Q.copy(), "C")

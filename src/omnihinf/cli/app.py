@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 import sys
 
 import click
@@ -20,9 +21,56 @@ console = Console(stderr=False)
 err_console = Console(stderr=True)
 
 
-def _fail(message: str) -> None:
+def _fail(message: str, code: int = 2) -> None:
     err_console.print(f"error: {message}", markup=False, highlight=False, soft_wrap=True)
-    sys.exit(2)
+    sys.exit(code)
+
+
+def exit_code(exc: OmniHinfError) -> int:
+    """The exit status of a typed error (bad input 2, simulation 3, missing extra 4)."""
+    return int(getattr(exc, "exit_code", 2))
+
+
+_FIELD = re.compile(r"^([A-Za-z_][\w.]*)((?: [a-z]+)*)$")
+
+
+def _flag_of(command: click.Command, field: str) -> str | None:
+    """The flag (or ARGUMENT) of ``command`` for a library field name, or ``None``."""
+    params = {p.name: p for p in command.params}
+    for name in (field, field.rsplit(".", 1)[-1]):
+        for key in (name, name + "_file"):  # --params: params_file, --out: out_file
+            p = params.get(key)
+            if isinstance(p, click.Option):
+                longs = [o for o in p.opts if o.startswith("--")]
+                return longs[0] if longs else p.opts[0]
+            if isinstance(p, click.Argument):
+                return p.human_readable_name
+    return None
+
+
+def flag_message(message: str, command: click.Command | None = None) -> str:
+    """A library message ``field: ...`` with the field spelled as the command's flag.
+
+    The library names fields (``dt: ...``, ``faults.delay: ...``, ``dropout, delay:
+    ...``); the command line names the flags of the command that runs (``--dt: ...``).
+    A field the command has no flag for stays as it is.
+    """
+    if command is None:
+        ctx = click.get_current_context(silent=True)
+        command = ctx.command if ctx is not None else None
+    head, sep, rest = message.partition(":")
+    if command is None or not sep or head.startswith("-"):
+        return message
+    parts = re.split(r"(, |/)", head)
+    changed = False
+    for i in range(0, len(parts), 2):
+        m = _FIELD.match(parts[i])
+        if m is None:
+            return message
+        flag = _flag_of(command, m.group(1))
+        if flag is not None:
+            parts[i], changed = flag + m.group(2), True
+    return "".join(parts) + sep + rest if changed else message
 
 
 def friendly_errors(fn):
@@ -37,7 +85,7 @@ def friendly_errors(fn):
         try:
             return fn(*args, **kwargs)
         except OmniHinfError as exc:
-            _fail(str(exc))
+            _fail(flag_message(str(exc)), exit_code(exc))
         except click.UsageError as exc:
             _fail(_one_line(exc))
 
@@ -152,6 +200,8 @@ class OneLineErrors(click.Group):
             rv = super().main(*args, **kwargs)
         except click.UsageError as exc:
             _fail(_one_line(exc))
+        except OmniHinfError as exc:  # raised while parsing (an option's callback)
+            _fail(str(exc), exit_code(exc))
         except click.ClickException as exc:
             err_console.print(
                 f"error: {_one_line(exc)}", markup=False, highlight=False, soft_wrap=True

@@ -1,13 +1,14 @@
-"""Controllers behind one step API (see :mod:`omnihinf.control.base`)."""
+"""Controllers behind one step API (the :class:`omnihinf.protocols.Controller` protocol)."""
 
-from omnihinf.control.base import Controller, check_controller
 from omnihinf.control.hinf import HInfController, feedforward_torque
+from omnihinf.protocols import Controller, check_controller
 
 __all__ = ["Controller", "HInfController", "check_controller", "feedforward_torque"]
 
 # --------------------------------------------------------------------------- registry
 # Baselines of ``omnihinf compare``. Every factory is called as
-# ``factory(model, dt, **opts)`` and returns a controller following ``base.Controller``.
+# ``factory(model, dt, **opts)`` and returns a controller following
+# ``omnihinf.protocols.Controller``.
 # The NMPC modules import CasADi only when a factory is called (optional extra 'nmpc').
 from omnihinf.control.allocation import allocate, inverse_dynamics, wrench_matrix  # noqa: E402
 from omnihinf.control.baselines.ctc import ComputedTorqueController  # noqa: E402

@@ -538,7 +538,7 @@ def make_estimator(
     tuning of :func:`default_filter_tuning` for the given sensor noise.
     """
     if kind not in ESTIMATORS:
-        raise ConfigError(f"--estimator: unknown estimator {kind!r}; use none, hinf or ekf")
+        raise ConfigError(f"estimator: unknown estimator {kind!r}; use none, hinf or ekf")
     if kind == "none":
         return None
     Q, R = default_filter_tuning(model.params, dt, noise)

@@ -12,15 +12,14 @@
 
 from __future__ import annotations
 
-try:
-    import gymnasium as _gymnasium
-except ImportError as exc:  # pragma: no cover - exercised without the extra
-    raise ImportError("omnihinf.gym needs gymnasium: pip install 'omnihinf[gym]'") from exc
+from omnihinf.errors import require
 
-from omnihinf.gym.env import OBS_BOUND, OBS_DIM, OmniRobotEnv
-from omnihinf.gym.policy import HInfPolicy, split_observation
-from omnihinf.gym.vector import OmniRobotVectorEnv
-from omnihinf.gym.wrappers import ResidualHInf
+_gymnasium = require("gymnasium", "gym", "omnihinf.gym")
+
+from omnihinf.gym.env import OBS_BOUND, OBS_DIM, OmniRobotEnv  # noqa: E402
+from omnihinf.gym.policy import HInfPolicy, split_observation  # noqa: E402
+from omnihinf.gym.vector import OmniRobotVectorEnv  # noqa: E402
+from omnihinf.gym.wrappers import ResidualHInf  # noqa: E402
 
 #: The registered environment id.
 ENV_ID = "omnihinf/OmniRobot-v0"

@@ -152,9 +152,9 @@ def read_toml(path: str | Path) -> dict:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"--params: file not found: {path}") from None
+        raise ConfigError(f"params: file not found: {path}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"--params: {path} is not valid TOML ({exc})") from None
+        raise ConfigError(f"params: {path} is not valid TOML ({exc})") from None
 
 
 def _check_keys(data: dict, source: str) -> None:

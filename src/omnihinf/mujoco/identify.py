@@ -184,7 +184,7 @@ def identify(
     """
     from omnihinf.model.equations import check_form
 
-    check_form(form, "--form")
+    check_form(form, "form")
     p = params if params is not None else RobotParams()
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float).copy()

@@ -44,8 +44,8 @@ roller hinges (lateral losses), and, for what the wheels cannot produce, on the
 chassis yaw hinge. Pure translation and pure spin reproduce the analytic viscous
 coefficients exactly; see the function for what does not map.
 
-``mujoco`` is imported lazily; without it a :class:`~omnihinf.errors.ConfigError`
-says to ``pip install 'omnihinf[mujoco]'``.
+``mujoco`` is imported lazily; without it a
+:class:`~omnihinf.errors.DependencyNotInstalled` says to ``pip install 'omnihinf[mujoco]'``.
 """
 
 from __future__ import annotations
@@ -66,15 +66,10 @@ WHEEL_ANGLES = tuple(k * math.pi / 2.0 for k in range(4))
 
 
 def import_mujoco():
-    """Import and return :mod:`mujoco`, or raise a :class:`ConfigError` saying how."""
-    try:
-        import mujoco
-    except ImportError:  # pragma: no cover - exercised only without the extra
-        raise ConfigError(
-            "--plant mujoco: the MuJoCo physics engine is not installed; "
-            "run pip install 'omnihinf[mujoco]'"
-        ) from None
-    return mujoco
+    """Import and return :mod:`mujoco`, or raise :class:`DependencyNotInstalled` saying how."""
+    from omnihinf.errors import require
+
+    return require("mujoco", "mujoco", "the MuJoCo plant")
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from omnihinf._validation import as_array, as_positive
-from omnihinf.errors import ConfigError
+from omnihinf.errors import ConfigError, SimulationError
 from omnihinf.model.params import RobotParams
 from omnihinf.mujoco.mjcf import (
     GRAVITY,
@@ -30,6 +30,7 @@ from omnihinf.mujoco.mjcf import (
     predicted_ripple,
     rolling_velocities,
 )
+from omnihinf.sim.plants import _u_limit
 
 __all__ = [
     "GRAVITY",
@@ -58,6 +59,10 @@ class MujocoPlant:
         object of the controller can serve the plant too).
     opts : MujocoOptions, optional
         Modelling choices.
+    u_limit : float, None or "params"
+        Actuator limit in N m that :func:`~omnihinf.sim.simulate.simulate` applies when
+        it is not given one (``"params"``: ``params.u_max``; ``None``: none beyond the
+        MJCF's ``ctrlrange``).
 
     Notes
     -----
@@ -72,7 +77,10 @@ class MujocoPlant:
     name = "mujoco"
 
     def __init__(
-        self, params: RobotParams | None = None, opts: MujocoOptions | None = None
+        self,
+        params: RobotParams | None = None,
+        opts: MujocoOptions | None = None,
+        u_limit: float | str | None = "params",
     ) -> None:
         self.mujoco = import_mujoco()
         if params is not None and not isinstance(params, RobotParams):
@@ -87,7 +95,7 @@ class MujocoPlant:
         self.model = self.mujoco.MjModel.from_xml_string(self.xml)
         self.data = self.mujoco.MjData(self.model)
         self.ids = _ids(self.model)
-        self.disturbance = None  # accepted for simulate(); MuJoCo ignores it
+        self.u_limit = _u_limit(u_limit, self.params.u_max)  # MJCF ctrlrange: +-u_max too
         self._nominal_dt = self.model.opt.timestep
         self._settled = self._settle()
         self.x = np.zeros(6)
@@ -141,7 +149,7 @@ class MujocoPlant:
             step(self.model, self.data)
         self.x = self.state()
         if not np.all(np.isfinite(self.x)):
-            raise ConfigError(
+            raise SimulationError(
                 "MuJoCo plant: simulation diverged (state not finite); "
                 "reduce MujocoOptions.timestep"
             )

@@ -111,15 +111,13 @@ def have_toppra() -> bool:
 
 
 def _toppra():
-    try:
-        import toppra
-        import toppra.algorithm  # noqa: F401
-        import toppra.constraint  # noqa: F401
-    except ImportError:
-        raise ConfigError(
-            "plan: needs toppra; install the extra: pip install 'omnihinf[plan]'"
-        ) from None
     import logging
+
+    from omnihinf.errors import require
+
+    toppra = require("toppra", "plan", "plan")
+    require("toppra.algorithm", "plan", "plan")
+    require("toppra.constraint", "plan", "plan")
 
     logging.getLogger("toppra").setLevel(logging.ERROR)
     return toppra

@@ -36,7 +36,7 @@ import numpy as np
 
 from omnihinf import core as _c
 from omnihinf.control.tuning import HInfWeights, tune
-from omnihinf.errors import ConfigError
+from omnihinf.errors import ConfigError, SimulationError
 from omnihinf.model.equations import OmniModel
 from omnihinf.sim.loop import _chunk_ends, _Diverged, _drive, _Loop, _nullpool, _threads
 from omnihinf.sim.references import Reference
@@ -163,7 +163,7 @@ def simulate_batch(
     theta : float, optional
         Filter ``theta`` (default :data:`omnihinf.estimation.filters.DEFAULT_THETA`).
     on_diverge : {"raise", "record"}
-        A robot whose state stops being finite: raise :class:`ConfigError`, or record
+        A robot whose state stops being finite: raise :class:`SimulationError`, or record
         it (``BatchResult.diverged_at``, its ``rmse`` row NaN) and go on with the others
         (Monte-Carlo studies, :mod:`omnihinf.studies.montecarlo`).
 
@@ -320,9 +320,10 @@ def simulate_batch(
                 lp, _chunk_ends(K, chunk), draw, pool, nthreads if parallel else 1, diverged=div_at
             )
     except _Diverged as d:
-        raise ConfigError(
+        raise SimulationError(
             f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
-            f"{d.robots[:5].tolist()} (state not finite)"
+            f"{d.robots[:5].tolist()} (state not finite)",
+            t=float(t[d.k]),
         ) from None
     wall = time.perf_counter() - t0
     rmse = np.sqrt(lp.Sq / K)
@@ -430,14 +431,14 @@ def _batch_numpy(
                 sensor=sensor,
                 estimator=est,
                 x0=None if X0 is None else X0[i],
-                actuator_limit=None if lims is None else float(lims[i]),
+                actuator_limit=False if lims is None else float(lims[i]),  # batch: no default
                 disturbance_std=None if dist is None else dist[i],
                 seed=int(seeds[i]),
             )
-        except ConfigError as exc:
-            if on_diverge == "raise" or "diverged" not in str(exc):
+        except SimulationError as exc:
+            if on_diverge == "raise" or exc.t is None:
                 raise
-            div[i] = int(round(float(str(exc).split("t = ")[1].split(" s")[0]) / dt))
+            div[i] = int(round(exc.t / dt))
             rm[i] = np.nan
             continue
         from omnihinf.sim.metrics import rmse as _rmse

@@ -85,28 +85,27 @@ class RunConfig:
     def __post_init__(self) -> None:
         for name in ("params", "plant_params"):
             object.__setattr__(self, name, _as_params(getattr(self, name), name))
-        check_form(self.model, "--model")
+        check_form(self.model, "model")
         if self.plant != "mujoco":  # "mujoco": the physics-engine plant (mujoco_plant.py)
-            check_form(self.plant, "--plant")
-        as_positive(self.dt, "--dt")
+            check_form(self.plant, "plant")
+        as_positive(self.dt, "dt")
         if self.duration is not None:
-            as_positive(self.duration, "--duration")
+            as_positive(self.duration, "duration")
         if self.estimator not in ("none", "hinf", "ekf"):
             raise ConfigError(
-                f"--estimator: unknown estimator {self.estimator!r}; use none, hinf or ekf"
+                f"estimator: unknown estimator {self.estimator!r}; use none, hinf or ekf"
             )
         if self.noise is not None:
             if len(self.noise) != 2:
-                raise ConfigError("--noise: expected POS_STD,HEADING_STD (m, rad)")
-            as_positive(self.noise[0], "--noise position std", allow_zero=True)
-            as_positive(self.noise[1], "--noise heading std", allow_zero=True)
+                raise ConfigError("noise: expected (position std, heading std) in (m, rad)")
+            as_positive(self.noise[0], "noise position std", allow_zero=True)
+            as_positive(self.noise[1], "noise heading std", allow_zero=True)
             if self.estimator == "none":
                 raise ConfigError(
-                    "--noise: measurement noise needs an estimator; "
-                    "add --estimator hinf or --estimator ekf"
+                    "noise: measurement noise needs an estimator; set estimator to 'hinf' or 'ekf'"
                 )
         if self.theta is not None:
-            as_positive(self.theta, "--theta", allow_zero=True)
+            as_positive(self.theta, "theta", allow_zero=True)
         if self.faults is not None and not isinstance(self.faults, FaultConfig):
             raise ConfigError(f"faults: expected a FaultConfig, got {type(self.faults).__name__}")
         if self.weights is not None and not isinstance(self.weights, HInfWeights):
@@ -171,7 +170,7 @@ def build_estimator(cfg: RunConfig):
         bound = est.theta_bound()
         if theta >= bound:
             raise ConfigError(
-                f"--theta: {theta:g} is infeasible at the filter's start "
+                f"theta: {theta:g} is infeasible at the filter's start "
                 f"(inv(P0) - theta W + C' inv(R) C must be positive definite; "
                 f"largest feasible theta_max = {bound:.4g}); use a theta "
                 f"well below it, e.g. the default {DEFAULT_THETA:g}"

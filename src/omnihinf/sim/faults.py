@@ -79,8 +79,12 @@ class WheelFault:
 
     def __post_init__(self) -> None:
         if isinstance(self.wheel, bool) or self.wheel not in (1, 2, 3, 4):
-            raise ConfigError(f"--fault: wheel must be 1, 2, 3 or 4, got {self.wheel!r}")
-        object.__setattr__(self, "t", as_positive(self.t, "--fault time", allow_zero=True))
+            raise ConfigError(
+                f"faults.wheel_faults: wheel must be 1, 2, 3 or 4, got {self.wheel!r}"
+            )
+        object.__setattr__(
+            self, "t", as_positive(self.t, "faults.wheel_faults time", allow_zero=True)
+        )
 
     @classmethod
     def parse(cls, text: str) -> WheelFault:
@@ -88,14 +92,15 @@ class WheelFault:
         m = _WHEEL_RE.match(str(text))
         if m is None:
             raise ConfigError(
-                f"--fault: {text!r} is not a wheel fault; use wheelN-off@T "
+                f"faults.wheel_faults: {text!r} is not a wheel fault; use wheelN-off@T "
                 "with N in 1..4 and T in seconds, e.g. wheel3-off@5"
             )
         try:
             t = float(m.group(2))
         except ValueError:
             raise ConfigError(
-                f"--fault: time {m.group(2)!r} in {text!r} is not a number; use e.g. wheel3-off@5"
+                f"faults.wheel_faults: time {m.group(2)!r} in {text!r} is not a number; "
+                "use e.g. wheel3-off@5"
             ) from None
         return cls(int(m.group(1)), t)
 
@@ -157,47 +162,51 @@ class FaultConfig:
 
     def __post_init__(self) -> None:
         for name in ("dropout", "outliers", "nonfinite", "riccati_fail"):
-            flag = "--" + name.replace("_", "-")
-            object.__setattr__(self, name, _fraction(getattr(self, name), flag))
-        object.__setattr__(self, "outlier_std", as_positive(self.outlier_std, "outlier_std"))
+            field = "faults." + name
+            object.__setattr__(self, name, _fraction(getattr(self, name), field))
+        object.__setattr__(self, "outlier_std", as_positive(self.outlier_std, "faults.outlier_std"))
         if (
             isinstance(self.delay, bool)
             or not isinstance(self.delay, (int, np.integer))
             or self.delay < 0
         ):
             raise ConfigError(
-                f"--delay: must be a whole number of samples >= 0, got {self.delay!r}"
+                f"faults.delay: must be a whole number of samples >= 0, got {self.delay!r}"
             )
         object.__setattr__(self, "delay", int(self.delay))
-        object.__setattr__(self, "jitter", as_positive(self.jitter, "--jitter", allow_zero=True))
+        object.__setattr__(
+            self, "jitter", as_positive(self.jitter, "faults.jitter", allow_zero=True)
+        )
         wf = tuple(
             w if isinstance(w, WheelFault) else WheelFault.parse(w) for w in self.wheel_faults
         )
         if len({w.wheel for w in wf}) != len(wf):
-            raise ConfigError("--fault: each wheel may fail once; remove the duplicate")
+            raise ConfigError("faults.wheel_faults: each wheel may fail once; remove the duplicate")
         if len(wf) > 1:
             raise ConfigError(
-                "--fault: at most one wheel may fail (three wheels are the "
-                "fewest that steer x, y and heading); give one --fault"
+                "faults.wheel_faults: at most one wheel may fail (three wheels are the "
+                "fewest that steer x, y and heading); give one"
             )
         object.__setattr__(self, "wheel_faults", wf)
         if self.saturation not in ("clip", "heading"):
             raise ConfigError(
-                f"--saturation: unknown mode {self.saturation!r}; use 'clip' or 'heading'"
+                f"faults.saturation: unknown mode {self.saturation!r}; use 'clip' or 'heading'"
             )
-        a = as_finite(self.gate_alpha, "gate_alpha")
+        a = as_finite(self.gate_alpha, "faults.gate_alpha")
         if not 0.0 < a < 1.0:
-            raise ConfigError(f"gate_alpha: must be in (0, 1), got {a}")
+            raise ConfigError(f"faults.gate_alpha: must be in (0, 1), got {a}")
         object.__setattr__(self, "gate_alpha", a)
         if (
             isinstance(self.gate_reset, bool)
             or int(self.gate_reset) != self.gate_reset
             or self.gate_reset < 1
         ):
-            raise ConfigError(f"gate_reset: must be a whole number >= 1, got {self.gate_reset!r}")
+            raise ConfigError(
+                f"faults.gate_reset: must be a whole number >= 1, got {self.gate_reset!r}"
+            )
         object.__setattr__(self, "gate_reset", int(self.gate_reset))
         if self.fault_aware and not wf:
-            raise ConfigError("--fault-aware: needs a wheel fault; add --fault wheelN-off@T")
+            raise ConfigError("faults.fault_aware: needs a wheel fault (wheelN-off@T)")
 
     @property
     def measurement_faults(self) -> bool:
@@ -306,11 +315,11 @@ def check_faults(cfg: FaultConfig, dt: float, has_estimator: bool) -> None:
     if not isinstance(cfg, FaultConfig):
         raise ConfigError(f"faults: expected a FaultConfig, got {type(cfg).__name__}")
     if cfg.jitter >= 0.5 * dt:
-        raise ConfigError(f"--jitter: {cfg.jitter:g} s must be below dt / 2 = {0.5 * dt:g} s")
+        raise ConfigError(f"faults.jitter: {cfg.jitter:g} s must be below dt / 2 = {0.5 * dt:g} s")
     if cfg.measurement_faults and not has_estimator:
         raise ConfigError(
-            "--dropout/--outliers/--nonfinite/--delay act on measurements "
-            "and need an estimator; add --estimator hinf"
+            "faults.dropout/outliers/nonfinite/delay: act on measurements "
+            "and need an estimator (estimator 'hinf')"
         )
 
 
@@ -334,7 +343,7 @@ class FaultRuntime:
         check_faults(self.cfg, self.dt, estimator is not None)
         if self.cfg.fault_aware and not hasattr(controller, "set_wheel_mask"):
             raise ConfigError(
-                f"--fault-aware: controller {getattr(controller, 'name', '?')!r} "
+                f"faults.fault_aware: controller {getattr(controller, 'name', '?')!r} "
                 "cannot re-allocate; use the hinf controller"
             )
         self.controller = GuardedController(controller, self.r_ctrl, self.cfg.riccati_fail)

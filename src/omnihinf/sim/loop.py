@@ -16,7 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from omnihinf import core as _c
-from omnihinf.errors import ConfigError, RiccatiError
+from omnihinf.errors import RiccatiError, SimulationError
 from omnihinf.sim.references import Reference
 
 
@@ -292,8 +292,8 @@ def compiled_loop(
     try:
         _drive(lp, _chunk_ends(K, 1000), draw, None, 1, after)
     except _Diverged as d:
-        raise ConfigError(
-            f"simulation diverged at t = {d.k * dt:.3f} s (state not finite)"
+        raise SimulationError(
+            f"simulation diverged at t = {d.k * dt:.3f} s (state not finite)", t=d.k * dt
         ) from None
     finally:
         # leave the objects as the Python loop does, also after an error

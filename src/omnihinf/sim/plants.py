@@ -1,13 +1,12 @@
 """Plants: what the controller drives. The analytic plant integrates the model.
 
-A plant follows :class:`Plant`: ``reset(x0)``, then ``advance(u, dt)`` holds the motor
-torques ``u`` constant (zero-order hold) for ``dt`` seconds and returns the new state.
-A physics-engine plant (MuJoCo) plugs in here with the same two methods.
+A plant follows :class:`omnihinf.protocols.Plant`: ``reset(x0)``, then
+``advance(u, dt)`` holds the motor torques ``u`` constant (zero-order hold) for ``dt``
+seconds and returns the new state. A physics-engine plant (MuJoCo) plugs in here with
+the same two methods.
 """
 
 from __future__ import annotations
-
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -15,17 +14,9 @@ from scipy.integrate import solve_ivp
 from omnihinf import core as _c
 from omnihinf.errors import ConfigError
 from omnihinf.model.equations import OmniModel
+from omnihinf.protocols import Plant
 
-
-@runtime_checkable
-class Plant(Protocol):
-    """Structural type of a plant."""
-
-    name: str
-
-    def reset(self, x0: np.ndarray) -> np.ndarray: ...
-
-    def advance(self, u: np.ndarray, dt: float) -> np.ndarray: ...
+__all__ = ["AnalyticPlant", "Plant", "integrate", "rk4_step"]
 
 
 def rk4_step(fun, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
@@ -81,10 +72,25 @@ class AnalyticPlant:
         RK4 implementation: the compiled core's ``oh_rk4`` or the numpy
         :func:`integrate` (the reference); ``"auto"`` uses the core when it is built
         (``"adaptive"`` always runs scipy).
+    u_limit : float, None or "params"
+        Actuator limit in N m that :func:`~omnihinf.sim.simulate.simulate` applies when
+        it is not given one: ``"params"`` (default) the model's ``u_max``, ``None`` no
+        limit.
+
+    Notes
+    -----
+    ``set_disturbance(force)`` holds a body force ``(Fx, Fy, Tz)`` (N, N, N m,
+    inertial frame) as the additive acceleration ``disturbance = [0, Fx/M, 0, Fy/M, 0,
+    Tz/J]`` over the following periods.
     """
 
     def __init__(
-        self, model: OmniModel, substeps: int = 4, integrator: str = "rk4", backend: str = "auto"
+        self,
+        model: OmniModel,
+        substeps: int = 4,
+        integrator: str = "rk4",
+        backend: str = "auto",
+        u_limit: float | str | None = "params",
     ) -> None:
         if int(substeps) < 1:
             raise ConfigError(f"substeps: must be >= 1, got {substeps}")
@@ -94,6 +100,7 @@ class AnalyticPlant:
         self.name = model.form
         self.x = np.zeros(6)
         self.disturbance = None
+        self.u_limit = _u_limit(u_limit, model.params.u_max)
         if backend not in ("auto", "c", "numpy"):
             raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'c' or 'numpy'")
         if backend == "c" and not _c.HAVE_CORE:
@@ -120,6 +127,20 @@ class AnalyticPlant:
         loop uses), else ``None``.
         """
         return self._m if self.backend == "c" else None
+
+    @property
+    def params(self):
+        """The plant's :class:`~omnihinf.model.params.RobotParams` (its model's)."""
+        return self.model.params
+
+    def set_disturbance(self, force) -> None:
+        """Hold the body force ``(Fx, Fy, Tz)`` (N, N, N m; ``None``: none) from now on."""
+        if force is None:
+            self.disturbance = None
+            return
+        F = np.asarray(force, dtype=float)
+        p = self.model.params
+        self.disturbance = np.array([0.0, F[0] / p.M, 0.0, F[1] / p.M, 0.0, F[2] / p.J])
 
     def reset(self, x0) -> np.ndarray:
         """Set the state to ``x0`` (``[x, dx, y, dy, theta, dtheta]``); returns a copy."""
@@ -155,3 +176,14 @@ class AnalyticPlant:
             self.model, self.x, u, dt, self.substeps, self.integrator, self.disturbance
         )
         return self.x.copy()
+
+
+def _u_limit(value, u_max: float) -> float | None:
+    """A plant's ``u_limit`` from its argument (``"params"``: the parameters' ``u_max``)."""
+    if isinstance(value, str) and value == "params":
+        return float(u_max)
+    if value is None:
+        return None
+    from omnihinf._validation import as_positive
+
+    return as_positive(value, "u_limit")

@@ -212,7 +212,7 @@ class CSVPath(Reference):
         """Read a CSV with header ``t,x,y,theta`` (s, m, m, rad), >= 4 rows."""
         path = Path(path)
         if not path.is_file():
-            raise ConfigError(f"--path: file not found: {path}")
+            raise ConfigError(f"path: file not found: {path}")
         lines = path.read_text().splitlines()
         rows = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
         if not rows:
@@ -354,7 +354,7 @@ def get_reference(name_or_file: str, duration: float | None = None) -> Reference
         ref = CSVPath.from_csv(name_or_file)
     else:
         raise ConfigError(
-            f"--path: unknown path {name_or_file!r}; use one of {', '.join(BUILTIN)} "
+            f"path: unknown path {name_or_file!r}; use one of {', '.join(BUILTIN)} "
             "or a CSV file with header t,x,y,theta"
         )
     if duration is not None:

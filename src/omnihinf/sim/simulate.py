@@ -12,25 +12,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from omnihinf._validation import as_array, as_positive
-from omnihinf.errors import ConfigError
+from omnihinf.errors import ConfigError, SimulationError
+from omnihinf.protocols import Controller, Estimator, Plant
 from omnihinf.sim.references import Reference
-
-
-class Estimator(Protocol):
-    """Structural type of a state estimator (see :mod:`omnihinf.estimation.filters`)."""
-
-    name: str
-
-    def reset(self, x0: np.ndarray) -> None: ...
-
-    def update(self, y: np.ndarray | None) -> np.ndarray: ...
-
-    def predict(self, u: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass
@@ -83,14 +71,14 @@ class SimResult:
 
 def simulate(
     reference: Reference,
-    controller,
-    plant,
+    controller: Controller,
+    plant: Plant,
     dt: float = 1e-3,
     duration: float | None = None,
     sensor=None,
     estimator: Estimator | None = None,
     x0=None,
-    actuator_limit: float | None = None,
+    actuator_limit: float | bool | None = None,
     disturbance_std=None,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
@@ -114,11 +102,15 @@ def simulate(
         When given, the controller acts on its estimate; otherwise on the true state.
     x0 : array_like (6,), optional
         Initial state; default: at rest on the reference's initial pose.
-    actuator_limit : float, optional
-        The plant clips each torque to this magnitude, N m (``None``: no limit).
+    actuator_limit : float, False or None, optional
+        Each torque is clipped to this magnitude, N m, before the plant (the controller
+        is told through ``applied``). ``None`` (default): the plant's ``u_limit``
+        (an :class:`~omnihinf.sim.plants.AnalyticPlant` made from parameters: their
+        ``u_max``); ``False`` or ``numpy.inf``: no limit.
     disturbance_std : array_like (3,), optional
         Standard deviations of a random body force ``(Fx, Fy, Tz)`` (N, N, N m), in the
-        inertial frame, drawn each period and held (seeded).
+        inertial frame, drawn each period and held (seeded); needs a plant with
+        ``set_disturbance`` (:mod:`omnihinf.protocols`).
     seed : int
         Seed of the disturbance generator.
     progress : callable, optional
@@ -139,7 +131,7 @@ def simulate(
     duration = reference.duration if duration is None else as_positive(duration, "duration")
     K = int(round(duration / dt))
     if K < 1:
-        raise ConfigError(f"--dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
+        raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
     if estimator is not None and sensor is None:
         raise ConfigError("estimator: needs a sensor (measurements of x, y, theta)")
     t = np.arange(K) * dt
@@ -147,7 +139,13 @@ def simulate(
     x = reference.initial_state() if x0 is None else as_array(x0, "x0", (6,))
     rng = np.random.default_rng(seed)
     dist = None if disturbance_std is None else as_array(disturbance_std, "disturbance_std", (3,))
-    M = getattr(getattr(plant, "model", None), "params", None)
+    if dist is not None and not callable(getattr(plant, "set_disturbance", None)):
+        raise ConfigError(
+            f"disturbance_std: plant {getattr(plant, 'name', type(plant).__name__)!r} cannot "
+            "take a disturbance force (no set_disturbance method); leave disturbance_std out "
+            "or use a plant that has one (omnihinf.protocols)"
+        )
+    limit = _limit(actuator_limit, plant)
     fr = None
     if faults is not None:  # fault stages (omnihinf.sim.faults)
         from omnihinf.sim.faults import FaultRuntime
@@ -184,8 +182,8 @@ def simulate(
             x,
             sensor,
             estimator,
-            actuator_limit,
-            dist if M is not None else None,
+            limit,
+            dist,
             rng,
             progress,
         )
@@ -211,11 +209,11 @@ def simulate(
         T[k] = perf() - t0
         u = u_cmd
         if fr is not None:
-            u = fr.act.limit(u_cmd, actuator_limit)
+            u = fr.act.limit(u_cmd, limit)
             if np.any(u != u_cmd):
                 controller.applied(u)
-        elif actuator_limit is not None:
-            u = np.clip(u_cmd, -actuator_limit, actuator_limit)
+        elif limit is not None:
+            u = np.clip(u_cmd, -limit, limit)
             if np.any(u != u_cmd):
                 controller.applied(u)
         u_ctrl = u
@@ -224,12 +222,13 @@ def simulate(
         Xh[k], Uc[k], U[k] = x_hat, u_cmd, u
         if estimator is not None:
             estimator.predict(u if fr is None or faults.fault_aware else u_ctrl)
-        if dist is not None and M is not None:
-            F = dist * rng.standard_normal(3)
-            plant.disturbance = np.array([0, F[0] / M.M, 0, F[1] / M.M, 0, F[2] / M.J])
+        if dist is not None:
+            plant.set_disturbance(dist * rng.standard_normal(3))
         x = plant.advance(u, dt if fr is None else fr.period())
         if not np.all(np.isfinite(x)):
-            raise ConfigError(f"simulation diverged at t = {t[k]:.3f} s (state not finite)")
+            raise SimulationError(
+                f"simulation diverged at t = {t[k]:.3f} s (state not finite)", t=float(t[k])
+            )
         if progress is not None and (k % 1000 == 0 or k == K - 1):
             progress(k + 1, K)
     info = {
@@ -247,5 +246,27 @@ def simulate(
         info["controller_fallbacks"] = int(getattr(stats, "fallbacks", 0))
     if fr is not None:
         info["faults"] = fr.counts()
-    u_max = actuator_limit if actuator_limit is not None else (M.u_max if M is not None else np.inf)
+    rating = getattr(getattr(plant, "params", None), "u_max", np.inf)
+    u_max = limit if limit is not None else rating
     return SimResult(t, X, x_ref, dx_ref, Xh, U, Uc, Y, T, x.copy(), dt, float(u_max), info)
+
+
+def _limit(value, plant) -> float | None:
+    """The actuator limit of a run in N m (``None``: none), see :func:`simulate`."""
+    if value is None:
+        value = getattr(plant, "u_limit", None)
+        if value is None:
+            return None
+    if value is False:
+        return None
+    if value is True:
+        raise ConfigError("actuator_limit: True is not a torque; give N m, or False for none")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f"actuator_limit: expected a torque in N m, False or None, got {value!r}"
+        ) from None
+    if not v > 0:
+        raise ConfigError(f"actuator_limit: must be > 0 N m (False: no limit), got {v}")
+    return None if np.isinf(v) else v

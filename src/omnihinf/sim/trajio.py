@@ -26,16 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from omnihinf.errors import ConfigError
+from omnihinf.errors import ConfigError, DependencyNotInstalled, require  # noqa: F401
 
 #: ``printf`` format of every value in ``trajectory.csv``.
 FLOAT_FORMAT = "%.9g"
 #: Output formats of :func:`write_trajectory`.
 FORMATS = ("csv", "parquet")
-
-
-class DependencyNotInstalled(ConfigError):
-    """An optional dependency that a requested feature needs is not installed."""
 
 
 def _table(res, every: int) -> np.ndarray:
@@ -92,14 +88,8 @@ def write_trajectory(res, path: str | Path, every: int = 1, fmt: str | None = No
     if fmt == "csv":
         atomic_write_text(path, trajectory_csv(res, every))
         return path
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        raise DependencyNotInstalled(
-            "format: Parquet output needs pyarrow; pip install pyarrow (or the extra "
-            "'omnihinf[dist]'), or write CSV"
-        ) from None
+    pa = require("pyarrow", "dist", "Parquet output")
+    pq = require("pyarrow.parquet", "dist", "Parquet output")
     tab = _table(res, every)
     table = pa.table({name: tab[:, j] for j, name in enumerate(res.HEADER)})
     path.parent.mkdir(parents=True, exist_ok=True)

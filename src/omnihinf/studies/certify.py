@@ -112,10 +112,9 @@ def certify(cfg: RunConfig, every: int = 100, progress=None) -> Certificate:
     progress : callable, optional
         ``progress(done, total)`` over the samples.
     """
-    try:
-        import control as ct
-    except ImportError as exc:  # pragma: no cover - exercised without the extra
-        raise ImportError("certify needs python-control: pip install 'omnihinf[control]'") from exc
+    from omnihinf.errors import require
+
+    ct = require("control", "control", "certify")
     if not (isinstance(every, (int, np.integer)) and every >= 1):
         raise ConfigError(f"every: need a whole number of steps >= 1, got {every!r}")
     if cfg.faults is not None:

@@ -155,7 +155,7 @@ def simulate_case(
 
     if controller not in CONTROLLERS:
         raise ConfigError(
-            f"--controllers: unknown controller {controller!r}; use {', '.join(CONTROLLERS)}"
+            f"controllers: unknown controller {controller!r}; use {', '.join(CONTROLLERS)}"
         )
     params = RobotParams(**settings.params)
     model = OmniModel(params, "rigid")
@@ -375,11 +375,11 @@ def run_compare(
     for c in controllers:
         if c not in CONTROLLERS:
             raise ConfigError(
-                f"--controllers: unknown controller {c!r}; use {', '.join(CONTROLLERS)}"
+                f"controllers: unknown controller {c!r}; use {', '.join(CONTROLLERS)}"
             )
     for s in scenarios:
         if s not in SCENARIOS:
-            raise ConfigError(f"--scenarios: unknown scenario {s!r}; use {', '.join(SCENARIOS)}")
+            raise ConfigError(f"scenarios: unknown scenario {s!r}; use {', '.join(SCENARIOS)}")
     refs = {p: get_reference(p) for p in paths}
     out = Path(out)
     (out / "cases").mkdir(parents=True, exist_ok=True)

@@ -45,9 +45,10 @@ def have_dask() -> bool:
 
 def _require() -> None:
     if not have_dask():
-        raise ConfigError(
-            "scheduler, workers: need dask.distributed; pip install "
-            "'omnihinf[dist]' (or run in this process without them)"
+        from omnihinf.errors import DependencyNotInstalled
+
+        raise DependencyNotInstalled(
+            "dask.distributed", "dist", "scheduler, workers: a Dask cluster"
         )
 
 

@@ -212,8 +212,8 @@ def monte_carlo(
         old_code = old.pop("code", None)
         if old != json.loads(json.dumps(settings)) and not fresh:
             raise ConfigError(
-                f"--out: {out} holds a study run with other settings "
-                f"({sfile}); use another --out or delete {cdir}"
+                f"out: {out} holds a study run with other settings "
+                f"({sfile}); use another out folder or delete {cdir}"
             )
         if fresh or old_code != code_stamp():  # stale: computed by other code
             for f in cdir.glob("chunk_*.csv"):

@@ -180,6 +180,9 @@ def _effort(u: np.ndarray, u_max: float, dt: float) -> tuple[float, float, float
 
 
 def _diverged_step(exc: Exception, dt: float) -> int:
+    t = getattr(exc, "t", None)  # a SimulationError's time of divergence, s
+    if t is not None:
+        return int(round(t / dt))
     m = re.search(r"diverged at t = ([0-9.eE+-]+) s", str(exc))
     return int(round(float(m.group(1)) / dt)) if m else 0
 

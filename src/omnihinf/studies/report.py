@@ -97,11 +97,11 @@ document.addEventListener('DOMContentLoaded',function(){
 
 
 def _plotly():
-    try:
-        import plotly  # noqa: F401
-        import plotly.offline
-    except ImportError:
-        raise ConfigError("report: needs plotly (pip install 'omnihinf[report]')") from None
+    from omnihinf.errors import require
+
+    plotly = require("plotly", "report", "report")
+    require("plotly.offline", "report", "report")
+
     return plotly
 
 

@@ -345,8 +345,8 @@ def reproduce(
         new_core = json.loads(json.dumps({k: settings[k] for k in old_core}))
         if old_core != new_core and any(cases_dir.glob("*.json")) and not fresh:
             raise ConfigError(
-                f"--out: {out} holds cases run with other settings "
-                f"({sfile}); use another --out or delete {cases_dir}"
+                f"out: {out} holds cases run with other settings "
+                f"({sfile}); use another out folder or delete {cases_dir}"
             )
     atomic_write_json(sfile, settings)
     configs = case_configs(seed, dt, duration, tuple(noise), params, faults, plant)

@@ -67,11 +67,9 @@ from omnihinf.model.linearisation import linearise
 
 
 def _casadi():
-    try:
-        import casadi
-    except ImportError:  # pragma: no cover - depends on the environment
-        raise ConfigError("NMPC needs CasADi: pip install 'omnihinf[nmpc]'") from None
-    return casadi
+    from omnihinf.errors import require
+
+    return require("casadi", "nmpc", "NMPC")
 
 
 def casadi_dynamics(model: OmniModel):
