@@ -1,16 +1,19 @@
 """Property-based tests (hypothesis) of the controller, the filter and the simulator
-over random states, parameters and references (issue 6, item 4): outputs finite,
-within ``u_max`` when saturating, and no exception but the documented typed errors."""
+over random states, parameters and references: outputs finite, within ``u_max`` when
+saturating. Every drawn example is asserted on: the draws below are all valid input, so
+no error is tolerated; invalid input is drawn on purpose in
+``test_invalid_robot_is_a_config_error_naming_the_field``."""
 
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from omnihinf import RobotParams
 from omnihinf.control import HInfController
-from omnihinf.errors import OmniHinfError
+from omnihinf.errors import ConfigError
 from omnihinf.estimation.filters import HInfKalmanFilter
 from omnihinf.model.equations import OmniModel
 from omnihinf.sim.faults import FaultConfig, saturate_heading
@@ -37,16 +40,13 @@ def robots(draw):
     p=robots(), x=state, xr=state, saturate=st.booleans(), backend=st.sampled_from(["c", "numpy"])
 )
 def test_controller_step_finite_and_bounded(p, x, xr, saturate, backend):
-    try:
-        c = HInfController(OmniModel(p), dt=1e-3, saturate=saturate, backend=backend)
-        for _ in range(3):
-            u = c.step(0.0, x, xr, np.zeros(6))
-            assert u.shape == (4,) and np.all(np.isfinite(u))
-            if saturate:
-                assert np.all(np.abs(u) <= p.u_max * (1 + 1e-12))
-            c.applied(u)
-    except OmniHinfError:
-        pass
+    c = HInfController(OmniModel(p), dt=1e-3, saturate=saturate, backend=backend)
+    for _ in range(3):
+        u = c.step(0.0, x, xr, np.zeros(6))
+        assert u.shape == (4,) and np.all(np.isfinite(u))
+        if saturate:
+            assert np.all(np.abs(u) <= p.u_max * (1 + 1e-12))
+        c.applied(u)
 
 
 @SETTINGS
@@ -65,17 +65,16 @@ def test_saturate_heading_bounded(u, lim):
     us=st.lists(small, min_size=4, max_size=4).map(lambda v: 0.1 * np.array(v)),
     theta=st.sampled_from([0.0, 0.002, 0.5, 5.0]),
 )
-def test_filter_finite_or_typed_error(x0, ys, us, theta):
-    try:
-        f = HInfKalmanFilter(OmniModel(), 1e-3, theta=theta)
-        f.reset(x0)
-        for y in ys:
-            xp = f.update(np.array(y, dtype=float))
-            assert np.all(np.isfinite(xp))
-            xq = f.predict(us)
-            assert np.all(np.isfinite(xq)) and np.all(np.isfinite(f.P))
-    except OmniHinfError:
-        pass
+def test_filter_finite(x0, ys, us, theta):
+    """Missing components (NaN) and an infeasible ``theta`` (5.0: reduced, counted) are
+    handled without an error."""
+    f = HInfKalmanFilter(OmniModel(), 1e-3, theta=theta)
+    f.reset(x0)
+    for y in ys:
+        xp = f.update(np.array(y, dtype=float))
+        assert np.all(np.isfinite(xp))
+        xq = f.predict(us)
+        assert np.all(np.isfinite(xq)) and np.all(np.isfinite(f.P))
 
 
 @st.composite
@@ -114,21 +113,18 @@ def test_simulator_finite_within_limit(
     sensor = est = None
     if estimator:
         sensor, est = build_estimator(RunConfig(params=p, estimator="hinf", seed=seed))
-    try:
-        res = simulate(
-            ref,
-            HInfController(OmniModel(p), dt=2e-3),
-            AnalyticPlant(OmniModel(p)),
-            dt=2e-3,
-            duration=0.3,
-            sensor=sensor,
-            estimator=est,
-            actuator_limit=p.u_max,
-            seed=seed,
-            faults=faults,
-        )
-    except OmniHinfError:
-        return
+    res = simulate(
+        ref,
+        HInfController(OmniModel(p), dt=2e-3),
+        AnalyticPlant(OmniModel(p)),
+        dt=2e-3,
+        duration=0.3,
+        sensor=sensor,
+        estimator=est,
+        actuator_limit=p.u_max,
+        seed=seed,
+        faults=faults,
+    )
     assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.x_hat))
     assert np.all(np.abs(res.u) <= p.u_max * (1 + 1e-12))
     if wheel:
@@ -158,3 +154,18 @@ def test_guarded_filter_survives_any_measurement(ys):
         assert np.all(np.isfinite(g.predict(np.zeros(4))))
     c = g.counts
     assert c["missing"] == sum(not np.all(np.isfinite(y)) for y in ys)
+
+
+@SETTINGS
+@given(
+    field=st.sampled_from(["M", "J", "r", "d", "I", "u_max", "Bv", "Bw", "Cv"]),
+    value=st.one_of(st.floats(-1e3, 0.0), st.just(np.nan), st.just(np.inf)),
+)
+def test_invalid_robot_is_a_config_error_naming_the_field(field, value):
+    """Every invalid draw raises :class:`ConfigError` with a one-line message that names
+    the field (friction may be 0, so only negative friction is invalid)."""
+    assume(not (field.startswith(("B", "C")) and value == 0.0))
+    with pytest.raises(ConfigError) as info:
+        RobotParams(**{field: value})
+    msg = str(info.value)
+    assert msg.startswith(f"params.{field}:") and "\n" not in msg
