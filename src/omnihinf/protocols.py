@@ -138,6 +138,13 @@ def _members(obj, role: str, methods: tuple[str, ...], protocol: str) -> None:
         warnings.warn(f"{role}.name: is empty; runs record it", ContractWarning, stacklevel=3)
 
 
+def _fmt(a) -> str:
+    """An array on one line (messages are one line)."""
+    return np.array2string(
+        np.asarray(a, dtype=float), precision=6, max_line_width=10**9, separator=", "
+    )
+
+
 def _out(value, what: str, n: int) -> np.ndarray:
     """Check one returned array: numeric, shape ``(n,)``, finite."""
     if value is None:
@@ -152,7 +159,7 @@ def _out(value, what: str, n: int) -> np.ndarray:
     if arr.shape != (n,):
         raise ConfigError(f"{what}: must return shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{what}: returned NaN or infinity ({arr}); return finite values")
+        raise ConfigError(f"{what}: returned NaN or infinity ({_fmt(arr)}); return finite values")
     if not isinstance(value, np.ndarray) or value.dtype != np.float64:
         kind = type(value).__name__ if not isinstance(value, np.ndarray) else str(value.dtype)
         warnings.warn(
@@ -175,6 +182,24 @@ def _fresh(value, others, what: str) -> None:
             )
 
 
+class _Kept:
+    """Every array a checker was given back, with a copy taken when it was returned."""
+
+    def __init__(self) -> None:
+        self.items: list[tuple[str, object, np.ndarray]] = []
+
+    def add(self, what: str, value) -> None:
+        self.items.append((what, value, np.array(value, dtype=float)))
+
+    def check(self) -> None:
+        for what, value, snap in self.items:
+            if not np.array_equal(np.asarray(value, dtype=float), snap, equal_nan=True):
+                raise ConfigError(
+                    f"{what}: an array it returned changed on a later call (a view of its "
+                    "internal state); return a copy, e.g. x.copy()"
+                )
+
+
 def _untouched(before: np.ndarray, after: np.ndarray, what: str) -> None:
     if not np.array_equal(before, after, equal_nan=True):
         raise ConfigError(f"{what}: modified its argument in place; work on a copy")
@@ -184,7 +209,7 @@ def _same(a: list[np.ndarray], b: list[np.ndarray], what: str, fix: str) -> None
     for k, (u, v) in enumerate(zip(a, b, strict=True)):
         if not np.allclose(u, v, rtol=1e-9, atol=1e-12):
             raise ConfigError(
-                f"{what}: call {k + 1} after reset gave {v}, the first run {u}; {fix}"
+                f"{what}: call {k + 1} after reset gave {_fmt(v)}, the first run {_fmt(u)}; {fix}"
             )
 
 
@@ -223,6 +248,7 @@ def check_controller(controller, n_trials: int = 5, seed: int = 0) -> None:
     refs = [rng.normal(scale=0.05, size=6) for _ in range(n_trials)]
     dref = np.zeros(6)
     runs = []
+    kept = _Kept()
     for _ in range(2):
         controller.reset()
         outs = []
@@ -233,9 +259,11 @@ def check_controller(controller, n_trials: int = 5, seed: int = 0) -> None:
             _untouched(refs[k], r, "controller.step (x_ref)")
             arr = _out(u, "controller.step", 4)
             _fresh(u, outs + [x, r], "controller.step")
+            kept.add("controller.step", u)
             outs.append(u)
             controller.applied(arr.copy())
         runs.append([np.array(u, dtype=float) for u in outs])
+    kept.check()
     _same(
         runs[0],
         runs[1],
@@ -281,6 +309,7 @@ def check_estimator(estimator, n_trials: int = 5, seed: int = 0) -> None:
     ys = [x0[[0, 2, 4]] + rng.normal(scale=1e-3, size=3) for _ in range(n_trials)]
     us = [rng.normal(scale=0.05, size=4) for _ in range(n_trials)]
     runs = []
+    kept = _Kept()
     for _ in range(2):
         x0c = x0.copy()
         estimator.reset(x0c)
@@ -293,14 +322,17 @@ def check_estimator(estimator, n_trials: int = 5, seed: int = 0) -> None:
             _untouched(ys[k], y, "estimator.update (y)")
             _out(xp, "estimator.update", 6)
             _fresh(xp, outs + given + [y], "estimator.update")
+            kept.add("estimator.update", xp)
             outs.append(xp)
             xq = estimator.predict(u)
             _untouched(us[k], u, "estimator.predict (u)")
             _out(xq, "estimator.predict", 6)
             _fresh(xq, outs + given + [u], "estimator.predict")
+            kept.add("estimator.predict", xq)
             outs.append(xq)
             given += [y, u]
         runs.append([np.array(v, dtype=float) for v in outs])
+    kept.check()
     _same(
         runs[0],
         runs[1],
@@ -371,6 +403,7 @@ def check_plant(plant, dt: float = 1e-3, n_trials: int = 5, seed: int = 0) -> No
     x0[[1, 3, 5]] = rng.normal(scale=0.02, size=3)
     us = [rng.normal(scale=scale, size=4) for _ in range(n_trials)]
     runs = []
+    kept = _Kept()
     for _ in range(2):
         x0c = x0.copy()
         xs = plant.reset(x0c)
@@ -378,14 +411,17 @@ def check_plant(plant, dt: float = 1e-3, n_trials: int = 5, seed: int = 0) -> No
         _out(xs, "plant.reset", 6)
         _fresh(xs, [x0c], "plant.reset")
         outs = [xs]
+        kept.add("plant.reset", xs)
         for k in range(n_trials):
             u = us[k].copy()
             x = plant.advance(u, dt)
             _untouched(us[k], u, "plant.advance (u)")
             _out(x, "plant.advance", 6)
             _fresh(x, outs + [x0c, u], "plant.advance")
+            kept.add("plant.advance", x)
             outs.append(x)
         runs.append([np.array(v, dtype=float) for v in outs])
+    kept.check()
     _same(
         runs[0],
         runs[1],
@@ -394,7 +430,8 @@ def check_plant(plant, dt: float = 1e-3, n_trials: int = 5, seed: int = 0) -> No
     )
     if not np.allclose(runs[0][0], x0, atol=1e-6):
         warnings.warn(
-            f"plant.reset: returned {runs[0][0]} for x0 = {x0}; return the state it starts at",
+            f"plant.reset: returned {_fmt(runs[0][0])} for x0 = {_fmt(x0)}; "
+            "return the state it starts at",
             ContractWarning,
             stacklevel=2,
         )
@@ -408,14 +445,14 @@ def check_plant(plant, dt: float = 1e-3, n_trials: int = 5, seed: int = 0) -> No
     moved = float(np.max(np.abs(two - x0)))
     if moved == 0.0:
         warnings.warn(
-            f"plant.advance: the state did not change under the torques {u} N m; "
+            f"plant.advance: the state did not change under the torques {_fmt(u)} N m; "
             "does advance apply u?",
             ContractWarning,
             stacklevel=2,
         )
     elif float(np.max(np.abs(one - two))) > 0.05 * moved:
         raise ConfigError(
-            f"plant.advance: advance(u, {2 * dt:g}) gives {one}, two advance(u, {dt:g}) "
-            f"give {two}; advance must hold u for dt seconds (integrate over dt)"
+            f"plant.advance: advance(u, {2 * dt:g}) gives {_fmt(one)}, two advance(u, {dt:g}) "
+            f"give {_fmt(two)}; advance must hold u for dt seconds (integrate over dt)"
         )
     plant.reset(np.zeros(6))
