@@ -18,7 +18,10 @@ Contract (stable; scripts rely on it)::
 ``--saturate``, ``--r`` and ``--saturation`` (the names before ``--controller-clip``,
 ``--r-weight`` and ``--limit-mode``) still work for one release, hidden, with a warning.
 
-Bad input prints one line ``error: <message>`` on stderr and exits with code 2.
+An error prints one line ``error: <message>`` on stderr and exits with code 2 (bad
+input, :class:`~omnihinf.errors.ConfigError`), 3 (a simulation diverged or a numerical
+step failed, :class:`~omnihinf.errors.SimulationError`) or 4 (a missing optional
+dependency, :class:`~omnihinf.errors.DependencyNotInstalled`).
 """
 
 from omnihinf.cli import run, studies, tools  # noqa: F401  (registers the commands)

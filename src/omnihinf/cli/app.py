@@ -76,8 +76,10 @@ def flag_message(message: str, command: click.Command | None = None) -> str:
 def friendly_errors(fn):
     """Decorator: typed errors as one line on stderr and an exit code.
 
-    Turn omnihinf's typed errors (and click's parameter errors raised in a command) into one line on
-    stderr and exit code 2.
+    Turn omnihinf's typed errors (and click's parameter errors raised in a command) into one
+    line ``error: <message>`` on stderr, the library's leading field spelled as the command's
+    flag (:func:`flag_message`), and the error type's exit code (:func:`exit_code`: bad input
+    2, simulation 3, missing extra 4; click's usage errors 2).
     """
 
     @functools.wraps(fn)
