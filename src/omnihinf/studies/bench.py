@@ -431,7 +431,7 @@ def run_all(quick: bool = False) -> dict:
     return doc
 
 
-#: The issue's reference timings on a 2-core machine of this kind (us): scipy's CARE per
+#: Fixed reference timings of a 2-core machine of this kind (us): scipy's CARE per
 #: step 450-500, filterpy's HInfinityFilter predict+update about 20.
 ANCHORS_US = {"scipy_are_per_step": 475.0, "filterpy": 20.0}
 
@@ -534,7 +534,7 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
                     f"{v['measured_us']:.1f}",
                     "",
                     "",
-                    f"{v['slowdown']:.2f}x the issue's {v['anchor_us']:.0f} us",
+                    f"{v['slowdown']:.2f}x the anchor's {v['anchor_us']:.0f} us",
                 )
             )
     for key, label in (("batch", "batch"), ("batch_with_filter", "batch + KF")):
