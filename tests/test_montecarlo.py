@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from omnihinf import RobotParams
 from omnihinf.cli import main
-from omnihinf.errors import ConfigError
+from omnihinf.errors import ConfigError, SimulationError
 from omnihinf.model.equations import OmniModel
 from omnihinf.sim.references import get_reference
 
@@ -71,7 +71,7 @@ def test_divergence_recorded_not_fatal():
     assert np.isnan(r.rmse[1]).all()
     ok = simulate_batch(ref, OmniModel(), n=3, duration=0.05, store=False)
     np.testing.assert_array_equal(r.rmse[[0, 2]], ok.rmse[[0, 2]])
-    with pytest.raises(ConfigError, match="diverged"):
+    with pytest.raises(SimulationError, match="diverged"):
         simulate_batch(ref, OmniModel(), n=3, duration=0.05, disturbance_std=big, store=False)
 
 
