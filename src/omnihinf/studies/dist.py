@@ -29,7 +29,7 @@ from omnihinf.errors import ConfigError
 CONNECT_TIMEOUT = 5.0
 #: Seconds a local worker waits for a lost scheduler before it stops.
 DEATH_TIMEOUT = 5.0
-#: Environment of the local workers: one BLAS / OpenMP / numba thread per worker.
+#: Environment of the local workers: one BLAS / OpenMP thread per worker.
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
     "OPENBLAS_NUM_THREADS": "1",
