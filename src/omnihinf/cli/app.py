@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import re
 import sys
+from typing import TYPE_CHECKING, cast
 
 import click
 from rich.console import Console
@@ -16,6 +17,9 @@ from omnihinf.cli.options import (
 )
 from omnihinf.errors import OmniHinfError
 from omnihinf.sim.experiment import RunConfig
+
+if TYPE_CHECKING:
+    from omnihinf.model.equations import Form
 
 console = Console(stderr=False)
 err_console = Console(stderr=True)
@@ -176,7 +180,7 @@ def _one_line(exc: click.ClickException) -> str:
         shown = {
             o for p in exc.ctx.command.params if not getattr(p, "hidden", False) for o in p.opts
         }  # never suggest a hidden deprecated alias
-        exc.possibilities = [o for o in exc.possibilities if o in shown]
+        exc.possibilities = [o for o in exc.possibilities if o in shown]  # type: ignore[misc]  # click marks it Final; the message reads it later
     msg = exc.format_message()  # keeps click's "Did you mean '--estimator'?"
     return " ".join(str(msg).split())
 
@@ -280,7 +284,7 @@ def _precheck(cfg: RunConfig) -> None:
     from omnihinf.sim.faults import check_faults
 
     if cfg.weights is not None:
-        check_rho(OmniModel(cfg.params, cfg.model), cfg.weights)
+        check_rho(OmniModel(cfg.params, cast("Form", cfg.model)), cfg.weights)
     _, est = build_estimator(cfg)
     if cfg.faults is not None:
         check_faults(cfg.faults, cfg.dt, est is not None)

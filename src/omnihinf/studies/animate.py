@@ -23,7 +23,7 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import animation  # noqa: E402
-from matplotlib.patches import FancyArrow, Polygon, Rectangle  # noqa: E402
+from matplotlib.patches import FancyArrow, Patch, Polygon, Rectangle  # noqa: E402
 from matplotlib.transforms import Affine2D  # noqa: E402
 
 from omnihinf.errors import ConfigError  # noqa: E402
@@ -129,7 +129,7 @@ def animate(
 
     # the robot in its body frame, moved by one transform per frame
     s = 0.8 * d
-    parts = [
+    parts: list[Patch] = [
         Polygon(
             [[-s, -s], [s, -s], [s, s], [-s, s]],
             closed=True,
@@ -233,9 +233,9 @@ def animate(
     tmp = outp.with_name(f".{outp.stem}.tmp{outp.suffix}")
     try:
         w = (
-            animation.PillowWriter(fps=fps)
+            animation.PillowWriter(fps=fps)  # type: ignore[arg-type]  # a float fps works; the stubs say int
             if writer == "pillow"
-            else animation.FFMpegWriter(fps=fps, bitrate=1200)
+            else animation.FFMpegWriter(fps=fps, bitrate=1200)  # type: ignore[arg-type]  # as above
         )
         anim.save(tmp, writer=w, dpi=dpi)
         tmp.replace(outp)

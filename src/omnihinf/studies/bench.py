@@ -14,6 +14,7 @@ import json
 import os
 import sys
 import time
+from typing import Any
 
 THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -259,7 +260,7 @@ def bench_closed_loop(seconds: float = 2.0) -> dict:
         est = make_estimator("hinf", OmniModel(), 1e-3)
     except ImportError:
         pass
-    out = {}
+    out: dict[str, Any] = {}
     for name, e in (("with_filter", est), ("no_filter", None)):
         if name == "with_filter" and e is None:
             out[name] = None

@@ -31,13 +31,14 @@ import csv
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
 from omnihinf.control.tuning import tune
 from omnihinf.errors import ConfigError
 from omnihinf.io import atomic_write_json, atomic_write_text
-from omnihinf.model.equations import OmniModel
+from omnihinf.model.equations import Form, OmniModel
 from omnihinf.model.linearisation import linearise
 from omnihinf.riccati import solve_hinf_care
 from omnihinf.sim.experiment import RunConfig, run
@@ -122,11 +123,13 @@ def certify(cfg: RunConfig, every: int = 100, progress=None) -> Certificate:
             "faults: the certificate rebuilds the nominal controller step; run it without faults"
         )
     res = run(cfg)
-    model = OmniModel(cfg.params, cfg.model)
+    model = OmniModel(cfg.params, cast("Form", cfg.model))
     w = cfg.weights if cfg.weights is not None else tune(cfg.params, cfg.dt, cfg.model)
     Qh = np.real(_sqrtm_psd(w.Q))
     pp = cfg.plant_params if cfg.plant_params is not None else cfg.params
-    plant_lin = OmniModel(pp, cfg.plant if cfg.plant != "mujoco" else "rigid").smooth()
+    # RunConfig checks the plant's name
+    plant_form = cast("Form", cfg.plant if cfg.plant != "mujoco" else "rigid")
+    plant_lin = OmniModel(pp, plant_form).smooth()
     K_steps = len(res.t)
     steps = list(range(0, K_steps, every))
     if steps[-1] != K_steps - 1:

@@ -67,6 +67,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -99,6 +100,9 @@ from omnihinf.studies.compare_tables import (
     comparison_markdown,
     write_outputs,
 )
+
+if TYPE_CHECKING:
+    from omnihinf.protocols import Plant
 
 __all__ = [
     "CSV_COLUMNS",
@@ -160,6 +164,7 @@ def simulate_case(
     params = RobotParams(**settings.params)
     model = OmniModel(params, "rigid")
     plant_params = params.scaled(**dict(scenario.plant_scale)) if scenario.plant_scale else params
+    plant: Plant
     if settings.plant == "mujoco":
         from omnihinf.mujoco.plant import MujocoPlant
 

@@ -10,10 +10,14 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 from omnihinf.model.params import RobotParams
 from omnihinf.provenance import code_stamp
 from omnihinf.sim.references import PATHS, Harmonic, PhasePath
+
+if TYPE_CHECKING:
+    from omnihinf.sim.faults import FaultConfig
 
 #: Position RMSE a controller must reach in the nominal scenario, m.
 TRACK_TOL = 1e-2
@@ -105,7 +109,7 @@ class CompareSettings:
     n_search: int = 12
     ipopt_scenarios: tuple[str, ...] = IPOPT_SCENARIOS
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
-    faults: object = None
+    faults: FaultConfig | None = None
     plant: str = "rigid"
 
     def key(self) -> str:
@@ -119,8 +123,8 @@ class CompareSettings:
         d = asdict(self)
         d.pop("ipopt_scenarios")
         d["code"] = code_stamp()
-        faults = d.pop("faults")
-        if faults is not None:
+        d.pop("faults")
+        if self.faults is not None:
             d["faults"] = self.faults.as_dict()
         blob = json.dumps(d, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -22,6 +22,7 @@ import importlib.util
 import logging
 import math
 from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 from omnihinf.errors import ConfigError
 
@@ -147,7 +148,7 @@ def run_chunks(
     fn: Callable,
     items: Sequence,
     client=None,
-    on_result: Callable[[object, object], None] | None = None,
+    on_result: Callable[[Any, Any], None] | None = None,
     keys: Sequence[str] | None = None,
 ) -> None:
     """``on_result(item, fn(item))`` for every item, as each result arrives.

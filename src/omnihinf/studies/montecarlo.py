@@ -28,6 +28,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def _chunk_rows(
 
     params, seeds = zip(*(robot_draws(nominal, spread, seed, i) for i in range(lo, hi)))
     plants = [OmniModel(p) for p in params]
-    kw = {}
+    kw: dict[str, Any] = {}
     if estimator == "hinf":
         kw = {"estimator": "hinf", "sensor_seeds": list(seeds)}
     res = simulate_batch(
@@ -89,6 +90,8 @@ def _chunk_rows(
         on_diverge="record",
         **kw,
     )
+    diverged_at = res.diverged_at
+    assert diverged_at is not None  # on_diverge="record" sets it
     rows = []
     for j, i in enumerate(range(lo, hi)):
         p = params[j]
@@ -96,7 +99,7 @@ def _chunk_rows(
             [i]
             + [repr(float(getattr(p, k))) for k in VARIED]
             + [repr(float(v)) for v in res.rmse[j]]
-            + [int(res.diverged_at[j])]
+            + [int(diverged_at[j])]
         )
     return rows
 

@@ -248,6 +248,7 @@ def inputs_figure(res, title: str = ""):
         col = f"C{i}"
         if noisy:
             ax.plot(res.t, res.u[:, i], color=col, lw=0.5, alpha=0.3, label="raw")
+            assert smooth is not None  # computed above for a noisy run
             ax.plot(res.t, smooth[:, i], color=col, lw=1.4, label=f"low-pass {LOWPASS_HZ:g} Hz")
         else:
             ax.plot(res.t, res.u[:, i], color=col, lw=1.1)

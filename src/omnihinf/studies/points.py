@@ -29,6 +29,7 @@ import re
 import time
 import warnings
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -37,7 +38,7 @@ from omnihinf.model.params import RobotParams
 from omnihinf.sim.randomize import VARIED, robot_draws
 
 #: Sweepable keys and their defaults (the default tuning and the default sensor).
-DEFAULTS = {
+DEFAULTS: dict[str, Any] = {
     "q_scale": 1.0,
     "r": 1.0,
     "rho_ratio": 2.0,
@@ -212,7 +213,7 @@ def run_chunk(chunk: Chunk, engine: str = "auto") -> dict[str, list]:
     if p.delay == 0 and engine == "auto":
         from omnihinf.sim.batch import simulate_batch
 
-        kw = (
+        kw: dict[str, Any] = (
             {
                 "estimator": "hinf",
                 "sensor_seeds": [s for _, s in draws],
@@ -234,13 +235,15 @@ def run_chunk(chunk: Chunk, engine: str = "auto") -> dict[str, list]:
             on_diverge="record",
             **kw,
         )
+        diverged_at, u = res.diverged_at, res.u
+        assert diverged_at is not None and u is not None  # on_diverge="record", store=True
         for j, (q, _) in enumerate(draws):
-            d = int(res.diverged_at[j])
+            d = int(diverged_at[j])
             if d >= 0:
                 results.append((np.full(6, np.nan), np.nan, np.nan, np.nan, d))
             else:
-                results.append((res.rmse[j], *_effort(res.u[j], q.u_max, chunk.dt), -1))
-        del res
+                results.append((res.rmse[j], *_effort(u[j], q.u_max, chunk.dt), -1))
+        del res, diverged_at, u
     else:
         results = [_one_delayed(ref, q, s, nominal, w, chunk, noise) for q, s in draws]
     wall = (time.perf_counter() - t0) / max(chunk.robots, 1)

@@ -307,7 +307,9 @@ def _simulate(page: Page, folder: Path) -> None:
 
 def _read_table_csv(p: Path) -> tuple[dict, dict, dict]:
     """``table*.csv`` -> (ours, paper, by source) dictionaries ``name -> [x1..x6]``."""
-    ours, paper, other = {}, {}, {}
+    ours: dict = {}
+    paper: dict = {}
+    other: dict = {}
     with open(p, newline="") as fh:
         for row in list(csv.reader(fh))[1:]:
             if not row or row[0] == "unit":

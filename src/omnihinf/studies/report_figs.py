@@ -456,7 +456,7 @@ def compare_figures(rows: list[dict]) -> list:
 
     nominal = [r for r in rows if r["scenario"] == "nominal"]
     if nominal:
-        z = [[None] * len(paths) for _ in ctrls]
+        z: list[list[float | None]] = [[None] * len(paths) for _ in ctrls]
         for r in nominal:
             v = num(r, "rmse_pos")
             if v is not None and v > 0:

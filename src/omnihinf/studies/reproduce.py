@@ -39,6 +39,7 @@ from collections.abc import Callable
 from concurrent.futures import as_completed
 from dataclasses import replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -52,7 +53,7 @@ from omnihinf.estimation.filters import (
 )
 from omnihinf.estimation.tuning import DEFAULT_ACCEL_FRACTION
 from omnihinf.io import atomic_write_json, atomic_write_text
-from omnihinf.model.equations import OmniModel
+from omnihinf.model.equations import Form, OmniModel
 from omnihinf.model.params import RobotParams
 from omnihinf.provenance import code_stamp, result_key
 from omnihinf.sim.experiment import RunConfig, run
@@ -143,6 +144,11 @@ def table_csv(
     return "\n".join(lines) + "\n"
 
 
+def _pair(noise) -> tuple[float, float]:
+    """The noise levels ``(position std, heading std)`` as a tuple (``RunConfig`` checks them)."""
+    return cast("tuple[float, float]", tuple(noise))
+
+
 def case_configs(
     seed: int = 0,
     dt: float = 1e-3,
@@ -164,7 +170,7 @@ def case_configs(
         duration=duration,
         seed=seed,
         estimator="hinf",
-        noise=tuple(noise),
+        noise=_pair(noise),
         faults=faults,
         plant=plant,
     )
@@ -181,7 +187,7 @@ def replay_ekf(res, cfg: RunConfig) -> np.ndarray:
     Same model, discretisation, ``Q``, ``R``, ``P0`` and call order as the closed loop
     (``update(y_k)``, then ``predict(u_k)``); returns its estimates, shape ``(K, 6)``.
     """
-    model = OmniModel(cfg.params, cfg.model)
+    model = OmniModel(cfg.params, cast("Form", cfg.model))
     Q, R = default_filter_tuning(cfg.params, cfg.dt, cfg.noise_levels)
     ekf = ExtendedKalmanFilter(model, cfg.dt, Q, R, prediction=cfg.filter_prediction)
     ekf.reset(res.x[0].copy())
@@ -322,7 +328,7 @@ def reproduce(
     fig_dir = out / "figures"
     cases_dir.mkdir(parents=True, exist_ok=True)
     params = RobotParams()
-    settings = settings_dict(seed, dt, duration, tuple(noise), params, plant)
+    settings = settings_dict(seed, dt, duration, _pair(noise), params, plant)
     settings["faults"] = faults.as_dict() if faults is not None else None
     sfile = out / "settings.json"
     if sfile.exists():
@@ -349,7 +355,7 @@ def reproduce(
                 f"({sfile}); use another out folder or delete {cases_dir}"
             )
     atomic_write_json(sfile, settings)
-    configs = case_configs(seed, dt, duration, tuple(noise), params, faults, plant)
+    configs = case_configs(seed, dt, duration, _pair(noise), params, faults, plant)
     if only is not None:
         configs = {n: c for n, c in configs.items() if n in only}
     summary: dict[str, dict] = {}

@@ -20,6 +20,7 @@ Figures (:func:`write_report`):
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -119,7 +120,7 @@ def feasible_frontier(summary, x: str, y: str, tol: float = 1e-3) -> dict:
     out = {}
     for yv, g in wc.groupby(y, sort=True):
         g = g.sort_values(x)
-        best = None
+        best: Any = None
         for _, r in g.iterrows():
             if r["diverged"] == 0 and r["rmse_pos_p90"] <= tol:
                 best = r[x]

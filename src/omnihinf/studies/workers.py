@@ -199,7 +199,7 @@ def remove_partial(folder: str | Path) -> list[Path]:
     Delete the temporary files (``.<name>.*.tmp``) that :mod:`omnihinf.io`'s atomic writers leave
     when their process is killed mid-write, anywhere under ``folder``; returns the removed paths.
     """
-    removed = []
+    removed: list[Path] = []
     folder = Path(folder)
     if not folder.is_dir():
         return removed
