@@ -25,7 +25,7 @@ import numpy as np
 from omnihinf._validation import as_positive
 from omnihinf.errors import ConfigError
 from omnihinf.model.angles import state_error
-from omnihinf.model.equations import STATE_NAMES, OmniModel, check_form
+from omnihinf.model.equations import STATE_NAMES, OmniModel, check_form, check_friction
 from omnihinf.model.params import RobotParams
 
 INPUT_NAMES = ("u1", "u2", "u3", "u4")
@@ -78,8 +78,8 @@ def to_nlsys(
     """
     ct = _control()
     p = _params(params)
-    check_form(form)
-    model = OmniModel(p, form, friction)
+    form = check_form(form)
+    model = OmniModel(p, form, check_friction(friction))
     if outputs not in ("pose", "state"):
         raise ConfigError(f"outputs: unknown {outputs!r}; use 'pose' or 'state'")
     out_idx = [0, 2, 4] if outputs == "pose" else list(range(6))
@@ -88,6 +88,7 @@ def to_nlsys(
     def outfcn(t, x, u, prm):
         return np.asarray(x, dtype=float)[out_idx]
 
+    sys_dt: float
     if dt is None:
 
         def updfcn(t, x, u, prm):
@@ -184,7 +185,11 @@ def closed_loop(
     from omnihinf.control import HInfController
 
     p = _params(params)
-    ctrl = controller if controller is not None else HInfController(OmniModel(p, form), dt=dt)
+    ctrl = (
+        controller
+        if controller is not None
+        else HInfController(OmniModel(p, check_form(form)), dt=dt)
+    )
     plant = to_nlsys(p, plant_form or form, dt=dt, substeps=substeps, outputs="state", name="robot")
     block = controller_nlsys(ctrl, dt, u_max=p.u_max)
     return ct.interconnect(

@@ -251,7 +251,7 @@ def check_controller(controller, n_trials: int = 5, seed: int = 0) -> None:
     kept = _Kept()
     for _ in range(2):
         controller.reset()
-        outs = []
+        outs: list[np.ndarray] = []
         for k in range(n_trials):
             x, r = states[k].copy(), refs[k].copy()
             u = controller.step(0.001 * k, x, r, dref.copy())

@@ -26,7 +26,7 @@ class GuardedController:
         self._clear()
 
     def _clear(self) -> None:
-        self.K_good = None
+        self.K_good: np.ndarray | None = None
         self.counts = {"riccati_failures": 0, "riccati_failures_injected": 0}
 
     def __getattr__(self, item):
@@ -62,7 +62,8 @@ class GuardedController:
             self.counts["riccati_failures"] += 1
         else:
             self.counts["riccati_failures_injected"] += 1
-        u = -self.K_good @ state_error(x_hat, x_ref)
+        # K_good is None here only when the first step returned a non-finite u
+        u = -self.K_good @ state_error(x_hat, x_ref)  # type: ignore[operator]
         mask = getattr(c, "wheel_mask", None)
         if mask is not None:
             u = u * mask

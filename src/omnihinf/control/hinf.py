@@ -235,10 +235,11 @@ class HInfController:
 
     def gain(self, x_hat) -> np.ndarray:
         """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
-        if self._cb is not None:
+        cb = self._cb
+        if cb is not None:
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
-            self._check(_c._core.ctrl_gain(self._cb.buf, x_hat), x_hat)
-            return self._cb.K.copy()
+            self._check(cb, _c._core.ctrl_gain(cb.buf, x_hat), x_hat)
+            return cb.K.copy()
         w = self.weights
         A, B = linearise(self.lin_model, x_hat, self.u_last)
         if self.wheel_mask is not None:
@@ -258,8 +259,9 @@ class HInfController:
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
         """One control step; returns the motor torques (N m), shape ``(4,)``."""
-        if self._cb is not None:
-            return self._c_step(x_hat, x_ref, dx_ref)
+        cb = self._cb
+        if cb is not None:
+            return self._c_step(cb, x_hat, x_ref, dx_ref)
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
         u = -K @ state_error(x_hat, x_ref)
@@ -296,9 +298,8 @@ class HInfController:
         """
         return self._cb if (self._cb is not None and not self.feedforward) else None
 
-    def _check(self, st: int, x_hat) -> None:
-        """Book-keeping of one core solve (the counters of the NumPy path)."""
-        cb = self._cb
+    def _check(self, cb: _c.CtrlBuffer, st: int, x_hat) -> None:
+        """Book-keeping of one core solve of ``cb`` (the counters of the NumPy path)."""
         ns = self.stats.newton
         ns.calls += 1
         if st == _c.ERR_NONFINITE:
@@ -319,14 +320,13 @@ class HInfController:
 
     _cold_seen = 0
 
-    def _c_step(self, x_hat, x_ref, dx_ref) -> np.ndarray:
+    def _c_step(self, cb: _c.CtrlBuffer, x_hat, x_ref, dx_ref) -> np.ndarray:
         if not (type(x_hat) is np.ndarray and x_hat.dtype is _F64 and x_hat.flags.c_contiguous):
             x_hat = np.ascontiguousarray(x_hat, dtype=float)
         if not (type(x_ref) is np.ndarray and x_ref.dtype is _F64 and x_ref.flags.c_contiguous):
             x_ref = np.ascontiguousarray(x_ref, dtype=float)
-        cb = self._cb
         u = np.empty(4)
-        self._check(_c._core.ctrl_step(cb.buf, x_hat, x_ref, u), x_hat)
+        self._check(cb, _c._core.ctrl_step(cb.buf, x_hat, x_ref, u), x_hat)
         if not self.feedforward:
             self.stats.steps += 1
             return u

@@ -37,7 +37,7 @@ import numpy as np
 
 from omnihinf._validation import as_positive, check_psd
 from omnihinf.errors import ConfigError, RiccatiError
-from omnihinf.model.equations import OmniModel
+from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.linearisation import linearise
 from omnihinf.model.params import RobotParams
 from omnihinf.riccati import rho_min as _rho_min
@@ -114,7 +114,7 @@ def closed_loop_poles(A, B, Q, r, rho) -> np.ndarray:
 def _tune_cached(params: RobotParams, dt: float, form: str, margin: float, omega_c: float):
     # Coulomb terms enter the tuning linearisation through sign (zero slope), as in the
     # paper's printed Jacobian.
-    model = OmniModel(params, form, "sign")
+    model = OmniModel(params, check_form(form), "sign")
     A, B = linearise(model, np.zeros(6), np.zeros(4))
     Qn = normalised_Q(params, omega_c)
     r = 1.0
@@ -262,7 +262,7 @@ def user_weights(
         if Q is base.Q and r == base.r:
             rho = base.rho
         else:
-            model = OmniModel(params, form, "sign")
+            model = OmniModel(params, check_form(form), "sign")
             A, B = linearise(model, np.zeros(6), np.zeros(4))
             try:
                 rho = MARGIN * _rho_min(A, B, Q, r)

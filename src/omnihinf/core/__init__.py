@@ -21,15 +21,18 @@ from __future__ import annotations
 
 import os
 import warnings
+from typing import Any
 
 import numpy as np
 
+# the extension has no type information: its functions are typed as Any
+_core: Any
 if os.environ.get("OMNIHINF_NO_CORE") == "1":  # run the NumPy path on purpose (tests)
     _core = None
     _IMPORT_ERROR = "disabled by OMNIHINF_NO_CORE=1"
 else:
     try:
-        from omnihinf import _core
+        from omnihinf import _core  # type: ignore[attr-defined,no-redef]  # untyped extension
     except ImportError as _exc:  # pragma: no cover - depends on the build
         _core = None
         _IMPORT_ERROR = str(_exc)

@@ -107,7 +107,13 @@ def _config_header(model: OmniModel, w: HInfWeights, filt, dt: float, float32: b
 
 
 def _template(name: str) -> str:
-    return resources.files("omnihinf.core").joinpath("csrc", "export", name).read_text()
+    return (
+        resources.files("omnihinf.core")
+        .joinpath("csrc")
+        .joinpath("export")
+        .joinpath(name)
+        .read_text()
+    )
 
 
 def generate(
@@ -149,7 +155,7 @@ def generate(
         The files written.
     """
     params = RobotParams() if params is None else params
-    check_form(form)
+    form = check_form(form)
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise ConfigError(f"dt: must be a positive number of seconds, got {dt!r}")
     model = OmniModel(params, form)

@@ -13,6 +13,8 @@ configuration runs the NumPy reference the core is tested equal to.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, cast
+
 import numpy as np
 
 from omnihinf import core as _c
@@ -20,10 +22,15 @@ from omnihinf.errors import ConfigError, FilterError
 from omnihinf.model.equations import OmniModel
 from omnihinf.sim.sensors import C as C_MEAS
 
+if TYPE_CHECKING:  # the filter class this is mixed into, for the type checker only
+    from omnihinf.estimation.filters import _KalmanBase as _Mixin
+else:
+    _Mixin = object
+
 _F64 = np.dtype(np.float64)
 
 
-class CorePath:
+class CorePath(_Mixin):
     """The C path of the H-infinity KF (see the module docstring)."""
 
     # update()/predict() in the compiled core (oh_filter_update / oh_filter_predict) when
@@ -32,11 +39,16 @@ class CorePath:
     # P_prior, x_post, P_post, K, y, F, theta_used, theta_max) lives in the core's
     # struct: reading an attribute copies it out, assigning x or P writes it in.
     _where = "py"  # where the state lives: "py" (__dict__) or "c" (the core's struct)
-    _fb = None
-    _lean_key = None
+    _fb: _c.FilterBuffer | None = None
+    _lean_key: tuple | None = None
     _lean_ok = False
     _theta_stale = False
     _theta_max_c = np.inf
+    # members of HInfKalmanFilter (the class this is mixed into) that the C path reads
+    on_infeasible: str
+    W: np.ndarray
+    CtRiC: np.ndarray
+    theta: float
 
     def _lean(self) -> bool:
         """Whether the core implements this filter's options.
@@ -103,22 +115,25 @@ class CorePath:
                 self.__dict__["_s_" + name] = val
 
     def _c_get(self, name: str):
+        fb = cast(_c.FilterBuffer, self._fb)  # the state is in the core: _lean() made it
         if name == "theta_used":
-            return float(self._fb.theta_used[0])
-        return self._fb.v[_C_FIELD.get(name, name)].copy()
+            return float(fb.theta_used[0])
+        return fb.v[_C_FIELD.get(name, name)].copy()
 
     def _c_set(self, name: str, value) -> None:
+        fb = cast(_c.FilterBuffer, self._fb)  # the state is in the core: _lean() made it
         if name == "theta_used":
-            self._fb.theta_used[0] = value
+            fb.theta_used[0] = value
         else:
-            self._fb.v[_C_FIELD.get(name, name)][:] = value
+            fb.v[_C_FIELD.get(name, name)][:] = value
 
     @property
     def theta_max(self) -> float:
         """Last update's ``theta_max`` (on the C path computed on first read)."""
         if self._where == "c":
             if self._theta_stale:
-                b = _c._core.filter_theta_bound(self._fb.buf, self._fb.v["P_upd"].copy())
+                fb = cast(_c.FilterBuffer, self._fb)  # _where == "c": _lean() made it
+                b = _c._core.filter_theta_bound(fb.buf, fb.v["P_upd"].copy())
                 self._theta_max_c = np.inf if b >= 1e299 else (b if b > 0 else np.nan)
                 self._theta_stale = False
             return self._theta_max_c
@@ -140,8 +155,9 @@ class CorePath:
         """
         if not self._lean():
             return super().update(y)
+        fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
         z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
-        st = _c._core.filter_update(self._fb.buf, _NAN3 if z is None else np.ascontiguousarray(z))
+        st = _c._core.filter_update(fb.buf, _NAN3 if z is None else np.ascontiguousarray(z))
         if st == _c.ERR_NONFINITE:
             self.stats.skipped_updates += 1
         elif st < 0:
@@ -154,7 +170,7 @@ class CorePath:
             if st == _c.WARN_THETA:
                 self.stats.theta_reductions += 1
             self._theta_stale = self.theta > 0
-        return self._fb.v["x_post"].copy()
+        return fb.v["x_post"].copy()
 
     def predict(self, u) -> np.ndarray:
         """Time update over one period with ``u`` held; returns ``x_prior``.
@@ -168,10 +184,11 @@ class CorePath:
             u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (4,):
             raise ConfigError(f"u: expected shape (4,), got {u.shape}")
-        if _c._core.filter_predict(self._fb.buf, u) != 0:
+        fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
+        if _c._core.filter_predict(fb.buf, u) != 0:
             raise ConfigError("u: not finite; pass finite torques")
         self.stats.predicts += 1
-        return self._fb.v["x"].copy()
+        return fb.v["x"].copy()
 
     def reset(self, x0) -> None:
         """Start at ``x0`` with covariance ``P0``; clear the counters (and the core's struct)."""

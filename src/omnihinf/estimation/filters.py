@@ -166,9 +166,9 @@ class _KalmanBase:
                 "backend: 'c' needs the compiled core and an OmniModel; use 'numpy' or 'auto'"
             )
         self.backend = "c" if (backend != "numpy" and _c.HAVE_CORE and omni) else "numpy"
-        self._pfb = _c.FilterBuffer() if self.backend == "c" else None
+        self._pfb: _c.FilterBuffer | None = _c.FilterBuffer() if self.backend == "c" else None
         self.Ct = np.ascontiguousarray(self.C.T)
-        self._P_ss = None
+        self._P_ss: np.ndarray | None = None
         self.reset(np.zeros(n))
 
     # ---------------------------------------------------------------- protocol
@@ -239,7 +239,7 @@ class _KalmanBase:
         u = np.asarray(u, dtype=float)
         x = self.x
         if self._pfb is not None:
-            return self._c_predict(x, u)
+            return self._c_predict(self._pfb, x, u)
         A, _ = _jacobians(self.model, x, u)
         c = self.model.dynamics(x, u)
         F, delta = discretise(A, c, self.dt, self.discretisation)
@@ -255,12 +255,11 @@ class _KalmanBase:
         self.stats.predicts += 1
         return self.x_prior.copy()
 
-    def _c_predict(self, x, u) -> np.ndarray:
-        """:meth:`predict` in the compiled core.
+    def _c_predict(self, fb: _c.FilterBuffer, x, u) -> np.ndarray:
+        """:meth:`predict` in the compiled core (the filter's struct ``fb``).
 
         ``oh_filter_predict``, the same arithmetic as the NumPy path to rounding.
         """
-        fb = self._pfb
         if u.shape != (4,):
             raise ConfigError(f"u: expected shape (4,), got {u.shape}")
         if self._pfb_key != self._cfg_version:

@@ -159,7 +159,7 @@ class OmniRobotEnv(gym.Env):
                 f"render_mode: unknown {render_mode!r}; use 'rgb_array', 'human' or None"
             )
         if faults is not None and (
-            getattr(faults, "riccati_fail", 0.0) or getattr(faults, "fault_aware", False)
+            bool(getattr(faults, "riccati_fail", 0.0)) or getattr(faults, "fault_aware", False)
         ):
             raise ConfigError(
                 "faults: riccati_fail and fault_aware act on the controller, "
@@ -181,7 +181,7 @@ class OmniRobotEnv(gym.Env):
         self.observation_space = gym.spaces.Box(-hi, hi, dtype=np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         self._renderer = None
-        self._k = None
+        self._k: int | None = None
 
     # ------------------------------------------------------------ configuration
     def _configure(self, reference: Reference, params: RobotParams) -> None:

@@ -44,7 +44,7 @@ class HInfPolicy:
     def __init__(self, env, **controller_kw) -> None:
         self.env = env.unwrapped
         self.controller_kw = controller_kw
-        self._key = None
+        self._key: tuple | None = None
         self.reset()
 
     def reset(self) -> None:

@@ -108,7 +108,7 @@ class TopView:
         ax.set_title(f"t = {t:.2f} s")
         ax.legend(loc="upper right", fontsize=7)
         self.fig.canvas.draw()
-        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+        frame = np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]  # an Agg canvas
         if self.human:
             if self.interactive:
                 self._plt.pause(1.0 / self.fps)

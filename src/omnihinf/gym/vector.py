@@ -126,6 +126,7 @@ class OmniRobotVectorEnv(VectorEnv):
         if options:
             tpl.reset(options=options)  # validates and reconfigures the path / robot
         N = self.num_envs
+        seeds: list[int | None]
         if seed is None:
             seeds = [None] * N
         elif isinstance(seed, (int, np.integer)):

@@ -32,7 +32,7 @@ All functions broadcast over leading dimensions: ``x`` may be ``(6,)`` or ``(N, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -51,11 +51,18 @@ STATE_NAMES = ("x", "xdot", "y", "ydot", "theta", "thetadot")
 FORMS = ("rigid", "paper")
 
 
-def check_form(form: str, name: str = "form") -> str:
-    """Validate a model-form name."""
+def check_form(form: str, name: str = "form") -> Form:
+    """Validate a model-form name; returns it."""
     if form not in FORMS:
         raise ConfigError(f"{name}: unknown model form {form!r}; use 'rigid' or 'paper'")
-    return form
+    return cast(Form, form)
+
+
+def check_friction(friction: str) -> Friction:
+    """Validate a Coulomb friction law's name; returns it."""
+    if friction not in ("sign", "tanh"):
+        raise ConfigError(f"friction: unknown law {friction!r}; use 'sign' or 'tanh'")
+    return cast(Friction, friction)
 
 
 @dataclass(frozen=True)
@@ -81,8 +88,7 @@ class OmniModel:
 
     def __post_init__(self) -> None:
         check_form(self.form)
-        if self.friction not in ("sign", "tanh"):
-            raise ConfigError(f"friction: unknown law {self.friction!r}; use 'sign' or 'tanh'")
+        check_friction(self.friction)
         as_positive(self.eps, "eps")
 
     # ------------------------------------------------------------------ pieces

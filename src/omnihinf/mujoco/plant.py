@@ -226,13 +226,13 @@ def measure_ripple(
     roller_geoms = [
         g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith("roller1_")
     ]
-    heights = []
+    height_list = []
     for ang in np.linspace(0.0, 4.0 * math.pi / N, 201):
         d.qpos[ids.wheel_qpos[0]] = ang
         mj.mj_kinematics(m, d)
         zc = d.xpos[wheel_body][2]
-        heights.append(zc - (min(d.geom_xpos[g][2] for g in roller_geoms) - rho))
-    heights = np.array(heights)
+        height_list.append(zc - (min(d.geom_xpos[g][2] for g in roller_geoms) - rho))
+    heights = np.array(height_list)
     # rolling along body x
     x0 = np.array([0.0, speed, 0.0, 0.0, 0.0, 0.0])
     plant.reset(x0)
@@ -240,13 +240,13 @@ def measure_ripple(
     f_need = p.Bv * speed + p.Cv  # N along x
     u = f_need * p.r / (2.0 * p.I)
     dt = 1e-3
-    rr, load = [], []
+    rr_list, load_list = [], []
     for k in range(int(round(duration / dt))):
         x = plant.advance(np.array([0.0, -u, 0.0, u]), dt)
         if k * dt >= 0.2:
-            rr.append(x[1] / plant.wheel_speeds()[3])
-            load.append(plant.normal_loads()[3])
-    rr, load = np.array(rr), np.array(load)
+            rr_list.append(x[1] / plant.wheel_speeds()[3])
+            load_list.append(plant.normal_loads()[3])
+    rr, load = np.array(rr_list), np.array(load_list)
     n0 = p.M * GRAVITY / 4.0
     return RippleReport(
         predicted=predicted_ripple(params, plant.opts),

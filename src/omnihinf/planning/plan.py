@@ -63,7 +63,7 @@ from scipy.interpolate import CubicSpline
 
 from omnihinf._validation import as_array
 from omnihinf.errors import ConfigError
-from omnihinf.model.equations import OmniModel
+from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
 from omnihinf.planning.result import (
     ACCEL_ROWS,
@@ -426,7 +426,7 @@ def plan(
         raise ConfigError(f"params: expected RobotParams, got {type(params).__name__}")
     if int(n_grid) < 8 or int(passes) < 2:
         raise ConfigError("n_grid: must be >= 8 and passes >= 2")
-    model = OmniModel(params, form=form, friction="sign")
+    model = OmniModel(params, form=check_form(form), friction="sign")
     wp = _check_waypoints(waypoints)
     heading, s_knots, th = _headings(wp, heading, params.d)
     q_knots = np.column_stack([wp[:, :2], th])

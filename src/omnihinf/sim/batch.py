@@ -286,10 +286,10 @@ def simulate_batch(
             sensor = Sensor(noise_n[i, 0], noise_n[i, 1], seed=int(sseeds[i]))
             lp.SStd[i] = sensor.std
             srngs.append(sensor.rng)
-            key = (ctrls[i].params, ctrls[i].form, tuple(noise_n[i]))
-            if key not in fcache:
-                fcache[key] = make_estimator("hinf", ctrls[i], dt, tuple(noise_n[i]), theta=th)
-            f = fcache[key]
+            fkey = (ctrls[i].params, ctrls[i].form, tuple(noise_n[i]))
+            if fkey not in fcache:
+                fcache[fkey] = make_estimator("hinf", ctrls[i], dt, tuple(noise_n[i]), theta=th)
+            f = fcache[fkey]
             f.reset(lp.X[i].copy())
             fb = f.core_filter()
             if fb is None:

@@ -14,6 +14,7 @@ from omnihinf.control.tuning import HInfWeights
 from omnihinf.errors import ConfigError
 from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
+from omnihinf.protocols import Plant
 from omnihinf.sim.faults import FaultConfig
 from omnihinf.sim.plants import AnalyticPlant
 from omnihinf.sim.references import Reference, get_reference
@@ -121,7 +122,7 @@ class RunConfig:
         """The sensor's ``(position std m, heading std rad)`` actually used."""
         from omnihinf.estimation.filters import DEFAULT_NOISE
 
-        return tuple(self.noise) if self.noise is not None else DEFAULT_NOISE
+        return (self.noise[0], self.noise[1]) if self.noise is not None else DEFAULT_NOISE
 
 
 def _as_params(value, name: str):
@@ -160,7 +161,7 @@ def build_estimator(cfg: RunConfig):
     theta = DEFAULT_THETA if cfg.theta is None else cfg.theta
     est = make_estimator(
         cfg.estimator,
-        OmniModel(cfg.params, cfg.model),
+        OmniModel(cfg.params, check_form(cfg.model, "model")),
         cfg.dt,
         noise,
         theta=theta,
@@ -182,7 +183,7 @@ def build(cfg: RunConfig, reference: Reference | None = None):
     """Reference, controller and plant of a configuration."""
     ref = reference if reference is not None else get_reference(cfg.path)
     ctrl = HInfController(
-        OmniModel(cfg.params, cfg.model),
+        OmniModel(cfg.params, check_form(cfg.model, "model")),
         dt=cfg.dt,
         method=cfg.method,
         feedforward=cfg.feedforward,
@@ -190,12 +191,13 @@ def build(cfg: RunConfig, reference: Reference | None = None):
         weights=cfg.weights,
     )
     pp = cfg.plant_params if cfg.plant_params is not None else cfg.params
+    plant: Plant
     if cfg.plant == "mujoco":
         from omnihinf.mujoco.plant import MujocoPlant
 
         plant = MujocoPlant(pp)
     else:
-        plant = AnalyticPlant(OmniModel(pp, cfg.plant), substeps=cfg.substeps)
+        plant = AnalyticPlant(OmniModel(pp, check_form(cfg.plant, "plant")), substeps=cfg.substeps)
     return ref, ctrl, plant
 
 

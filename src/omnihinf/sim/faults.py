@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import asdict, dataclass
+from typing import cast
 
 import numpy as np
 
@@ -365,7 +366,8 @@ class FaultRuntime:
             if t >= w.t - 1e-12:
                 mask = np.ones(4)
                 mask[w.wheel - 1] = 0.0
-                self.controller.inner.set_wheel_mask(mask)
+                ctrl = cast(GuardedController, self.controller)  # wrap() made it
+                ctrl.inner.set_wheel_mask(mask)
                 self.notified = True
 
     def period(self) -> float:

@@ -97,9 +97,9 @@ class AnalyticPlant:
         if integrator not in ("rk4", "adaptive"):
             raise ConfigError(f"integrator: unknown method {integrator!r}; use 'rk4' or 'adaptive'")
         self.model, self.substeps, self.integrator = model, int(substeps), integrator
-        self.name = model.form
+        self.name: str = model.form
         self.x = np.zeros(6)
-        self.disturbance = None
+        self.disturbance: np.ndarray | None = None
         self.u_limit = _u_limit(u_limit, model.params.u_max)
         if backend not in ("auto", "c", "numpy"):
             raise ConfigError(f"backend: unknown {backend!r}; use 'auto', 'c' or 'numpy'")

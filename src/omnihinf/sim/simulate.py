@@ -223,7 +223,7 @@ def simulate(
         if estimator is not None:
             estimator.predict(u if fr is None or faults.fault_aware else u_ctrl)
         if dist is not None:
-            plant.set_disturbance(dist * rng.standard_normal(3))
+            plant.set_disturbance(dist * rng.standard_normal(3))  # type: ignore[attr-defined]  # checked above
         x = plant.advance(u, dt if fr is None else fr.period())
         if not np.all(np.isfinite(x)):
             raise SimulationError(

@@ -241,9 +241,9 @@ class NMPCController:
     # ------------------------------------------------------------------ protocol
     def reset(self) -> None:
         """Drop the warm start."""
-        self.w0 = None
-        self.lam_x = None
-        self.lam_g = None
+        self.w0: np.ndarray | None = None
+        self.lam_x: np.ndarray | None = None
+        self.lam_g: np.ndarray | None = None
         self.u_last = np.zeros(4)
         self.stats = NMPCStats()
 
@@ -273,7 +273,7 @@ class NMPCController:
             ulim = self.u_bound / self.u_scale
             self.w0 = np.concatenate([Xr.ravel(), np.clip(Ur / self.u_scale, -ulim, ulim).ravel()])
             self.w0[:6] = x_hat
-            args = {}
+            args: dict[str, np.ndarray | None] = {}
         else:
             args = {"lam_x0": self.lam_x, "lam_g0": self.lam_g}
         sol = self.solver(x0=self.w0, p=par, lbx=self.lbw, ubx=self.ubw, lbg=0.0, ubg=0.0, **args)
