@@ -97,6 +97,56 @@ def _per_robot(value, n: int, name: str) -> list:
     return [value] * n
 
 
+@dataclass(frozen=True)
+class _Setup:
+    """The per-robot arguments of :func:`simulate_batch`, broadcast to ``n`` robots."""
+
+    n: int
+    weights: list | None  # n HInfWeights, or None: the default tuning
+    limits: np.ndarray | None  # (n,) N m, or None: no clip
+    x0: np.ndarray | None  # (n, 6), or None: the reference's initial state
+    seeds: np.ndarray  # (n,) disturbance seeds
+    dist: np.ndarray | None  # (n, 3) disturbance standard deviations, or None
+    noise: object
+    sensor_seeds: object
+    theta: float | None
+
+    @classmethod
+    def of(
+        cls, n, x0, actuator_limit, disturbance_std, seeds, weights, noise, sensor_seeds, theta
+    ) -> _Setup:
+        """Broadcast the arguments (the sensors' on demand, :meth:`sensors`)."""
+        return cls(
+            n=n,
+            weights=None if weights is None else _per_robot(weights, n, "weights"),
+            limits=None
+            if actuator_limit is None
+            else np.broadcast_to(np.asarray(actuator_limit, dtype=float), (n,)),
+            x0=None if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (n, 6)),
+            seeds=np.broadcast_to(np.asarray(np.arange(n) if seeds is None else seeds), (n,)),
+            dist=None
+            if disturbance_std is None
+            else np.broadcast_to(np.asarray(disturbance_std, dtype=float), (n, 3)),
+            noise=noise,
+            sensor_seeds=sensor_seeds,
+            theta=theta,
+        )
+
+    def sensors(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Sensor noise ``(n, 2)``, sensor seeds ``(n,)`` and the filter's ``theta``."""
+        from omnihinf.estimation.filters import DEFAULT_NOISE, DEFAULT_THETA
+
+        n = self.n
+        noise_n = np.broadcast_to(
+            np.asarray(DEFAULT_NOISE if self.noise is None else self.noise, dtype=float), (n, 2)
+        )
+        sseeds = np.broadcast_to(
+            np.asarray(1000 + np.arange(n) if self.sensor_seeds is None else self.sensor_seeds),
+            (n,),
+        )
+        return noise_n, sseeds, DEFAULT_THETA if self.theta is None else float(self.theta)
+
+
 def simulate_batch(
     reference: Reference,
     plant_models: Sequence[OmniModel] | OmniModel,
@@ -195,27 +245,12 @@ def simulate_batch(
     if K < 1:
         raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
     nthreads = _threads(threads)
+    su = _Setup.of(
+        n, x0, actuator_limit, disturbance_std, seeds, weights, noise, sensor_seeds, theta
+    )
     if not _c.HAVE_CORE:
         return _batch_numpy(
-            reference,
-            plants,
-            ctrls,
-            n,
-            dt,
-            duration,
-            K,
-            x0,
-            actuator_limit,
-            disturbance_std,
-            seeds,
-            weights,
-            substeps,
-            store,
-            estimator,
-            noise,
-            sensor_seeds,
-            theta,
-            on_diverge,
+            reference, plants, ctrls, su, dt, duration, K, substeps, store, use_filter, on_diverge
         )
 
     t_setup = time.perf_counter()
@@ -232,7 +267,7 @@ def simulate_batch(
         dt=dt,
     )
     # ---------------------------------------------------------------- controller set-up
-    if weights is None:
+    if su.weights is None:
         cache: dict = {}
         ws = []
         for m in ctrls:
@@ -241,7 +276,7 @@ def simulate_batch(
                 cache[key] = tune(m.params, dt, m.form)
             ws.append(cache[key])
     else:
-        ws = _per_robot(weights, n, "weights")
+        ws = su.weights
     cbufs: dict = {}
     for i, (m, w) in enumerate(zip(ctrls, ws, strict=True)):
         key = (id(m), id(w))
@@ -256,30 +291,21 @@ def simulate_batch(
         if id(m) not in pblocks:
             pblocks[id(m)] = _c.model_block(m)
         lp.set_plant(i, pblocks[id(m)])
-    if actuator_limit is not None:
-        lp.Lim[:] = np.broadcast_to(np.asarray(actuator_limit, dtype=float), (n,))
-    lp.X[:] = reference.initial_state() if x0 is None else np.asarray(x0, dtype=float)
-    if seeds is None:
-        seeds = np.arange(n)
-    seeds = np.broadcast_to(np.asarray(seeds), (n,))
+    if su.limits is not None:
+        lp.Lim[:] = su.limits
+    lp.X[:] = reference.initial_state() if su.x0 is None else su.x0
     chunk = int(max(1, min(1000, CHUNK_ROBOT_STEPS // n)))
     rngs = srngs = None
-    if disturbance_std is not None:
-        lp.Dist[:] = np.broadcast_to(np.asarray(disturbance_std, dtype=float), (n, 3))
+    if su.dist is not None:
+        lp.Dist[:] = su.dist
         lp.opts[_c.OPT_DIST] = 1
-        rngs = [np.random.default_rng(int(s)) for s in seeds]
+        rngs = [np.random.default_rng(int(s)) for s in su.seeds]
     # ---------------------------------------------------------------- filter set-up
     if use_filter:
-        from omnihinf.estimation.filters import DEFAULT_NOISE, DEFAULT_THETA, make_estimator
+        from omnihinf.estimation.filters import make_estimator
         from omnihinf.sim.sensors import Sensor
 
-        noise_n = np.broadcast_to(
-            np.asarray(DEFAULT_NOISE if noise is None else noise, dtype=float), (n, 2)
-        )
-        sseeds = np.broadcast_to(
-            np.asarray(1000 + np.arange(n) if sensor_seeds is None else sensor_seeds), (n,)
-        )
-        th = DEFAULT_THETA if theta is None else float(theta)
+        noise_n, sseeds, th = su.sensors()
         fcache: dict = {}
         srngs = []
         for i in range(n):
@@ -359,25 +385,7 @@ def simulate_batch(
 
 
 def _batch_numpy(
-    reference,
-    plants,
-    ctrls,
-    n,
-    dt,
-    duration,
-    K,
-    x0,
-    actuator_limit,
-    disturbance_std,
-    seeds,
-    weights,
-    substeps,
-    store,
-    estimator,
-    noise,
-    sensor_seeds,
-    theta,
-    on_diverge,
+    reference, plants, ctrls, su: _Setup, dt, duration, K, substeps, store, use_filter, on_diverge
 ) -> BatchResult:
     """:func:`simulate_batch` without the core.
 
@@ -385,33 +393,14 @@ def _batch_numpy(
     other (the same set-up, generators and order of draws, so the same numbers to rounding).
     """
     from omnihinf.control.hinf import HInfController
-    from omnihinf.estimation.filters import DEFAULT_NOISE, DEFAULT_THETA, make_estimator
+    from omnihinf.estimation.filters import make_estimator
     from omnihinf.sim.plants import AnalyticPlant
     from omnihinf.sim.sensors import Sensor
     from omnihinf.sim.simulate import simulate
 
     t0 = time.perf_counter()
-    ws = None if weights is None else _per_robot(weights, n, "weights")
-    lims = (
-        None
-        if actuator_limit is None
-        else np.broadcast_to(np.asarray(actuator_limit, dtype=float), (n,))
-    )
-    X0 = None if x0 is None else np.broadcast_to(np.asarray(x0, dtype=float), (n, 6))
-    seeds = np.broadcast_to(np.asarray(np.arange(n) if seeds is None else seeds), (n,))
-    dist = (
-        None
-        if disturbance_std is None
-        else np.broadcast_to(np.asarray(disturbance_std, dtype=float), (n, 3))
-    )
-    use_filter = estimator == "hinf"
-    noise_n = np.broadcast_to(
-        np.asarray(DEFAULT_NOISE if noise is None else noise, dtype=float), (n, 2)
-    )
-    sseeds = np.broadcast_to(
-        np.asarray(1000 + np.arange(n) if sensor_seeds is None else sensor_seeds), (n,)
-    )
-    th = DEFAULT_THETA if theta is None else float(theta)
+    n, ws, lims, X0, seeds, dist = su.n, su.weights, su.limits, su.x0, su.seeds, su.dist
+    noise_n, sseeds, th = su.sensors()
     xs, us, xhs, xf, rm = [], [], [], np.zeros((n, 6)), np.zeros((n, 6))
     iters, nfb, fb = (np.zeros(n, dtype=np.int64) for _ in range(3))
     div = np.full(n, -1, dtype=np.int64)
