@@ -370,12 +370,6 @@ def fault_options(fn):
     return fn
 
 
-SEED_HELP = (
-    "Seed of every random draw (sensor noise, faults, disturbances); the same seed "
-    "gives the same numbers."
-)
-
-
 def faults_from_options(
     dropout=0.0,
     outliers=0.0,

@@ -7,6 +7,10 @@
   ``--reference-limits``.
 * :func:`run_record`: what ``metrics.json`` records about a run beyond its metrics.
 * :func:`start_warning`: the warning for a reference that does not start at rest.
+* :func:`params_option`, :func:`model_option`, :func:`plant_option`, :func:`dt_option`,
+  :func:`duration_option`, :func:`seed_option`, :func:`out_option`,
+  :func:`estimator_option`, :func:`no_report_option`: the options several commands
+  share; :func:`load_params` and :func:`file_weights` read ``--params``.
 """
 
 from __future__ import annotations
@@ -14,10 +18,130 @@ from __future__ import annotations
 import functools
 import shlex
 import sys
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from omnihinf.errors import ConfigError
+
+if TYPE_CHECKING:
+    from omnihinf.control.tuning import HInfWeights
+    from omnihinf.model.params import RobotParams
+
+#: A decorator that adds an option to a command.
+OptionDecorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+SEED_HELP = (
+    "Seed of every random draw (sensor noise, faults, disturbances); the same seed "
+    "gives the same numbers."
+)
+PARAMS_HELP = "TOML file with robot parameters (keys M, J, r, d, I, Bv, ...)."
+NO_REPORT_HELP = "Skip report.html (the interactive HTML report; needs the 'report' extra)."
+
+
+def params_option(help: str = PARAMS_HELP) -> OptionDecorator:
+    """``--params`` (a robot TOML file, the parameter ``params_file``)."""
+    return click.option(
+        "--params", "params_file", type=click.Path(dir_okay=False), default=None, help=help
+    )
+
+
+def model_option() -> OptionDecorator:
+    """``--model``: the controller's internal model form (``rigid`` or ``paper``)."""
+    return click.option(
+        "--model",
+        type=click.Choice(["rigid", "paper"]),
+        default="rigid",
+        show_default=True,
+        help="Controller's internal model form.",
+    )
+
+
+def plant_option(choices: Sequence[str], help: str) -> OptionDecorator:
+    """``--plant`` with the given choices (default ``rigid``)."""
+    return click.option(
+        "--plant", type=click.Choice(list(choices)), default="rigid", show_default=True, help=help
+    )
+
+
+def dt_option(default: float = 1e-3) -> OptionDecorator:
+    """``--dt``: the control period in s."""
+    return click.option(
+        "--dt", type=float, default=default, show_default=True, help="Control period, s."
+    )
+
+
+def duration_option(help: str = "Run length, s.") -> OptionDecorator:
+    """``--duration`` in s (default ``None``: the reference's own duration)."""
+    return click.option("--duration", type=float, default=None, help=help)
+
+
+def seed_option(help: str | None = SEED_HELP) -> OptionDecorator:
+    """``--seed`` (default 0)."""
+    return click.option("--seed", type=int, default=0, show_default=True, help=help)
+
+
+def out_option(
+    default: str | None = None, help: str | None = None, required: bool = False
+) -> OptionDecorator:
+    """``--out``: the output folder (the default shown where there is one)."""
+    return click.option(
+        "--out",
+        type=click.Path(file_okay=False),
+        default=default,
+        required=required,
+        show_default=default is not None,
+        help=help,
+    )
+
+
+def estimator_option(choices: Sequence[str], default: str, help: str) -> OptionDecorator:
+    """``--estimator`` with the given choices."""
+    return click.option(
+        "--estimator",
+        type=click.Choice(list(choices)),
+        default=default,
+        show_default=True,
+        help=help,
+    )
+
+
+def no_report_option() -> OptionDecorator:
+    """``--no-report``: skip the HTML report of a study."""
+    return click.option("--no-report", is_flag=True, help=NO_REPORT_HELP)
+
+
+def load_params(params_file: str | None) -> RobotParams:
+    """The robot of ``--params`` (the built-in robot without one)."""
+    from omnihinf.model.params import RobotParams
+
+    return RobotParams.from_toml(params_file) if params_file else RobotParams()
+
+
+def file_weights(
+    params: RobotParams,
+    params_file: str | None,
+    dt: float,
+    model: str,
+    r: float | None = None,
+    rho: float | None = None,
+) -> HInfWeights | None:
+    """The controller weights of ``--params``' ``[controller]`` table, ``r`` and ``rho`` first.
+
+    ``None`` where nothing is given (the tuned weights).
+    """
+    from omnihinf.control.tuning import controller_table, user_weights
+
+    table = controller_table(params_file) if params_file else {}
+    return user_weights(
+        params,
+        dt,
+        model,
+        Q=table.get("Q"),
+        r=r if r is not None else table.get("r"),
+        rho=rho if rho is not None else table.get("rho"),
+    )
 
 
 def warn(message: str) -> None:

@@ -8,7 +8,6 @@ import click
 
 from omnihinf.cli.app import (
     INVOCATION,
-    SEED_HELP,
     _parse_noise,
     _precheck,
     console,
@@ -22,13 +21,22 @@ from omnihinf.cli.app import (
 from omnihinf.cli.options import (
     check_reference_option,
     deprecated_alias,
+    dt_option,
+    duration_option,
+    estimator_option,
+    file_weights,
+    load_params,
+    model_option,
+    out_option,
+    params_option,
+    plant_option,
     reference_options,
+    seed_option,
     start_warning,
     warn,
 )
 from omnihinf.cli.plan import plan_from_options, plan_options
 from omnihinf.io import atomic_write_json
-from omnihinf.model.params import RobotParams
 from omnihinf.sim.experiment import RunConfig, run
 from omnihinf.sim.metrics import compute_metrics
 
@@ -48,36 +56,16 @@ from omnihinf.sim.metrics import compute_metrics
     help="Route CSV x,y[,theta]: plan a time-optimal reference through it "
     "(see 'omnihinf plan') and track it.",
 )
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).",
+@params_option()
+@model_option()
+@plant_option(
+    ["rigid", "paper", "mujoco"],
+    "Plant model form, or the MuJoCo robot (needs the 'mujoco' extra).",
 )
-@click.option(
-    "--model",
-    type=click.Choice(["rigid", "paper"]),
-    default="rigid",
-    show_default=True,
-    help="Controller's internal model form.",
-)
-@click.option(
-    "--plant",
-    type=click.Choice(["rigid", "paper", "mujoco"]),
-    default="rigid",
-    show_default=True,
-    help="Plant model form, or the MuJoCo robot (needs the 'mujoco' extra).",
-)
-@click.option("--duration", type=float, default=None, help="Run length, s.")
-@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
-@click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
-    default=None,
-    help="Write trajectory.csv and metrics.json here.",
-)
+@duration_option()
+@dt_option()
+@seed_option()
+@out_option(help="Write trajectory.csv and metrics.json here.")
 @click.option(
     "--every",
     type=click.IntRange(min=1),
@@ -109,12 +97,10 @@ from omnihinf.sim.metrics import compute_metrics
     is_flag=True,
     help="The controller clips its own torques at u_max (and linearises at the clipped input).",
 )
-@click.option(
-    "--estimator",
-    type=click.Choice(["none", "hinf", "ekf"]),
-    default="none",
-    show_default=True,
-    help="Act on a filter's estimate from noisy x, y, theta "
+@estimator_option(
+    ["none", "hinf", "ekf"],
+    "none",
+    "Act on a filter's estimate from noisy x, y, theta "
     "(hinf: the paper's H-infinity Kalman filter; none: the true state).",
 )
 @click.option(
@@ -188,21 +174,12 @@ def simulate(
     heading=None,
 ) -> None:
     """Run one closed loop and report its metrics."""
-    from omnihinf.control.tuning import controller_table, user_weights
     from omnihinf.errors import ConfigError
 
-    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    params = load_params(params_file)
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
-    table = controller_table(params_file) if params_file else {}
-    weights = user_weights(
-        params,
-        dt,
-        model,
-        Q=table.get("Q"),
-        r=r_weight if r_weight is not None else table.get("r"),
-        rho=rho if rho is not None else table.get("rho"),
-    )
+    weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho)
     faults = faults_from_options(
         dropout,
         outliers,
@@ -298,13 +275,7 @@ def simulate(
     type=click.Path(dir_okay=False),
     help="Route CSV with header x,y[,theta] (m, m, rad).",
 )
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML file with robot parameters (keys M, J, r, d, I, Bv, ...).",
-)
+@params_option()
 @plan_options
 @click.option(
     "--sample-dt",
@@ -337,7 +308,7 @@ def plan(
     """Plan a time-optimal reference through a route under the motors' torque limits."""
     from omnihinf.cli.plan import write_plan
 
-    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    params = load_params(params_file)
     pl = plan_from_options(waypoints, params, vmax, amax, wmax, alphamax, torque_margin, heading)
     s = write_plan(pl, out, sample_dt=sample_dt, figure=not no_plot)
     console.print(

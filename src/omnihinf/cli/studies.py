@@ -9,7 +9,6 @@ import click
 from rich.table import Table
 
 from omnihinf.cli.app import (
-    SEED_HELP,
     _flags,
     console,
     engine_options,
@@ -22,28 +21,30 @@ from omnihinf.cli.app import (
     stoppable,
 )
 from omnihinf.cli.options import (
+    SEED_HELP,
     check_reference_option,
+    dt_option,
+    duration_option,
+    estimator_option,
+    no_report_option,
+    out_option,
+    params_option,
+    plant_option,
     reference_options,
+    seed_option,
 )
 from omnihinf.model.params import RobotParams
 from omnihinf.provenance import reuse_message
 
 
 @main.command()
-@click.option("--out", type=click.Path(file_okay=False), default="results", show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True, help=SEED_HELP)
+@out_option("results")
+@seed_option()
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
-@click.option(
-    "--no-report",
-    is_flag=True,
-    help="Skip report.html (the interactive HTML report; needs the 'report' extra).",
-)
-@click.option(
-    "--plant",
-    type=click.Choice(["rigid", "mujoco"]),
-    default="rigid",
-    show_default=True,
-    help="Plant of every case: the rigid model, or the MuJoCo "
+@no_report_option()
+@plant_option(
+    ["rigid", "mujoco"],
+    "Plant of every case: the rigid model, or the MuJoCo "
     "robot (needs the 'mujoco' extra; controller and filter keep the model).",
 )
 @click.option("--fresh", is_flag=True, help="Recompute every case, even those already in --out.")
@@ -151,35 +152,22 @@ def reproduce(
     default=None,
     help="Comma-separated scenarios (default all: nominal, bw+60, mj+30, mj-30, noise, torque).",
 )
-@click.option("--out", type=click.Path(file_okay=False), default="comparison", show_default=True)
+@out_option("comparison")
 @click.option("--dt", type=float, default=2e-3, show_default=True, help="Control period, s.")
 @click.option(
     "--duration", type=float, default=6.0, show_default=True, help="Run length per case, s."
 )
-@click.option(
-    "--seed",
-    type=int,
-    default=0,
-    show_default=True,
-    help=SEED_HELP + " Also seeds the PID/SMC gain search.",
-)
+@seed_option(SEED_HELP + " Also seeds the PID/SMC gain search.")
 @click.option(
     "--ipopt-scenarios",
     default="nominal",
     show_default=True,
     help="Scenarios in which nmpc-ipopt runs ('all' for every one).",
 )
-@click.option(
-    "--no-report",
-    is_flag=True,
-    help="Skip report.html (the interactive HTML report; needs the 'report' extra).",
-)
-@click.option(
-    "--plant",
-    type=click.Choice(["rigid", "mujoco"]),
-    default="rigid",
-    show_default=True,
-    help="Plant of every case: the rigid model, or the MuJoCo robot (needs the 'mujoco' extra).",
+@no_report_option()
+@plant_option(
+    ["rigid", "mujoco"],
+    "Plant of every case: the rigid model, or the MuJoCo robot (needs the 'mujoco' extra).",
 )
 @click.option(
     "--fresh",
@@ -287,21 +275,10 @@ def compare(
     show_default=True,
     help="Uniform half-width of the M, J and friction draws, fraction of nominal.",
 )
-@click.option(
-    "--seed",
-    type=int,
-    default=0,
-    show_default=True,
-    help="Seed of every draw: robot i's parameters and sensor noise come from "
-    "default_rng([seed, i]).",
+@seed_option(
+    "Seed of every draw: robot i's parameters and sensor noise come from default_rng([seed, i])."
 )
-@click.option(
-    "--estimator",
-    type=click.Choice(["hinf", "none"]),
-    default="hinf",
-    show_default=True,
-    help="Control on the H-inf KF estimate, or the true state.",
-)
+@estimator_option(["hinf", "none"], "hinf", "Control on the H-inf KF estimate, or the true state.")
 @click.option(
     "--chunk",
     type=int,
@@ -309,22 +286,10 @@ def compare(
     show_default=True,
     help="Robots per batch and per resumable chunk file.",
 )
-@click.option(
-    "--duration", type=float, default=None, help="Run length, s (default: the path's own duration)."
-)
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML file with the nominal robot parameters.",
-)
-@click.option("--out", type=click.Path(file_okay=False), default="montecarlo", show_default=True)
-@click.option(
-    "--no-report",
-    is_flag=True,
-    help="Skip report.html (the interactive HTML report; needs the 'report' extra).",
-)
+@duration_option("Run length, s (default: the path's own duration).")
+@params_option("TOML file with the nominal robot parameters.")
+@out_option("montecarlo")
+@no_report_option()
 @click.option("--fresh", is_flag=True, help="Recompute every chunk, even those already in --out.")
 @reference_options
 @engine_options
@@ -476,22 +441,11 @@ def montecarlo(
     show_default=True,
     help="Robots per chunk (per task and per dataset file).",
 )
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
-@click.option(
-    "--duration",
-    type=float,
-    default=None,
-    help="Run length, s (default: each path's own duration).",
-)
-@click.option(
-    "--estimator",
-    type=click.Choice(["hinf", "none"]),
-    default="hinf",
-    show_default=True,
-    help="Control on the H-inf KF estimate, or the true state.",
-)
-@click.option("--out", type=click.Path(file_okay=False), default="sweep", show_default=True)
+@seed_option(help=None)
+@dt_option()
+@duration_option("Run length, s (default: each path's own duration).")
+@estimator_option(["hinf", "none"], "hinf", "Control on the H-inf KF estimate, or the true state.")
+@out_option("sweep")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @engine_options
 @stoppable

@@ -14,6 +14,18 @@ from omnihinf.cli.app import (
     friendly_errors,
     main,
 )
+from omnihinf.cli.options import (
+    dt_option,
+    duration_option,
+    estimator_option,
+    file_weights,
+    load_params,
+    model_option,
+    out_option,
+    params_option,
+    plant_option,
+    seed_option,
+)
 from omnihinf.model.params import RobotParams
 from omnihinf.sim.experiment import RunConfig
 
@@ -64,13 +76,7 @@ def report(folder, out_file) -> None:
     show_default=True,
     help="Resolution: the frame is 5 in x DPI pixels square.",
 )
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML with the robot's geometry (d, r), as for simulate.",
-)
+@params_option("TOML with the robot's geometry (d, r), as for simulate.")
 @friendly_errors
 def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     """Animate a trajectory.csv (from simulate --out).
@@ -98,13 +104,7 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
 
 
 @main.command()
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Robot TOML (default: the built-in robot).",
-)
+@params_option("Robot TOML (default: the built-in robot).")
 @click.option("--dt", type=float, required=True, help="Control period baked in, s.")
 @click.option(
     "--form",
@@ -134,7 +134,7 @@ def codegen(params_file, dt, form, rho, r_weight, float32, out) -> None:
     """Write the C controller and filter for one robot (C99, Makefile, CMake, example)."""
     from omnihinf.core.codegen import generate
 
-    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    params = load_params(params_file)
     files = generate(out, params, dt=dt, form=form, rho=rho, r=r_weight, float32=float32)
     console.print(
         f"wrote {len(files)} files to {out}/ (build: make -C {out})", markup=False, highlight=False
@@ -173,13 +173,7 @@ def bench(json_file, quick) -> None:
 
 @main.command()
 @click.argument("log", type=click.Path(dir_okay=False))
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML with the known r, d, I (and M, J unless --fit-inertia).",
-)
+@params_option("TOML with the known r, d, I (and M, J unless --fit-inertia).")
 @click.option(
     "--form",
     type=click.Choice(["rigid", "paper"]),
@@ -208,7 +202,7 @@ def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
     from omnihinf.io import atomic_write_text
     from omnihinf.mujoco.identify import identify_log
 
-    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
+    params = load_params(params_file)
     fit = identify_log(log, params, form=form, fit_inertia=fit_inertia, smooth=smooth)
     tab = Table(title=f"omnihinf identify {Path(log).name} ({form} form)")
     for col in ("coefficient", "fitted", "std err", "nominal", "axis", "residual RMS", "samples"):
@@ -237,13 +231,7 @@ def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
     required=True,
     help="Built-in path (path1..6, setpoint1..6) or a CSV file with header t,x,y,theta.",
 )
-@click.option(
-    "--params",
-    "params_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="TOML file with robot parameters (and an optional [controller] table).",
-)
+@params_option("TOML file with robot parameters (and an optional [controller] table).")
 @click.option(
     "--every",
     type=int,
@@ -251,36 +239,13 @@ def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
     show_default=True,
     help="Check every N-th control step (the last one always).",
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False),
-    required=True,
-    help="Write certificate.csv, certificate.json and certificate.png here.",
-)
-@click.option(
-    "--model",
-    type=click.Choice(["rigid", "paper"]),
-    default="rigid",
-    show_default=True,
-    help="Controller's internal model form.",
-)
-@click.option(
-    "--plant",
-    type=click.Choice(["rigid", "paper"]),
-    default="rigid",
-    show_default=True,
-    help="Plant model form.",
-)
-@click.option(
-    "--estimator",
-    type=click.Choice(["none", "hinf", "ekf"]),
-    default="none",
-    show_default=True,
-    help="Act on a filter's estimate (see simulate).",
-)
-@click.option("--duration", type=float, default=None, help="Run length, s.")
-@click.option("--dt", type=float, default=1e-3, show_default=True, help="Control period, s.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@out_option(help="Write certificate.csv, certificate.json and certificate.png here.", required=True)
+@model_option()
+@plant_option(["rigid", "paper"], "Plant model form.")
+@estimator_option(["none", "hinf", "ekf"], "none", "Act on a filter's estimate (see simulate).")
+@duration_option()
+@dt_option()
+@seed_option(help=None)
 @friendly_errors
 def certify(path, params_file, every, out, model, plant, estimator, duration, dt, seed) -> None:
     """Check the H-infinity claim at sampled steps of a run.
@@ -288,7 +253,6 @@ def certify(path, params_file, every, out, model, plant, estimator, duration, dt
     Check the H-infinity claim (gain from L d to Q^(1/2) e below rho, stability margin, sampled-data
     spectral radius) at sampled steps of a run; CSV, JSON and a figure.
     """
-    from omnihinf.control.tuning import controller_table, user_weights
     from omnihinf.errors import ConfigError
     from omnihinf.studies.certify import certify as _certify
     from omnihinf.studies.certify import report_lines, write
@@ -297,11 +261,8 @@ def certify(path, params_file, every, out, model, plant, estimator, duration, dt
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
     if every < 1:
         raise ConfigError(f"--every: need a whole number of steps >= 1, got {every}")
-    params = RobotParams.from_toml(params_file) if params_file else RobotParams()
-    table = controller_table(params_file) if params_file else {}
-    weights = user_weights(
-        params, dt, model, Q=table.get("Q"), r=table.get("r"), rho=table.get("rho")
-    )
+    params = load_params(params_file)
+    weights = file_weights(params, params_file, dt, model)
     cfg = RunConfig(
         path=path,
         params=params,
