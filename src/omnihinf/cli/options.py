@@ -8,7 +8,7 @@
 * :func:`run_record`: what ``metrics.json`` records about a run beyond its metrics.
 * :func:`start_warning`: the warning for a reference that does not start at rest.
 * :func:`params_option`, :func:`model_option`, :func:`plant_option`, :func:`dt_option`,
-  :func:`duration_option`, :func:`seed_option`, :func:`out_option`,
+  :func:`duration_option`, :func:`seed_option`, :func:`out_option`, :func:`out_file_option`,
   :func:`estimator_option`, :func:`no_report_option`: the options several commands
   share; :func:`load_params` and :func:`file_weights` read ``--params``.
 """
@@ -93,6 +93,13 @@ def out_option(
         required=required,
         show_default=default is not None,
         help=help,
+    )
+
+
+def out_file_option(help: str) -> OptionDecorator:
+    """``--out``: an output file (the parameter ``out_file``, default ``None``)."""
+    return click.option(
+        "--out", "out_file", type=click.Path(dir_okay=False), default=None, help=help
     )
 
 

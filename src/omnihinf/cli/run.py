@@ -151,15 +151,6 @@ def simulate(
     theta=None,
     rho=None,
     r_weight=None,
-    dropout=0.0,
-    outliers=0.0,
-    nonfinite=0.0,
-    delay=0,
-    jitter=0.0,
-    wheel_faults=(),
-    fault_aware=False,
-    saturation="clip",
-    riccati_fail=0.0,
     every=1,
     trajectory_format="csv",
     no_reference_check=False,
@@ -172,6 +163,7 @@ def simulate(
     alphamax=None,
     torque_margin=0.8,
     heading=None,
+    **fault_kw,
 ) -> None:
     """Run one closed loop and report its metrics."""
     from omnihinf.errors import ConfigError
@@ -180,17 +172,7 @@ def simulate(
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
     weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho)
-    faults = faults_from_options(
-        dropout,
-        outliers,
-        nonfinite,
-        delay,
-        jitter,
-        wheel_faults,
-        fault_aware,
-        saturation,
-        riccati_fail,
-    )
+    faults = faults_from_options(**fault_kw)
     try:
         noise_v = _parse_noise(noise)
     except click.BadParameter as exc:

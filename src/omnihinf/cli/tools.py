@@ -21,6 +21,7 @@ from omnihinf.cli.options import (
     file_weights,
     load_params,
     model_option,
+    out_file_option,
     out_option,
     params_option,
     plant_option,
@@ -32,13 +33,7 @@ from omnihinf.sim.experiment import RunConfig
 
 @main.command()
 @click.argument("folder", type=click.Path(file_okay=False))
-@click.option(
-    "--out",
-    "out_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="HTML file to write (default FOLDER/report.html).",
-)
+@out_file_option("HTML file to write (default FOLDER/report.html).")
 @friendly_errors
 def report(folder, out_file) -> None:
     """One self-contained HTML report of an output folder.
@@ -189,13 +184,7 @@ def bench(json_file, quick) -> None:
     show_default=True,
     help="Savitzky-Golay window on the velocities (odd, samples; 0: none).",
 )
-@click.option(
-    "--out",
-    "out_file",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="Write the fitted parameters as TOML (loads back with --params).",
-)
+@out_file_option("Write the fitted parameters as TOML (loads back with --params).")
 @friendly_errors
 def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
     """Fit Bv, Bvn, Bw, Cv, Cvn, Cw by least squares to a trajectory.csv-style LOG."""
