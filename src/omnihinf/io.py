@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -31,22 +33,35 @@ def _public_mode(tmp: str) -> None:
     os.chmod(tmp, 0o666 & ~_umask())
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (readers see the old or the new file)."""
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[str]:
+    """A temporary file beside ``path`` to write; it replaces ``path`` when the block ends.
+
+    The folder is created when missing. The block writes the (empty, existing) file
+    named by the value; on success it gets the mode a plain ``open()`` would give and
+    is renamed onto ``path`` (readers see the old or the new file), on any exception
+    it is removed and the exception goes on.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        yield tmp
         _public_mode(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (readers see the old or the new file)."""
+    with atomic_output(path) as tmp, open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def atomic_write_json(path: str | Path, data) -> None:
@@ -57,15 +72,6 @@ def atomic_write_json(path: str | Path, data) -> None:
 def atomic_savefig(fig, path: str | Path, **kwargs) -> None:
     """``fig.savefig(path, **kwargs)`` atomically (the format from ``path``'s suffix)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         kwargs.setdefault("format", path.suffix.lstrip(".") or None)
         fig.savefig(tmp, **kwargs)
-        _public_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

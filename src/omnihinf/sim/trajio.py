@@ -20,8 +20,6 @@ and stores float64 columns losslessly.
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -81,7 +79,7 @@ def write_trajectory(res, path: str | Path, every: int = 1, fmt: str | None = No
     DependencyNotInstalled
         Parquet without ``pyarrow``.
     """
-    from omnihinf.io import atomic_write_text
+    from omnihinf.io import atomic_output, atomic_write_text
 
     path = Path(path)
     fmt = _format_of(path, fmt)
@@ -92,17 +90,6 @@ def write_trajectory(res, path: str | Path, every: int = 1, fmt: str | None = No
     pq = require("pyarrow.parquet", "dist", "Parquet output")
     tab = _table(res, every)
     table = pa.table({name: tab[:, j] for j, name in enumerate(res.HEADER)})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:
         pq.write_table(table, tmp)
-        from omnihinf.io import _public_mode
-
-        _public_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
