@@ -1,13 +1,20 @@
-"""Atomic file output: write to a temporary file beside the target, then rename."""
+"""File output and input.
+
+Atomic output: write to a temporary file beside the target, then rename. Input: the
+small numeric CSV tables (reference paths, routes) with a header and ``#`` comments.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
+
+from omnihinf.errors import ConfigError
 
 
 def _umask() -> int:
@@ -75,3 +82,74 @@ def atomic_savefig(fig, path: str | Path, **kwargs) -> None:
     with atomic_output(path) as tmp:
         kwargs.setdefault("format", path.suffix.lstrip(".") or None)
         fig.savefig(tmp, **kwargs)
+
+
+def read_csv_columns(
+    path: Path,
+    cols: Sequence[str],
+    optional: Sequence[str] = (),
+    *,
+    header_of: str,
+    contains: str,
+    not_finite: str = "",
+) -> tuple[list[str], list[list[float]]]:
+    """The numeric columns ``cols`` (and those of ``optional`` present) of a CSV file.
+
+    Blank lines and lines starting with ``#`` are skipped; the first line left is the
+    header. Every error is a :class:`~omnihinf.errors.ConfigError` that names the file
+    (and the row and column of a bad cell).
+
+    Parameters
+    ----------
+    path : Path
+        The file (its existence is the caller's check).
+    cols, optional : sequence of str
+        Columns that must be there, and columns read when they are.
+    header_of : str
+        What an empty file should hold, ending ``"empty file; need a header ..."``.
+    contains : str
+        The header's required content, ending ``"the header must contain ..."``.
+    not_finite : str
+        Appended to the message of a non-finite cell (a hint).
+
+    Returns
+    -------
+    names : list of str
+        The columns read, ``cols`` then the ``optional`` ones present.
+    rows : list of list of float
+        One list of values (in the order of ``names``) per data row.
+    """
+    lines = path.read_text().splitlines()
+    rows = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
+    if not rows:
+        raise ConfigError(f"{path}: empty file; need a header {header_of}")
+    header = [h.strip() for h in rows[0].split(",")]
+    missing = [c for c in cols if c not in header]
+    if missing:
+        raise ConfigError(
+            f"{path}: missing column(s) {', '.join(missing)}; the header must contain {contains}"
+        )
+    names = list(cols) + [c for c in optional if c in header]
+    idx = [header.index(c) for c in names]
+    data = []
+    for lineno, ln in enumerate(rows[1:], start=2):
+        cells = [c.strip() for c in ln.split(",")]
+        if len(cells) < len(header):
+            raise ConfigError(
+                f"{path}: row {lineno} has {len(cells)} cells, expected {len(header)}"
+            )
+        vals = []
+        for i, name in zip(idx, names):
+            try:
+                v = float(cells[i])
+            except ValueError:
+                raise ConfigError(
+                    f"{path}: row {lineno}, column {name!r}: {cells[i]!r} is not a number"
+                ) from None
+            if not math.isfinite(v):
+                raise ConfigError(
+                    f"{path}: row {lineno}, column {name!r}: {cells[i]} is not finite{not_finite}"
+                )
+            vals.append(v)
+        data.append(vals)
+    return names, data

@@ -63,6 +63,7 @@ from scipy.interpolate import CubicSpline
 
 from omnihinf._validation import as_array
 from omnihinf.errors import ConfigError
+from omnihinf.io import read_csv_columns
 from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
 from omnihinf.planning.result import (
@@ -133,42 +134,14 @@ def read_route(path: str | Path) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"waypoints: file not found: {path}")
-    rows = [
-        ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")
-    ]
-    if not rows:
-        raise ConfigError(f"{path}: empty file; need a header x,y[,theta] and >= 2 rows")
-    header = [h.strip() for h in rows[0].split(",")]
-    missing = [c for c in ("x", "y") if c not in header]
-    if missing:
-        raise ConfigError(
-            f"{path}: missing column(s) {', '.join(missing)}; the header must "
-            "contain x,y (and optionally theta)"
-        )
-    cols = ["x", "y"] + (["theta"] if "theta" in header else [])
-    idx = [header.index(c) for c in cols]
-    data = []
-    for lineno, ln in enumerate(rows[1:], start=2):
-        cells = [c.strip() for c in ln.split(",")]
-        if len(cells) < len(header):
-            raise ConfigError(
-                f"{path}: row {lineno} has {len(cells)} cells, expected {len(header)}"
-            )
-        vals = []
-        for i, name in zip(idx, cols):
-            try:
-                v = float(cells[i])
-            except ValueError:
-                raise ConfigError(
-                    f"{path}: row {lineno}, column {name!r}: {cells[i]!r} is not a number"
-                ) from None
-            if not math.isfinite(v):
-                raise ConfigError(
-                    f"{path}: row {lineno}, column {name!r}: {cells[i]} is not "
-                    "finite; give finite coordinates"
-                )
-            vals.append(v)
-        data.append(vals)
+    cols, data = read_csv_columns(
+        path,
+        ("x", "y"),
+        ("theta",),
+        header_of="x,y[,theta] and >= 2 rows",
+        contains="x,y (and optionally theta)",
+        not_finite="; give finite coordinates",
+    )
     return np.asarray(data, dtype=float).reshape(len(data), len(cols))
 
 

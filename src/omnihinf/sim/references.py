@@ -39,6 +39,7 @@ from scipy.interpolate import CubicSpline
 
 from omnihinf._validation import as_positive
 from omnihinf.errors import ConfigError
+from omnihinf.io import read_csv_columns
 
 DEFAULT_DURATION = 20.0
 
@@ -213,38 +214,12 @@ class CSVPath(Reference):
         path = Path(path)
         if not path.is_file():
             raise ConfigError(f"path: file not found: {path}")
-        lines = path.read_text().splitlines()
-        rows = [ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
-        if not rows:
-            raise ConfigError(f"{path}: empty file; need a header t,x,y,theta and >= 4 rows")
-        header = [h.strip() for h in rows[0].split(",")]
-        need = ["t", "x", "y", "theta"]
-        missing = [c for c in need if c not in header]
-        if missing:
-            raise ConfigError(
-                f"{path}: missing column(s) {', '.join(missing)}; the header must contain "
-                "t,x,y,theta"
-            )
-        idx = [header.index(c) for c in need]
-        data = []
-        for lineno, ln in enumerate(rows[1:], start=2):
-            cells = [c.strip() for c in ln.split(",")]
-            if len(cells) < len(header):
-                raise ConfigError(
-                    f"{path}: row {lineno} has {len(cells)} cells, expected {len(header)}"
-                )
-            vals = []
-            for c, name in zip((cells[i] for i in idx), need):
-                try:
-                    v = float(c)
-                except ValueError:
-                    raise ConfigError(
-                        f"{path}: row {lineno}, column {name!r}: {c!r} is not a number"
-                    ) from None
-                if not np.isfinite(v):
-                    raise ConfigError(f"{path}: row {lineno}, column {name!r}: {c} is not finite")
-                vals.append(v)
-            data.append(vals)
+        _, data = read_csv_columns(
+            path,
+            ("t", "x", "y", "theta"),
+            header_of="t,x,y,theta and >= 4 rows",
+            contains="t,x,y,theta",
+        )
         if len(data) < 4:
             raise ConfigError(f"{path}: has {len(data)} data rows; need at least 4")
         arr = np.asarray(data)
