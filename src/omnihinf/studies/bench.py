@@ -337,6 +337,17 @@ def bench_batch(
     return rows
 
 
+def _vs_filterpy(f: dict, impl: str, step_key: str, speedup_key: str) -> dict:
+    """A filter implementation's step times (us) and its speed-up over filterpy (or ``None``)."""
+    have = f.get(impl)
+    return {
+        step_key: {k: f[impl][k] for k in ("median", "p95", "p99")} if have else None,
+        speedup_key: (
+            f["filterpy"]["median"] / f[impl]["median"] if have and f.get("filterpy") else None
+        ),
+    }
+
+
 def run_all(quick: bool = False) -> dict:
     """Every benchmark; returns the JSON document of ``omnihinf bench``."""
     import numpy as np
@@ -364,34 +375,9 @@ def run_all(quick: bool = False) -> dict:
         "controller_step_in_loop_max_of_step_min_over_median": cs.get(
             "max_of_step_min_over_median"
         ),
-        "filter_step_us": (
-            {k: f["omnihinf"][k] for k in ("median", "p95", "p99")} if f.get("omnihinf") else None
-        ),
-        "filter_speedup_vs_filterpy": (
-            f["filterpy"]["median"] / f["omnihinf"]["median"]
-            if f.get("omnihinf") and f.get("filterpy")
-            else None
-        ),
-        "filter_in_c_us": (
-            {k: f["omnihinf_c"][k] for k in ("median", "p95", "p99")}
-            if f.get("omnihinf_c")
-            else None
-        ),
-        "filter_in_c_speedup_vs_filterpy": (
-            f["filterpy"]["median"] / f["omnihinf_c"]["median"]
-            if f.get("omnihinf_c") and f.get("filterpy")
-            else None
-        ),
-        "filter_api_step_us": (
-            {k: f["omnihinf_api"][k] for k in ("median", "p95", "p99")}
-            if f.get("omnihinf_api")
-            else None
-        ),
-        "filter_api_speedup_vs_filterpy": (
-            f["filterpy"]["median"] / f["omnihinf_api"]["median"]
-            if f.get("omnihinf_api") and f.get("filterpy")
-            else None
-        ),
+        **_vs_filterpy(f, "omnihinf", "filter_step_us", "filter_speedup_vs_filterpy"),
+        **_vs_filterpy(f, "omnihinf_c", "filter_in_c_us", "filter_in_c_speedup_vs_filterpy"),
+        **_vs_filterpy(f, "omnihinf_api", "filter_api_step_us", "filter_api_speedup_vs_filterpy"),
         "realtime_factor": (cl["with_filter"] or cl["no_filter"])["realtime_factor"],
         "realtime_factor_cpu": (cl["with_filter"] or cl["no_filter"])["realtime_factor_cpu"],
         "realtime_factor_no_filter": cl["no_filter"]["realtime_factor"],

@@ -175,6 +175,11 @@ def xy_figure(res, title: str = "", show_estimate: bool = True):
     return fig
 
 
+def _error_line(ax, t, e, what: str, unit: str, **style) -> None:
+    """Plot the error ``e`` against ``t`` with its RMS in the legend label."""
+    ax.plot(t, e, label=f"{what} (RMS {np.sqrt(np.mean(e**2)):.3g} {unit})", **style)
+
+
 def states_figure(res, title: str = "", states=(0, 2, 4)):
     """States (real / estimated / reference) against time, each with an error panel.
 
@@ -202,23 +207,10 @@ def states_figure(res, title: str = "", states=(0, 2, 4)):
         ax.set_ylabel(STATE_LABELS[i], fontsize=8)
         ax.grid(alpha=0.3)
         name, unit, k = ERROR_UNITS[i]
-        et = e_trk[:, i] * k
-        ae.plot(
-            res.t,
-            et,
-            color=REAL,
-            lw=0.9,
-            label=f"real - ref (RMS {np.sqrt(np.mean(et**2)):.3g} {unit})",
-        )
+        _error_line(ae, res.t, e_trk[:, i] * k, "real - ref", unit, color=REAL, lw=0.9)
         if est:
-            ee = e_est[:, i] * k
-            ae.plot(
-                res.t,
-                ee,
-                color=EST,
-                lw=0.7,
-                alpha=0.8,
-                label=f"estimate - real (RMS {np.sqrt(np.mean(ee**2)):.3g} {unit})",
+            _error_line(
+                ae, res.t, e_est[:, i] * k, "estimate - real", unit, color=EST, lw=0.7, alpha=0.8
             )
         ae.axhline(0.0, color="k", lw=0.6)
         ae.set_ylabel(f"error {name} ({unit})", fontsize=8)

@@ -406,15 +406,23 @@ def _reproduce(page: Page, folder: Path) -> None:
         )
 
 
+def _study_rows(
+    page: Page, kind: str, folder: Path, table: str, what: str
+) -> tuple[dict, list[dict]]:
+    """The header of a study folder and the rows of its CSV ``table`` (none: an error)."""
+    settings = _read_json(folder / "settings.json")
+    _header(page, kind, folder, settings)
+    with open(folder / table, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ConfigError(f"report: {folder / table} has no {what}")
+    return settings, rows
+
+
 def _compare(page: Page, folder: Path) -> None:
     from omnihinf.studies import report_figs as rf
 
-    settings = _read_json(folder / "settings.json")
-    _header(page, "compare", folder, settings)
-    with open(folder / "comparison.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        raise ConfigError(f"report: {folder / 'comparison.csv'} has no cases")
+    _, rows = _study_rows(page, "compare", folder, "comparison.csv", "cases")
     cols = list(rows[0].keys())
     header = [f"{c} ({COMPARE_UNITS[c]})" if c in COMPARE_UNITS else c for c in cols]
     body = []
@@ -444,12 +452,7 @@ def _compare(page: Page, folder: Path) -> None:
 def _montecarlo(page: Page, folder: Path) -> None:
     from omnihinf.studies import report_figs as rf
 
-    settings = _read_json(folder / "settings.json")
-    _header(page, "montecarlo", folder, settings)
-    with open(folder / "robots.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
-        raise ConfigError(f"report: {folder / 'robots.csv'} has no robots")
+    settings, rows = _study_rows(page, "montecarlo", folder, "robots.csv", "robots")
     varied = [k for k in rows[0] if k not in ("robot", "diverged_at") and not k.startswith("rmse_")]
     params = {k: np.array([float(r[k]) for r in rows]) for k in varied}
     rm = np.array([[float(r[f"rmse_x{i}"]) for i in range(1, 7)] for r in rows])

@@ -94,73 +94,41 @@ def time_series(res) -> object:
         row_heights=[2, 1.2, 2, 1.2, 2, 1.2, 1, 1, 1, 1],
         subplot_titles=titles,
     )
+
+    def add(row, y, name, group, line, **kw) -> None:
+        """One line trace of ``y`` (every ``k``-th sample) in row ``row``."""
+        fig.add_trace(
+            go.Scatter(x=t, y=_f(y), name=name, legendgroup=group, line=line, **kw), row, 1
+        )
+
     for j, i in enumerate((0, 2, 4)):
         r = 2 * j + 1
         first = j == 0
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=_f(res.x_ref[::k, i]),
-                name="reference",
-                legendgroup="ref",
-                showlegend=first,
-                line={"color": REF, "width": 3},
-                opacity=0.6,
-            ),
+        add(
             r,
-            1,
+            res.x_ref[::k, i],
+            "reference",
+            "ref",
+            {"color": REF, "width": 3},
+            showlegend=first,
+            opacity=0.6,
         )
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=_f(res.x[::k, i]),
-                name="real",
-                legendgroup="real",
-                showlegend=first,
-                line={"color": REAL, "width": 1.5},
-            ),
-            r,
-            1,
-        )
+        add(r, res.x[::k, i], "real", "real", {"color": REAL, "width": 1.5}, showlegend=first)
         if est:
-            fig.add_trace(
-                go.Scatter(
-                    x=t,
-                    y=_f(res.x_hat[::k, i]),
-                    name="estimate",
-                    legendgroup="est",
-                    showlegend=first,
-                    line={"color": EST, "width": 1, "dash": "dash"},
-                ),
+            add(
                 r,
-                1,
+                res.x_hat[::k, i],
+                "estimate",
+                "est",
+                {"color": EST, "width": 1, "dash": "dash"},
+                showlegend=first,
             )
         name, unit, sc = ERROR_UNITS[i]
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=_f(e_trk[::k, i] * sc),
-                name="real - reference",
-                legendgroup="etrk",
-                showlegend=first,
-                line={"color": REAL, "width": 1},
-            ),
-            r + 1,
-            1,
-        )
+        line = {"color": REAL, "width": 1}
+        add(r + 1, e_trk[::k, i] * sc, "real - reference", "etrk", line, showlegend=first)
         if est:
-            fig.add_trace(
-                go.Scatter(
-                    x=t,
-                    y=_f(e_est[::k, i] * sc),
-                    name="estimate - real",
-                    legendgroup="eest",
-                    showlegend=first,
-                    line={"color": EST, "width": 1},
-                ),
-                r + 1,
-                1,
-            )
+            line = {"color": EST, "width": 1}
+            add(r + 1, e_est[::k, i] * sc, "estimate - real", "eest", line, showlegend=first)
         fig.update_yaxes(title_text=f"{name} ({STATE_UNITS[i]})", row=r, col=1)
         fig.update_yaxes(title_text=f"error ({unit})", row=r + 1, col=1)
     noisy = is_noisy(res)
@@ -170,30 +138,10 @@ def time_series(res) -> object:
     for w in range(4):
         r = 7 + w
         if noisy:
-            fig.add_trace(
-                go.Scatter(
-                    x=t,
-                    y=_f(res.u[::k, w]),
-                    name=f"u{w + 1} raw",
-                    legendgroup=f"u{w}",
-                    showlegend=False,
-                    opacity=0.3,
-                    line={"color": WHEEL[w], "width": 0.8},
-                ),
-                r,
-                1,
-            )
-        fig.add_trace(
-            go.Scatter(
-                x=t,
-                y=_f(smooth[::k, w]),
-                legendgroup=f"u{w}",
-                name=f"u{w + 1}" + (" low-pass" if noisy else ""),
-                line={"color": WHEEL[w], "width": 1.5},
-            ),
-            r,
-            1,
-        )
+            line = {"color": WHEEL[w], "width": 0.8}
+            add(r, res.u[::k, w], f"u{w + 1} raw", f"u{w}", line, showlegend=False, opacity=0.3)
+        name = f"u{w + 1}" + (" low-pass" if noisy else "")
+        add(r, smooth[::k, w], name, f"u{w}", {"color": WHEEL[w], "width": 1.5})
         if limit:
             for s in (-1, 1):
                 fig.add_hline(
