@@ -136,3 +136,78 @@ def test_pages_are_rendered_from_the_golden_files():
     assert not stale, f"run python benchmarks/golden_docs.py (stale: {stale})"
     names = {name for _, name in docs.marked_sections()}
     assert set(docs.SECTIONS) <= names, f"sections on no page: {set(docs.SECTIONS) - names}"
+
+
+def test_full_compare_run_agrees_with_the_recomputed_small_run():
+    """The stored full comparison (``compare_full.json``, read only) holds, for the laws
+    with no searched gains, the same nominal results as the small run that
+    ``test_compare_nominal_matches_golden`` recomputes (same settings but the search)."""
+    full = docs.studies._load("compare_full.json")["cases"]
+    small = golden.load("compare")["cases"]
+    searched = {"pid", "smc"}  # the small run searches with fewer draws
+    shared = [k for k in small if k.split("/")[0] not in searched]
+    assert len(shared) >= 8
+    for k in shared:
+        ctl, path = k.split("/")
+        got = full[f"{ctl}/nominal/{path}"]
+        for field in ("rmse_pos", "rmse_heading", "energy", "peak_torque"):
+            assert got[field] == pytest.approx(small[k][field], rel=golden.RTOL["compare"]), (
+                k,
+                field,
+            )
+
+
+@pytest.mark.parametrize(
+    ("stored", "section", "case"),
+    [
+        ("compare_full.json", "compare-full-nominal", "ctc/nominal/path2"),
+        ("compare_full.json", "compare-full-worst", "smc/mj+30/path1"),
+        ("compare_full.json", "compare-full-reading", "pid/noise/path1"),
+        ("montecarlo_path3.json", "montecarlo-path3", None),
+    ],
+)
+def test_the_study_sections_follow_their_stored_file(monkeypatch, stored, section, case):
+    """A stored number moved by 10 % changes the rendered section, so a page that
+    still shows the old figure is reported stale."""
+    real = docs.studies._load
+    before = docs.SECTIONS[section]()
+
+    def moved(name):
+        data = json.loads(json.dumps(real(name)))
+        if name == stored:
+            if case is None:
+                data["runs"]["spread"]["rmse_position_m"]["p50"] *= 1.1
+            else:
+                for field in ("rmse_pos", "energy"):
+                    data["cases"][case][field] *= 1.1
+        return data
+
+    monkeypatch.setattr(docs.studies, "_load", moved)
+    assert docs.SECTIONS[section]() != before
+    assert any(s.endswith(f":{section}") for s in docs.stale_sections())
+
+
+def test_the_comparison_prose_refuses_data_that_contradict_it(monkeypatch):
+    """The findings of docs/compare.md are conditions on the stored run: a case that
+    stops tracking, or a law that overtakes the feed-forward, stops the rendering."""
+    real = docs.studies._load
+
+    def patched(change):
+        def load(name):
+            data = json.loads(json.dumps(real(name)))
+            if name == "compare_full.json":
+                change(data["cases"])
+            return data
+
+        return load
+
+    def lose_track(cases):
+        cases["ctc/noise/path4"]["tracks"] = False
+
+    def beat_ff(cases):
+        cases["pid/nominal/path1"]["rmse_pos"] = 1e-9
+
+    for change in (lose_track, beat_ff):
+        monkeypatch.setattr(docs.studies, "_load", patched(change))
+        with pytest.raises(ValueError, match="docs/compare.md states"):
+            docs.SECTIONS["compare-full-reading"]()
