@@ -480,26 +480,14 @@ def table_rows(doc: dict) -> list[tuple[str, str, str, str, str]]:
             )
         )
     rows.append(("H-inf KF update+predict, core calls (us)", *fmt(f.get("omnihinf")), "1"))
-    api = f.get("omnihinf_api")
-    rows.append(
-        (
-            "H-inf KF update()+predict() API (us)",
-            *fmt(api),
-            f"{api['median'] / f['omnihinf']['median']:.1f}x slower"
-            if api and f.get("omnihinf")
-            else "n/a",
-        )
-    )
-    fp = f.get("filterpy")
-    rows.append(
-        (
-            "filterpy HInfinityFilter (us)",
-            *fmt(fp),
-            f"{fp['median'] / f['omnihinf']['median']:.1f}x slower"
-            if fp and f.get("omnihinf")
-            else "n/a",
-        )
-    )
+    for key, label in (
+        ("omnihinf_api", "H-inf KF update()+predict() API (us)"),
+        ("filterpy", "filterpy HInfinityFilter (us)"),
+    ):
+        s = f.get(key)
+        ok = s and f.get("omnihinf")
+        ratio = f"{s['median'] / f['omnihinf']['median']:.1f}x slower" if ok else "n/a"
+        rows.append((label, *fmt(s), ratio))
     for k, v in d["closed_loop"].items():
         if v:
             py = v["python_loop"]
