@@ -277,7 +277,7 @@ def _compare_full_reading() -> str:  # noqa: PLR0915  (one paragraph per finding
     out.append(
         "- *The faithful H-inf law is the least accurate of the controllers that track*: "
         "it has no feed-forward, so the torques a path needs must come from the tracking "
-        f"error. The other laws are {lo:.1f}-{hi:.0f}x more accurate in the nominal case ("
+        f"error. {', '.join(order)} are {lo:.1f}-{hi:.0f}x more accurate in the nominal case ("
         + ", ".join(f"{x} {min(ratio[x]):.1f}-{max(ratio[x]):.1f}x" for x in order)
         + ", path by path). With the model-inverse feed-forward (`hinf-ff`) it is the most "
         f"accurate on every path, by a factor of {_span(ff_gain, '.0f')} over the next best "
@@ -382,7 +382,8 @@ def _compare_full_reading() -> str:  # noqa: PLR0915  (one paragraph per finding
         )
         + ". The max column ("
         + _span([t[x]["max"] / 1e3 for x in ctrls], ".0f")
-        + " ms) is dominated by the operating system, not the controllers."
+        + " ms) holds single slow steps on a shared machine, far above every p95; we read "
+        "them as preemption by the operating system, not as the controllers' work."
     )
     ip = [sc for sc in scens if f"nmpc-ipopt/{sc}/{paths[0]}" in cs]
     out.append(
