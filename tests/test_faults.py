@@ -223,3 +223,30 @@ def test_cli_faults_section(tmp_path):
     ):
         assert key in f
     assert f["wheel_off_steps"] == 1000
+
+
+def test_guard_first_step_nonfinite_is_a_riccati_error():
+    """A guarded controller whose very first step gives a non-finite torque has no good
+    gain to fall back on: a RiccatiError naming the time, not a TypeError."""
+    import numpy as np
+    import pytest
+
+    from omnihinf.control.guard import GuardedController
+    from omnihinf.errors import RiccatiError
+
+    class Bad:
+        name = "bad"
+        K = None
+
+        def reset(self):
+            pass
+
+        def applied(self, u):
+            pass
+
+        def step(self, t, x_hat, x_ref, dx_ref=None):
+            return np.full(4, np.nan)
+
+    g = GuardedController(Bad(), rng=np.random.default_rng(0))
+    with pytest.raises(RiccatiError, match="non-finite torque"):
+        g.step(0.0, np.zeros(6), np.zeros(6))

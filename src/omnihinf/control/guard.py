@@ -62,8 +62,12 @@ class GuardedController:
             self.counts["riccati_failures"] += 1
         else:
             self.counts["riccati_failures_injected"] += 1
-        # K_good is None here only when the first step returned a non-finite u
-        u = -self.K_good @ state_error(x_hat, x_ref)  # type: ignore[operator]
+        if self.K_good is None:  # the first step returned a non-finite torque
+            raise RiccatiError(
+                f"controller step at t = {t:.4g} s gave a non-finite torque before any "
+                "good gain existed; check Q, r, rho and the initial state"
+            )
+        u = -self.K_good @ state_error(x_hat, x_ref)
         mask = getattr(c, "wheel_mask", None)
         if mask is not None:
             u = u * mask
