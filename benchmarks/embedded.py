@@ -23,9 +23,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from omnihinf.core.codegen import generate
+from omnihinf.core.codegen import LIBRARY_SOURCES, generate
 
-LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
+LIB_SRC = list(LIBRARY_SOURCES)
 ARM_FLAGS = [
     "-std=c99",
     "-O2",

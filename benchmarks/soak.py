@@ -18,10 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from omnihinf.core.codegen import generate
+from omnihinf.core.codegen import LIBRARY_SOURCES, generate
 
 HERE = Path(__file__).parent
-LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
+LIB_SRC = list(LIBRARY_SOURCES)
 
 
 def soak(steps: int = 3_600_000, float32: bool = False) -> dict:

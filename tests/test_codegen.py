@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from omnihinf.control.hinf import HInfController
-from omnihinf.core.codegen import CORE_FILES, GENERATED, generate
+from omnihinf.core.codegen import CORE_FILES, GENERATED, LIBRARY_SOURCES, generate
 from omnihinf.errors import ConfigError
 from omnihinf.model.equations import OmniModel
 from omnihinf.sim.metrics import rmse
@@ -23,7 +23,7 @@ pytestmark = [
     pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH"),
 ]
 STRICT = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
+LIB_SRC = list(LIBRARY_SOURCES)
 
 
 def _build(folder, float32=False, **kw):

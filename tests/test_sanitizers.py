@@ -8,14 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from omnihinf.core.codegen import generate
+from omnihinf.core.codegen import LIBRARY_SOURCES, generate
 
 CC = shutil.which("gcc") or shutil.which("cc")
 pytestmark = [
     pytest.mark.core,
     pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH"),
 ]
-LIB_SRC = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c"]
+LIB_SRC = list(LIBRARY_SOURCES)
 FUZZ = Path(__file__).parent / "c" / "fuzz_main.c"
 
 

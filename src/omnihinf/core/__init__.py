@@ -111,12 +111,6 @@ MODEL_FIELDS = (
 )
 
 
-def require() -> None:
-    """Raise :class:`ImportError` when the extension is missing."""
-    if not HAVE_CORE:
-        raise ImportError(f"omnihinf._core is not available ({_IMPORT_ERROR})")
-
-
 def new(kind: str, n: int | None = None) -> np.ndarray:
     """A zeroed float64 buffer for one or ``n`` stacked C objects of ``kind``.
 
@@ -149,11 +143,15 @@ def model_block(model) -> np.ndarray:
     """
     p = model.params
     v = np.zeros(LAYOUT["model_size"] // 8)
-    v[:11] = [p.M, p.J, p.r, p.d, p.I, p.Bv, p.Bvn, p.Bw, p.Cv, p.Cvn, p.Cw]
-    v[15] = float(model.eps)
-    v[16] = 1.0 if model.form == "paper" else 0.0
-    v[17] = 1.0 if model.friction == "tanh" else 0.0
-    _core.model_derive(v)
+    values = {name: getattr(p, name) for name in MODEL_FIELDS[:11]}
+    values.update(
+        eps=float(model.eps),
+        paper=1.0 if model.form == "paper" else 0.0,
+        smooth=1.0 if model.friction == "tanh" else 0.0,
+    )
+    for name, val in values.items():
+        v[MODEL_FIELDS.index(name)] = val
+    _core.model_derive(v)  # the derived entries iM, iJ, k, kw
     return v
 
 

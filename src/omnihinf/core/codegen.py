@@ -42,6 +42,8 @@ from omnihinf.model.params import RobotParams
 
 #: Core sources copied into the folder (the binding's loop and module stay behind).
 CORE_FILES = ("oh_core.h", "oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c")
+#: The C files of the library in the generated folder (the core's and the API's).
+LIBRARY_SOURCES = ("oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c")
 #: Files written by :func:`generate` besides :data:`CORE_FILES`.
 GENERATED = (
     "omnihinf_config.h",
