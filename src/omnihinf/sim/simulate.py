@@ -62,11 +62,9 @@ class SimResult:
 
     def to_csv(self, path: str | Path) -> None:
         """Write ``trajectory.csv`` (header ``t,x1..x6,xd1..xd6,xhat1..xhat6,u1..u4``)."""
-        from omnihinf.io import atomic_write_text
+        from omnihinf.sim.trajio import write_trajectory
 
-        lines = [",".join(self.HEADER)]
-        lines += [",".join(f"{v:.9g}" for v in row) for row in self.table()]  # trajio.py
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        write_trajectory(self, path, fmt="csv")
 
 
 def simulate(
