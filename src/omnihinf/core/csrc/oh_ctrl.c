@@ -163,6 +163,21 @@ static void apply_inv(const oh_real *Li, oh_real *b, oh_real *y)
         b[i] = y[i];
 }
 
+/* LU factors and inverse of the Lyapunov operator of Ac = A - S P at the present SP;
+ * sets factored (1, or 0 when the operator is singular) and returns it. */
+static int refactor_at(oh_ctrl_ws *w)
+{
+    int i;
+    for (i = 0; i < 36; i++)
+        w->AC[i] = w->A[i] - w->SP[i];
+    lyap_operator(w->AC, w->L);
+    w->factorisations += 1;
+    w->factored = oh_lu_factor(w->L, OH_NSYM, w->piv) ? 1 : 0;
+    if (w->factored)
+        lu_inverse(w->L, w->piv, w->LiT, w->y);
+    return w->factored;
+}
+
 /* Residual, definiteness and stabilisation checks at P_k (R, SP, PSP of P_k). */
 static int accept(oh_ctrl *c, oh_real res, oh_real scale)
 {
@@ -170,7 +185,7 @@ static int accept(oh_ctrl *c, oh_real res, oh_real scale)
     const oh_real *Q = c->cfg.Q;
     oh_real ref = oh_maxabs(Q, 36) + OH_R(2.0) * oh_maxabs(w->A, 36) * scale +
                   oh_maxabs(w->S, 36) * scale * scale;
-    int i, j, ok;
+    int i, j;
     if (ref < OH_TINY)
         ref = OH_TINY;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
@@ -182,15 +197,8 @@ static int accept(oh_ctrl *c, oh_real res, oh_real scale)
         w->W[i] = (Q[i] - w->R[i]) + w->PSP[i];
     if (oh_is_posdef(w->W, 6, w->LC))
         return OH_OK;
-    for (i = 0; i < 36; i++)
-        w->AC[i] = w->A[i] - w->SP[i];
-    lyap_operator(w->AC, w->L);
-    w->factorisations += 1;
-    ok = oh_lu_factor(w->L, OH_NSYM, w->piv);
-    w->factored = ok ? 1 : 0;
-    if (!ok)
+    if (!refactor_at(w))
         return OH_ERR_UNSTABLE;
-    lu_inverse(w->L, w->piv, w->LiT, w->y);
     for (i = 0; i < OH_NSYM; i++)
         w->b2[i] = 0;
     for (i = 0; i < 6; i++)
@@ -214,18 +222,9 @@ int oh_care_newton(oh_ctrl *c)
         oh_real res = care_residual(w->A, w->S, c->cfg.Q, w->P, w->R, w->SP, w->PSP, w->XT);
         oh_real step = 0, pmax;
         int done, status = OH_OK;
-        if (refactor) {
-            for (i = 0; i < 36; i++)
-                w->AC[i] = w->A[i] - w->SP[i];
-            lyap_operator(w->AC, w->L);
-            w->factorisations += 1;
-            if (!oh_lu_factor(w->L, OH_NSYM, w->piv)) {
-                w->factored = 0;
-                w->last_iters = it;
-                return OH_ERR_SINGULAR;
-            }
-            lu_inverse(w->L, w->piv, w->LiT, w->y);
-            w->factored = 1;
+        if (refactor && !refactor_at(w)) {
+            w->last_iters = it;
+            return OH_ERR_SINGULAR;
         }
         for (i = 0; i < 6; i++)
             for (j = i; j < 6; j++)
