@@ -119,6 +119,18 @@ def no_report_option() -> OptionDecorator:
     return click.option("--no-report", is_flag=True, help=NO_REPORT_HELP)
 
 
+def plant_params_option() -> OptionDecorator:
+    """``--plant-params``: the plant's robot TOML (the parameter ``plant_params_file``)."""
+    return click.option(
+        "--plant-params",
+        "plant_params_file",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="Robot TOML of the plant (default: the --params robot): the controller and "
+        "filter are built on --params, the plant on this one (model mismatch).",
+    )
+
+
 def load_params(params_file: str | None) -> RobotParams:
     """The robot of ``--params`` (the built-in robot without one)."""
     from omnihinf.model.params import RobotParams

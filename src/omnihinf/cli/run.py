@@ -30,6 +30,7 @@ from omnihinf.cli.options import (
     out_option,
     params_option,
     plant_option,
+    plant_params_option,
     reference_options,
     seed_option,
     start_warning,
@@ -57,6 +58,7 @@ from omnihinf.sim.metrics import compute_metrics
     "(see 'omnihinf plan') and track it.",
 )
 @params_option()
+@plant_params_option()
 @model_option()
 @plant_option(
     ["rigid", "paper", "mujoco"],
@@ -163,6 +165,7 @@ def simulate(
     alphamax=None,
     torque_margin=0.8,
     heading=None,
+    plant_params_file=None,
     **fault_kw,
 ) -> None:
     """Run one closed loop and report its metrics."""
@@ -184,6 +187,7 @@ def simulate(
     cfg = RunConfig(
         path=path if path is not None else str(waypoints),
         params=params,
+        plant_params=load_params(plant_params_file) if plant_params_file else None,
         model=model,
         plant=plant,
         dt=dt,

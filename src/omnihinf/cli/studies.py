@@ -26,10 +26,12 @@ from omnihinf.cli.options import (
     dt_option,
     duration_option,
     estimator_option,
+    load_params,
     no_report_option,
     out_option,
     params_option,
     plant_option,
+    plant_params_option,
     reference_options,
     seed_option,
 )
@@ -169,6 +171,8 @@ def reproduce(
     ["rigid", "mujoco"],
     "Plant of every case: the rigid model, or the MuJoCo robot (needs the 'mujoco' extra).",
 )
+@params_option("Robot TOML of the controllers (default: the built-in robot).")
+@plant_params_option()
 @click.option(
     "--fresh",
     is_flag=True,
@@ -192,6 +196,8 @@ def compare(
     no_reference_check=False,
     reference_limits=None,
     no_report=False,
+    params_file=None,
+    plant_params_file=None,
     **fault_kw,
 ) -> None:
     """Run every controller on the same plant, paths, limits and sensors."""
@@ -212,6 +218,8 @@ def compare(
         ipopt_scenarios=ipopt,
         faults=faults_from_options(**fault_kw),
         plant=plant,
+        params=load_params(params_file).as_dict(),
+        plant_params=load_params(plant_params_file).as_dict() if plant_params_file else None,
     )
     from omnihinf.sim.references import get_reference
 

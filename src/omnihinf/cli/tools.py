@@ -1,4 +1,7 @@
-"""``omnihinf report``, ``animate``, ``codegen``, ``bench``, ``identify``, ``certify``."""
+"""``omnihinf report``, ``animate``, ``codegen``, ``bench``, ``identify``, ``excite``, ``certify``.
+
+The work of ``identify`` is in :mod:`omnihinf.cli.identify`.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +9,6 @@ import sys
 from pathlib import Path
 
 import click
-from rich.table import Table
 
 from omnihinf.cli.app import (
     _fail,
@@ -167,50 +169,172 @@ def bench(json_file, quick) -> None:
 
 
 @main.command()
-@click.argument("log", type=click.Path(dir_okay=False))
-@params_option("TOML with the known r, d, I (and M, J unless --fit-inertia).")
+@click.argument("log", nargs=-1, required=True, type=click.Path())
+@click.option(
+    "--known",
+    "known_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="TOML of what you know: at least r, d, I; any other key fixes that parameter.",
+)
+@params_option(
+    "Nominal robot TOML: the fit's prior, kept for parameters the logs do not excite "
+    "(default: the built-in robot)."
+)
 @click.option(
     "--form",
     type=click.Choice(["rigid", "paper"]),
     default="rigid",
     show_default=True,
-    help="Model form whose equations are fitted.",
+    help="Model form fitted.",
 )
-@click.option("--fit-inertia", is_flag=True, help="Fit M and J as well.")
 @click.option(
-    "--smooth",
-    type=int,
-    default=0,
-    show_default=True,
-    help="Savitzky-Golay window on the velocities (odd, samples; 0: none).",
+    "--validate",
+    "validate_logs",
+    multiple=True,
+    type=click.Path(),
+    help="Held-out LOG for validation (repeatable): open-loop windows, one-step error.",
 )
-@out_file_option("Write the fitted parameters as TOML (loads back with --params).")
+@click.option(
+    "--window",
+    type=click.FloatRange(min=0.05),
+    default=2.0,
+    show_default=True,
+    help="Shooting and validation window, s.",
+)
+@click.option(
+    "--report",
+    "report_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Write identify.json and figures (parameters, residuals, validation) here.",
+)
+@click.option("--fit-inertia", is_flag=True, hidden=True, help="Old form (see --known).")
+@click.option("--smooth", type=int, default=0, hidden=True, help="Old form, ignored.")
+@out_file_option(
+    "Fitted robot TOML (complete: loads with --params and codegen); "
+    "standard errors in the .json beside it."
+)
 @friendly_errors
-def identify(log, params_file, form, fit_inertia, smooth, out_file) -> None:
-    """Fit Bv, Bvn, Bw, Cv, Cvn, Cw by least squares to a trajectory.csv-style LOG."""
-    from omnihinf.io import atomic_write_text
-    from omnihinf.mujoco.identify import identify_log
+def identify(
+    log,
+    known_file,
+    params_file,
+    form,
+    validate_logs,
+    window,
+    report_dir,
+    fit_inertia,
+    smooth,
+    out_file,
+) -> None:
+    """Fit M, J and friction to logged poses and motor torques (output error).
+
+    Fit M, J, Bv, Bvn, Bw, Cv, Cvn, Cw to one or more LOGs (CSV t,x,y,theta,u1..u4, a
+    trajectory.csv of simulate, or a ROS 2 bag folder) by output error with multiple
+    shooting, started from an equation-error fit. Standard errors, residuals and
+    parameters the logs do not excite are reported; see docs/identify.md.
+    """
+    from omnihinf.cli.identify import fit_logs
+    from omnihinf.cli.options import warn
+
+    known = _known(known_file, params_file, fit_inertia)
+    if smooth:
+        warn("identify --smooth is no longer used: the output-error fit needs no smoothing")
+    fit_logs(log, known, params_file, form, validate_logs, window, report_dir, out_file)
+
+
+def _known(known_file, params_file, fit_inertia) -> dict:
+    """The known parameters: ``--known``, or the old form's ``--params`` r, d, I (M, J)."""
+    from omnihinf.cli.options import warn
+    from omnihinf.errors import ConfigError
+    from omnihinf.model.params import read_toml
+
+    if known_file:
+        data = read_toml(known_file)
+        data = data.get("robot", data) if isinstance(data.get("robot"), dict) else data
+        data = {k: v for k, v in data.items() if k != "controller"}
+        for k, v in data.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"--known: {known_file}: key {k!r} must be a number, got {v!r}")
+        if fit_inertia:
+            warn("identify --fit-inertia is implied: M and J are fitted unless --known fixes them")
+        return {k: float(v) for k, v in data.items()}
+    if not params_file:
+        raise ConfigError(
+            "--known: missing; give a TOML with the wheel radius r, the base dimension d "
+            "and the gear ratio I (and any other parameter you know)"
+        )
+    p = RobotParams.from_toml(params_file)
+    keys = ("r", "d", "I", "u_max") + (() if fit_inertia else ("M", "J"))
+    warn(
+        f"identify without --known: {', '.join(keys)} taken from --params as known"
+        + ("" if fit_inertia else " (add --fit-inertia to fit M and J)")
+        + "; give them in --known instead"
+    )
+    return {k: getattr(p, k) for k in keys}
+
+
+@main.command()
+@params_option("Nominal robot TOML: torque limit and model (default: the built-in robot).")
+@click.option("--duration", type=float, default=40.0, show_default=True, help="Length, s.")
+@click.option("--dt", type=float, default=0.01, show_default=True, help="Sample period, s.")
+@click.option(
+    "--half-width",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Space limit: |x|, |y| stay below it, m (the robot starts at the centre).",
+)
+@click.option(
+    "--heading", type=float, default=1.5, show_default=True, help="Heading limit |theta|, rad."
+)
+@click.option("--vmax", type=float, default=1.0, show_default=True, help="Speed limit, m/s.")
+@click.option(
+    "--torque-margin",
+    type=float,
+    default=0.5,
+    show_default=True,
+    help="Fraction of u_max the nominal torques may use (the rest is the controller's).",
+)
+@seed_option(help="Seed of the multisine phases.")
+@click.option(
+    "--out",
+    "out_file",
+    type=click.Path(dir_okay=False),
+    required=True,
+    help="Reference CSV t,x,y,theta to write (track it and log poses and torques).",
+)
+@friendly_errors
+def excite(
+    params_file, duration, dt, half_width, heading, vmax, torque_margin, seed, out_file
+) -> None:
+    """Write an excitation reference for identification (multisine in x, y, theta).
+
+    Track it with your controller (or 'omnihinf simulate --path OUT'), log t, x, y, theta
+    and the motor torques u1..u4, then run 'omnihinf identify'.
+    """
+    from omnihinf.identification.excite import excitation_reference
 
     params = load_params(params_file)
-    fit = identify_log(log, params, form=form, fit_inertia=fit_inertia, smooth=smooth)
-    tab = Table(title=f"omnihinf identify {Path(log).name} ({form} form)")
-    for col in ("coefficient", "fitted", "std err", "nominal", "axis", "residual RMS", "samples"):
-        tab.add_column(col, justify="right")
-    for ax_name, ax in fit.axes.items():
-        for n, v, s in zip(ax.names, ax.values, ax.stderr, strict=True):
-            tab.add_row(
-                n,
-                f"{v:.5g}",
-                f"{s:.2g}",
-                f"{getattr(params, n):.5g}",
-                ax_name,
-                f"{ax.residual_rms:.3g}",
-                str(ax.n),
-            )
-    console.print(tab)
-    if out_file:
-        atomic_write_text(out_file, fit.to_toml(params))
-        console.print(f"wrote {out_file}")
+    ex = excitation_reference(
+        params,
+        duration=duration,
+        dt=dt,
+        seed=seed,
+        half_width=half_width,
+        heading=heading,
+        vmax=vmax,
+        torque_margin=torque_margin,
+    )
+    ex.to_csv(out_file)
+    console.print(
+        f"wrote {out_file}: {duration:g} s, peak speed {ex.peak_speed:.3g} m/s, nominal peak "
+        f"torque {100 * ex.peak_torque / params.u_max:.0f} % of u_max; track it and log "
+        "t,x,y,theta,u1..u4 for 'omnihinf identify'",
+        markup=False,
+        highlight=False,
+    )
 
 
 @main.command()

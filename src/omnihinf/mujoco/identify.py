@@ -89,11 +89,12 @@ class IdentificationResult:
             lines.append(f"{k} = {v:.10g}")
         lines += ["", "[fit]"]
         for ax_name, ax in self.axes.items():
-            for n, v, s in zip(ax.names, ax.values, ax.stderr, strict=True):
-                lines.append(f"{n}_stderr = {s:.6g}")
+            for n, s in zip(ax.names, ax.stderr, strict=True):
+                # M is fitted on two axes: each key once, named by its axis there
+                key = n if n not in ("M", "J") else f"{n}_{ax_name}"
+                lines.append(f"{key}_stderr = {s:.6g}")
                 if nominal is not None:
-                    lines.append(f"{n}_nominal = {getattr(nominal, n):.10g}")
-                del v
+                    lines.append(f"{key}_nominal = {getattr(nominal, n):.10g}")
             lines.append(f"residual_rms_{ax_name} = {ax.residual_rms:.6g}")
             lines.append(f"samples_{ax_name} = {ax.n}")
         return "\n".join(lines) + "\n"

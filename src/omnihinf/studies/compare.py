@@ -163,7 +163,8 @@ def simulate_case(
         )
     params = RobotParams(**settings.params)
     model = OmniModel(params, "rigid")
-    plant_params = params.scaled(**dict(scenario.plant_scale)) if scenario.plant_scale else params
+    base = RobotParams(**settings.plant_params) if settings.plant_params else params
+    plant_params = base.scaled(**dict(scenario.plant_scale)) if scenario.plant_scale else base
     plant: Plant
     if settings.plant == "mujoco":
         from omnihinf.mujoco.plant import MujocoPlant

@@ -101,6 +101,9 @@ class CompareSettings:
         The plant of every case: :class:`~omnihinf.sim.plants.AnalyticPlant` (the rigid
         model) or the MuJoCo
         robot of :mod:`omnihinf.mujoco.plant` (extra ``mujoco``).
+    plant_params : dict or None
+        The plant's robot (``None``: ``params``, the controllers' robot); the scenarios'
+        changes apply to it (left out of the key when ``None``).
     """
 
     dt: float = DEFAULT_DT
@@ -111,6 +114,7 @@ class CompareSettings:
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
     faults: FaultConfig | None = None
     plant: str = "rigid"
+    plant_params: dict | None = None
 
     def key(self) -> str:
         """Short hash of what determines a case's result.
@@ -124,6 +128,8 @@ class CompareSettings:
         d.pop("ipopt_scenarios")
         d["code"] = code_stamp()
         d.pop("faults")
+        if self.plant_params is None:
+            d.pop("plant_params")
         if self.faults is not None:
             d["faults"] = self.faults.as_dict()
         blob = json.dumps(d, sort_keys=True)
