@@ -12,12 +12,18 @@ from omnihinf.cli.options import load_params, warn
 
 def read_segments(paths, gear_ratio: float) -> list:
     """Gap-free segments of every log (a warning names the logs split at gaps)."""
-    from omnihinf.identification.logs import read_log, split_gaps
+    from omnihinf.errors import ConfigError
+    from omnihinf.identification.logs import MIN_SEGMENT, read_log, split_gaps
 
     out = []
     for p in paths:
         log = read_log(p, gear_ratio)
         segs = split_gaps(log)
+        if not segs:
+            raise ConfigError(
+                f"log: {Path(p).name} has no gap-free stretch of {MIN_SEGMENT} samples "
+                f"({log.n} samples); log longer"
+            )
         kept = sum(s.n for s in segs)
         if len(segs) != 1 or kept != log.n:
             warn(
@@ -30,13 +36,11 @@ def read_segments(paths, gear_ratio: float) -> list:
 
 def fit_logs(logs, known, params_file, form, validate_logs, window, report_dir, out_file) -> None:
     """Fit, print the table, validate, write the TOML, its JSON and the report."""
-    from omnihinf.errors import ConfigError
-    from omnihinf.identification.fit import fit
+    from omnihinf.identification.fit import check_known, fit
     from omnihinf.identification.validate import validate
     from omnihinf.io import atomic_write_json, atomic_write_text
 
-    if "I" not in known:
-        raise ConfigError("--known: I missing; the fit needs r, d and the gear ratio I")
+    check_known(known)
     nominal = load_params(params_file)
     segs = read_segments(logs, float(known["I"]))
     res = fit(segs, known, nominal, form=form, window=window)

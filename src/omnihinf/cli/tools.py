@@ -198,7 +198,7 @@ def bench(json_file, quick) -> None:
 @click.option(
     "--window",
     type=click.FloatRange(min=0.05),
-    default=2.0,
+    default=1.0,
     show_default=True,
     help="Shooting and validation window, s.",
 )

@@ -153,7 +153,7 @@ class FitResult:
                 note = f"  # +- {1.96 * self.stderr[k]:.3g} (95 %)"
             else:
                 note = "  # nominal"
-            lines.append(f"{k} = {v:.10g}{note}")
+            lines.append(f"{k} = {float(v)!r}{note}")
         return "\n".join(lines) + "\n"
 
 
@@ -210,12 +210,27 @@ def equation_error(
     return p.replace(**out)
 
 
+def check_known(known: dict) -> None:
+    """Every key a robot parameter, ``r, d, I`` present; else a :class:`ConfigError`."""
+    bad = [kk for kk in known if kk not in ROW_FIELDS and kk != "u_max"]
+    if bad:
+        raise ConfigError(
+            f"known: {bad[0]!r} is not a robot parameter (valid: {', '.join(ROW_FIELDS)}, u_max)"
+        )
+    missing = [kk for kk in REQUIRED_KNOWN if kk not in known]
+    if missing:
+        raise ConfigError(
+            f"known: {', '.join(missing)} missing; the fit needs the wheel radius r, the "
+            "base dimension d and the gear ratio I"
+        )
+
+
 def fit(
     segments: list[PoseLog],
     known: dict[str, float],
     nominal: RobotParams | None = None,
     form: str = "rigid",
-    window: float = 2.0,
+    window: float = 1.0,
     eps: float = 0.0,
     rel_tol: float = 0.25,
     max_nfev: int = 60,
@@ -253,17 +268,7 @@ def fit(
     check_form(form, "form")
     if not segments:
         raise ConfigError("log: no gap-free segment of at least 50 samples to fit")
-    bad = [kk for kk in known if kk not in ROW_FIELDS and kk != "u_max"]
-    if bad:
-        raise ConfigError(
-            f"known: {bad[0]!r} is not a robot parameter (valid: {', '.join(ROW_FIELDS)}, u_max)"
-        )
-    missing = [kk for kk in REQUIRED_KNOWN if kk not in known]
-    if missing:
-        raise ConfigError(
-            f"known: {', '.join(missing)} missing; the fit needs the wheel radius r, the "
-            "base dimension d and the gear ratio I"
-        )
+    check_known(known)
     t0 = time.perf_counter()
     nominal = (nominal or RobotParams()).replace(**known)
     free = tuple(kk for kk in FIT_KEYS if kk not in known)

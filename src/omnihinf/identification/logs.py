@@ -27,6 +27,8 @@ import numpy as np
 
 from omnihinf.errors import ConfigError, DependencyNotInstalled
 
+#: Fewest samples of a segment that is fitted.
+MIN_SEGMENT = 50
 #: Velocity column names accepted in a pose CSV (world frame, m/s and rad/s).
 VELOCITY_COLUMNS = (("xdot", "ydot", "thetadot"), ("vx", "vy", "omega"))
 
@@ -101,7 +103,9 @@ def check_log(log: PoseLog, min_samples: int = 10) -> PoseLog:
     return PoseLog(t, pose, u, vel, src)
 
 
-def split_gaps(log: PoseLog, gap_factor: float = 3.0, min_segment: int = 50) -> list[PoseLog]:
+def split_gaps(
+    log: PoseLog, gap_factor: float = 3.0, min_segment: int = MIN_SEGMENT
+) -> list[PoseLog]:
     """Split ``log`` where a step exceeds ``gap_factor`` x the median step.
 
     Returns the segments of at least ``min_segment`` samples (possibly none).
