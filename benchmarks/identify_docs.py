@@ -88,6 +88,7 @@ def _fit_case(true, tmp: Path, plant: str = "rigid") -> tuple[dict, object]:
         "rel_error": {k: res.value[k] / getattr(true, k) - 1.0 for k in FREE},
         "residual_rms": [float(s) for s in res.sigma],
         "seconds": res.seconds,
+        "cpu_seconds": res.cpu_seconds,
         "samples": res.n_samples,
     }
     return out, res
@@ -166,7 +167,8 @@ def render_analytic(data: dict) -> str:
         lines.append(
             f"| {name} | "
             + " | ".join(cells)
-            + f" | {c['seconds']:.1f} s | {r['fitted'] / r['true']:.3f} | "
+            + f" | {c['seconds']:.1f} s ({c['cpu_seconds']:.1f} s CPU) | "
+            f"{r['fitted'] / r['true']:.3f} | "
             f"{r['default'] / r['true']:.2f} |"
         )
     return "\n".join(lines) + "\n"
@@ -202,7 +204,8 @@ def render_mujoco(data: dict) -> str:
         f"Tracking `path3` on the MuJoCo robot: position RMSE {r['nominal']:.3g} m with the "
         f"controller built on the nominal robot, {r['fitted']:.3g} m built on the fitted one. "
         f"Residual RMS of the fit: {', '.join(f'{x:.3g}' for x in c['residual_rms'])} "
-        f"(x m, y m, theta rad; the noise added is {NOISE:g}); fit time {c['seconds']:.1f} s.",
+        f"(x m, y m, theta rad; the noise added is {NOISE:g}); fit time {c['seconds']:.1f} s "
+        f"({c['cpu_seconds']:.1f} s CPU).",
     ]
     return "\n".join(lines) + "\n"
 

@@ -34,8 +34,14 @@ def read_segments(paths, gear_ratio: float) -> list:
     return out
 
 
-def fit_logs(logs, known, params_file, form, validate_logs, window, report_dir, out_file) -> None:
-    """Fit, print the table, validate, write the TOML, its JSON and the report."""
+def fit_logs(
+    logs, known, params_file, form, validate_logs, windows, report_dir, out_file, eps=0.0
+) -> None:
+    """Fit, print the table, validate, write the TOML, its JSON and the report.
+
+    ``windows`` is ``(shooting window, validation window)`` in s.
+    """
+    window, vwindow = windows
     from omnihinf.identification.fit import check_known, fit
     from omnihinf.identification.validate import validate
     from omnihinf.io import atomic_write_json, atomic_write_text
@@ -43,12 +49,13 @@ def fit_logs(logs, known, params_file, form, validate_logs, window, report_dir, 
     check_known(known)
     nominal = load_params(params_file)
     segs = read_segments(logs, float(known["I"]))
-    res = fit(segs, known, nominal, form=form, window=window)
+    res = fit(segs, known, nominal, form=form, window=window, eps=eps)
     console.print(_table(res, logs))
     rms = ", ".join(f"{a} {v:.3g}" for a, v in zip(("x", "y", "theta"), res.sigma, strict=True))
     console.print(
         f"{res.n_samples} samples, {res.n_windows} windows of {window:g} s, "
-        f"{res.n_segments} segments; residual RMS {rms} (m, m, rad); {res.seconds:.1f} s",
+        f"{res.n_segments} segments; residual RMS {rms} (m, m, rad); "
+        f"{res.seconds:.1f} s ({res.cpu_seconds:.1f} s CPU)",
         markup=False,
         highlight=False,
     )
@@ -62,8 +69,8 @@ def fit_logs(logs, known, params_file, form, validate_logs, window, report_dir, 
     if validate_logs:
         vsegs = read_segments(validate_logs, float(known["I"]))
         validation = {
-            "nominal": validate(res.nominal, vsegs, form, window, res.eps),
-            "fitted": validate(res.params, vsegs, form, window, res.eps),
+            "nominal": validate(res.nominal, vsegs, form, vwindow, res.eps),
+            "fitted": validate(res.params, vsegs, form, vwindow, res.eps),
         }
         console.print(_validation_table(validation))
     summary = res.summary()

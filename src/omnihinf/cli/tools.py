@@ -200,7 +200,14 @@ def bench(json_file, quick) -> None:
     type=click.FloatRange(min=0.05),
     default=1.0,
     show_default=True,
-    help="Shooting and validation window, s.",
+    help="Shooting window of the fit, s.",
+)
+@click.option(
+    "--validate-window",
+    type=click.FloatRange(min=0.05),
+    default=2.0,
+    show_default=True,
+    help="Open-loop prediction window of --validate, s.",
 )
 @click.option(
     "--report",
@@ -208,6 +215,13 @@ def bench(json_file, quick) -> None:
     type=click.Path(file_okay=False),
     default=None,
     help="Write identify.json and figures (parameters, residuals, validation) here.",
+)
+@click.option(
+    "--friction-eps",
+    type=click.FloatRange(min=0.0),
+    default=0.0,
+    show_default=True,
+    help="Coulomb law of the fitted model: 0 sign (the project's plants), > 0 tanh(v/eps), m/s.",
 )
 @click.option("--fit-inertia", is_flag=True, hidden=True, help="Old form (see --known).")
 @click.option("--smooth", type=int, default=0, hidden=True, help="Old form, ignored.")
@@ -223,7 +237,9 @@ def identify(
     form,
     validate_logs,
     window,
+    validate_window,
     report_dir,
+    friction_eps,
     fit_inertia,
     smooth,
     out_file,
@@ -241,7 +257,17 @@ def identify(
     known = _known(known_file, params_file, fit_inertia)
     if smooth:
         warn("identify --smooth is no longer used: the output-error fit needs no smoothing")
-    fit_logs(log, known, params_file, form, validate_logs, window, report_dir, out_file)
+    fit_logs(
+        log,
+        known,
+        params_file,
+        form,
+        validate_logs,
+        (window, validate_window),
+        report_dir,
+        out_file,
+        friction_eps,
+    )
 
 
 def _known(known_file, params_file, fit_inertia) -> dict:
@@ -260,15 +286,11 @@ def _known(known_file, params_file, fit_inertia) -> dict:
         if fit_inertia:
             warn("identify --fit-inertia is implied: M and J are fitted unless --known fixes them")
         return {k: float(v) for k, v in data.items()}
-    if not params_file:
-        raise ConfigError(
-            "--known: missing; give a TOML with the wheel radius r, the base dimension d "
-            "and the gear ratio I (and any other parameter you know)"
-        )
-    p = RobotParams.from_toml(params_file)
+    p = RobotParams.from_toml(params_file) if params_file else RobotParams()
     keys = ("r", "d", "I", "u_max") + (() if fit_inertia else ("M", "J"))
+    source = "--params" if params_file else "the built-in robot"
     warn(
-        f"identify without --known: {', '.join(keys)} taken from --params as known"
+        f"identify without --known: {', '.join(keys)} taken from {source} as known"
         + ("" if fit_inertia else " (add --fit-inertia to fit M and J)")
         + "; give them in --known instead"
     )

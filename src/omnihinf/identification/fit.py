@@ -23,8 +23,9 @@ Two stages:
        \Big(\tfrac{x_k - \hat x_k}{\sigma_x}\Big)^2 + \Big(\tfrac{y_k - \hat y_k}{\sigma_y}\Big)^2
        + \Big(\tfrac{\theta_k - \hat\theta_k}{\sigma_\theta}\Big)^2,
 
-   solved by ``scipy.optimize.least_squares`` (trust region, finite-difference
-   Jacobian computed in one batched integration). Measurement noise enters only the
+   solved by Levenberg-Marquardt with the windows' states eliminated block by block
+   (:mod:`.lm`; the finite-difference Jacobian of every parameter and state is one
+   batched integration). Measurement noise enters only the
    output, so the estimate is consistent (with white noise the output error is the
    prediction error method, also on closed-loop data). The noise levels ``sigma`` are
    re-estimated from the residuals and the fit repeated once.
@@ -77,6 +78,8 @@ class FitResult:
         Residual RMS by axis ``x, y, theta``.
     residuals : (S, 3) m, m, rad
         Measured minus predicted poses at the optimum.
+    seconds, cpu_seconds : float
+        Wall-clock and CPU time of the fit, s.
     """
 
     params: RobotParams
@@ -96,6 +99,7 @@ class FitResult:
     n_segments: int
     nfev: int
     seconds: float
+    cpu_seconds: float
     rel_tol: float
     sources: list[str] = field(default_factory=list)
     residuals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -115,7 +119,7 @@ class FitResult:
                 "nominal": getattr(self.nominal, k),
             }
         return {
-            "method": "output error, multiple shooting (scipy least_squares)",
+            "method": "output error, multiple shooting (block Levenberg-Marquardt)",
             "form": self.form,
             "friction_law": "sign" if self.eps == 0 else f"tanh(v / {self.eps:g})",
             "window_s": self.window,
@@ -128,6 +132,7 @@ class FitResult:
             "segments": self.n_segments,
             "function_evaluations": self.nfev,
             "seconds": self.seconds,
+            "cpu_seconds": self.cpu_seconds,
             "rel_tol": self.rel_tol,
             "logs": list(self.sources),
             "robot": self.params.as_dict(),
@@ -269,7 +274,7 @@ def fit(
     if not segments:
         raise ConfigError("log: no gap-free segment of at least 50 samples to fit")
     check_known(known)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     nominal = (nominal or RobotParams()).replace(**known)
     free = tuple(kk for kk in FIT_KEYS if kk not in known)
     start = equation_error(segments, nominal, known, form)
@@ -286,7 +291,7 @@ def fit(
     sol = _solve(win, sol["params"], free, np.maximum(sigma, 1e-9), max_nfev, sol["x0"])
     sigma = _axis_rms(sol["res"], win.n_samples, sol["w"])
     value = sol["values"]
-    stderr = dict(zip(free, _stderr(sol["jac"], sol["res"], sol["scale"], len(free)), strict=True))
+    stderr = dict(zip(free, map(float, sol["stderr"]), strict=True))
     excited = {
         kk: bool(np.isfinite(stderr[kk]) and 0 < value[kk] and stderr[kk] <= rel_tol * value[kk])
         for kk in free
@@ -310,6 +315,7 @@ def fit(
         n_segments=len(segments),
         nfev=sol["nfev"],
         seconds=time.perf_counter() - t0,
+        cpu_seconds=time.process_time() - c0,
         rel_tol=rel_tol,
         sources=sorted({s.source for s in segments}),
         residuals=-sol["res"].reshape(win.n_samples, 3) / sol["w"],
@@ -321,16 +327,10 @@ def _axis_rms(res: np.ndarray, S: int, w: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean(r * r, axis=0))
 
 
-def _stderr(jac, res: np.ndarray, scale: np.ndarray, npar: int) -> np.ndarray:
-    """Standard errors of the first ``npar`` unknowns (in physical units)."""
-    if npar == 0:
-        return np.zeros(0)
-    JtJ = jac.T @ jac
-    JtJ = JtJ.toarray() if hasattr(JtJ, "toarray") else np.asarray(JtJ)
-    m, n = res.size, JtJ.shape[0]
-    s2 = float(res @ res) / max(1, m - n)
-    cov = np.linalg.pinv(JtJ, rcond=1e-12, hermitian=True)
-    return np.sqrt(np.clip(np.diag(cov)[:npar] * s2, 0.0, None)) * scale
+def _stderr(cov_p: np.ndarray, res: np.ndarray, n: int, scale: np.ndarray) -> np.ndarray:
+    """Standard errors in physical units from the parameters' block of ``(J'J)^-1``."""
+    s2 = float(res @ res) / max(1, res.size - n)
+    return np.sqrt(np.clip(np.diag(cov_p) * s2, 0.0, None)) * scale
 
 
 def solve_states(win: Windows, params: RobotParams, sigma=(1e-3, 1e-3, 1e-3)) -> dict:
@@ -347,8 +347,7 @@ def _solve(
     x0=None,
 ) -> dict:
     """One weighted least-squares solve over ``free`` and the windows' initial states."""
-    from scipy.optimize import least_squares
-    from scipy.sparse import csr_matrix
+    from omnihinf.identification.lm import block_lm
 
     base = params_row(p0)
     idx = [ROW_FIELDS.index(kk) for kk in free]
@@ -357,70 +356,42 @@ def _solve(
     w = 1.0 / np.asarray(sigma, dtype=float)
     X0 = (win.x0 if x0 is None else x0).copy()
     z0 = np.concatenate([base[idx] / scale, X0.ravel()])
-    dense = 3 * S * (npar + 6 * nwin) <= 4e7
-    cache: dict = {}
+    step = 1e-6
 
     def rows(z, extra=()):
         r = np.tile(base, (1 + len(extra), 1))
         r[:, idx] = z[:npar] * scale
         for b, j in enumerate(extra, start=1):
-            r[b, idx[j]] += 1e-6 * scale[j]
+            r[b, idx[j]] += step * scale[j]
         return r
 
     def fun(z):
         pred = win.predict(rows(z), z[npar:].reshape(1, nwin, 6))[0]
-        res = ((pred - win.meas) * w).ravel()
-        cache["z"], cache["res"] = z.copy(), res
-        return res
+        return ((pred - win.meas) * w).ravel()
 
     def jac(z):
-        r0 = cache["res"] if np.array_equal(cache.get("z"), z) else fun(z)
-        nb = 1 + npar + 6
-        X = np.repeat(z[npar:].reshape(1, nwin, 6), nb, axis=0)
+        # forward differences: every parameter, and state j of all windows at once
+        X = np.repeat(z[npar:].reshape(1, nwin, 6), 1 + npar + 6, axis=0)
         R = rows(z, range(npar))
         R = np.vstack([R, np.tile(R[0], (6, 1))])
         for j in range(6):
-            X[1 + npar + j, :, j] += 1e-6
+            X[1 + npar + j, :, j] += step
         pred = win.predict(R, X)
-        D = ((pred[1:] - pred[0]) * w).reshape(npar + 6, 3 * S) / 1e-6
-        del r0
-        srow = np.arange(3 * S)
-        cols = npar + np.repeat(win.ws, 3) * 6
-        if dense:
-            Jm = np.zeros((3 * S, npar + 6 * nwin))
-            Jm[:, :npar] = D[:npar].T
-            for j in range(6):
-                Jm[srow, cols + j] = D[npar + j]
-            return Jm
-        ri = [np.repeat(srow, npar)] + [srow] * 6
-        ci = [np.tile(np.arange(npar), 3 * S)] + [cols + j for j in range(6)]
-        vals = [D[:npar].T.ravel()] + [D[npar + j] for j in range(6)]
-        return csr_matrix(
-            (np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
-            shape=(3 * S, npar + 6 * nwin),
-        )
+        D = ((pred[1:] - pred[0]) * w).reshape(npar + 6, 3 * S) / step
+        return D[:npar], D[npar:]
 
-    sol = least_squares(
-        fun,
-        z0,
-        jac=jac,
-        method="lm" if dense else "trf",
-        x_scale="jac",
-        max_nfev=max_nfev,
-        xtol=1e-10,
-        ftol=1e-10,
-    )
-    pr = rows(sol.x)[0]
+    starts = 3 * np.searchsorted(win.ws, np.arange(nwin))
+    sol = block_lm(fun, jac, z0, npar, starts, max_iter=max_nfev)
+    pr = rows(sol.z)[0]
     values = {kk: float(pr[i]) for kk, i in zip(free, idx, strict=True)}
     floor = {"M": 1e-3 * p0.M, "J": 1e-3 * p0.J}
     params = p0.replace(**{kk: max(v, floor.get(kk, 0.0)) for kk, v in values.items()})
     return {
         "params": params,
         "values": values,
-        "x0": sol.x[npar:].reshape(nwin, 6),
-        "res": sol.fun,
-        "jac": sol.jac,
-        "scale": scale,
+        "x0": sol.z[npar:].reshape(nwin, 6),
+        "res": sol.r,
+        "stderr": _stderr(sol.cov_p, sol.r, z0.size, scale) if npar else np.zeros(0),
         "w": w,
         "nfev": int(sol.nfev),
     }
