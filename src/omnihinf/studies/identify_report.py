@@ -24,20 +24,27 @@ AXES = ("x (m)", "y (m)", "theta (rad)")
 
 
 def plot_parameters(fit: FitResult, path: str | Path) -> Path:
-    """Fitted / nominal with 95 % intervals, one bar per free parameter."""
+    """Fitted / nominal (left) and the 95 % half-interval relative to the value (right)."""
     names = list(fit.free)
-    fig, ax = plt.subplots(figsize=(6.5, 3.2))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.2))
     for i, k in enumerate(names):
         nom = getattr(fit.nominal, k)
-        v, s = fit.value[k] / nom, 1.96 * fit.stderr[k] / nom
+        v, s = fit.value[k], 1.96 * fit.stderr[k]
         color = "C0" if fit.excited[k] else "C3"
-        ax.errorbar(i, v, yerr=s, fmt="o", color=color, capsize=4)
+        ax.errorbar(i, v / nom, yerr=s / nom, fmt="o", color=color, capsize=4)
+        rel = 100 * s / abs(v) if v else np.inf
+        bx.bar(i, min(rel, 1e3), color=color)
         if not fit.excited[k]:
-            ax.annotate("not excited", (i, v), textcoords="offset points", xytext=(4, 6))
+            ax.annotate("not excited", (i, v / nom), textcoords="offset points", xytext=(4, 6))
     ax.axhline(1.0, color="0.6", lw=0.8)
-    ax.set_xticks(range(len(names)), names)
+    bx.axhline(100 * 1.96 * fit.rel_tol, color="C3", lw=0.8, ls="--")
+    for a in (ax, bx):
+        a.set_xticks(range(len(names)), names)
     ax.set_ylabel("fitted / nominal")
-    ax.set_title("fitted parameters, 95 % intervals")
+    ax.set_title("fitted parameters (95 % intervals)")
+    bx.set_yscale("log")
+    bx.set_ylabel("95 % half-interval / value (%)")
+    bx.set_title("uncertainty (dashed: not-excited threshold)")
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
