@@ -46,6 +46,7 @@ def invoke(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
+@pytest.mark.core
 def test_identify_writes_a_complete_toml_that_codegen_loads(logs, tmp_path):
     out = tmp_path / "fitted.toml"
     rep = tmp_path / "report"
@@ -70,6 +71,7 @@ def test_identify_writes_a_complete_toml_that_codegen_loads(logs, tmp_path):
     assert r.exit_code == 0, r.output
 
 
+@pytest.mark.core
 def test_old_form_with_params_and_fit_inertia_loads_back(logs, tmp_path):
     nominal = tmp_path / "robot.toml"
     nominal.write_text("".join(f"{k} = {v}\n" for k, v in TRUE.as_dict().items()))

@@ -14,6 +14,9 @@ from omnihinf.model.params import PRESETS, RobotParams
 from omnihinf.sim.experiment import RunConfig, run
 from omnihinf.sim.metrics import compute_metrics
 
+# the fits integrate in the compiled core (the NumPy path is much slower; checked below)
+pytestmark = pytest.mark.core
+
 KNOWN = ("r", "d", "I", "u_max")
 VISCOUS, COULOMB = ("Bv", "Bvn", "Bw"), ("Cv", "Cvn", "Cw")
 
@@ -92,21 +95,18 @@ def test_validation_prefers_the_fitted_model(tmp_path):
     assert np.all(v_fit.one_step_rms < 2e-3)
 
 
-def test_numpy_and_core_predictions_agree(tmp_path):
+def test_numpy_and_core_predictions_agree(tmp_path, monkeypatch):
     from omnihinf import core
 
     if not core.HAVE_CORE:
-        pytest.skip("compiled core not built")
+        pytest.skip("the compiled core is disabled here")
     true = PRESETS["light"]
     log = make_log(true, tmp_path, duration=3.0, dt=4e-3, path="path1")
     win = Windows([log], 1.0, "rigid", 0.0, 100.0)
     rows = params_row(true)[None]
     a = win.predict(rows, win.x0[None])
-    core.HAVE_CORE = False
-    try:
-        b = win.predict(rows, win.x0[None])
-    finally:
-        core.HAVE_CORE = True
+    monkeypatch.setattr(core, "HAVE_CORE", False)
+    b = win.predict(rows, win.x0[None])
     assert np.max(np.abs(a - b)) < 1e-9
 
 
@@ -117,12 +117,9 @@ def test_targets_on_40s_500hz_logs(robot, tmp_path):
     log = make_log(true, tmp_path)
     f = fit([log], known_of(true))
     assert_targets(f, true)
-
-
-@pytest.mark.slow
-def test_controller_on_fitted_robot_tracks_like_the_true_one(tmp_path):
-    true = drawn_robot(7)
-    f = fit([make_log(true, tmp_path)], known_of(true))
+    if robot != "drawn":
+        return
+    # a controller built on the fitted robot tracks the true robot like one built on it
     rmse = {}
     for name, ctrl in (("fitted", f.params), ("true", true)):
         res = run(RunConfig(path="path3", params=ctrl, plant_params=true, dt=2e-3))
