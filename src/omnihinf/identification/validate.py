@@ -33,9 +33,9 @@ class Validation:
         RMS and largest error of the windowed open-loop prediction.
     one_step_rms : (3,) m, m, rad
         RMS error of the one-sample-ahead prediction.
-    t, measured, predicted : arrays
+    t, measured, predicted, window_of : arrays
         The open-loop windows' sample times (s, from the first window's start),
-        measured and predicted poses (for figures).
+        measured and predicted poses and the window of each sample (for figures).
     """
 
     open_loop_rms: np.ndarray
@@ -46,6 +46,7 @@ class Validation:
     t: np.ndarray
     measured: np.ndarray
     predicted: np.ndarray
+    window_of: np.ndarray | None = None
 
     def summary(self) -> dict:
         """JSON-ready numbers."""
@@ -83,6 +84,7 @@ def validate(
         t=t[: win.n_samples],
         measured=win.meas,
         predicted=pred,
+        window_of=win.ws,
     )
 
 

@@ -73,7 +73,10 @@ def plot_validation(runs: dict[str, Validation], path: str | Path) -> Path:
         ax.plot(first.t, first.measured[:, j], color="k", lw=0.8, label="measured")
         for i, (name, v) in enumerate(runs.items()):
             rms = v.open_loop_rms[j]
-            ax.plot(v.t, v.predicted[:, j], color=f"C{i}", lw=0.8, label=f"{name} (RMS {rms:.3g})")
+            y = v.predicted[:, j].copy()
+            if v.window_of is not None:  # one line per window: no jumps drawn between them
+                y[np.flatnonzero(np.diff(v.window_of)) + 1] = np.nan
+            ax.plot(v.t, y, color=f"C{i}", lw=0.8, label=f"{name} (RMS {rms:.3g})")
         ax.set_ylabel(AXES[j])
         ax.legend(fontsize=7, loc="upper right")
     axs[-1].set_xlabel(f"t (s); open-loop windows of {first.window:g} s")
