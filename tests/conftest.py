@@ -16,6 +16,7 @@ OPTIONAL = {
     "plan": "toppra",
     "dist": "distributed",
     "docs": "mkdocstrings",
+    "ros": "rosbags",
 }
 
 
@@ -30,6 +31,13 @@ def pytest_collection_modifyitems(config, items):
                         f"(pip install 'omnihinf[{marker}]')"
                     )
                 )
+        if "ros" in item.keywords and not _has("cyclonedds"):
+            item.add_marker(
+                pytest.mark.skip(
+                    reason="optional dependency 'cyclonedds' not installed "
+                    "(pip install 'omnihinf[ros]')"
+                )
+            )
         if "core" in item.keywords and not _core_built():
             item.add_marker(
                 pytest.mark.skip(reason="the compiled C core (omnihinf._core) is not built here")

@@ -283,3 +283,20 @@ def run_record(cfg, res, argv=None) -> dict:
     args = list(sys.argv if argv is None else argv)
     rec["command_line"] = " ".join(shlex.quote(a) for a in ["omnihinf"] + args[1:])
     return rec
+
+
+def bag_options(fn):
+    """``--bag`` / ``--bag-epoch``: also write the run as a ROS 2 bag (``OUT/bag``)."""
+    fn = click.option(
+        "--bag-epoch",
+        type=float,
+        default=0.0,
+        show_default=True,
+        help="Stamp of the run's t = 0 in the bag, s (e.g. a Unix time).",
+    )(fn)
+    return click.option(
+        "--bag",
+        is_flag=True,
+        help="Also write OUT/bag: a ROS 2 bag (MCAP) of the run (needs --out and the "
+        "'ros' extra; see 'omnihinf ros').",
+    )(fn)

@@ -19,6 +19,7 @@ from omnihinf.cli.app import (
     metrics_table,
 )
 from omnihinf.cli.options import (
+    bag_options,
     check_reference_option,
     deprecated_alias,
     dt_option,
@@ -131,6 +132,7 @@ from omnihinf.sim.metrics import compute_metrics
 @reference_options
 @plan_options
 @fault_options
+@bag_options
 @deprecated_alias("--r", "--r-weight", "r_weight", type=float)
 @deprecated_alias("--saturate", "--controller-clip", "saturate", is_flag=True, default=False)
 @friendly_errors
@@ -163,10 +165,19 @@ def simulate(
     alphamax=None,
     torque_margin=0.8,
     heading=None,
+    bag=False,
+    bag_epoch=0.0,
     **fault_kw,
 ) -> None:
     """Run one closed loop and report its metrics."""
     from omnihinf.errors import ConfigError
+
+    if bag and not out:
+        raise ConfigError("--bag: needs --out (the bag is written to OUT/bag)")
+    if bag:
+        from omnihinf.errors import require
+
+        require("rosbags", "ros", "simulate --bag")
 
     params = load_params(params_file)
     if not dt > 0:
@@ -232,6 +243,10 @@ def simulate(
         m.update(run_record(cfg, res, INVOCATION or None))
         m["trajectory_every"] = every
         atomic_write_json(outp / "metrics.json", m)
+        if bag:
+            from omnihinf.ros.bag import write_bag
+
+            write_bag(res, outp / "bag", params, epoch=bag_epoch, every=every, overwrite=True)
     if plot:
         from omnihinf.studies.plotting import plot_run
 

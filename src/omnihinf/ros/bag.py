@@ -1,0 +1,569 @@
+"""ROS 2 bags out of a run and back in (rosbag2 folders, MCAP storage; extra ``ros``).
+
+Bags out
+--------
+:func:`write_bag` writes a rosbag2 folder (``metadata.yaml`` + ``bag_0.mcap``) of a
+:class:`~omnihinf.sim.simulate.SimResult` with standard message types, one message per
+logged step on each per-step topic (:data:`TOPICS`); stamps and log times are the run's
+time plus ``epoch`` (s). Frames: REP 105 (``odom`` -> ``base_link``).
+
+Bags in
+-------
+:func:`read_bag` reads the odometry (required), joint states, estimate, reference and
+wheel commands of any rosbag2 (or ROS 1) bag into the project's trajectory format
+(:class:`~omnihinf.sim.simulate.SimResult`, ``t, x1..x6, xd1..xd6, xhat1..xhat6,
+u1..u4``) on the odometry's stamps; :func:`read_pose_log` gives the poses and joint
+efforts as plain arrays (for identification). Torques come from the effort command
+topic, else from the joint efforts divided by the gear ratio ``I``; a bag without
+either has NaN torques. Without a reference topic the reference columns are NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from omnihinf.errors import ConfigError, require
+from omnihinf.model.params import RobotParams
+from omnihinf.ros import convert as cv
+
+#: Topics and message types a bag written by :func:`write_bag` holds.
+TOPICS = {
+    "/odom": "nav_msgs/msg/Odometry",
+    "/odom_measured": "nav_msgs/msg/Odometry",
+    "/estimate": "nav_msgs/msg/Odometry",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/reference": "nav_msgs/msg/Path",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/wheel_effort_controller/commands": "std_msgs/msg/Float64MultiArray",
+}
+#: Poses at most in the one ``/reference`` message (the reference is sampled evenly).
+MAX_PATH_POSES = 2000
+
+
+@dataclass(frozen=True)
+class BagTopics:
+    """Topic and joint names :func:`read_bag` looks for (defaults: :data:`TOPICS`)."""
+
+    odom: str = "/odom"
+    joints: str = "/joint_states"
+    estimate: str = "/estimate"
+    reference: str = "/reference"
+    command: str = "/wheel_effort_controller/commands"
+    wheel_joints: tuple[str, ...] = cv.WHEEL_JOINTS
+
+
+def _typestore():
+    ts_mod = require("rosbags.typesys", "ros", "ROS 2 bags")
+    return ts_mod.get_typestore(ts_mod.Stores.ROS2_HUMBLE)
+
+
+class _Msgs:
+    """Builders of the standard messages from a rosbags typestore."""
+
+    def __init__(self, ts) -> None:
+        self.ts = ts
+        self.T = ts.types
+
+    def header(self, t: float, frame: str):
+        sec, ns = cv.to_stamp(t)
+        T = self.T
+        return T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=ns), frame_id=frame
+        )
+
+    def pose(self, x, y, theta):
+        T = self.T
+        q = cv.yaw_quaternion(theta)
+        return T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+            orientation=T["geometry_msgs/msg/Quaternion"](
+                x=0.0, y=0.0, z=float(q[2]), w=float(q[3])
+            ),
+        )
+
+    def vec(self, x=0.0, y=0.0, z=0.0):
+        return self.T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z))
+
+    def odometry(self, t: float, state) -> object:
+        T = self.T
+        v, vn, w = cv.body_twist(state)
+        zeros = np.zeros(36)
+        return T["nav_msgs/msg/Odometry"](
+            header=self.header(t, cv.ODOM_FRAME),
+            child_frame_id=cv.BASE_FRAME,
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                pose=self.pose(state[0], state[2], state[4]), covariance=zeros
+            ),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](
+                    linear=self.vec(v, vn), angular=self.vec(0.0, 0.0, w)
+                ),
+                covariance=zeros,
+            ),
+        )
+
+    def joint_state(self, t, names, position, velocity, effort):
+        return self.T["sensor_msgs/msg/JointState"](
+            header=self.header(t, ""),
+            name=list(names),
+            position=np.asarray(position, dtype=float),
+            velocity=np.asarray(velocity, dtype=float),
+            effort=np.asarray(effort, dtype=float),
+        )
+
+    def tf(self, t, state):
+        T = self.T
+        q = cv.yaw_quaternion(state[4])
+        tr = T["geometry_msgs/msg/TransformStamped"](
+            header=self.header(t, cv.ODOM_FRAME),
+            child_frame_id=cv.BASE_FRAME,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=self.vec(state[0], state[2], 0.0),
+                rotation=T["geometry_msgs/msg/Quaternion"](
+                    x=0.0, y=0.0, z=float(q[2]), w=float(q[3])
+                ),
+            ),
+        )
+        return T["tf2_msgs/msg/TFMessage"](transforms=[tr])
+
+    def float_array(self, values):
+        T = self.T
+        layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+        return T["std_msgs/msg/Float64MultiArray"](
+            layout=layout, data=np.asarray(values, dtype=float)
+        )
+
+    def path(self, t0: float, ts, xs):
+        T = self.T
+        poses = [
+            T["geometry_msgs/msg/PoseStamped"](
+                header=self.header(tk, cv.ODOM_FRAME), pose=self.pose(xk[0], xk[2], xk[4])
+            )
+            for tk, xk in zip(ts, xs)
+        ]
+        return T["nav_msgs/msg/Path"](header=self.header(t0, cv.ODOM_FRAME), poses=poses)
+
+
+def wheel_log(x, params: RobotParams, t):
+    """Wheel angles (rad, from 0, trapezoidal integral) and speeds (rad/s) along states ``x``."""
+    om = cv.wheel_speeds(cv.body_twist(x), params.r, params.d)
+    ang = np.zeros_like(om)
+    if len(t) > 1:
+        dt = np.diff(np.asarray(t, dtype=float))[:, None]
+        ang[1:] = np.cumsum(0.5 * (om[1:] + om[:-1]) * dt, axis=0)
+    return ang, om
+
+
+def write_bag(
+    res,
+    folder: str | Path,
+    params: RobotParams | None = None,
+    epoch: float = 0.0,
+    every: int = 1,
+    overwrite: bool = False,
+) -> Path:
+    """Write a run as a rosbag2 folder (MCAP storage); returns the folder.
+
+    Parameters
+    ----------
+    res : omnihinf.sim.simulate.SimResult
+        The run (``y`` NaN rows: no ``/odom_measured`` message at that step).
+    folder : path
+        The bag folder to create; it must not exist.
+    params : RobotParams, optional
+        Wheel radius ``r``, distance ``d`` and gear ratio ``I`` of the joint states
+        (default :class:`RobotParams`).
+    epoch : float
+        Stamp of the run's ``t = 0``, s (e.g. a Unix time).
+    every : int
+        Keep every ``every``-th step (1: all).
+    overwrite : bool
+        Replace an existing bag folder (one with a ``metadata.yaml``).
+
+    Raises
+    ------
+    ConfigError
+        The folder exists (and is not a bag to overwrite), or ``every`` < 1.
+
+    Notes
+    -----
+    The bag is written beside ``folder`` (in ``.<name>.partial/``) and moved when complete.
+    DependencyNotInstalled
+        rosbags is not installed (extra ``ros``).
+    """
+    rb = require("rosbags.rosbag2", "ros", "ROS 2 bags")
+    import shutil
+
+    folder = Path(folder)
+    if folder.exists() and not (overwrite and (folder / "metadata.yaml").is_file()):
+        raise ConfigError(f"bag: {folder} exists; remove it or choose another folder")
+    if int(every) < 1:
+        raise ConfigError(f"every: must be a whole number >= 1, got {every}")
+    if not np.isfinite(epoch):
+        raise ConfigError(f"epoch: must be finite, got {epoch}")
+    params = params if params is not None else RobotParams()
+    ts = _typestore()
+    mk = _Msgs(ts)
+    idx = np.arange(0, len(res.t), int(every))
+    t = np.asarray(res.t, dtype=float)[idx] + float(epoch)
+    x, xh, u = res.x[idx], res.x_hat[idx], res.u[idx]
+    y = res.y[idx] if res.y is not None else np.full((len(idx), 3), np.nan)
+    ang, om = wheel_log(x, params, t)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    ns = cv.to_nanoseconds(t)
+    work = folder.with_name(f".{folder.name}.partial")
+    if work.exists():
+        shutil.rmtree(work)
+    work.mkdir()
+    tmp = work / folder.name  # rosbags names the storage file after the folder
+    with rb.Writer(tmp, version=8, storage_plugin=rb.StoragePlugin.MCAP) as w:
+        con = {k: w.add_connection(k, v, typestore=ts) for k, v in TOPICS.items()}
+
+        def put(topic, k, msg):
+            w.write(con[topic], int(ns[k]), ts.serialize_cdr(msg, TOPICS[topic]))
+
+        ref_idx = np.unique(np.linspace(0, len(idx) - 1, min(len(idx), MAX_PATH_POSES)).astype(int))
+        put("/reference", 0, mk.path(t[0], t[ref_idx], res.x_ref[idx][ref_idx]))
+        for k in range(len(idx)):
+            put("/odom", k, mk.odometry(t[k], x[k]))
+            if np.all(np.isfinite(y[k])):
+                meas = np.array([y[k, 0], 0.0, y[k, 1], 0.0, y[k, 2], 0.0])
+                put("/odom_measured", k, mk.odometry(t[k], meas))
+            put("/estimate", k, mk.odometry(t[k], xh[k]))
+            put(
+                "/joint_states",
+                k,
+                mk.joint_state(t[k], cv.WHEEL_JOINTS, ang[k], om[k], params.I * u[k]),
+            )
+            put("/tf", k, mk.tf(t[k], x[k]))
+            put("/wheel_effort_controller/commands", k, mk.float_array(params.I * u[k]))
+    if folder.exists():
+        shutil.rmtree(folder)
+    tmp.rename(folder)
+    work.rmdir()
+    return folder
+
+
+# --------------------------------------------------------------------------- bags in
+def _bag_path(path: str | Path) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"bag: not found: {p}")
+    if p.is_file() and p.suffix in (".mcap", ".db3") and (p.parent / "metadata.yaml").is_file():
+        return p.parent
+    return p
+
+
+def _read_topics(path: str | Path, topics: dict[str, str]) -> tuple[dict[str, list], list[str]]:
+    """``{key: [(log time ns, message), ...]}`` of the topics present, and all topic names."""
+    hl = require("rosbags.highlevel", "ros", "ROS 2 bags")
+    p = _bag_path(path)
+    out: dict[str, list] = {k: [] for k in topics}
+    try:
+        with hl.AnyReader([p], default_typestore=_typestore()) as reader:
+            names = sorted({c.topic for c in reader.connections})
+            by_topic = {v: k for k, v in topics.items()}
+            conns = [c for c in reader.connections if c.topic in by_topic]
+            for conn, stamp, raw in reader.messages(connections=conns):
+                out[by_topic[conn.topic]].append((stamp, reader.deserialize(raw, conn.msgtype)))
+    except ConfigError:
+        raise
+    except Exception as exc:  # rosbags' reader errors: not a bag, unreadable storage
+        raise ConfigError(f"bag: {p} is not a readable ROS bag ({exc})") from None
+    return out, names
+
+
+def _stamp(msg) -> float:
+    return cv.from_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec)
+
+
+def _odometry(items, topic: str):
+    """Stamps, poses and twists of odometry messages; non-finite and out-of-order dropped."""
+    t: list[float] = []
+    pose: list[list[float]] = []
+    twist: list[list[float]] = []
+    dropped = 0
+    for _, m in items:
+        p, o = m.pose.pose.position, m.pose.pose.orientation
+        tw = m.twist.twist
+        row = [p.x, p.y, cv.quaternion_yaw([o.x, o.y, o.z, o.w])]
+        vel = [tw.linear.x, tw.linear.y, tw.angular.z]
+        ts = _stamp(m)
+        if not (np.all(np.isfinite(row)) and np.all(np.isfinite(vel))) or (t and ts <= t[-1]):
+            dropped += 1
+            continue
+        t.append(ts)
+        pose.append(row)
+        twist.append(vel)
+    if len(t) < 2:
+        raise ConfigError(
+            f"odom_topic: {topic} has {len(t)} usable message(s) ({dropped} with a non-finite "
+            "pose or twist or an out-of-order stamp dropped); need at least two"
+        )
+    pose_a = np.asarray(pose)
+    pose_a[:, 2] = np.unwrap(pose_a[:, 2])
+    return np.asarray(t), pose_a, np.asarray(twist), dropped
+
+
+def _states(t, pose, twist, use_twist: bool | None):
+    """Full states ``(K, 6)`` from poses and body twists (or pose differences)."""
+    moving = np.ptp(pose[:, :2], axis=0).max() > 0 or np.ptp(pose[:, 2]) > 0
+    if use_twist is None:
+        use_twist = not (moving and not np.any(twist))
+    if use_twist:
+        vel = cv.world_velocity(pose[:, 2], twist)
+    else:
+        vel = np.gradient(pose, t, axis=0)
+    return np.column_stack([pose[:, 0], vel[:, 0], pose[:, 1], vel[:, 1], pose[:, 2], vel[:, 2]])
+
+
+def _joint_efforts(items, names, t, topic: str):
+    """Joint efforts ``(K, 4)`` of the wheels on the stamps ``t`` (``None``: none in the bag)."""
+    ts, eff, bad = [], [], 0
+    for _, m in items:
+        missing = [n for n in names if n not in m.name]
+        if missing:
+            raise ConfigError(
+                f"wheel_joints: {topic} has no joint(s) {missing} (joints: {list(m.name)}); "
+                "name the wheel joints"
+            )
+        e = np.asarray(m.effort, dtype=float)
+        if len(e) == 0:
+            continue
+        if len(e) != len(m.name):
+            bad += 1
+            continue
+        row = e[[list(m.name).index(n) for n in names]]
+        if np.all(np.isfinite(row)):
+            ts.append(_stamp(m))
+            eff.append(row)
+    if len(ts) < 1:
+        return None, bad
+    ts_a, eff_a = np.asarray(ts), np.asarray(eff)
+    order = np.argsort(ts_a, kind="stable")
+    return np.column_stack([np.interp(t, ts_a[order], eff_a[order, j]) for j in range(4)]), bad
+
+
+def _commands(items, t, t0_ns):
+    """Effort commands ``(K, 4)`` held from their log times onto ``t`` (``None``: none)."""
+    lt, val, bad = [], [], 0
+    for stamp, m in items:
+        d = np.asarray(m.data, dtype=float)
+        if d.shape != (4,) or not np.all(np.isfinite(d)):
+            bad += 1
+            continue
+        lt.append((stamp - t0_ns) * 1e-9)
+        val.append(d)
+    if not lt:
+        return None, bad
+    k = np.searchsorted(np.asarray(lt), t + 1e-12, side="right") - 1
+    out = np.asarray(val)[np.clip(k, 0, None)]
+    out[k < 0] = np.nan
+    return out, bad
+
+
+def _reference(items, t, stamp0):
+    """Reference states ``(K, 6)`` on ``t`` from the last Path message (NaN: none)."""
+    if not items:
+        return np.full((len(t), 6), np.nan)
+    msg = items[-1][1]
+    if len(msg.poses) < 2:
+        return np.full((len(t), 6), np.nan)
+    rt = np.array([_stamp(p) for p in msg.poses]) - stamp0
+    rp = np.array(
+        [
+            [
+                p.pose.position.x,
+                p.pose.position.y,
+                cv.quaternion_yaw(
+                    [
+                        p.pose.orientation.x,
+                        p.pose.orientation.y,
+                        p.pose.orientation.z,
+                        p.pose.orientation.w,
+                    ]
+                ),
+            ]
+            for p in msg.poses
+        ]
+    )
+    rp[:, 2] = np.unwrap(rp[:, 2])
+    pos = np.column_stack([np.interp(t, rt, rp[:, j]) for j in range(3)])
+    vel = np.gradient(pos, t, axis=0) if len(t) > 1 else np.zeros_like(pos)
+    return np.column_stack([pos[:, 0], vel[:, 0], pos[:, 1], vel[:, 1], pos[:, 2], vel[:, 2]])
+
+
+def read_bag(
+    path: str | Path,
+    topics: BagTopics | None = None,
+    params: RobotParams | None = None,
+    use_twist: bool | None = None,
+):
+    """A bag's odometry, efforts, estimate and reference as a ``SimResult``.
+
+    Parameters
+    ----------
+    path : path
+        A rosbag2 folder (or its ``.mcap``/``.db3`` file), or a ROS 1 ``.bag``.
+    topics : BagTopics, optional
+        Topic and wheel joint names (default :data:`TOPICS`, ``wheel_1..wheel_4``).
+    params : RobotParams, optional
+        Gear ratio ``I`` (motor torque = joint effort / ``I``) and ``u_max``.
+    use_twist : bool, optional
+        Velocities from the odometry's body twist (``True``) or from differences of the
+        poses (``False``); default: the twist unless it is zero while the robot moves.
+
+    Returns
+    -------
+    SimResult
+        ``t`` from 0 at the first odometry stamp (``info["epoch"]``: that stamp, s);
+        ``x`` the odometry; ``x_ref`` the reference (NaN without one); ``x_hat`` the
+        estimate (the odometry without one); ``u`` the motor torques (NaN without
+        efforts); ``info["dropped"]``: counts of messages dropped.
+
+    Raises
+    ------
+    ConfigError
+        No such bag, no odometry topic, fewer than two usable odometry messages, or a
+        wheel joint missing from the joint states.
+    """
+    from omnihinf.sim.simulate import SimResult
+
+    topics = topics if topics is not None else BagTopics()
+    params = params if params is not None else RobotParams()
+    want = {
+        "odom": topics.odom,
+        "joints": topics.joints,
+        "estimate": topics.estimate,
+        "reference": topics.reference,
+        "command": topics.command,
+    }
+    msgs, names = _read_topics(path, want)
+    if not msgs["odom"]:
+        raise ConfigError(
+            f"odom_topic: the bag has no messages on {topics.odom!r} (topics: "
+            f"{', '.join(names) or 'none'}); name the nav_msgs/msg/Odometry topic"
+        )
+    ts, pose, twist, dropped = _odometry(msgs["odom"], topics.odom)
+    stamp0 = float(ts[0])
+    t = ts - stamp0
+    x = _states(t, pose, twist, use_twist)
+    t0_ns = msgs["odom"][0][0] - int(round((_stamp(msgs["odom"][0][1]) - stamp0) * 1e9))
+    u, bad_cmd = _commands(msgs["command"], t, t0_ns)
+    eff, bad_js = _joint_efforts(msgs["joints"], list(topics.wheel_joints), ts, topics.joints)
+    if u is None:
+        u = eff / params.I if eff is not None else np.full((len(t), 4), np.nan)
+    else:
+        u = u / params.I
+    x_hat = x.copy()
+    if msgs["estimate"]:
+        te, pe, twe, _ = _odometry(msgs["estimate"], topics.estimate)
+        xe = _states(te - stamp0, pe, twe, True)
+        x_hat = np.column_stack([np.interp(t, te - stamp0, xe[:, j]) for j in range(6)])
+    x_ref = _reference(msgs["reference"], t, stamp0)
+    dt = float(np.median(np.diff(t)))
+    info = {
+        "reference": Path(path).name or "bag",
+        "estimator": "bag" if msgs["estimate"] else "none",
+        "dt": dt,
+        "u_max": params.u_max,
+        "epoch": stamp0,
+        "source": str(path),
+        "torques": "commands"
+        if msgs["command"] and bad_cmd < len(msgs["command"])
+        else ("joint efforts" if eff is not None else "none"),
+        "dropped": {"odom": dropped, "joint_states": bad_js, "commands": bad_cmd},
+    }
+    return SimResult(
+        t=t,
+        x=x,
+        x_ref=x_ref,
+        dx_ref=np.full((len(t), 6), np.nan),
+        x_hat=x_hat,
+        u=u,
+        u_cmd=u.copy(),
+        y=np.full((len(t), 3), np.nan),
+        step_time=np.zeros(len(t)),
+        x_final=x[-1].copy(),
+        dt=dt,
+        u_max=params.u_max,
+        info=info,
+    )
+
+
+def read_pose_log(
+    path: str | Path,
+    odom_topic: str = "/odom",
+    joint_topic: str = "/joint_states",
+    wheel_joints: tuple[str, ...] = cv.WHEEL_JOINTS,
+) -> dict[str, np.ndarray]:
+    """Poses and wheel joint efforts of a bag as plain arrays (for identification).
+
+    Parameters
+    ----------
+    path : path
+        A rosbag2 folder (or its storage file) or a ROS 1 bag.
+    odom_topic, joint_topic : str
+        The nav_msgs/msg/Odometry and sensor_msgs/msg/JointState topics.
+    wheel_joints : tuple of str
+        Names of the joints of wheels 1..4.
+
+    Returns
+    -------
+    dict of numpy arrays
+        ``"t"`` (s, from 0 at the first odometry stamp), ``"x"``, ``"y"`` (m),
+        ``"theta"`` (rad, unwrapped) on the odometry's stamps; when the bag has joint
+        efforts also ``"effort1"`` .. ``"effort4"`` (N m at the wheel, i.e. gear ratio
+        ``I`` times the motor torque), linearly interpolated onto those stamps.
+        Non-finite and out-of-order odometry messages are dropped.
+
+    Raises
+    ------
+    ConfigError
+        No such bag, no odometry on ``odom_topic``, or a wheel joint missing.
+    """
+    msgs, names = _read_topics(path, {"odom": odom_topic, "joints": joint_topic})
+    if not msgs["odom"]:
+        raise ConfigError(
+            f"odom_topic: the bag has no messages on {odom_topic!r} (topics: "
+            f"{', '.join(names) or 'none'}); name the nav_msgs/msg/Odometry topic"
+        )
+    ts, pose, _, _ = _odometry(msgs["odom"], odom_topic)
+    out = {"t": ts - ts[0], "x": pose[:, 0], "y": pose[:, 1], "theta": pose[:, 2]}
+    eff, _ = _joint_efforts(msgs["joints"], list(wheel_joints), ts, joint_topic)
+    if eff is not None:
+        for j in range(4):
+            out[f"effort{j + 1}"] = eff[:, j]
+    return out
+
+
+def export_run(run_dir: str | Path, out: str | Path | None = None, params=None, epoch=0.0):
+    """Write the bag of an existing run folder (its ``trajectory.csv``); returns the folder.
+
+    The bag goes to ``out`` (default ``RUN_DIR/bag``); a trajectory file holds no
+    measurements, so the bag has no ``/odom_measured``.
+    """
+    from omnihinf.sim.trajlog import read_trajectory
+
+    run_dir = Path(run_dir)
+    res = read_trajectory(run_dir / "trajectory.csv")
+    return write_bag(res, Path(out) if out is not None else run_dir / "bag", params, epoch)
+
+
+def import_bag(path, out, topics=None, params=None, use_twist=None):
+    """Read a bag (:func:`read_bag`) and write ``trajectory.csv`` and ``metrics.json`` to ``out``.
+
+    Returns the :class:`~omnihinf.sim.simulate.SimResult`.
+    """
+    from omnihinf.io import atomic_write_json
+    from omnihinf.sim.trajio import write_trajectory
+
+    res = read_bag(path, topics, params, use_twist)
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    write_trajectory(res, outp / "trajectory.csv")
+    atomic_write_json(outp / "metrics.json", dict(res.info))
+    return res

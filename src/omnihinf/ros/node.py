@@ -1,0 +1,324 @@
+r"""The H-infinity controller as a ROS 2 node (the logic; the DDS loop is :func:`run_node`).
+
+Each period ``dt`` of its own timer (:meth:`HInfNode.tick`) the node
+
+1. takes the newest accepted odometry pose :math:`y = [x, y, \theta]` as the filter's
+   measurement (the paper's filter, eq. (29); the twist too with ``use_twist``) and runs
+   the H-infinity Kalman filter's update, giving it the measurement's age (now minus its
+   stamp) when the estimator's ``update`` accepts ``age`` (latency compensation),
+2. steps the H-infinity controller at the reference time :math:`t = t_{now} - t_0`
+   (:math:`t_0` the stamp of the first odometry received), clips the motor torques at
+   ``u_max`` and predicts the filter one period ahead with them,
+3. returns the command of its output mode: the wheel joint efforts :math:`I u` (N m,
+   ``effort``), the wheel speeds (rad/s) the model predicts one period ahead
+   (``wheel-velocity``), or that predicted body twist ``(v, v_n, omega)`` (``twist``).
+
+Safety: before the first odometry and when none arrived for ``odom_timeout`` s the
+command is zero (zero efforts, zero speeds). Odometry with a non-finite pose, an
+out-of-order stamp, or older than ``odom_timeout`` is dropped and counted
+(:attr:`HInfNode.dropped`).
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from omnihinf.errors import ConfigError
+from omnihinf.model.angles import wrap
+from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import RobotParams
+from omnihinf.ros import convert as cv
+
+#: Output modes of the node.
+OUTPUTS = ("effort", "wheel-velocity", "twist")
+
+
+def check_output(output: str) -> str:
+    """A valid output mode, or :class:`ConfigError` naming the modes."""
+    if output not in OUTPUTS:
+        raise ConfigError(f"output: unknown mode {output!r}; use effort, wheel-velocity or twist")
+    return output
+
+
+@dataclass
+class OdomSample:
+    """One odometry message: stamp (s), pose ``(x, y, theta)``, body twist ``(v, v_n, w)``."""
+
+    stamp: float
+    pose: np.ndarray
+    twist: np.ndarray
+
+
+@dataclass
+class NodeStats:
+    """What the node counted (reported at its end)."""
+
+    received: int = 0
+    accepted: int = 0
+    dropped: dict = field(default_factory=lambda: {"nonfinite": 0, "out_of_order": 0, "stale": 0})
+    ticks: int = 0
+    zero_ticks: int = 0
+    timeouts: int = 0
+    ages: list = field(default_factory=list)
+    errors: list = field(default_factory=list)
+
+
+def _accepts(fn, name: str) -> bool:
+    try:
+        return name in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def make_controller(params: RobotParams, dt: float, design: str | None = "auto", weights=None):
+    """The node's :class:`~omnihinf.control.hinf.HInfController`.
+
+    ``design`` is passed to the controller when its constructor takes one (``"auto"``:
+    ``"discrete"`` there, nothing otherwise); a named design the constructor does not
+    take is a :class:`ConfigError`.
+    """
+    from omnihinf.control.hinf import HInfController
+
+    kw: dict = {}
+    if _accepts(HInfController.__init__, "design"):
+        if design not in (None, "auto"):
+            kw["design"] = design
+        elif design == "auto":
+            kw["design"] = "discrete"
+    elif design not in (None, "auto"):
+        raise ConfigError(f"design: this controller has no design option (got {design!r})")
+    return HInfController(OmniModel(params), dt=dt, weights=weights, **kw)
+
+
+class HInfNode:
+    """The node's logic, independent of DDS (clock values are passed in, in s).
+
+    Parameters
+    ----------
+    params : RobotParams
+        The robot (model, gear ratio ``I``, wheel ``r`` and ``d``, ``u_max``).
+    reference : omnihinf.sim.references.Reference
+        What to track; its time starts at the first odometry's stamp.
+    dt : float
+        Timer period, s.
+    output : {"effort", "wheel-velocity", "twist"}
+    odom_timeout : float
+        No odometry for this long (s): zero command.
+    use_twist : bool
+        Also measure the odometry's body twist (many drivers fill it with zeros).
+    noise : (float, float), optional
+        Odometry noise std ``(m, rad)`` the filter is tuned for (default
+        :data:`omnihinf.estimation.filters.DEFAULT_NOISE`).
+    relative : bool
+        Move the reference rigidly so that it starts at the first odometry pose.
+    controller : optional
+        A controller with the :class:`~omnihinf.protocols.Controller` API (default
+        :func:`make_controller`).
+    """
+
+    def __init__(
+        self,
+        params: RobotParams,
+        reference,
+        dt: float = 0.01,
+        output: str = "effort",
+        odom_timeout: float = 0.1,
+        use_twist: bool = False,
+        noise=None,
+        relative: bool = False,
+        controller=None,
+        design: str | None = "auto",
+    ) -> None:
+        from omnihinf._validation import as_positive
+        from omnihinf.estimation.filters import DEFAULT_NOISE, HInfKalmanFilter
+        from omnihinf.estimation.tuning import default_filter_tuning
+
+        self.params, self.reference = params, reference
+        self.dt = as_positive(dt, "dt")
+        self.output = check_output(output)
+        self.odom_timeout = as_positive(odom_timeout, "odom_timeout")
+        self.use_twist, self.relative = bool(use_twist), bool(relative)
+        self.model = OmniModel(params)
+        self.controller = (
+            controller if controller is not None else make_controller(params, dt, design)
+        )
+        noise = tuple(noise) if noise is not None else DEFAULT_NOISE
+        Q, R = default_filter_tuning(params, dt, noise)
+        self.estimator: Any
+        if self.use_twist:  # measure x, y, theta and the velocities
+            C = np.eye(6)[[0, 2, 4, 1, 3, 5]]
+            R = np.diag(np.r_[np.diag(R), (noise[0] / dt) ** 2 * np.ones(2), (noise[1] / dt) ** 2])
+            self.estimator = HInfKalmanFilter(self.model, dt, Q, R, C=C)
+        else:
+            self.estimator = HInfKalmanFilter(self.model, dt, Q, R)
+        self.aged_update = _accepts(self.estimator.update, "age")
+        self.stats = NodeStats()
+        self.t0: float | None = None
+        self.last_stamp = -np.inf
+        self.last_rx: float | None = None
+        self.pending: OdomSample | None = None
+        self.timed_out = False
+        self.offset = (np.zeros(2), 0.0)  # reference shift (relative) and rotation
+        self.log: list[np.ndarray] = []
+        self._x_meas = np.full(6, np.nan)
+
+    # ------------------------------------------------------------ odometry in
+    def on_odometry(self, sample: OdomSample, now: float) -> bool:
+        """Take one odometry message received at ``now``; returns whether it is accepted."""
+        st = self.stats
+        st.received += 1
+        vals = np.r_[sample.stamp, sample.pose, sample.twist]
+        if not np.all(np.isfinite(vals)):
+            st.dropped["nonfinite"] += 1
+            return False
+        if sample.stamp <= self.last_stamp:
+            st.dropped["out_of_order"] += 1
+            return False
+        age = now - sample.stamp
+        if age > self.odom_timeout:
+            st.dropped["stale"] += 1
+            return False
+        st.accepted += 1
+        st.ages.append(age)
+        self.last_stamp, self.last_rx = sample.stamp, now
+        self.pending = sample
+        if self.t0 is None:
+            self._start(sample)
+        else:
+            self._record_error(sample)
+        return True
+
+    def _start(self, s: OdomSample) -> None:
+        self.t0 = s.stamp
+        if self.relative:
+            r0 = self.reference.initial_state()
+            rot = s.pose[2] - r0[4]
+            c, sn = np.cos(rot), np.sin(rot)
+            shift = s.pose[:2] - np.array([[c, -sn], [sn, c]]) @ r0[[0, 2]]
+            self.offset = (shift, rot)
+        vel = cv.world_velocity(s.pose[2], s.twist) if self.use_twist else np.zeros(3)
+        self.estimator.reset(np.array([s.pose[0], vel[0], s.pose[1], vel[1], s.pose[2], vel[2]]))
+        self.controller.reset()
+
+    def reference_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Reference state and its derivative (6,) at reference time ``t`` (s)."""
+        xr, dxr = self.reference.sample(np.array([t]))
+        xr, dxr = np.asarray(xr)[0], np.asarray(dxr)[0]
+        shift, rot = self.offset
+        if rot == 0.0 and not shift.any():
+            return xr, dxr
+        c, s = np.cos(rot), np.sin(rot)
+        Rm = np.array([[c, -s], [s, c]])
+        out, dout = xr.copy(), dxr.copy()
+        out[[0, 2]] = Rm @ xr[[0, 2]] + shift
+        out[[1, 3]] = Rm @ xr[[1, 3]]
+        out[4] = xr[4] + rot
+        dout[[0, 2]] = Rm @ dxr[[0, 2]]
+        dout[[1, 3]] = Rm @ dxr[[1, 3]]
+        return out, dout
+
+    def _record_error(self, s: OdomSample) -> None:
+        assert self.t0 is not None
+        xr, _ = self.reference_at(s.stamp - self.t0)
+        e = s.pose - xr[[0, 2, 4]]
+        e[2] = wrap(e[2])
+        self.stats.errors.append((s.stamp - self.t0, *e))
+
+    # ------------------------------------------------------------ the timer
+    def zero_command(self) -> np.ndarray:
+        """The safe command of the output mode (zero efforts, speeds or twist)."""
+        return np.zeros(3 if self.output == "twist" else 4)
+
+    def tick(self, now: float) -> tuple[np.ndarray, str]:
+        """One period at ``now`` (s): the command of the output mode and the node's state.
+
+        The state is ``"waiting"`` (no odometry yet), ``"timeout"`` (none for
+        ``odom_timeout``) or ``"running"``; the command is zero unless running.
+        """
+        st = self.stats
+        st.ticks += 1
+        if self.t0 is None or self.last_rx is None:
+            st.zero_ticks += 1
+            return self.zero_command(), "waiting"
+        if now - self.last_rx > self.odom_timeout:
+            if not self.timed_out:
+                st.timeouts += 1
+            self.timed_out = True
+            st.zero_ticks += 1
+            self.pending = None
+            return self.zero_command(), "timeout"
+        self.timed_out = False
+        y = None
+        if self.pending is not None:
+            s = self.pending
+            y = s.pose.copy()
+            if self.use_twist:
+                y = np.r_[y, cv.world_velocity(s.pose[2], s.twist)]
+            if self.aged_update:
+                x_hat = self.estimator.update(y, age=max(0.0, now - s.stamp))
+            else:
+                x_hat = self.estimator.update(y)
+            self._x_meas = np.array([s.pose[0], np.nan, s.pose[1], np.nan, s.pose[2], np.nan])
+            self.pending = None
+        else:
+            x_hat = self.estimator.update(None)
+        t = now - self.t0
+        xr, dxr = self.reference_at(t)
+        u = np.asarray(self.controller.step(t, x_hat, xr, dxr), dtype=float)
+        umax = self.params.u_max
+        uc = np.clip(u, -umax, umax)
+        if np.any(uc != u):
+            self.controller.applied(uc)
+        self.estimator.predict(uc)
+        self.log.append(np.r_[t, self._x_meas, xr, x_hat, uc])
+        return self._command(x_hat, uc), "running"
+
+    def _command(self, x_hat: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if self.output == "effort":
+            return self.params.I * u
+        from omnihinf.sim.plants import integrate
+
+        x_next = integrate(self.model, x_hat, u, self.dt)
+        tw = cv.body_twist(x_next)
+        if self.output == "twist":
+            return tw
+        return cv.wheel_speeds(tw, self.params.r, self.params.d)
+
+    # ------------------------------------------------------------ the summary
+    def summary(self) -> dict:
+        """Counts, odometry ages (p50/p99, s) and the tracking error of the odometry."""
+        st = self.stats
+        ages = np.asarray(st.ages)
+        err = np.asarray(st.errors).reshape(-1, 4)
+        out = {
+            "output": self.output,
+            "dt": self.dt,
+            "latency_compensation": self.aged_update,
+            "received": st.received,
+            "accepted": st.accepted,
+            "dropped": dict(st.dropped),
+            "ticks": st.ticks,
+            "zero_ticks": st.zero_ticks,
+            "timeouts": st.timeouts,
+            "controller": getattr(self.controller, "name", "?"),
+        }
+        if ages.size:
+            out["odom_age_s"] = {
+                "p50": float(np.percentile(ages, 50)),
+                "p99": float(np.percentile(ages, 99)),
+                "max": float(ages.max()),
+            }
+        if err.shape[0]:
+            out["tracking"] = {
+                "samples": int(err.shape[0]),
+                "duration": float(err[-1, 0]),
+                "rmse_position": float(np.sqrt(np.mean(err[:, 1] ** 2 + err[:, 2] ** 2))),
+                "rmse_x": float(np.sqrt(np.mean(err[:, 1] ** 2))),
+                "rmse_y": float(np.sqrt(np.mean(err[:, 2] ** 2))),
+                "rmse_theta": float(np.sqrt(np.mean(err[:, 3] ** 2))),
+            }
+        return out
