@@ -32,22 +32,35 @@ from omnihinf.sim.experiment import RunConfig
 
 
 @main.command()
-@click.argument("folder", type=click.Path(file_okay=False))
-@out_file_option("HTML file to write (default FOLDER/report.html).")
+@click.argument("folder", type=click.Path())
+@out_file_option("HTML file to write (default FOLDER/report.html; for a bag BAG_report.html).")
 @friendly_errors
 def report(folder, out_file) -> None:
     """One self-contained HTML report of an output folder.
 
     One self-contained HTML report (opens with no network) of an output folder of simulate (--out),
-    reproduce, compare or montecarlo.
+    reproduce, compare or montecarlo, or of a ROS 2 bag (see 'omnihinf ros import').
     """
+    from omnihinf.ros.bag import is_bag
     from omnihinf.studies.report import write_report
 
+    if is_bag(folder):  # a ROS 2 bag: read it into a run folder first (omnihinf ros import)
+        import tempfile
+
+        from omnihinf.ros.bag import import_bag
+
+        bag = Path(folder).resolve()
+        target = out_file or str(bag.with_name(bag.name + "_report.html"))
+        with tempfile.TemporaryDirectory() as tmp:
+            run_dir = Path(tmp) / bag.name
+            import_bag(bag, run_dir)
+            console.print(f"wrote {write_report(run_dir, target)}", markup=False, highlight=False)
+        return
     console.print(f"wrote {write_report(folder, out_file)}", markup=False, highlight=False)
 
 
 @main.command()
-@click.argument("trajectory", type=click.Path(dir_okay=False))
+@click.argument("trajectory", type=click.Path())
 @click.option(
     "--out",
     "out_file",
@@ -74,7 +87,7 @@ def report(folder, out_file) -> None:
 @params_option("TOML with the robot's geometry (d, r), as for simulate.")
 @friendly_errors
 def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
-    """Animate a trajectory.csv (from simulate --out).
+    """Animate a trajectory.csv (from simulate --out) or a ROS 2 bag.
 
     The robot from above with its wheels, torque arrows, heading, the reference and the trail.
     """
@@ -82,6 +95,12 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     from omnihinf.studies.animate import animate as _animate
 
     params = RobotParams.from_toml(params_file) if params_file else None
+    from omnihinf.ros.bag import is_bag
+
+    if is_bag(trajectory):  # a ROS 2 bag (omnihinf ros import)
+        from omnihinf.ros.bag import read_bag
+
+        trajectory = read_bag(trajectory, params=params)
     try:
         path = _animate(trajectory, out_file, speed=speed, fps=fps, params=params, dpi=dpi)
     except ConfigError as exc:  # name the flags, not the library's fields

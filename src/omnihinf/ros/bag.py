@@ -267,7 +267,8 @@ def _read_topics(path: str | Path, topics: dict[str, str]) -> tuple[dict[str, li
             names = sorted({c.topic for c in reader.connections})
             by_topic = {v: k for k, v in topics.items()}
             conns = [c for c in reader.connections if c.topic in by_topic]
-            for conn, stamp, raw in reader.messages(connections=conns):
+            # (an empty list of connections would read every topic)
+            for conn, stamp, raw in reader.messages(connections=conns) if conns else ():
                 out[by_topic[conn.topic]].append((stamp, reader.deserialize(raw, conn.msgtype)))
     except ConfigError:
         raise
@@ -394,6 +395,14 @@ def _reference(items, t, stamp0):
     pos = np.column_stack([np.interp(t, rt, rp[:, j]) for j in range(3)])
     vel = np.gradient(pos, t, axis=0) if len(t) > 1 else np.zeros_like(pos)
     return np.column_stack([pos[:, 0], vel[:, 0], pos[:, 1], vel[:, 1], pos[:, 2], vel[:, 2]])
+
+
+def is_bag(path: str | Path) -> bool:
+    """Whether ``path`` looks like a bag: a folder with ``metadata.yaml`` or a storage file."""
+    p = Path(path)
+    if p.is_dir():
+        return (p / "metadata.yaml").is_file()
+    return p.is_file() and p.suffix in (".mcap", ".db3", ".bag")
 
 
 def read_bag(
@@ -556,6 +565,9 @@ def export_run(run_dir: str | Path, out: str | Path | None = None, params=None, 
 def import_bag(path, out, topics=None, params=None, use_twist=None):
     """Read a bag (:func:`read_bag`) and write ``trajectory.csv`` and ``metrics.json`` to ``out``.
 
+    ``metrics.json`` holds :func:`omnihinf.sim.metrics.compute_metrics` of the run (NaN
+    tracking errors without a reference, NaN energy without torques) and ``info``.
+
     Returns the :class:`~omnihinf.sim.simulate.SimResult`.
     """
     from omnihinf.io import atomic_write_json
@@ -565,5 +577,7 @@ def import_bag(path, out, topics=None, params=None, use_twist=None):
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     write_trajectory(res, outp / "trajectory.csv")
-    atomic_write_json(outp / "metrics.json", dict(res.info))
+    from omnihinf.sim.metrics import compute_metrics
+
+    atomic_write_json(outp / "metrics.json", compute_metrics(res))
     return res

@@ -1,0 +1,281 @@
+"""ROS 2 bags: written by simulate --bag / ros export, read back by rosbags, imported."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from omnihinf.cli import main
+from omnihinf.errors import ConfigError
+from omnihinf.model.params import RobotParams
+from omnihinf.ros import convert as cv
+from omnihinf.sim.experiment import RunConfig, run
+
+pytestmark = pytest.mark.ros
+
+P = RobotParams()
+
+
+@pytest.fixture(scope="module")
+def res():
+    return run(RunConfig(path="path1", dt=0.01, duration=2.0, estimator="hinf"))
+
+
+@pytest.fixture(scope="module")
+def ts():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _read_raw(bag, ts, topic):
+    """(log time, message) of a topic read with rosbags' own reader."""
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as r:
+        cons = [c for c in r.connections if c.topic == topic]
+        return [(t, ts.deserialize_cdr(raw, c.msgtype)) for c, t, raw in r.messages(cons)]
+
+
+def test_bag_round_trip_through_rosbags(res, ts, tmp_path):
+    from omnihinf.ros.bag import TOPICS, write_bag
+
+    bag = write_bag(res, tmp_path / "bag", P, epoch=1.7e9)
+    assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
+    odom = _read_raw(bag, ts, "/odom")
+    assert len(odom) == len(res.t)  # one message per step
+    stamps = np.array([cv.from_stamp(m.header.stamp.sec, m.header.stamp.nanosec) for _, m in odom])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.allclose(stamps - 1.7e9, res.t, atol=1e-6)
+    pos = np.array([[m.pose.pose.position.x, m.pose.pose.position.y] for _, m in odom])
+    assert np.abs(pos - res.x[:, [0, 2]]).max() <= 1e-9
+    yaw = np.array(
+        [cv.quaternion_yaw([getattr(m.pose.pose.orientation, a) for a in "xyzw"]) for _, m in odom]
+    )
+    assert np.abs(yaw - res.x[:, 4]).max() <= 1e-9
+    assert {m.header.frame_id for _, m in odom} == {"odom"}
+    assert {m.child_frame_id for _, m in odom} == {"base_link"}
+    js = _read_raw(bag, ts, "/joint_states")
+    assert len(js) == len(res.t) and list(js[0][1].name) == list(cv.WHEEL_JOINTS)
+    assert np.allclose([m.effort for _, m in js], P.I * res.u, rtol=0, atol=1e-12)
+    cmd = _read_raw(bag, ts, "/wheel_effort_controller/commands")
+    assert np.allclose([m.data for _, m in cmd], P.I * res.u, rtol=0, atol=1e-12)
+    for topic in TOPICS:
+        assert _read_raw(bag, ts, topic), topic
+    path = _read_raw(bag, ts, "/reference")
+    assert len(path) == 1 and len(path[0][1].poses) == len(res.t)
+
+
+def test_read_bag_gives_the_trajectory_back(res, tmp_path):
+    from omnihinf.ros.bag import read_bag, write_bag
+
+    r = read_bag(write_bag(res, tmp_path / "bag", P))
+    assert np.allclose(r.t, res.t, atol=1e-9)
+    assert np.abs(r.x - res.x).max() < 1e-12
+    assert np.abs(r.x_hat - res.x_hat).max() < 1e-12
+    assert np.abs(r.u - res.u).max() < 1e-15
+    assert np.abs(r.x_ref[:, [0, 2, 4]] - res.x_ref[:, [0, 2, 4]]).max() < 1e-12
+    assert r.info["torques"] == "commands"
+
+
+def _foreign_bag(res, path, ts, storage):
+    """A bag as a robot's driver would log it, written with rosbags (not by omnihinf)."""
+    from rosbags.rosbag2 import Writer
+
+    T = ts.types
+    epoch = 1_700_000_000.0
+    with Writer(path, version=8, storage_plugin=storage) as w:
+        co = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
+        cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        for k, t in enumerate(res.t):
+            sec, ns = cv.to_stamp(epoch + t)
+            hdr = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=ns), frame_id="odom"
+            )
+            x = res.x[k]
+            q = cv.yaw_quaternion(x[4])
+            v, vn, om = cv.body_twist(x)
+            msg = T["nav_msgs/msg/Odometry"](
+                header=hdr,
+                child_frame_id="base_link",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=x[0], y=x[2], z=0.0),
+                        orientation=T["geometry_msgs/msg/Quaternion"](x=0, y=0, z=q[2], w=q[3]),
+                    ),
+                    covariance=np.zeros(36),
+                ),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=T["geometry_msgs/msg/Vector3"](x=v, y=vn, z=0.0),
+                        angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=om),
+                    ),
+                    covariance=np.zeros(36),
+                ),
+            )
+            tns = int(round((epoch + t) * 1e9))
+            w.write(co, tns, ts.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
+            # the driver lists its joints in its own order
+            names = ["wheel_3", "wheel_1", "wheel_4", "wheel_2"]
+            eff = P.I * res.u[k][[2, 0, 3, 1]]
+            js = T["sensor_msgs/msg/JointState"](
+                header=hdr,
+                name=names,
+                position=np.zeros(4),
+                velocity=np.zeros(4),
+                effort=eff,
+            )
+            w.write(cj, tns, ts.serialize_cdr(js, "sensor_msgs/msg/JointState"))
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_foreign_bag_imports_like_the_csv(res, ts, tmp_path, storage):
+    from rosbags.rosbag2 import StoragePlugin
+
+    from omnihinf.ros.bag import read_pose_log
+    from omnihinf.sim.trajlog import read_trajectory
+
+    res.to_csv(tmp_path / "trajectory.csv")
+    csv = read_trajectory(tmp_path / "trajectory.csv")
+    bag = tmp_path / "driver_bag"
+    _foreign_bag(res, bag, ts, StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3)
+    out = tmp_path / "imported"
+    r = CliRunner().invoke(main, ["ros", "import", str(bag), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    imp = read_trajectory(out / "trajectory.csv")
+    assert np.allclose(imp.t, csv.t, atol=2e-9)
+    # the CSV keeps 9 significant digits
+    assert np.allclose(imp.x, csv.x, rtol=1e-8, atol=1e-12)
+    assert np.allclose(imp.u, csv.u, rtol=1e-8, atol=1e-15)
+    log = read_pose_log(bag)
+    assert set(log) == {"t", "x", "y", "theta", "effort1", "effort2", "effort3", "effort4"}
+    assert np.allclose(log["x"], res.x[:, 0], atol=1e-12)
+    assert np.allclose(log["theta"], res.x[:, 4], atol=1e-12)
+    for j in range(4):
+        assert np.allclose(log[f"effort{j + 1}"], P.I * res.u[:, j], atol=1e-12)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["torques"] == "joint efforts" and m["epoch"] == pytest.approx(1.7e9)
+    assert np.isnan(m["rmse"]["x1"])  # no reference in a driver's bag
+
+
+def test_simulate_bag_and_export(tmp_path):
+    out = tmp_path / "run"
+    args = ["simulate", "--path", "path2", "--dt", "0.02", "--duration", "1", "--out", str(out)]
+    r = CliRunner().invoke(main, args + ["--bag", "--bag-epoch", "100"])
+    assert r.exit_code == 0, r.output
+    from omnihinf.ros.bag import read_bag
+    from omnihinf.sim.trajlog import read_trajectory
+
+    b = read_bag(out / "bag")
+    csv = read_trajectory(out / "trajectory.csv")
+    assert len(b.t) == len(csv.t) == 50 and b.info["epoch"] == pytest.approx(100.0)
+    assert np.allclose(b.x[:, [0, 2, 4]], csv.x[:, [0, 2, 4]], rtol=1e-8, atol=1e-12)
+    r = CliRunner().invoke(main, args + ["--bag"])  # again: the bag is replaced
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["ros", "export", str(out), "--out", str(tmp_path / "exp")])
+    assert r.exit_code == 0, r.output
+    assert len(read_bag(tmp_path / "exp").t) == 50
+    r = CliRunner().invoke(main, ["ros", "export", str(out), "--out", str(tmp_path / "exp")])
+    assert r.exit_code == 2 and "exists" in r.output
+    r = CliRunner().invoke(main, ["simulate", "--path", "path2", "--duration", "1", "--bag"])
+    assert r.exit_code == 2 and "--bag: needs --out" in r.output
+
+
+def test_animate_and_report_take_a_bag(res, tmp_path):
+    from omnihinf.ros.bag import write_bag
+
+    bag = write_bag(res, tmp_path / "bag", P)
+    args = ["animate", str(bag), "--out", str(tmp_path / "a.gif"), "--speed", "4", "--fps", "4"]
+    r = CliRunner().invoke(main, args + ["--dpi", "20"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "a.gif").stat().st_size > 100
+    pytest.importorskip("plotly")
+    r = CliRunner().invoke(main, ["report", str(bag)])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "bag_report.html").is_file()
+
+
+def test_bad_bags(res, ts, tmp_path):
+    from rosbags.rosbag2 import Writer
+
+    from omnihinf.ros.bag import read_bag, read_pose_log
+
+    with pytest.raises(ConfigError, match="bag: not found"):
+        read_bag(tmp_path / "nothing")
+    (tmp_path / "plain").mkdir()
+    with pytest.raises(ConfigError, match="not a readable ROS bag"):
+        read_bag(tmp_path / "plain")
+    T = ts.types
+    nood = tmp_path / "no_odom"
+    with Writer(nood, version=8) as w:
+        c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        w.write(c, 1, ts.serialize_cdr(T["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"))
+    with pytest.raises(
+        ConfigError, match=r"odom_topic: the bag has no messages on '/odom' \(topics: /chatter\)"
+    ):
+        read_pose_log(nood)
+    r = CliRunner().invoke(main, ["ros", "import", str(nood), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "--odom-topic" in r.output
+    # NaN poses and wrong effort lengths: dropped and counted
+    from omnihinf.sim.simulate import SimResult
+
+    bad = SimResult(**{**res.__dict__, "x": res.x.copy(), "u": res.u.copy()})
+    bad.x[5, 0] = np.nan
+    bag = tmp_path / "nan_bag"
+    from omnihinf.ros.bag import write_bag
+
+    write_bag(bad, bag, P)
+    b = read_bag(bag)
+    assert len(b.t) == len(res.t) - 1 and b.info["dropped"]["odom"] == 1
+    allnan = SimResult(**{**res.__dict__, "x": np.full_like(res.x, np.nan)})
+    write_bag(allnan, tmp_path / "all_nan", P)
+    with pytest.raises(ConfigError, match="usable message"):
+        read_bag(tmp_path / "all_nan")
+    with pytest.raises(
+        ConfigError, match=r"wheel_joints: /joint_states has no joint\(s\) \['w1'\]"
+    ):
+        from omnihinf.ros.bag import BagTopics
+
+        read_bag(bag, BagTopics(wheel_joints=("w1", "wheel_2", "wheel_3", "wheel_4")))
+    short = tmp_path / "short"
+    with Writer(short, version=8) as w:
+        co = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
+        cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        for k in range(3):
+            hdr = T["std_msgs/msg/Header"](
+                stamp=T["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id="odom"
+            )
+            od = T["nav_msgs/msg/Odometry"](
+                header=hdr,
+                child_frame_id="base_link",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=0.1 * k, y=0.0, z=0.0),
+                        orientation=T["geometry_msgs/msg/Quaternion"](x=0, y=0, z=0, w=1),
+                    ),
+                    covariance=np.zeros(36),
+                ),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0),
+                        angular=T["geometry_msgs/msg/Vector3"](x=0, y=0, z=0),
+                    ),
+                    covariance=np.zeros(36),
+                ),
+            )
+            w.write(co, k * 10**9, ts.serialize_cdr(od, "nav_msgs/msg/Odometry"))
+            js = T["sensor_msgs/msg/JointState"](
+                header=hdr,
+                name=list(cv.WHEEL_JOINTS),
+                position=np.zeros(4),
+                velocity=np.zeros(4),
+                effort=np.zeros(3),  # one short
+            )
+            w.write(cj, k * 10**9, ts.serialize_cdr(js, "sensor_msgs/msg/JointState"))
+    b = read_bag(short)
+    assert b.info["dropped"]["joint_states"] == 3 and b.info["torques"] == "none"
+    assert np.all(np.isnan(b.u))
+    # zero twist while the pose moves (a driver that leaves it empty): velocity from poses
+    assert np.allclose(b.x[:, 1], 0.1)
+    assert "effort1" not in read_pose_log(short)

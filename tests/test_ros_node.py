@@ -1,0 +1,144 @@
+"""The ROS node's and simulated robot's logic, without DDS (deterministic clock)."""
+
+import numpy as np
+import pytest
+
+from omnihinf.errors import ConfigError
+from omnihinf.model.params import RobotParams
+from omnihinf.ros import convert as cv
+from omnihinf.ros.node import HInfNode, OdomSample, check_output, make_controller
+from omnihinf.ros.robot import SimRobot
+from omnihinf.sim.references import get_reference
+
+P = RobotParams()
+
+
+def _loop(mode, duration=6.0, dt=0.01, latency=0.01, stop_odom=None, **node_kw):
+    """Node and robot in one process on a 5 ms event grid (robot steps, then node ticks)."""
+    node = HInfNode(P, get_reference("path1"), dt=dt, output=mode, **node_kw)
+    rob = SimRobot(P, input=mode, odom_latency=latency)
+    h = dt / 2
+    cmds = []
+    for k in range(int(round(duration / h))):
+        now = k * h
+        for st, x in rob.due_odometry(now):
+            if stop_odom is None or st < stop_odom:
+                node.on_odometry(OdomSample(st, x[[0, 2, 4]], cv.body_twist(x)), now)
+        if k % 2 == 0:
+            rob.step(now, dt)
+        else:
+            cmd, state = node.tick(now)
+            cmds.append((now, cmd, state))
+            rob.on_command(cmd, now)
+    return node, rob, cmds
+
+
+def _ref_spread(duration):
+    ref = get_reference("path1")
+    t = np.linspace(0, duration, 200)
+    x, _ = ref.sample(t)
+    return float(np.sqrt(np.mean((x[:, 0] - x[0, 0]) ** 2 + (x[:, 2] - x[0, 2]) ** 2)))
+
+
+@pytest.mark.parametrize("mode", ["effort", "wheel-velocity", "twist"])
+def test_each_output_mode_closes_the_loop(mode):
+    node, rob, _ = _loop(mode)
+    s = node.summary()
+    assert s["accepted"] == rob.counts["odometry"] and s["dropped"] == {
+        "nonfinite": 0,
+        "out_of_order": 0,
+        "stale": 0,
+    }
+    # the same 100 Hz loop simulated by omnihinf simulate --dt 0.01 tracks path1 to
+    # about 1.25e-2 m position RMSE; 10 ms of odometry latency adds a little: 2e-2 m
+    # is a fifth of the path's own spread from its start over these 6 s
+    assert s["tracking"]["rmse_position"] < 2e-2 < 0.25 * _ref_spread(6.0)
+    assert rob.counts["dropped_commands"] == 0
+
+
+def test_zero_command_after_odometry_stops():
+    node, _, cmds = _loop("effort", duration=3.0, stop_odom=2.0)
+    last_odom = max(t for t, *_ in node.stats.errors) + node.t0  # the last accepted stamp
+    after = [(t, c, s) for t, c, s in cmds if t > last_odom]
+    first_zero = next(t for t, c, s in after if s == "timeout")
+    assert np.all(np.array([c for t, c, s in after if t >= first_zero]) == 0)
+    # timeout 0.1 s after the last message's arrival (stamp + 10 ms latency), then the next tick
+    assert first_zero - last_odom <= 0.1 + 0.01 + 0.01 + 1e-9
+    assert node.stats.timeouts == 1
+
+
+def test_bad_odometry_is_dropped_and_counted():
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    ok = OdomSample(1.0, np.zeros(3), np.zeros(3))
+    assert node.on_odometry(ok, 1.001)
+    assert not node.on_odometry(OdomSample(1.01, np.array([np.nan, 0, 0]), np.zeros(3)), 1.011)
+    assert not node.on_odometry(OdomSample(1.02, np.zeros(3), np.array([0, np.inf, 0])), 1.021)
+    assert not node.on_odometry(OdomSample(0.99, np.zeros(3), np.zeros(3)), 1.03)  # older
+    assert not node.on_odometry(OdomSample(1.0, np.zeros(3), np.zeros(3)), 1.03)  # repeated
+    assert not node.on_odometry(OdomSample(1.5, np.zeros(3), np.zeros(3)), 1.7)  # 0.2 s old
+    assert node.stats.dropped == {"nonfinite": 2, "out_of_order": 2, "stale": 1}
+    cmd, state = node.tick(1.03)
+    assert state == "running" and np.all(np.isfinite(cmd)) and cmd.shape == (4,)
+
+
+def test_waiting_node_publishes_zero():
+    node = HInfNode(P, get_reference("path1"), dt=0.01, output="twist")
+    cmd, state = node.tick(0.0)
+    assert state == "waiting" and cmd.shape == (3,) and not cmd.any()
+
+
+def test_relative_reference_starts_at_the_first_pose():
+    node = HInfNode(P, get_reference("path1"), dt=0.01, relative=True)
+    node.on_odometry(OdomSample(5.0, np.array([1.0, -2.0, 0.5]), np.zeros(3)), 5.0)
+    xr, _ = node.reference_at(0.0)
+    assert np.allclose(xr[[0, 2, 4]], [1.0, -2.0, 0.5])
+
+
+def test_bad_options():
+    with pytest.raises(ConfigError, match="output: unknown mode 'torque'"):
+        check_output("torque")
+    with pytest.raises(ConfigError, match="odom_timeout"):
+        HInfNode(P, get_reference("path1"), odom_timeout=0)
+    with pytest.raises(ConfigError, match="input: unknown mode"):
+        SimRobot(P, input="torque")
+    with pytest.raises(ConfigError, match="x0"):
+        SimRobot(P, x0=(0, np.nan, 0))
+    import inspect
+
+    from omnihinf.control.hinf import HInfController
+
+    if "design" not in inspect.signature(HInfController.__init__).parameters:
+        with pytest.raises(ConfigError, match="design"):
+            make_controller(P, 0.01, design="discrete")
+
+
+def test_robot_drops_commands_of_the_wrong_length():
+    rob = SimRobot(P, input="effort")
+    assert not rob.on_command([0.1, 0.2, 0.3], 0.0)
+    assert not rob.on_command([0.1, 0.2, np.nan, 0.3], 0.0)
+    assert rob.on_command([0.1, 0.2, 0.3, 0.4], 0.0)
+    assert rob.counts == {"commands": 1, "dropped_commands": 2, "steps": 0, "odometry": 0}
+    rob.step(0.0, 0.01)
+    assert np.allclose(rob.u, np.array([0.1, 0.2, 0.3, 0.4]) / P.I)
+    rob.step(1.0, 0.01)  # no command for 1 s > cmd_timeout: zero input
+    assert not rob.u.any()
+
+
+def test_wheel_kinematics_round_trip():
+    rng = np.random.default_rng(0)
+    tw = rng.normal(size=(20, 3))
+    om = cv.wheel_speeds(tw, P.r, P.d)
+    assert np.allclose(cv.twist_from_wheels(om, P.r, P.d), tw)
+    # power: wheel joint effort x wheel speed = force x velocity of the model's g(x)
+    from omnihinf.model.equations import OmniModel
+
+    x = np.array([0.3, 0.2, -0.1, 0.4, 0.7, 0.5])
+    u = rng.normal(size=4)
+    G = OmniModel(P).g(x)
+    force = np.array([P.M * (G[1] @ u), P.M * (G[3] @ u), P.J * (G[5] @ u)])
+    vel = x[[1, 3, 5]]
+    om = cv.wheel_speeds(cv.body_twist(x), P.r, P.d)
+    assert np.isclose(force @ vel, (P.I * u) @ om)
+    th = np.linspace(-3, 3, 7)
+    assert np.allclose(cv.quaternion_yaw(cv.yaw_quaternion(th)), th)
+    assert cv.to_stamp(1.5) == (1, 500_000_000) and cv.from_stamp(1, 500_000_000) == 1.5
