@@ -1,0 +1,174 @@
+"""The node and the simulated robot in two processes over Cyclone DDS, on loopback only.
+
+Every process here (the two subprocesses and this one) uses the Cyclone configuration
+of :func:`omnihinf.ros.dds.loopback_config` (interface ``lo``, no multicast, unicast
+peer 127.0.0.1 only) and a domain id of its own per test: nothing is sent to any other
+address. Each run is bounded (``--duration`` / ``--wait`` and a hard timeout) and the
+subprocesses are always ended.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+_DOMAIN = [150 + (os.getpid() % 20) * 4]
+
+
+def _domain() -> int:
+    _DOMAIN[0] += 1
+    return _DOMAIN[0]
+
+
+@pytest.fixture(autouse=True)
+def loopback_env(monkeypatch):
+    from omnihinf.ros.dds import loopback_config
+
+    monkeypatch.setenv("CYCLONEDDS_URI", loopback_config())
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in sys.path if p))
+
+
+def _start(args, log):
+    cmd = [sys.executable, "-m", "omnihinf", "ros", *args, "--loopback"]
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
+
+
+def _end(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _pair(tmp_path, mode, node_s=3.0, extra_robot=(), extra_node=()):
+    d = str(_domain())
+    rlog = open(tmp_path / "robot.log", "w")
+    nlog = open(tmp_path / "node.log", "w")
+    robot = _start(
+        [
+            "robot",
+            "--input",
+            mode,
+            "--odom-latency",
+            "0.01",
+            "--rate",
+            "100",
+            "--duration",
+            "30",
+            "--domain-id",
+            d,
+            "--out",
+            str(tmp_path / "robot"),
+            *extra_robot,
+        ],
+        rlog,
+    )
+    node = _start(
+        [
+            "node",
+            "--path",
+            "path1",
+            "--dt",
+            "0.01",
+            "--output",
+            mode,
+            "--duration",
+            str(node_s),
+            "--wait",
+            "15",
+            "--domain-id",
+            d,
+            "--out",
+            str(tmp_path / "node"),
+            *extra_node,
+        ],
+        nlog,
+    )
+    return robot, node, d
+
+
+def _node_summary(tmp_path):
+    return json.loads((tmp_path / "node" / "node.json").read_text())
+
+
+@pytest.mark.parametrize("mode", ["effort", "wheel-velocity", "twist"])
+def test_closed_loop_over_dds(tmp_path, mode):
+    robot, node, _ = _pair(tmp_path, mode)
+    try:
+        rc = node.wait(timeout=40)
+    finally:
+        _end(node, robot)
+    assert rc == 0, (tmp_path / "node.log").read_text()
+    s = _node_summary(tmp_path)
+    assert s["accepted"] > 100 and s["output"] == mode
+    # path1 moves 0.26 m RMS from its start in these 3 s (an idle robot's error); a
+    # closed loop on an unloaded machine tracks it to about 1e-2 m (docs/ros2.md);
+    # 5e-2 m leaves room for a loaded CI machine's timing and still fails an open loop
+    assert s["tracking"]["rmse_position"] < 5e-2, s
+    assert s["odom_age_s"]["p50"] >= 0.01  # the robot's 10 ms latency is in every age
+    counts = json.loads((tmp_path / "robot" / "robot.json").read_text())
+    assert counts["commands"] > 100 and counts["dropped_commands"] == 0
+
+
+def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path):
+    """Bad odometry and commands from a third participant; then the odometry stops."""
+    from omnihinf.ros import dds
+    from omnihinf.ros import msgs as m
+    from omnihinf.ros.live import odometry_msg
+
+    robot, node, d = _pair(
+        tmp_path, "effort", node_s=30, extra_robot=["--odom-stop", "3.0"], extra_node=[]
+    )
+    try:
+        part = dds.Participant(int(d))
+        bad_odom = part.writer(dds.ODOM_TOPIC, m.Odometry)
+        bad_cmd = part.writer(dds.EFFORT_TOPIC, m.Float64MultiArray)
+        odom_in = part.reader(dds.ODOM_TOPIC, m.Odometry)
+        cmd_in = part.reader(dds.EFFORT_TOPIC, m.Float64MultiArray)
+        last_odom, zero_at, running_seen = None, None, False
+        t_end = time.time() + 25
+        sent_bad = 0
+        while time.time() < t_end and zero_at is None:
+            now = time.time()
+            for s in odom_in.take(N=100):
+                if isinstance(s, m.Odometry) and np.isfinite(s.pose.pose.position.x):
+                    last_odom = now
+            for s in cmd_in.take(N=100):
+                if isinstance(s, m.Float64MultiArray) and len(s.data) == 4:
+                    if any(s.data):
+                        running_seen = True
+                    elif running_seen and last_odom is not None and now - last_odom > 0.05:
+                        zero_at = now
+            if running_seen and sent_bad < 20:
+                x = np.array([np.nan, 0, 0, 0, 0, 0])
+                bad_odom.write(odometry_msg(now, x))  # NaN pose
+                bad_odom.write(odometry_msg(now - 1.0, np.zeros(6)))  # a stale stamp
+                bad_cmd.write(m.Float64MultiArray(data=[0.1, 0.2, 0.3]))  # three values
+                sent_bad += 1
+            time.sleep(0.002)
+        assert running_seen, (tmp_path / "node.log").read_text()
+        assert zero_at is not None, "no zero efforts after the odometry stopped"
+        delay = zero_at - last_odom
+        # 0.1 s odometry timeout + one 10 ms tick on an idle machine (measured in
+        # docs/ros2.md); the bound leaves room for a loaded CI machine
+        assert delay < 0.5, delay
+    finally:
+        _end(node, robot)
+    s = _node_summary(tmp_path)
+    assert (
+        s["dropped"]["nonfinite"] >= 1 and s["dropped"]["out_of_order"] + s["dropped"]["stale"] >= 1
+    )
+    assert s["timeouts"] >= 1
+    counts = json.loads((tmp_path / "robot" / "robot.json").read_text())
+    assert counts["dropped_commands"] >= 1 and counts["commands"] > 50
