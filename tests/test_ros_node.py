@@ -6,6 +6,7 @@ import pytest
 from omnihinf.errors import ConfigError
 from omnihinf.model.params import RobotParams
 from omnihinf.ros import convert as cv
+from omnihinf.ros.loop import simulated_loop
 from omnihinf.ros.node import HInfNode, OdomSample, check_output, make_controller
 from omnihinf.ros.robot import SimRobot
 from omnihinf.sim.references import get_reference
@@ -13,24 +14,8 @@ from omnihinf.sim.references import get_reference
 P = RobotParams()
 
 
-def _loop(mode, duration=6.0, dt=0.01, latency=0.01, stop_odom=None, **node_kw):
-    """Node and robot in one process on a 5 ms event grid (robot steps, then node ticks)."""
-    node = HInfNode(P, get_reference("path1"), dt=dt, output=mode, **node_kw)
-    rob = SimRobot(P, input=mode, odom_latency=latency)
-    h = dt / 2
-    cmds = []
-    for k in range(int(round(duration / h))):
-        now = k * h
-        for st, x in rob.due_odometry(now):
-            if stop_odom is None or st < stop_odom:
-                node.on_odometry(OdomSample(st, x[[0, 2, 4]], cv.body_twist(x)), now)
-        if k % 2 == 0:
-            rob.step(now, dt)
-        else:
-            cmd, state = node.tick(now)
-            cmds.append((now, cmd, state))
-            rob.on_command(cmd, now)
-    return node, rob, cmds
+def _loop(mode, duration=4.0, stop_odom=None):
+    return simulated_loop(get_reference("path1"), mode, P, duration=duration, odom_stop=stop_odom)
 
 
 def _ref_spread(duration):
@@ -50,9 +35,9 @@ def test_each_output_mode_closes_the_loop(mode):
         "stale": 0,
     }
     # the same 100 Hz loop simulated by omnihinf simulate --dt 0.01 tracks path1 to
-    # about 1.25e-2 m position RMSE; 10 ms of odometry latency adds a little: 2e-2 m
-    # is a fifth of the path's own spread from its start over these 6 s
-    assert s["tracking"]["rmse_position"] < 2e-2 < 0.25 * _ref_spread(6.0)
+    # about 1.25e-2 m position RMSE over 20 s; 2e-2 m is well under a tenth of the
+    # path's own spread from its start over these 4 s (0.45 m RMS)
+    assert s["tracking"]["rmse_position"] < 2e-2 < 0.1 * _ref_spread(4.0)
     assert rob.counts["dropped_commands"] == 0
 
 
