@@ -31,6 +31,7 @@ nav:
       - Studies on Dask: studies.md
       - Ecosystem: ecosystem.md
       - MuJoCo plant: mujoco.md
+      - ROS 2: ros2.md
       - The C core: core.md
   - API reference:
       - api/index.md

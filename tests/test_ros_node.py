@@ -127,3 +127,35 @@ def test_wheel_kinematics_round_trip():
     th = np.linspace(-3, 3, 7)
     assert np.allclose(cv.quaternion_yaw(cv.yaw_quaternion(th)), th)
     assert cv.to_stamp(1.5) == (1, 500_000_000) and cv.from_stamp(1, 500_000_000) == 1.5
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["node", "--path", "path1", "--output", "torque"], "'torque' is not one of"),
+        (["node", "--path", "path1", "--dt", "0"], "--dt: must be > 0"),
+        (["node"], "--path / --waypoints: give exactly one"),
+        (["node", "--path", "path1", "--odom-timeout", "-1"], "--odom-timeout: must be > 0"),
+        (["node", "--path", "path1", "--noise", "a,b"], "--noise"),
+        (["node", "--path", "path1", "--domain-id", "999"], "--domain-id"),
+        (["robot", "--x0", "1,2"], "--x0: expected three numbers"),
+        (["robot", "--input", "torque"], "'torque' is not one of"),
+        (["robot", "--plant", "mujoco", "--input", "twist"], "efforts"),
+        (["robot", "--odom-latency", "-0.1"], "--odom-latency: must be >= 0"),
+    ],
+)
+def test_bad_options_exit_2(args, match):
+    from click.testing import CliRunner
+
+    from omnihinf.cli import main
+
+    r = CliRunner().invoke(main, ["ros", *args])
+    assert r.exit_code == 2, r.output
+    assert match in r.output and len(r.output.strip().splitlines()) == 1, r.output
+
+
+def test_use_twist_measures_the_velocities_too():
+    node, _, _ = simulated_loop(get_reference("path1"), "effort", P, duration=3.0, use_twist=True)
+    s = node.summary()
+    assert s["tracking"]["rmse_position"] < 2e-2 and s["accepted"] > 250
+    assert node.estimator.C.shape == (6, 6)

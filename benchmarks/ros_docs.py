@@ -1,0 +1,269 @@
+"""Measure the ROS 2 closed loop and render its figures in docs/ros2.md.
+
+``--run`` measures, on this machine, and stores ``docs/ros2_data/closed_loop.json``:
+
+* the node and the simulated robot on a simulated clock (:func:`omnihinf.ros.loop.
+  simulated_loop`: deterministic; the control design and the 10 ms latency only),
+* the node and the robot as two processes over Cyclone DDS on loopback, each output
+  mode, 100 Hz, 10 ms odometry latency, 20 s of path1: position RMSE of the odometry
+  against the reference and the odometry's age at the node (p50/p99),
+* the delay from the last odometry received to the first zero effort command seen by a
+  third participant (three runs whose robot stops its odometry after 3 s).
+
+Without ``--run`` it rewrites the section of ``docs/ros2.md`` between
+``<!-- ros-loop -->`` and ``<!-- /ros-loop -->`` from the stored file; ``--check``
+exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
+``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic).
+
+    python benchmarks/ros_docs.py --run      # about 2 minutes
+    python benchmarks/ros_docs.py            # the page from the stored file
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STORE = ROOT / "docs" / "ros2_data" / "closed_loop.json"
+DOC = ROOT / "docs" / "ros2.md"
+MARK = re.compile(r"(<!-- ros-loop -->\n)(.*?)(<!-- /ros-loop -->)", re.S)
+MODES = ("effort", "wheel-velocity", "twist")
+DURATION = 20.0
+
+
+def simulated() -> dict:
+    from omnihinf.ros.loop import simulated_loop
+    from omnihinf.sim.references import get_reference
+
+    out = {}
+    for mode in MODES:
+        node, _, _ = simulated_loop(get_reference("path1"), mode, duration=DURATION)
+        out[mode] = node.summary()
+    return out
+
+
+def _env(domain: int) -> dict:
+    from omnihinf.ros.dds import loopback_config
+
+    env = os.environ.copy()
+    env["CYCLONEDDS_URI"] = loopback_config()
+    env["PYTHONPATH"] = str(ROOT / "src")
+    return env
+
+
+def _start(args, env, log):
+    cmd = [sys.executable, "-m", "omnihinf", "ros", *args, "--loopback"]
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+
+
+def _stop(*procs) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
+    env = _env(domain)
+    d = str(domain)
+    log = open(tmp / f"{mode}.log", "w")
+    robot = _start(
+        [
+            "robot",
+            "--input",
+            mode,
+            "--odom-latency",
+            "0.01",
+            "--rate",
+            "100",
+            "--duration",
+            str(DURATION + 30),
+            "--domain-id",
+            d,
+            "--out",
+            str(tmp / f"r-{mode}"),
+        ],
+        env,
+        log,
+    )
+    node = _start(
+        [
+            "node",
+            "--path",
+            "path1",
+            "--dt",
+            "0.01",
+            "--output",
+            mode,
+            "--duration",
+            str(DURATION),
+            "--wait",
+            "20",
+            "--domain-id",
+            d,
+            "--out",
+            str(tmp / f"n-{mode}"),
+        ],
+        env,
+        log,
+    )
+    try:
+        node.wait(timeout=DURATION + 60)
+    finally:
+        _stop(node, robot)
+    s = json.loads((tmp / f"n-{mode}" / "node.json").read_text())
+    s["robot"] = json.loads((tmp / f"r-{mode}" / "robot.json").read_text())
+    return s
+
+
+def zero_delay(domain: int, tmp: Path) -> float:
+    """Seconds from the last odometry received to the first zero effort command seen."""
+    import numpy as np
+
+    env = _env(domain)
+    os.environ["CYCLONEDDS_URI"] = env["CYCLONEDDS_URI"]
+    from omnihinf.ros import dds
+    from omnihinf.ros import msgs as m
+
+    d = str(domain)
+    log = open(tmp / f"stop{domain}.log", "w")
+    robot = _start(["robot", "--duration", "30", "--odom-stop", "3", "--domain-id", d], env, log)
+    node = _start(["node", "--path", "path1", "--duration", "30", "--domain-id", d], env, log)
+    try:
+        part = dds.Participant(domain)
+        odom_in = part.reader(dds.ODOM_TOPIC, m.Odometry)
+        cmd_in = part.reader(dds.EFFORT_TOPIC, m.Float64MultiArray)
+        last, running = None, False
+        t_end = time.time() + 30
+        while time.time() < t_end:
+            now = time.time()
+            if any(isinstance(s, m.Odometry) for s in odom_in.take(N=100)):
+                last = now
+            for s in cmd_in.take(N=100):
+                if not isinstance(s, m.Float64MultiArray):
+                    continue
+                if any(s.data):
+                    running = True
+                elif running and last is not None and now - last > 0.05 and not np.any(s.data):
+                    return now - last
+            time.sleep(0.001)
+        raise RuntimeError("no zero command after the odometry stopped")
+    finally:
+        _stop(node, robot)
+
+
+def run(only_simulated: bool = False) -> dict:
+    import cyclonedds  # noqa: F401
+    import rosbags  # noqa: F401
+
+    old = json.loads(STORE.read_text()) if STORE.exists() else {}
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+    ).stdout.strip()
+    import inspect
+
+    from omnihinf.control.hinf import HInfController
+    from omnihinf.estimation.filters import HInfKalmanFilter
+
+    res = dict(old)
+    res["simulated"] = simulated()
+    res["simulated_meta"] = {"commit": commit}
+    if not only_simulated:
+        load0 = os.getloadavg()
+        with tempfile.TemporaryDirectory() as tmp:
+            res["dds"] = {m: dds_loop(m, 200 + i, Path(tmp)) for i, m in enumerate(MODES)}
+            res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
+        res["meta"] = {
+            "commit": commit,
+            "date": time.strftime("%Y-%m-%d", time.gmtime()),
+            "cpus": os.cpu_count(),
+            "load_average_1min": [round(load0[0], 2), round(os.getloadavg()[0], 2)],
+            "python": platform.python_version(),
+            "latency_compensation": "age" in inspect.signature(HInfKalmanFilter.update).parameters,
+            "controller_design_option": "design" in inspect.signature(HInfController).parameters,
+        }
+    STORE.parent.mkdir(parents=True, exist_ok=True)
+    STORE.write_text(json.dumps(res, indent=1) + "\n")
+    return res
+
+
+def _row(kind: str, mode: str, s: dict) -> str:
+    tr = s["tracking"]
+    age = s.get("odom_age_s")
+    age_s = f"{1e3 * age['p50']:.1f} / {1e3 * age['p99']:.1f}" if age else "-"
+    drop = sum(s["dropped"].values())
+    return (
+        f"| {kind} | {mode} | {tr['rmse_position']:.2e} | {tr['rmse_theta']:.2e} | "
+        f"{age_s} | {s['accepted']} | {drop} |"
+    )
+
+
+def render(res: dict) -> str:
+    lines = [
+        "| loop | output | position RMSE (m) | heading RMSE (rad) | odometry age p50 / p99 (ms)"
+        " | odometry used | dropped |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for mode in MODES:
+        lines.append(_row("simulated clock", mode, res["simulated"][mode]))
+    for mode in MODES:
+        if mode in res.get("dds", {}):
+            lines.append(_row("two processes, DDS", mode, res["dds"][mode]))
+    lines.append("")
+    if "zero_delay_s" in res:
+        z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])
+        lines.append(
+            f"Last odometry received to the first zero effort command seen by a third "
+            f"participant: {z} ms (three runs; odometry timeout 100 ms, period 10 ms)."
+        )
+        lines.append("")
+    meta = res.get("meta")
+    if meta:
+        lines.append(
+            f"Measured with `python benchmarks/ros_docs.py --run` on commit {meta['commit']} "
+            f"({meta['date']}), {meta['cpus']} CPUs, 1-minute load average "
+            f"{meta['load_average_1min'][0]} before and {meta['load_average_1min'][1]} after "
+            f"the runs; latency compensation in the filter: "
+            f"{'yes' if meta['latency_compensation'] else 'no'}; controller design option: "
+            f"{'yes' if meta['controller_design_option'] else 'no'}. The simulated-clock rows "
+            f"are deterministic (commit {res['simulated_meta']['commit']})."
+        )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if "--run" in argv or "--simulated" in argv:
+        run(only_simulated="--simulated" in argv)
+    res = json.loads(STORE.read_text())
+    text = DOC.read_text()
+    m = MARK.search(text)
+    if m is None:
+        print(f"{DOC}: no <!-- ros-loop --> section", file=sys.stderr)
+        return 1
+    new = text[: m.start(2)] + render(res) + text[m.end(2) :]
+    if "--check" in argv:
+        if new != text:
+            print(f"{DOC} differs from {STORE}; run python benchmarks/ros_docs.py", file=sys.stderr)
+            return 1
+        return 0
+    DOC.write_text(new)
+    print(f"wrote {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
