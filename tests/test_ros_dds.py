@@ -129,6 +129,7 @@ def test_each_output_mode_closes_the_loop_over_dds(tmp_path):
 
 def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path):
     """Bad odometry and commands from a third participant; then the odometry stops."""
+    from omnihinf.ros import convert as cv
     from omnihinf.ros import dds
     from omnihinf.ros import msgs as m
     from omnihinf.ros.live import odometry_msg
@@ -144,24 +145,25 @@ def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path
         cmd_in = part.reader(dds.EFFORT_TOPIC, m.Float64MultiArray)
         last_odom, zero_at, running_seen = None, None, False
         t_end = time.time() + 25
-        sent_bad = 0
+        last_sent = 0.0
         while time.time() < t_end and zero_at is None:
             now = time.time()
-            for s in odom_in.take(N=100):
+            for s in odom_in.take(N=100):  # the robot's (not the bad ones sent below)
                 if isinstance(s, m.Odometry) and np.isfinite(s.pose.pose.position.x):
-                    last_odom = now
+                    if abs(now - cv.from_stamp(s.header.stamp.sec, s.header.stamp.nanosec)) < 0.5:
+                        last_odom = now
             for s in cmd_in.take(N=100):
                 if isinstance(s, m.Float64MultiArray) and len(s.data) == 4:
                     if any(s.data):
                         running_seen = True
                     elif running_seen and last_odom is not None and now - last_odom > 0.05:
                         zero_at = now
-            if running_seen and sent_bad < 20:
+            if running_seen and now - last_sent > 0.02:  # until the end: discovery may lag
+                last_sent = now
                 x = np.array([np.nan, 0, 0, 0, 0, 0])
                 bad_odom.write(odometry_msg(now, x))  # NaN pose
                 bad_odom.write(odometry_msg(now - 1.0, np.zeros(6)))  # a stale stamp
                 bad_cmd.write(m.Float64MultiArray(data=[0.1, 0.2, 0.3]))  # three values
-                sent_bad += 1
             time.sleep(0.002)
         assert running_seen, (tmp_path / "node.log").read_text()
         assert zero_at is not None, "no zero efforts after the odometry stopped"
