@@ -16,7 +16,6 @@ OPTIONAL = {
     "plan": "toppra",
     "dist": "distributed",
     "docs": "mkdocstrings",
-    "ros": "rosbags",
 }
 
 
@@ -31,10 +30,12 @@ def pytest_collection_modifyitems(config, items):
                         f"(pip install 'omnihinf[{marker}]')"
                     )
                 )
-        if "ros" in item.keywords and not _has("cyclonedds"):
+        # the marker itself, not a keyword: a checkout in a folder named "ros" has that keyword
+        missing = [m for m in ("rosbags", "cyclonedds") if not _has(m)]
+        if item.get_closest_marker("ros") is not None and missing:
             item.add_marker(
                 pytest.mark.skip(
-                    reason="optional dependency 'cyclonedds' not installed "
+                    reason=f"optional dependency {missing[0]!r} not installed "
                     "(pip install 'omnihinf[ros]')"
                 )
             )
