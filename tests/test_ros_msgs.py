@@ -116,6 +116,9 @@ def test_ros2_type_and_topic_names_and_qos():
     assert qos[Policy.History] == Policy.History.KeepLast(10)
     assert qos[Policy.Durability] == Policy.Durability.Volatile
     assert isinstance(qos[Policy.Reliability], Policy.Reliability.Reliable)
+    assert qos[Policy.DataRepresentation] == Policy.DataRepresentation(
+        use_cdrv0_representation=True
+    )
     xml = dds.loopback_config()
     assert '<NetworkInterface name="lo"/>' in xml and "<AllowMulticast>false" in xml
     assert '<Peer address="127.0.0.1"/>' in xml

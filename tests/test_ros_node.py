@@ -159,3 +159,14 @@ def test_use_twist_measures_the_velocities_too():
     s = node.summary()
     assert s["tracking"]["rmse_position"] < 2e-2 and s["accepted"] > 250
     assert node.estimator.C.shape == (6, 6)
+
+
+def test_node_resumes_after_a_timeout():
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    node.on_odometry(OdomSample(0.0, np.zeros(3), np.zeros(3)), 0.001)
+    assert node.tick(0.005)[1] == "running"
+    assert node.tick(0.2)[1] == "timeout"
+    node.on_odometry(OdomSample(0.3, np.array([0.5, 0.1, 0.2]), np.zeros(3)), 0.301)
+    cmd, state = node.tick(0.305)
+    assert state == "running" and np.all(np.isfinite(cmd))
+    assert np.allclose(node.log[-1][13:19][[0, 2, 4]], [0.5, 0.1, 0.2], atol=1e-3)

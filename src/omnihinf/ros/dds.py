@@ -60,7 +60,7 @@ def check_domain(domain_id: int) -> int:
 
 
 def default_qos():
-    """ROS 2's default QoS: reliable, volatile, keep last 10."""
+    """ROS 2's default QoS (reliable, volatile, keep last 10) and plain CDR (XCDR1)."""
     qos = require("cyclonedds.qos", "ros", "the ROS 2 node over DDS")
     from cyclonedds.util import duration
 
@@ -69,6 +69,7 @@ def default_qos():
         P.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)),
         P.Durability.Volatile,
         P.History.KeepLast(10),
+        P.DataRepresentation(use_cdrv0_representation=True),
     )
 
 

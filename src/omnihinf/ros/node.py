@@ -14,7 +14,8 @@ Each period ``dt`` of its own timer (:meth:`HInfNode.tick`) the node
    (``wheel-velocity``), or that predicted body twist ``(v, v_n, omega)`` (``twist``).
 
 Safety: before the first odometry and when none arrived for ``odom_timeout`` s the
-command is zero (zero efforts, zero speeds). Odometry with a non-finite pose, an
+command is zero (zero efforts, zero speeds); the filter restarts at the first pose that
+arrives after a timeout. Odometry with a non-finite pose, an
 out-of-order stamp, or older than ``odom_timeout`` is dropped and counted
 (:attr:`HInfNode.dropped`).
 """
@@ -189,8 +190,14 @@ class HInfNode:
         if self.t0 is None:
             self._start(sample)
         else:
+            if self.timed_out:  # the filter's prior is stale: restart it at this pose
+                self._reset_estimate(sample)
             self._record_error(sample)
         return True
+
+    def _reset_estimate(self, s: OdomSample) -> None:
+        vel = cv.world_velocity(s.pose[2], s.twist) if self.use_twist else np.zeros(3)
+        self.estimator.reset(np.array([s.pose[0], vel[0], s.pose[1], vel[1], s.pose[2], vel[2]]))
 
     def _start(self, s: OdomSample) -> None:
         self.t0 = s.stamp
@@ -200,8 +207,7 @@ class HInfNode:
             c, sn = np.cos(rot), np.sin(rot)
             shift = s.pose[:2] - np.array([[c, -sn], [sn, c]]) @ r0[[0, 2]]
             self.offset = (shift, rot)
-        vel = cv.world_velocity(s.pose[2], s.twist) if self.use_twist else np.zeros(3)
-        self.estimator.reset(np.array([s.pose[0], vel[0], s.pose[1], vel[1], s.pose[2], vel[2]]))
+        self._reset_estimate(s)
         self.controller.reset()
 
     def reference_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
