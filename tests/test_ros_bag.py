@@ -279,3 +279,43 @@ def test_bad_bags(res, ts, tmp_path):
     # zero twist while the pose moves (a driver that leaves it empty): velocity from poses
     assert np.allclose(b.x[:, 1], 0.1)
     assert "effort1" not in read_pose_log(short)
+
+
+def test_a_ros1_bag_imports(tmp_path):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from omnihinf.ros.bag import is_bag, read_bag
+
+    ts1 = get_typestore(Stores.ROS1_NOETIC)
+    T = ts1.types
+    path = tmp_path / "log.bag"
+    with Writer(path) as w:
+        c = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts1)
+        for k in range(5):
+            hdr = T["std_msgs/msg/Header"](
+                seq=k, stamp=T["builtin_interfaces/msg/Time"](sec=k, nanosec=0), frame_id="odom"
+            )
+            vec = T["geometry_msgs/msg/Vector3"]
+            od = T["nav_msgs/msg/Odometry"](
+                header=hdr,
+                child_frame_id="base_link",
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=0.1 * k, y=0.0, z=0.0),
+                        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                    ),
+                    covariance=np.zeros(36),
+                ),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=vec(x=0.1, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=0.0)
+                    ),
+                    covariance=np.zeros(36),
+                ),
+            )
+            w.write(c, k * 10**9, ts1.serialize_ros1(od, "nav_msgs/msg/Odometry"))
+    assert is_bag(path)
+    r = read_bag(path)
+    assert np.allclose(r.x[:, 0], 0.1 * np.arange(5)) and np.allclose(r.x[:, 1], 0.1)
+    assert r.info["torques"] == "none" and np.all(np.isnan(r.u))
