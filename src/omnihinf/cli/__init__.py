@@ -11,9 +11,17 @@ Contract (stable; scripts rely on it)::
                       [--fault-aware] [--limit-mode clip|heading] [--riccati-fail P]
                       [--every N] [--trajectory-format csv|parquet]
                       [--no-reference-check] [--reference-limits V,W,A,ALPHA] [--animate]
+                      [--bag] [--bag-epoch S]
     omnihinf reproduce [--out DIR] [--seed N] [--plant rigid|mujoco] [--fresh] [--no-report]
-    omnihinf report DIR [--out FILE.html]
-    omnihinf animate TRAJECTORY.csv [--out run.gif|run.mp4] [--speed X] [--fps F] [--dpi D]
+    omnihinf report DIR|BAG [--out FILE.html]
+    omnihinf animate TRAJECTORY.csv|BAG [--out run.gif|run.mp4] [--speed X] [--fps F] [--dpi D]
+    omnihinf ros export RUN_DIR [--out BAG] [--epoch S]
+    omnihinf ros import BAG --out RUN_DIR [--odom-topic T] [--joint-topic T] [--joints A,B,C,D]
+    omnihinf ros node (--path P | --waypoints R) [--params FILE.toml] [--dt S]
+                      [--output effort|wheel-velocity|twist] [--duration S] [--out DIR]
+                      [--odom-timeout S] [--use-twist] [--domain-id N] [--loopback]
+    omnihinf ros robot [--params FILE.toml] [--plant rigid|mujoco]
+                       [--input effort|wheel-velocity|twist] [--odom-latency S] [--rate HZ]
 
 ``--saturate``, ``--r`` and ``--saturation`` (the names before ``--controller-clip``,
 ``--r-weight`` and ``--limit-mode``) still work for one release, hidden, with a warning.

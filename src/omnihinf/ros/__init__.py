@@ -2,7 +2,8 @@
 
 * :mod:`~omnihinf.ros.convert`: REP 105 frames, quaternions, body twists, wheel speeds,
   stamps (NumPy only).
-* :mod:`~omnihinf.ros.bag`: rosbag2 (MCAP) bags of a run and back (rosbags).
+* :mod:`~omnihinf.ros.bagwrite`, :mod:`~omnihinf.ros.bag`: rosbag2 (MCAP) bags of a run,
+  and any ROS bag back in (rosbags).
 * :mod:`~omnihinf.ros.msgs`: the ROS 2 message types as Cyclone DDS IDL structs.
 * :mod:`~omnihinf.ros.dds`: ROS 2's topic names, type names and default QoS; a
   loopback-only Cyclone configuration.
