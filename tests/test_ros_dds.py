@@ -142,6 +142,8 @@ def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path
         bad_odom = part.writer(dds.ODOM_TOPIC, m.Odometry)
         bad_cmd = part.writer(dds.EFFORT_TOPIC, m.Float64MultiArray)
         odom_in = part.reader(dds.ODOM_TOPIC, m.Odometry)
+        est_in = part.reader(dds.ESTIMATE_TOPIC, m.Odometry)
+        estimates = 0
         cmd_in = part.reader(dds.EFFORT_TOPIC, m.Float64MultiArray)
         last_odom, zero_at, running_seen = None, None, False
         t_end = time.time() + 25
@@ -152,6 +154,7 @@ def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path
                 if isinstance(s, m.Odometry) and np.isfinite(s.pose.pose.position.x):
                     if abs(now - cv.from_stamp(s.header.stamp.sec, s.header.stamp.nanosec)) < 0.5:
                         last_odom = now
+            estimates += sum(isinstance(s, m.Odometry) for s in est_in.take(N=100))
             for s in cmd_in.take(N=100):
                 if isinstance(s, m.Float64MultiArray) and len(s.data) == 4:
                     if any(s.data):
@@ -167,6 +170,7 @@ def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path
             time.sleep(0.002)
         assert running_seen, (tmp_path / "node.log").read_text()
         assert zero_at is not None, "no zero efforts after the odometry stopped"
+        assert estimates > 10
         delay = zero_at - last_odom
         # 0.1 s odometry timeout + one 10 ms tick on an idle machine (measured in
         # docs/ros2.md); the bound leaves room for a loaded CI machine

@@ -20,6 +20,8 @@ JOINT_TOPIC = "/joint_states"
 EFFORT_TOPIC = "/wheel_effort_controller/commands"
 VELOCITY_TOPIC = "/wheel_velocity_controller/commands"
 TWIST_TOPIC = "/cmd_vel"
+#: The node's filter estimate (nav_msgs/Odometry, stamped when computed).
+ESTIMATE_TOPIC = "/estimate"
 #: Output mode -> the topic it publishes on.
 OUTPUT_TOPICS = {"effort": EFFORT_TOPIC, "wheel-velocity": VELOCITY_TOPIC, "twist": TWIST_TOPIC}
 #: ROS 2 domain ids a participant may use (``ROS_DOMAIN_ID``; 0..232 per the ROS 2 docs).

@@ -2,7 +2,8 @@
 
 :func:`run_node` runs an :class:`~omnihinf.ros.node.HInfNode` at its timer period:
 it takes the ``/odom`` messages that arrived, ticks the node, publishes its command
-on the output mode's topic (:data:`omnihinf.ros.dds.OUTPUT_TOPICS`) and reports
+on the output mode's topic (:data:`omnihinf.ros.dds.OUTPUT_TOPICS`) and, while running,
+its filter's estimate on ``/estimate`` (``nav_msgs/Odometry``), and reports
 changes of its state (waiting, running, odometry timed out) through ``report``.
 :func:`run_robot` runs a :class:`~omnihinf.ros.robot.SimRobot` at ``rate`` Hz:
 it applies the newest valid command, publishes ``/joint_states`` at once and ``/odom``
@@ -123,6 +124,7 @@ def run_node(
     part = dds.Participant(domain_id)
     reader = part.reader(dds.ODOM_TOPIC, m.Odometry)
     writer = part.writer(dds.OUTPUT_TOPICS[node.output], _command_type(node.output))
+    est_w = part.writer(dds.ESTIMATE_TOPIC, m.Odometry)
     say = report or (lambda s: None)
     start, state = time.time(), ""
     deadline = time.monotonic()
@@ -134,6 +136,8 @@ def run_node(
                     node.on_odometry(odom_sample(s), now)
             cmd, new = node.tick(now)
             writer.write(command_msg(node.output, cmd))
+            if new == "running" and node.x_hat is not None:
+                est_w.write(odometry_msg(now, node.x_hat))
             if new != state:
                 say(
                     {

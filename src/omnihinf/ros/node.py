@@ -165,6 +165,8 @@ class HInfNode:
         self.timed_out = False
         self.offset = (np.zeros(2), 0.0)  # reference shift (relative) and rotation
         self.log: list[np.ndarray] = []
+        #: The filter's posterior of the last running tick (``None`` before).
+        self.x_hat: np.ndarray | None = None
         self._x_meas = np.full(6, np.nan)
 
     # ------------------------------------------------------------ odometry in
@@ -280,6 +282,7 @@ class HInfNode:
         if np.any(uc != u):
             self.controller.applied(uc)
         self.estimator.predict(uc)
+        self.x_hat = np.asarray(x_hat, dtype=float)
         self.log.append(np.r_[t, self._x_meas, xr, x_hat, uc])
         return self._command(x_hat, uc), "running"
 
