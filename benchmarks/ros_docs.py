@@ -7,13 +7,14 @@
 * the node and the robot as two processes over Cyclone DDS on loopback, each output
   mode, 100 Hz, 10 ms odometry latency, 20 s of path1: position RMSE of the odometry
   against the reference and the odometry's age at the node (p50/p99),
-* the delay from the last odometry received to the first zero effort command seen by a
-  third participant (three runs whose robot stops its odometry after 3 s).
+* the delay from the publication of the last odometry to the first zero effort command
+  received by a third participant (three runs whose robot stops its odometry after 3 s).
 
 Without ``--run`` it rewrites the section of ``docs/ros2.md`` between
 ``<!-- ros-loop -->`` and ``<!-- /ros-loop -->`` from the stored file; ``--check``
 exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
-``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic).
+``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
+``--zero`` only the delay of the zero command.
 
     python benchmarks/ros_docs.py --run      # about 2 minutes
     python benchmarks/ros_docs.py            # the page from the stored file
@@ -41,12 +42,16 @@ DURATION = 20.0
 
 def simulated() -> dict:
     from omnihinf.ros.loop import simulated_loop
+    from omnihinf.sim.experiment import RunConfig, run
+    from omnihinf.sim.metrics import compute_metrics
     from omnihinf.sim.references import get_reference
 
     out = {}
     for mode in MODES:
         node, _, _ = simulated_loop(get_reference("path1"), mode, duration=DURATION)
         out[mode] = node.summary()
+    m = compute_metrics(run(RunConfig(path="path1", dt=0.01, duration=DURATION)))
+    out["simulate"] = {"rmse_position": m["rmse_pos"], "rmse_theta": m["rmse_heading"]}
     return out
 
 
@@ -129,7 +134,11 @@ def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
 
 
 def zero_delay(domain: int, tmp: Path) -> float:
-    """Seconds from the last odometry received to the first zero effort command seen."""
+    """Seconds from the publication of the last odometry to the first zero effort command seen.
+
+    The last odometry is published at its stamp plus the robot's latency (10 ms; the
+    same system clock), the zero command is when this process receives it.
+    """
     import numpy as np
 
     env = _env(domain)
@@ -145,26 +154,30 @@ def zero_delay(domain: int, tmp: Path) -> float:
         part = dds.Participant(domain)
         odom_in = part.reader(dds.ODOM_TOPIC, m.Odometry)
         cmd_in = part.reader(dds.EFFORT_TOPIC, m.Float64MultiArray)
-        last, running = None, False
+        last, running, found = None, False, None
         t_end = time.time() + 30
         while time.time() < t_end:
             now = time.time()
-            if any(isinstance(s, m.Odometry) for s in odom_in.take(N=100)):
-                last = now
+            for s in odom_in.take(N=100):
+                if isinstance(s, m.Odometry):
+                    last = s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec + 0.01
+                    found = None  # odometry again: that zero was a transient timeout
             for s in cmd_in.take(N=100):
                 if not isinstance(s, m.Float64MultiArray):
                     continue
                 if any(s.data):
-                    running = True
-                elif running and last is not None and now - last > 0.05 and not np.any(s.data):
-                    return now - last
+                    running, found = True, None
+                elif running and found is None and last is not None and not np.any(s.data):
+                    found = (now - last, now)
+            if found is not None and now - found[1] > 1.0:  # no odometry for 1 s more
+                return found[0]
             time.sleep(0.001)
         raise RuntimeError("no zero command after the odometry stopped")
     finally:
         _stop(node, robot)
 
 
-def run(only_simulated: bool = False) -> dict:
+def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
     import cyclonedds  # noqa: F401
     import rosbags  # noqa: F401
 
@@ -178,6 +191,12 @@ def run(only_simulated: bool = False) -> dict:
     from omnihinf.estimation.filters import HInfKalmanFilter
 
     res = dict(old)
+    if only_zero:
+        with tempfile.TemporaryDirectory() as tmp:
+            res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
+        res["meta"]["zero_delay_commit"] = commit
+        STORE.write_text(json.dumps(res, indent=1) + "\n")
+        return res
     res["simulated"] = simulated()
     res["simulated_meta"] = {"commit": commit}
     if not only_simulated:
@@ -216,6 +235,12 @@ def render(res: dict) -> str:
         " | odometry used | dropped |",
         "|---|---|---|---|---|---|---|",
     ]
+    sim = res["simulated"].get("simulate")
+    if sim:
+        lines.append(
+            f"| `omnihinf simulate --dt 0.01` (true state, no latency) | effort | "
+            f"{sim['rmse_position']:.2e} | {sim['rmse_theta']:.2e} | - | - | - |"
+        )
     for mode in MODES:
         lines.append(_row("simulated clock", mode, res["simulated"][mode]))
     for mode in MODES:
@@ -224,8 +249,10 @@ def render(res: dict) -> str:
     lines.append("")
     if "zero_delay_s" in res:
         z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])
+        zc = res.get("meta", {}).get("zero_delay_commit")
+        z += f" on commit {zc}" if zc else ""
         lines.append(
-            f"Last odometry received to the first zero effort command seen by a third "
+            f"Last odometry published to the first zero effort command received by a third "
             f"participant: {z} ms (three runs; odometry timeout 100 ms, period 10 ms)."
         )
         lines.append("")
@@ -246,8 +273,8 @@ def render(res: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if "--run" in argv or "--simulated" in argv:
-        run(only_simulated="--simulated" in argv)
+    if "--run" in argv or "--simulated" in argv or "--zero" in argv:
+        run(only_simulated="--simulated" in argv, only_zero="--zero" in argv)
     res = json.loads(STORE.read_text())
     text = DOC.read_text()
     m = MARK.search(text)

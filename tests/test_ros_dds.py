@@ -148,19 +148,22 @@ def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path
         last_odom, zero_at, running_seen = None, None, False
         t_end = time.time() + 25
         last_sent = 0.0
-        while time.time() < t_end and zero_at is None:
+        confirmed = False
+        while time.time() < t_end and not confirmed:
             now = time.time()
             for s in odom_in.take(N=100):  # the robot's (not the bad ones sent below)
                 if isinstance(s, m.Odometry) and np.isfinite(s.pose.pose.position.x):
                     if abs(now - cv.from_stamp(s.header.stamp.sec, s.header.stamp.nanosec)) < 0.5:
-                        last_odom = now
+                        last_odom, zero_at = now, None  # a zero before: a transient timeout
             estimates += sum(isinstance(s, m.Odometry) for s in est_in.take(N=100))
             for s in cmd_in.take(N=100):
                 if isinstance(s, m.Float64MultiArray) and len(s.data) == 4:
                     if any(s.data):
-                        running_seen = True
-                    elif running_seen and last_odom is not None and now - last_odom > 0.05:
+                        running_seen, zero_at = True, None
+                    elif running_seen and zero_at is None and last_odom is not None:
                         zero_at = now
+            # the odometry stopped for good: none for 1 s after the first zero command
+            confirmed = zero_at is not None and now - zero_at > 1.0
             if running_seen and now - last_sent > 0.02:  # until the end: discovery may lag
                 last_sent = now
                 x = np.array([np.nan, 0, 0, 0, 0, 0])
