@@ -224,7 +224,9 @@ def node(
     try:
         ctrl = make_controller(params, dt, design, weights)
     except ConfigError as exc:
-        raise ConfigError(f"--design: {str(exc).partition(': ')[2]}") from None
+        if not str(exc).startswith("design:"):
+            raise
+        raise ConfigError("--" + str(exc)) from None
     nd = HInfNode(
         params,
         ref,
