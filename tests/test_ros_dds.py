@@ -102,29 +102,26 @@ def _node_summary(tmp_path):
     return json.loads((tmp_path / "node" / "node.json").read_text())
 
 
-def test_each_output_mode_closes_the_loop_over_dds(tmp_path):
-    """Three node/robot pairs at once (one per output mode, each on its own domain)."""
-    modes = ("effort", "wheel-velocity", "twist")
-    dirs = {mode: tmp_path / mode for mode in modes}
-    procs = {}
+@pytest.mark.parametrize("mode", ["effort", "wheel-velocity", "twist"])
+def test_each_output_mode_closes_the_loop_over_dds(tmp_path, mode):
+    robot, node, _ = _pair(tmp_path, mode)
     try:
-        for mode in modes:
-            dirs[mode].mkdir()
-            procs[mode] = _pair(dirs[mode], mode)
-        rcs = {mode: procs[mode][1].wait(timeout=60) for mode in modes}
+        rc = node.wait(timeout=60)
     finally:
-        _end(*(p for r, n, _ in procs.values() for p in (n, r)))
-    for mode in modes:
-        assert rcs[mode] == 0, (dirs[mode] / "node.log").read_text()
-        s = _node_summary(dirs[mode])
-        assert s["accepted"] > 100 and s["output"] == mode
-        # path1 moves 0.26 m RMS from its start in these 3 s (an idle robot's error); a
-        # closed loop on an unloaded machine tracks it to about 1e-2 m (docs/ros2.md);
-        # 5e-2 m leaves room for a loaded CI machine's timing and still fails an open loop
-        assert s["tracking"]["rmse_position"] < 5e-2, (mode, s)
-        assert s["odom_age_s"]["p50"] >= 0.01  # the robot's 10 ms latency is in every age
-        counts = json.loads((dirs[mode] / "robot" / "robot.json").read_text())
-        assert counts["commands"] > 100 and counts["dropped_commands"] == 0
+        _end(node, robot)
+    assert rc == 0, (tmp_path / "node.log").read_text()
+    s = _node_summary(tmp_path)
+    assert s["accepted"] > 100 and s["output"] == mode
+    # path1 moves 0.26 m RMS from its start in these 3 s: an idle robot's error. The
+    # closed loop tracks it to 1.5e-2 .. 3.6e-2 m over 20 s (docs/ros2.md, measured at a
+    # load average of about 9 on 2 cores); 5e-2 m fails an open loop. A node that was
+    # starved of the CPU for more than its odometry timeout (it reports the timeouts)
+    # holds zero or stale commands meanwhile; then only the loop closing is checked.
+    limit = 5e-2 if s["timeouts"] == 0 else 0.2
+    assert s["tracking"]["rmse_position"] < limit, s
+    assert s["odom_age_s"]["p50"] >= 0.01  # the robot's 10 ms latency is in every age
+    counts = json.loads((tmp_path / "robot" / "robot.json").read_text())
+    assert counts["commands"] > 100 and counts["dropped_commands"] == 0
 
 
 def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path):
