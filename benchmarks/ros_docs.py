@@ -250,10 +250,10 @@ def render(res: dict) -> str:
     if "zero_delay_s" in res:
         z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])
         zc = res.get("meta", {}).get("zero_delay_commit")
-        z += f" on commit {zc}" if zc else ""
+        on = f", commit {zc}" if zc else ""
         lines.append(
             f"Last odometry published to the first zero effort command received by a third "
-            f"participant: {z} ms (three runs; odometry timeout 100 ms, period 10 ms)."
+            f"participant: {z} ms (three runs{on}; odometry timeout 100 ms, period 10 ms)."
         )
         lines.append("")
     meta = res.get("meta")
