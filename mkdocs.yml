@@ -32,6 +32,7 @@ nav:
       - Ecosystem: ecosystem.md
       - MuJoCo plant: mujoco.md
       - Identifying your robot: identify.md
+      - ROS 2: ros2.md
       - The C core: core.md
   - API reference:
       - api/index.md
@@ -40,6 +41,7 @@ nav:
       - Estimation: api/estimation.md
       - Simulation: api/sim.md
       - The C core: api/core.md
+      - ROS 2: api/ros.md
       - Protocols: api/protocols.md
       - Errors: api/errors.md
 

@@ -30,6 +30,15 @@ def pytest_collection_modifyitems(config, items):
                         f"(pip install 'omnihinf[{marker}]')"
                     )
                 )
+        # the marker itself, not a keyword: a checkout in a folder named "ros" has that keyword
+        missing = [m for m in ("rosbags", "cyclonedds") if not _has(m)]
+        if item.get_closest_marker("ros") is not None and missing:
+            item.add_marker(
+                pytest.mark.skip(
+                    reason=f"optional dependency {missing[0]!r} not installed "
+                    "(pip install 'omnihinf[ros]')"
+                )
+            )
         if "core" in item.keywords and not _core_built():
             item.add_marker(
                 pytest.mark.skip(reason="the compiled C core (omnihinf._core) is not built here")
