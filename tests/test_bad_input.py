@@ -138,7 +138,7 @@ def test_rho_below_minimum_cli(runner, tmp_path):
     line = one_line_error(runner, sim("--rho", "0.5"), "rho_min = ")
     assert "below the feasible minimum" in line
     shown = float(line.split("rho_min = ")[1].split()[0])
-    assert rmin <= shown <= 1.1 * rmin
+    assert rmin * (1 - 1e-5) <= shown <= 1.1 * rmin
     one_line_error(runner, sim("--params", toml(tmp_path, "[controller]\nrho = 1.0\n")), "rho_min")
 
 

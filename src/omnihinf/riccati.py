@@ -273,3 +273,203 @@ def rho_min(A, B, Q, r: float, L=None, rtol: float = 1e-3) -> float:
         else:
             lo = mid
     return hi
+
+
+# ------------------------------------------------------------------ discrete time
+r"""The discrete-time (sampled-data) game Riccati equation.
+
+.. math::
+    P = Q_d + F^T P (I + S_d P)^{-1} F
+
+with ``F = e^{A dt}``, ``S_d = E \bar R^{-1} E^T`` for the stacked input ``E = [G, \Gamma]``
+of the torques and the disturbance and the indefinite weight ``\bar R =
+\mathrm{blkdiag}(R_u, -\rho^2 dt I)``; :mod:`omnihinf.control.sampled` builds ``F``,
+``S_d``, ``Q_d`` of the paper's game held over one period. The wanted solution is
+symmetric positive definite, the game's closed loop ``F_c = (I + S_d P)^{-1} F`` is
+Schur stable, and the disturbance block of the game is concave,
+``rho^2 I - L_d' P L_d > 0`` with ``L_d = \Gamma / \sqrt{dt}``.
+"""
+
+DARE_METHODS = ("newton", "sda", "scipy")
+
+
+def dare_closed_loop(F: np.ndarray, Sd: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """The game's closed loop ``F_c = (I + S_d P)^{-1} F``."""
+    return np.linalg.solve(np.eye(F.shape[0]) + Sd @ P, F)
+
+
+def dare_residual(F: np.ndarray, Sd: np.ndarray, Qd: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """``Q_d + F' P (I + S_d P)^{-1} F - P``."""
+    return Qd + F.T @ P @ dare_closed_loop(F, Sd, P) - P
+
+
+def check_dare_solution(
+    F: np.ndarray,
+    Sd: np.ndarray,
+    Qd: np.ndarray,
+    P: np.ndarray,
+    rho: float | None = None,
+    Ld: np.ndarray | None = None,
+    rtol: float = 1e-8,
+) -> np.ndarray:
+    """Verify a discrete game Riccati solution; return the symmetrised ``P``.
+
+    Checks finiteness, symmetry, ``P > 0``, the residual (relative to ``|Q_d| + |P|``),
+    the Schur stability of ``F_c`` (spectral radius < 1) and, with ``rho`` and ``Ld``,
+    the disturbance concavity ``rho^2 I - Ld' P Ld > 0``. Raises :class:`RiccatiError`.
+    """
+    if not np.all(np.isfinite(P)):
+        raise RiccatiError("discrete Riccati solution is not finite")
+    scale = max(np.abs(P).max(), 1e-300)
+    asym = np.abs(P - P.T).max()
+    if asym > 1e-6 * scale:
+        raise RiccatiError(f"discrete Riccati solution is not symmetric (asymmetry {asym:.2e})")
+    P = 0.5 * (P + P.T)
+    try:
+        np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        lam = np.linalg.eigvalsh(P).min()
+        raise RiccatiError(
+            f"discrete Riccati solution is not positive definite (smallest eigenvalue "
+            f"{lam:.3g}); increase rho or the weights Q"
+        ) from None
+    res = np.abs(dare_residual(F, Sd, Qd, P)).max()
+    ref = np.abs(Qd).max() + scale
+    if not res <= rtol * ref * P.shape[0]:
+        raise RiccatiError(f"discrete Riccati residual too large ({res:.2e}, scale {ref:.2e})")
+    if rho is not None and Ld is not None:
+        conc = rho * rho * np.eye(Ld.shape[1]) - Ld.T @ P @ Ld
+        if np.linalg.eigvalsh(0.5 * (conc + conc.T)).min() <= 0.0:
+            raise RiccatiError(
+                "rho^2 I - Ld' P Ld is not positive definite: rho is below the "
+                "discrete-time feasible minimum"
+            )
+    radius = np.abs(np.linalg.eigvals(dare_closed_loop(F, Sd, P))).max()
+    if not radius < 1.0:
+        raise RiccatiError(f"the game's closed loop is not Schur stable (radius {radius:.6f})")
+    return P
+
+
+def _sda(F, Sd, Qd, tol=1e-14, maxiter=60):
+    """Structure-preserving doubling: ``H_k -> P`` quadratically when ``F_c`` is Schur."""
+    n = F.shape[0]
+    Ak, Gk, Hk = F.copy(), Sd.copy(), Qd.copy()
+    eye = np.eye(n)
+    for _ in range(maxiter):
+        M = eye + Gk @ Hk
+        MA = np.linalg.solve(M, Ak)
+        MG = np.linalg.solve(M, Gk)
+        Hn = Hk + Ak.T @ Hk @ MA
+        Gk = Gk + Ak @ MG @ Ak.T
+        Ak = Ak @ MA
+        Hn = 0.5 * (Hn + Hn.T)
+        Gk = 0.5 * (Gk + Gk.T)
+        if not np.all(np.isfinite(Hn)):
+            break
+        step = np.abs(Hn - Hk).max()
+        Hk = Hn
+        if step <= tol * np.abs(Hk).max():
+            return Hk
+    raise RiccatiError("discrete Riccati doubling did not converge (rho below rho_min?)")
+
+
+def stein_kron(Fc: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Solve ``X - Fc' X Fc = C`` for small ``n`` by the Kronecker form."""
+    n = Fc.shape[0]
+    K = np.eye(n * n) - np.kron(Fc.T, Fc.T)
+    return np.linalg.solve(K, C.reshape(-1)).reshape(n, n)
+
+
+def _dare_newton(F, Sd, Qd, P0, tol=1e-13, maxiter=8, stats: NewtonStats | None = None):
+    """Newton-Hewer in correction form: ``D - F_c' D F_c = R(P_k)``, ``P_{k+1} = P_k + D``."""
+    P = P0
+    for k in range(1, maxiter + 1):
+        Fc = dare_closed_loop(F, Sd, P)
+        D = stein_kron(Fc, Qd + F.T @ P @ Fc - P)
+        D = 0.5 * (D + D.T)
+        P = P + D
+        if np.abs(D).max() <= tol * np.abs(P).max():
+            if stats is not None:
+                stats.iterations += k
+            return P
+    raise RiccatiError("discrete Newton-Hewer did not converge")
+
+
+def _dare_scipy(F, E, Qd, Rbar):
+    try:
+        return sla.solve_discrete_are(F, E, Qd, Rbar)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RiccatiError(f"scipy solve_discrete_are failed: {exc}") from None
+
+
+def solve_hinf_dare(
+    F,
+    Sd,
+    Qd,
+    rho: float | None = None,
+    Ld=None,
+    method: str = "newton",
+    P0=None,
+    check: bool = True,
+    stats: NewtonStats | None = None,
+    E=None,
+    Rbar=None,
+) -> np.ndarray:
+    """Solve the discrete game Riccati equation ``P = Q_d + F'P(I + S_d P)^{-1} F``.
+
+    Parameters
+    ----------
+    F : ndarray (n, n)
+        Transition matrix over one period.
+    Sd : ndarray (n, n)
+        ``E Rbar^{-1} E'`` (indefinite).
+    Qd : ndarray (n, n)
+        State weight of one period (positive semi-definite).
+    rho : float, optional
+        Attenuation level, for the concavity check with ``Ld``.
+    Ld : ndarray (n, q), optional
+        Disturbance input normalised per unit of ``rho``, ``Gamma / sqrt(dt)``.
+    method : {"newton", "sda", "scipy"}
+        ``"newton"``: Newton-Hewer warm-started from ``P0``, falling back to ``"sda"``
+        (structure-preserving doubling) without a start or when it fails; ``"scipy"``:
+        :func:`scipy.linalg.solve_discrete_are` (needs ``E`` and ``Rbar``).
+    P0 : ndarray, optional
+        Warm start of ``"newton"``.
+    check : bool
+        Run :func:`check_dare_solution`.
+
+    Returns
+    -------
+    P : ndarray (n, n)
+    """
+    F = np.asarray(F, dtype=float)
+    Sd = np.asarray(Sd, dtype=float)
+    Qd = np.asarray(Qd, dtype=float)
+    if method == "newton":
+        if stats is not None:
+            stats.calls += 1
+        if P0 is not None:
+            try:
+                P = _dare_newton(F, Sd, Qd, np.asarray(P0, dtype=float), stats=stats)
+                return check_dare_solution(F, Sd, Qd, P, rho, Ld) if check else P
+            except (RiccatiError, np.linalg.LinAlgError):
+                pass
+        if stats is not None:
+            stats.fallbacks += 1
+        method = "sda"
+    if method == "sda":
+        try:
+            P = _sda(F, Sd, Qd)
+        except np.linalg.LinAlgError:
+            raise RiccatiError("discrete Riccati doubling hit a singular matrix") from None
+    elif method == "scipy":
+        if E is None or Rbar is None:
+            raise ConfigError("method: 'scipy' needs E and Rbar of the discrete game")
+        P = _dare_scipy(F, np.asarray(E, float), Qd, np.asarray(Rbar, float))
+    else:
+        raise ConfigError(
+            f"method: unknown discrete Riccati backend {method!r}; use one of {DARE_METHODS}"
+        )
+    if check:
+        P = check_dare_solution(F, Sd, Qd, P, rho, Ld)
+    return 0.5 * (P + P.T)

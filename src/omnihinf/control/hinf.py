@@ -38,13 +38,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from omnihinf import core as _c
-from omnihinf.control.tuning import HInfWeights, check_bandwidth, tune
+from omnihinf._validation import as_positive
+from omnihinf.control.sampled import DEFAULT_DESIGN, check_design, solve_sampled
+from omnihinf.control.tuning import HInfWeights, check_bandwidth, design_rho_min, tune
 from omnihinf.errors import ConfigError, RiccatiError
 from omnihinf.model.angles import state_error
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.linearisation import linearise
 from omnihinf.riccati import NewtonStats, solve_hinf_care
-from omnihinf.riccati import rho_min as _rho_min
 
 ACCEL_ROWS = (1, 3, 5)
 _F64 = np.dtype(np.float64)
@@ -113,23 +114,27 @@ class HInfController:
         saturate: bool = False,
         smooth_friction: bool = False,
         backend: str = "auto",
+        design: str = DEFAULT_DESIGN,
     ) -> None:
         self.model = model if model is not None else OmniModel()
         self.lin_model = self.model.smooth() if smooth_friction else self.model
-        self.dt = dt
+        self.dt = as_positive(dt, "dt")
         self.method = method
+        self.design = check_design(design)
         self.feedforward = feedforward
         self.saturate = saturate
         if feedforward:
             self.name = "hinf-ff"
-        self.backend = resolve_backend(backend, method)
+        self.backend = resolve_backend(backend, method, self.design)
         self._cb = _c.CtrlBuffer() if self.backend == "c" else None
         self.weights = (
-            weights if weights is not None else tune(self.model.params, dt, self.model.form)
+            weights
+            if weights is not None
+            else tune(self.model.params, dt, self.model.form, design=self.design)
         )
         if weights is not None:
-            check_rho(self.model, self.weights)
-            check_bandwidth(self.model, self.weights, dt)
+            check_rho(self.lin_model, self.weights, self.design, self.dt)
+            check_bandwidth(self.model, self.weights, dt, self.design)
         self.reset()
 
     # ---------------------------------------------------------------- state
@@ -245,16 +250,22 @@ class HInfController:
         if self.wheel_mask is not None:
             B = B * self.wheel_mask
         try:
-            P = solve_hinf_care(
-                A, B, w.Q, w.r, w.rho, method=self.method, P0=self.P, stats=self.stats.newton
-            )
+            if self.design == "discrete":
+                P, K = solve_sampled(
+                    A, B, w.Q, w.r, w.rho, self.dt, self.method, self.P, self.stats.newton
+                )
+            else:
+                P = solve_hinf_care(
+                    A, B, w.Q, w.r, w.rho, method=self.method, P0=self.P, stats=self.stats.newton
+                )
+                K = (B.T @ P) / w.r
         except (RiccatiError, np.linalg.LinAlgError) as exc:
             if self.P is None:
                 raise RiccatiError(f"first Riccati solve failed: {exc}") from exc
             self.stats.fallbacks += 1
-            P = self.P
+            P, K = self.P, self.K
         self.P = P
-        self.K = (B.T @ P) / w.r
+        self.K = K
         return self.K
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
@@ -333,34 +344,35 @@ class HInfController:
         return self._finish(u, x_ref, dx_ref, clip=self.saturate)
 
 
-def check_rho(model: OmniModel, weights: HInfWeights) -> float:
+def check_rho(
+    model: OmniModel, weights: HInfWeights, design: str = DEFAULT_DESIGN, dt: float = 1e-3
+) -> float:
     """Raise :class:`ConfigError` unless ``rho > rho_min``; return ``rho_min``.
 
-    Raise :class:`ConfigError` when ``weights.rho`` is not above ``rho_min`` of ``(Q, r)`` at the
-    tuning point (the model at rest, linearised with the Coulomb slope zero as in
-    :mod:`omnihinf.control.tuning` and through ``tanh`` as in
-    :func:`omnihinf.control.tuning.check_bandwidth`; the larger of the two); return ``rho_min``.
+    ``rho_min`` is :func:`omnihinf.control.tuning.design_rho_min` of ``(Q, r)`` for the
+    design (the discrete one at ``dt``) at the tuning point: ``model`` (the controller's
+    linearisation model) at rest. The default tuning, the controller, ``simulate`` and
+    ``codegen`` all use this one definition.
     """
-    rmin = 0.0
     try:
-        for lin in (OmniModel(model.params, model.form, "sign"), model.smooth()):
-            A, B = linearise(lin, np.zeros(6), np.zeros(4))
-            rmin = max(rmin, float(_rho_min(A, B, weights.Q, weights.r)))
+        A, B = linearise(model, np.zeros(6), np.zeros(4))
+        rmin = float(design_rho_min(A, B, weights.Q, weights.r, design, dt))
     except RiccatiError as exc:
         raise ConfigError(f"Q, r: no feasible rho ({exc}); weight every state in Q") from None
     if weights.rho <= rmin:
         raise ConfigError(
             f"rho: {weights.rho:.6g} is below the feasible minimum rho_min = "
-            f"{rmin:.6g} for this Q and r; use rho > {rmin:.6g} "
+            f"{rmin:.6g} of the {design} design for this Q and r; use rho > {rmin:.6g} "
             f"(the default is 2 rho_min = {2 * rmin:.6g})"
         )
     return rmin
 
 
-def resolve_backend(backend: str, method: str = "newton") -> str:
+def resolve_backend(backend: str, method: str = "newton", design: str = DEFAULT_DESIGN) -> str:
     """``"c"`` or ``"numpy"`` for a requested ``backend`` and Riccati ``method``."""
     if backend == "auto":
-        return "c" if (_c.HAVE_CORE and method == "newton") else "numpy"
+        ok = _c.HAVE_CORE and method == "newton" and design == "continuous"
+        return "c" if ok else "numpy"
     if backend == "c":
         if not _c.HAVE_CORE:
             raise ConfigError(

@@ -36,18 +36,29 @@ from functools import lru_cache
 import numpy as np
 
 from omnihinf._validation import as_positive, check_psd
+from omnihinf.control.sampled import (
+    DEFAULT_DESIGN,
+    check_design,
+    rho_min_sampled,
+    sampled_gain,
+    sampled_game,
+)
 from omnihinf.errors import ConfigError, RiccatiError
 from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.linearisation import linearise
 from omnihinf.model.params import RobotParams
 from omnihinf.riccati import rho_min as _rho_min
-from omnihinf.riccati import solve_hinf_care
+from omnihinf.riccati import solve_hinf_care, solve_hinf_dare
 
 OMEGA_CAP = 60.0
 KAPPA = 0.06
 MARGIN = 2.0
-#: ``|lambda| * dt`` above which :func:`check_bandwidth` warns.
+#: ``|lambda| * dt`` above which :func:`check_bandwidth` warns (continuous design).
 FAST_POLE_LIMIT = 0.1
+#: ``kappa`` of the discrete design's bandwidth rule ``omega_c = min(omega_cap, kappa / dt)``.
+KAPPA_DISCRETE = 1.2
+#: Largest ``omega_c dt`` of the discrete design (fastest pole at ``|z| = e^{-1.5}``).
+MAX_OMEGA_DT = 1.5
 
 
 class TuningWarning(UserWarning):
@@ -72,6 +83,10 @@ class HInfWeights:
         by the user).
     rho_min : float
         Smallest feasible ``rho`` at the tuning point (``nan`` when not computed).
+    source : str
+        ``"tune"`` (the default rule) or ``"user"``.
+    design : {"continuous", "discrete"}
+        The design ``rho_min`` and ``omega_c`` refer to.
     """
 
     Q: np.ndarray
@@ -80,6 +95,7 @@ class HInfWeights:
     omega_c: float = float("nan")
     rho_min: float = float("nan")
     source: str = field(default="user")
+    design: str = "continuous"
 
     def __post_init__(self) -> None:
         Q = check_psd(self.Q, "Q")
@@ -90,9 +106,21 @@ class HInfWeights:
         object.__setattr__(self, "rho", as_positive(self.rho, "rho"))
 
 
-def target_bandwidth(dt: float, omega_cap: float = OMEGA_CAP, kappa: float = KAPPA) -> float:
-    """``omega_c = min(omega_cap, kappa / dt)`` in rad/s."""
+def target_bandwidth(
+    dt: float,
+    omega_cap: float = OMEGA_CAP,
+    kappa: float | None = None,
+    design: str = DEFAULT_DESIGN,
+) -> float:
+    """``omega_c = min(omega_cap, kappa / dt)`` in rad/s.
+
+    ``kappa`` defaults to :data:`KAPPA` for the continuous design (the held continuous law
+    needs many samples per closed-loop period) and to :data:`KAPPA_DISCRETE` for the
+    discrete one (designed for the hold, it keeps ``omega_cap`` down to ``dt = 20 ms``).
+    """
     dt = as_positive(dt, "dt")
+    if kappa is None:
+        kappa = KAPPA_DISCRETE if check_design(design) == "discrete" else KAPPA
     return min(omega_cap, kappa / dt)
 
 
@@ -104,14 +132,41 @@ def normalised_Q(params: RobotParams, omega_c: float) -> np.ndarray:
     return np.diag([qt, qt / w2, qt, qt / w2, qw, qw / w2])
 
 
-def closed_loop_poles(A, B, Q, r, rho) -> np.ndarray:
-    """Eigenvalues of ``A - (1/r) B B' P`` (the paper's law on the linear model)."""
+def closed_loop_poles(A, B, Q, r, rho, design: str = "continuous", dt: float = 1e-3) -> np.ndarray:
+    """Closed-loop poles of the law on the linear model, rad/s.
+
+    ``"continuous"``: eigenvalues of ``A - (1/r) B B' P``; ``"discrete"``: ``log(z) / dt``
+    of the eigenvalues ``z`` of ``F - G K`` (:mod:`omnihinf.control.sampled`), the
+    continuous-time equivalents of the sampled loop's poles.
+    """
+    if design == "discrete":
+        game = sampled_game(A, B, Q, r, rho, dt)
+        P = solve_hinf_dare(game.F, game.Sd, game.Qd, rho, game.Ld, "sda")
+        K = sampled_gain(game, B, P, r, dt)
+        z = np.linalg.eigvals(game.F - game.Gamma @ B @ K)
+        if np.abs(z).max() >= 1.0:
+            raise RiccatiError(f"the sampled closed loop is unstable (|z| = {np.abs(z).max():.4f})")
+        return np.log(z.astype(complex)) / dt
     P = solve_hinf_care(A, B, Q, r, rho, method="schur")
     return np.linalg.eigvals(A - (B @ B.T @ P) / r)
 
 
+def design_rho_min(A, B, Q, r, design: str = "continuous", dt: float = 1e-3) -> float:
+    """``rho_min`` of ``(Q, r)`` for a design: the one definition every caller uses.
+
+    ``"continuous"``: :func:`omnihinf.riccati.rho_min` of the paper's equation (52);
+    ``"discrete"``: :func:`omnihinf.control.sampled.rho_min_sampled` of the game
+    sampled at ``dt``.
+    """
+    if design == "discrete":
+        return rho_min_sampled(A, B, Q, r, dt)
+    return _rho_min(A, B, Q, r)
+
+
 @lru_cache(maxsize=64)
-def _tune_cached(params: RobotParams, dt: float, form: str, margin: float, omega_c: float):
+def _tune_cached(
+    params: RobotParams, dt: float, form: str, margin: float, omega_c: float, design: str
+):
     # Coulomb terms enter the tuning linearisation through sign (zero slope), as in the
     # paper's printed Jacobian.
     model = OmniModel(params, check_form(form), "sign")
@@ -124,15 +179,21 @@ def _tune_cached(params: RobotParams, dt: float, form: str, margin: float, omega
     # the first guess); each iteration recomputes rho_min for that scale.
     scale = omega_c**4
     rho = rmin = float("nan")
+    w = 0.0
     for _ in range(40):
         Q = scale * Qn
-        rmin = _rho_min(A, B, Q, r)
+        rmin = design_rho_min(A, B, Q, r, design, dt)
         rho = margin * rmin
-        w = np.abs(closed_loop_poles(A, B, Q, r, rho)).max()
+        w = np.abs(closed_loop_poles(A, B, Q, r, rho, design, dt)).max()
         ratio = omega_c / w
         if abs(ratio - 1.0) < 1e-3:
             break
         scale *= ratio**4
+    else:
+        raise ConfigError(
+            f"omega_c: the bandwidth {omega_c:g} rad/s cannot be reached at dt = {dt:g} s "
+            f"with the {design} design (reached {w:.3g} rad/s); lower omega_c or dt"
+        )
     return scale * Qn, r, rho, rmin
 
 
@@ -142,6 +203,7 @@ def tune(
     form: str = "rigid",
     margin: float = MARGIN,
     omega_c: float | None = None,
+    design: str = DEFAULT_DESIGN,
 ) -> HInfWeights:
     """Default weights for ``params`` sampled at ``dt`` (see the module docstring).
 
@@ -156,25 +218,58 @@ def tune(
         ``rho = margin * rho_min``; must be > 1.
     omega_c : float, optional
         Override the target bandwidth (rad/s).
+    design : {"discrete", "continuous"}
+        The controller design the weights are for (:mod:`omnihinf.control.sampled`):
+        its closed-loop poles and its ``rho_min`` (:func:`design_rho_min`).
+
+    Raises
+    ------
+    ConfigError
+        ``omega_c`` above what the design can reach at ``dt`` (``omega_c dt`` above
+        :data:`MAX_OMEGA_DT` for the discrete design, where the fastest pole would sit
+        beyond the sample rate's reach).
     """
     dt = as_positive(dt, "dt")
+    design = check_design(design)
     margin = as_positive(margin, "margin")
     if margin <= 1.0:
         raise ConfigError(f"margin: must be > 1 so that rho > rho_min, got {margin}")
-    w = target_bandwidth(dt) if omega_c is None else as_positive(omega_c, "omega_c")
-    Q, r, rho, rmin = _tune_cached(params, float(dt), form, float(margin), float(w))
-    return HInfWeights(Q.copy(), r, rho, omega_c=w, rho_min=rmin, source="tune")
+    w = target_bandwidth(dt, design=design) if omega_c is None else as_positive(omega_c, "omega_c")
+    if design == "discrete" and w * dt > MAX_OMEGA_DT:
+        raise ConfigError(
+            f"omega_c: {w:g} rad/s is infeasible at dt = {dt:g} s for the discrete design "
+            f"(omega_c dt = {w * dt:.3g} > {MAX_OMEGA_DT:g}); use omega_c <= "
+            f"{MAX_OMEGA_DT / dt:.3g} rad/s or a shorter dt"
+        )
+    Q, r, rho, rmin = _tune_cached(params, float(dt), form, float(margin), float(w), design)
+    return HInfWeights(Q.copy(), r, rho, omega_c=w, rho_min=rmin, source="tune", design=design)
 
 
-def check_bandwidth(model: OmniModel, weights: HInfWeights, dt: float) -> float:
-    """Warn (``TuningWarning``) when ``max |lambda| * dt > 0.1``; return that product."""
+def check_bandwidth(
+    model: OmniModel, weights: HInfWeights, dt: float, design: str = DEFAULT_DESIGN
+) -> float:
+    """Warn (``TuningWarning``) when the closed loop is too fast for ``dt``; return ``|lambda| dt``.
+
+    ``"continuous"``: when ``max |lambda| dt >`` :data:`FAST_POLE_LIMIT` (the held
+    continuous law detunes); ``"discrete"``: when it exceeds :data:`MAX_OMEGA_DT`.
+    """
     A, B = linearise(model.smooth(), np.zeros(6), np.zeros(4))
-    lam = np.abs(closed_loop_poles(A, B, weights.Q, weights.r, weights.rho)).max()
+    limit = MAX_OMEGA_DT if design == "discrete" else FAST_POLE_LIMIT
+    try:
+        lam = np.abs(closed_loop_poles(A, B, weights.Q, weights.r, weights.rho, design, dt)).max()
+    except RiccatiError as exc:
+        warnings.warn(
+            f"the {design} design at dt = {dt:g} s has no stable closed loop at rest ({exc}); "
+            "increase r or rho, or reduce dt",
+            TuningWarning,
+            stacklevel=3,
+        )
+        return float("inf")
     prod = float(lam * dt)
-    if prod > FAST_POLE_LIMIT:
+    if prod > limit:
         warnings.warn(
             f"closed-loop poles up to {lam:.3g} rad/s are too fast for dt = {dt:g} s "
-            f"(|lambda| dt = {prod:.2f} > {FAST_POLE_LIMIT}); increase r or reduce dt",
+            f"(|lambda| dt = {prod:.2f} > {limit}); increase r or reduce dt",
             TuningWarning,
             stacklevel=3,
         )
@@ -222,6 +317,7 @@ def user_weights(
     Q=None,
     r: float | None = None,
     rho: float | None = None,
+    design: str = DEFAULT_DESIGN,
 ) -> HInfWeights | None:
     """Weights with the user's ``Q`` (6 diagonal values or 6x6), ``r`` and ``rho``.
 
@@ -238,7 +334,7 @@ def user_weights(
     """
     if Q is None and r is None and rho is None:
         return None
-    base = tune(params, dt, form)
+    base = tune(params, dt, form, design=design)
     if Q is not None:
         from omnihinf._validation import as_array
 
@@ -265,11 +361,11 @@ def user_weights(
             model = OmniModel(params, check_form(form), "sign")
             A, B = linearise(model, np.zeros(6), np.zeros(4))
             try:
-                rho = MARGIN * _rho_min(A, B, Q, r)
+                rho = MARGIN * design_rho_min(A, B, Q, r, design, dt)
             except RiccatiError as exc:  # nothing stabilises
                 raise ConfigError(
                     f"Q, r: no feasible rho ({exc}); weight every state in Q"
                 ) from None
     else:
         rho = as_positive(rho, "rho")
-    return HInfWeights(Q, r, rho, source="user")
+    return HInfWeights(Q, r, rho, source="user", design=design)

@@ -62,6 +62,8 @@ class RunConfig:
         Faults injected during the run (:mod:`omnihinf.sim.faults`).
     weights : omnihinf.control.tuning.HInfWeights or None
         The controller's ``Q``, ``r``, ``rho`` (``None``: the default tuning).
+    design : {"discrete", "continuous"}
+        The H-infinity controller's design (:mod:`omnihinf.control.sampled`).
     """
 
     path: str = "path1"
@@ -82,6 +84,7 @@ class RunConfig:
     filter_prediction: str = "linear"
     faults: FaultConfig | None = None
     weights: HInfWeights | None = None
+    design: str = "continuous"
 
     def __post_init__(self) -> None:
         for name in ("params", "plant_params"):
@@ -189,6 +192,7 @@ def build(cfg: RunConfig, reference: Reference | None = None):
         feedforward=cfg.feedforward,
         saturate=cfg.saturate,
         weights=cfg.weights,
+        design=cfg.design,
     )
     pp = cfg.plant_params if cfg.plant_params is not None else cfg.params
     plant: Plant
@@ -237,6 +241,7 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
             "rho": ctrl.weights.rho,
             "rho_min": ctrl.weights.rho_min,
             "omega_c": ctrl.weights.omega_c,
+            "design": ctrl.design,
             "r_weight": ctrl.weights.r,
             "Q": [[float(v) for v in row] for row in ctrl.weights.Q],
         }
