@@ -7,6 +7,7 @@
   ``--reference-limits``.
 * :func:`run_record`: what ``metrics.json`` records about a run beyond its metrics.
 * :func:`start_warning`: the warning for a reference that does not start at rest.
+* :func:`design_option`: ``--design`` of the H-infinity controller.
 * :func:`params_option`, :func:`model_option`, :func:`plant_option`, :func:`dt_option`,
   :func:`duration_option`, :func:`seed_option`, :func:`out_option`, :func:`out_file_option`,
   :func:`estimator_option`, :func:`no_report_option`: the options several commands
@@ -119,6 +120,26 @@ def no_report_option() -> OptionDecorator:
     return click.option("--no-report", is_flag=True, help=NO_REPORT_HELP)
 
 
+DESIGN_HELP = (
+    "H-infinity controller design: 'discrete' solves the game sampled over --dt (exact "
+    "zero-order hold, discrete-time Riccati equation); 'continuous' is the paper's "
+    "continuous-time law held for one period."
+)
+
+
+def design_option(help: str = DESIGN_HELP) -> OptionDecorator:
+    """``--design``: the H-infinity controller's design (``discrete`` or ``continuous``)."""
+    from omnihinf.control.sampled import DEFAULT_DESIGN, DESIGNS
+
+    return click.option(
+        "--design",
+        type=click.Choice(list(DESIGNS)),
+        default=DEFAULT_DESIGN,
+        show_default=True,
+        help=help,
+    )
+
+
 def load_params(params_file: str | None) -> RobotParams:
     """The robot of ``--params`` (the built-in robot without one)."""
     from omnihinf.model.params import RobotParams
@@ -133,6 +154,7 @@ def file_weights(
     model: str,
     r: float | None = None,
     rho: float | None = None,
+    design: str | None = None,
 ) -> HInfWeights | None:
     """The controller weights of ``--params``' ``[controller]`` table, ``r`` and ``rho`` first.
 
@@ -148,6 +170,7 @@ def file_weights(
         Q=table.get("Q"),
         r=r if r is not None else table.get("r"),
         rho=rho if rho is not None else table.get("rho"),
+        **({} if design is None else {"design": design}),
     )
 
 

@@ -21,6 +21,7 @@ from omnihinf.cli.app import (
 from omnihinf.cli.options import (
     check_reference_option,
     deprecated_alias,
+    design_option,
     dt_option,
     duration_option,
     estimator_option,
@@ -64,6 +65,7 @@ from omnihinf.sim.metrics import compute_metrics
 )
 @duration_option()
 @dt_option()
+@design_option()
 @seed_option()
 @out_option(help="Write trajectory.csv and metrics.json here.")
 @click.option(
@@ -163,6 +165,7 @@ def simulate(
     alphamax=None,
     torque_margin=0.8,
     heading=None,
+    design="continuous",
     **fault_kw,
 ) -> None:
     """Run one closed loop and report its metrics."""
@@ -171,7 +174,7 @@ def simulate(
     params = load_params(params_file)
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
-    weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho)
+    weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho, design=design)
     faults = faults_from_options(**fault_kw)
     try:
         noise_v = _parse_noise(noise)
@@ -196,6 +199,7 @@ def simulate(
         theta=theta,
         faults=faults,
         weights=weights,
+        design=design,
     )
     from omnihinf.sim.references import get_reference
 

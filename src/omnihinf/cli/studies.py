@@ -23,6 +23,7 @@ from omnihinf.cli.app import (
 from omnihinf.cli.options import (
     SEED_HELP,
     check_reference_option,
+    design_option,
     dt_option,
     duration_option,
     estimator_option,
@@ -176,6 +177,7 @@ def reproduce(
 )
 @reference_options
 @fault_options
+@design_option()
 @stoppable
 @friendly_errors
 def compare(
@@ -192,6 +194,7 @@ def compare(
     no_reference_check=False,
     reference_limits=None,
     no_report=False,
+    design="continuous",
     **fault_kw,
 ) -> None:
     """Run every controller on the same plant, paths, limits and sensors."""
@@ -212,6 +215,7 @@ def compare(
         ipopt_scenarios=ipopt,
         faults=faults_from_options(**fault_kw),
         plant=plant,
+        design=design,
     )
     from omnihinf.sim.references import get_reference
 

@@ -15,6 +15,7 @@ from omnihinf.cli.app import (
     main,
 )
 from omnihinf.cli.options import (
+    design_option,
     dt_option,
     duration_option,
     estimator_option,
@@ -124,13 +125,16 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     required=True,
     help="Folder to write the C sources into.",
 )
+@design_option()
 @friendly_errors
-def codegen(params_file, dt, form, rho, r_weight, float32, out) -> None:
+def codegen(params_file, dt, form, rho, r_weight, float32, out, design="continuous") -> None:
     """Write the C controller and filter for one robot (C99, Makefile, CMake, example)."""
     from omnihinf.core.codegen import generate
 
     params = load_params(params_file)
-    files = generate(out, params, dt=dt, form=form, rho=rho, r=r_weight, float32=float32)
+    files = generate(
+        out, params, dt=dt, form=form, rho=rho, r=r_weight, float32=float32, design=design
+    )
     console.print(
         f"wrote {len(files)} files to {out}/ (build: make -C {out})", markup=False, highlight=False
     )

@@ -9,7 +9,12 @@ Every step:
 3. apply ``u = -(1/r) B' P e`` with ``e = x_hat - x_ref``, heading error wrapped to
    (-pi, pi] (eq. (53)).
 
-Options beyond the paper (all off by default, so the default is the faithful law):
+Designs (``design=``): ``"continuous"`` is the paper's law above, evaluated at every
+sample and held for the period; ``"discrete"`` solves, at the same linearisation, the
+game sampled exactly over ``dt`` (:mod:`omnihinf.control.sampled`): the discrete-time
+Riccati equation ``P = Q dt + F'P (I + S_d P)^{-1} F`` and ``u = -(2/(r dt)) G'P F_c e``.
+
+Options beyond the paper (all off by default):
 
 ``feedforward``
     Adds ``u_ff = pinv(g_d) (dx_ref - f(x_ref))`` restricted to the acceleration rows
@@ -97,6 +102,12 @@ class HInfController:
     backend : {"auto", "c", "numpy"}
         Implementation of the step (module docstring); ``"c"`` needs
         ``method="newton"`` and the compiled core.
+    design : {"discrete", "continuous"}, optional
+        ``"continuous"``: the paper's law (52)-(53), held for one period;
+        ``"discrete"``: the game sampled over ``dt`` (:mod:`omnihinf.control.sampled`),
+        designed for the period the controller really has. Default: the design the
+        given ``weights`` were made for, else
+        :data:`omnihinf.control.sampled.DEFAULT_DESIGN`.
     """
 
     name = "hinf"
@@ -114,12 +125,14 @@ class HInfController:
         saturate: bool = False,
         smooth_friction: bool = False,
         backend: str = "auto",
-        design: str = DEFAULT_DESIGN,
+        design: str | None = None,
     ) -> None:
         self.model = model if model is not None else OmniModel()
         self.lin_model = self.model.smooth() if smooth_friction else self.model
         self.dt = as_positive(dt, "dt")
         self.method = method
+        if design is None:
+            design = weights.design if weights is not None else DEFAULT_DESIGN
         self.design = check_design(design)
         self.feedforward = feedforward
         self.saturate = saturate
@@ -134,7 +147,7 @@ class HInfController:
         )
         if weights is not None:
             check_rho(self.lin_model, self.weights, self.design, self.dt)
-            check_bandwidth(self.model, self.weights, dt, self.design)
+            check_bandwidth(self.lin_model, self.weights, dt, self.design)
         self.reset()
 
     # ---------------------------------------------------------------- state
@@ -151,7 +164,9 @@ class HInfController:
     def weights(self, value: HInfWeights) -> None:
         self._weights = value
         if self._cb is not None:
-            self._cb.configure(self.lin_model, value.Q, value.r, value.rho, self._ulim())
+            self._cb.configure(
+                self.lin_model, value.Q, value.r, value.rho, self._ulim(), self.dt, self.design
+            )
 
     def _ulim(self) -> float:
         """The clip the core applies (``u_max`` or none).
@@ -323,8 +338,8 @@ class HInfController:
             ns.iterations += cb.counter("last_iters")
         if st == _c.ERR_NO_GAIN:
             raise RiccatiError(
-                "first Riccati solve failed: no stabilising solution "
-                "(rho below its feasible minimum?)"
+                f"first Riccati solve failed ({self.design} design): no stabilising "
+                "solution (rho below its feasible minimum?)"
             )
         if st != _c.OK:
             self.stats.fallbacks += 1
@@ -371,8 +386,7 @@ def check_rho(
 def resolve_backend(backend: str, method: str = "newton", design: str = DEFAULT_DESIGN) -> str:
     """``"c"`` or ``"numpy"`` for a requested ``backend`` and Riccati ``method``."""
     if backend == "auto":
-        ok = _c.HAVE_CORE and method == "newton" and design == "continuous"
-        return "c" if ok else "numpy"
+        return "c" if (_c.HAVE_CORE and method == "newton") else "numpy"
     if backend == "c":
         if not _c.HAVE_CORE:
             raise ConfigError(

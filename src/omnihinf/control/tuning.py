@@ -250,10 +250,11 @@ def check_bandwidth(
 ) -> float:
     """Warn (``TuningWarning``) when the closed loop is too fast for ``dt``; return ``|lambda| dt``.
 
+    ``model`` is the controller's linearisation model, taken at rest (the tuning point).
     ``"continuous"``: when ``max |lambda| dt >`` :data:`FAST_POLE_LIMIT` (the held
     continuous law detunes); ``"discrete"``: when it exceeds :data:`MAX_OMEGA_DT`.
     """
-    A, B = linearise(model.smooth(), np.zeros(6), np.zeros(4))
+    A, B = linearise(model, np.zeros(6), np.zeros(4))
     limit = MAX_OMEGA_DT if design == "discrete" else FAST_POLE_LIMIT
     try:
         lam = np.abs(closed_loop_poles(A, B, weights.Q, weights.r, weights.rho, design, dt)).max()

@@ -57,6 +57,7 @@ if not HAVE_CORE:  # pragma: no cover - depends on the build
 #: Status codes of the core (``oh_core.h``).
 OK, ERR_NONFINITE, ERR_MAXITER, ERR_NOT_POSDEF, ERR_RESIDUAL = 0, -1, -2, -3, -4
 ERR_UNSTABLE, ERR_SINGULAR, ERR_NO_GAIN, ERR_INFEASIBLE, WARN_THETA = -5, -6, -7, -8, 1
+ERR_CONCAVE = -9
 STATUS = {
     OK: "ok",
     ERR_NONFINITE: "input not finite",
@@ -67,6 +68,7 @@ STATUS = {
     ERR_SINGULAR: "singular linear system",
     ERR_NO_GAIN: "no Riccati solution yet",
     ERR_INFEASIBLE: "filter infeasible",
+    ERR_CONCAVE: "rho^2 dt I - Gamma'P Gamma not positive definite",
     WARN_THETA: "theta reduced",
 }
 
@@ -184,12 +186,27 @@ class CtrlBuffer:
         self.counters = view(b, "ctrl.counters", (len(CTRL_COUNTERS),))
         self.factored = np.ndarray((), dtype=np.int32, buffer=b, offset=LAYOUT["ctrl.factored"])
 
-    def configure(self, model, Q, r: float, rho: float, ulim: float = np.inf) -> None:
-        """Write the internal model, weights and output clip."""
+    def configure(
+        self,
+        model,
+        Q,
+        r: float,
+        rho: float,
+        ulim: float = np.inf,
+        dt: float = 1e-3,
+        design: str = "continuous",
+    ) -> None:
+        """Write the internal model, weights, output clip, period and design.
+
+        ``design``: ``"continuous"`` (the paper's law) or ``"discrete"`` (the sampled game
+        of ``oh_dare.c`` for the period ``dt``).
+        """
         set_model(self.buf, "ctrl.model", model)
         self.Q[:] = np.asarray(Q, dtype=float)
         view(self.buf, "ctrl.r")[0] = float(r)
         view(self.buf, "ctrl.rho")[0] = float(rho)
+        view(self.buf, "ctrl.dt")[0] = float(dt)
+        view(self.buf, "ctrl.design")[0] = 1.0 if design == "discrete" else 0.0
         self.set_ulim(ulim)
 
     def set_ulim(self, ulim: float) -> None:

@@ -21,7 +21,9 @@ The API (``omnihinf_real`` is ``double``, or ``float`` with ``float32=True``)::
     void omnihinf_filter_state(const omnihinf_filter *f, omnihinf_real x[6]);
 
 The controller baked in is :class:`~omnihinf.control.HInfController` with
-``saturate=True`` (torques clipped at ``u_max``) on the given form and weights; the
+``saturate=True`` (torques clipped at ``u_max``) on the given form, weights and design
+(``OMNIHINF_DESIGN``: the sampled game designed for ``OMNIHINF_DT``, or the paper's
+continuous-time law); the
 filter is :func:`~omnihinf.estimation.filters.make_estimator` ``("hinf", ...)`` for the given
 sensor noise, starting from its default ``P0``.
 """
@@ -34,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnihinf.control.sampled import DEFAULT_DESIGN, check_design
 from omnihinf.control.tuning import HInfWeights, tune, user_weights
 from omnihinf.errors import ConfigError
 from omnihinf.estimation.filters import DEFAULT_NOISE, DEFAULT_THETA, make_estimator
@@ -41,9 +44,23 @@ from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
 
 #: Core sources copied into the folder (the binding's loop and module stay behind).
-CORE_FILES = ("oh_core.h", "oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c")
+CORE_FILES = (
+    "oh_core.h",
+    "oh_model.c",
+    "oh_linalg.c",
+    "oh_ctrl.c",
+    "oh_dare.c",
+    "oh_filter.c",
+)
 #: The C files of the library in the generated folder (the core's and the API's).
-LIBRARY_SOURCES = ("oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c")
+LIBRARY_SOURCES = (
+    "oh_model.c",
+    "oh_linalg.c",
+    "oh_ctrl.c",
+    "oh_dare.c",
+    "oh_filter.c",
+    "omnihinf.c",
+)
 #: Files written by :func:`generate` besides :data:`CORE_FILES`.
 GENERATED = (
     "omnihinf_config.h",
@@ -92,6 +109,8 @@ def _config_header(model: OmniModel, w: HInfWeights, filt, dt: float, float32: b
         f"#define OMNIHINF_SMOOTH {_num(1.0 if model.friction == 'tanh' else 0.0, float32)}"
     )
     lines.append(f"#define OMNIHINF_DT {_num(dt, float32)}")
+    lines.append(f"/* controller design: {w.design} (1: the sampled game for OMNIHINF_DT) */")
+    lines.append(f"#define OMNIHINF_DESIGN {_num(1.0 if w.design == 'discrete' else 0.0, float32)}")
     lines.append(f"#define OMNIHINF_R_WEIGHT {_num(w.r, float32)}")
     lines.append(f"#define OMNIHINF_RHO {_num(w.rho, float32)}")
     lines.append(_array("OMNIHINF_Q", w.Q, float32))
@@ -128,6 +147,7 @@ def generate(
     float32: bool = False,
     noise=DEFAULT_NOISE,
     theta: float = DEFAULT_THETA,
+    design: str = DEFAULT_DESIGN,
 ) -> list[Path]:
     """Write the C folder for ``params`` sampled at ``dt`` into ``out``.
 
@@ -150,6 +170,9 @@ def generate(
         Sensor standard deviations (m, rad) the filter is tuned for.
     theta : float
         The H-infinity filter's ``theta``.
+    design : {"discrete", "continuous"}
+        The controller design baked in (:mod:`omnihinf.control.sampled`): its weights,
+        ``rho_min`` check and, for ``"discrete"``, the sampled game for ``dt``.
 
     Returns
     -------
@@ -161,10 +184,13 @@ def generate(
     if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
         raise ConfigError(f"dt: must be a positive number of seconds, got {dt!r}")
     model = OmniModel(params, form)
-    w = user_weights(params, dt, form, r=r, rho=rho) or tune(params, dt, form)
+    design = check_design(design)
+    w = user_weights(params, dt, form, r=r, rho=rho, design=design) or tune(
+        params, dt, form, design=design
+    )
     from omnihinf.control.hinf import check_rho
 
-    check_rho(model, w)
+    check_rho(model, w, design, float(dt))
     filt = make_estimator("hinf", model, dt, tuple(noise), theta=theta)
     filt.reset(np.zeros(6))
     out = Path(out)

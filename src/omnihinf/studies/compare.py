@@ -172,6 +172,10 @@ def simulate_case(
     else:
         plant = AnalyticPlant(OmniModel(plant_params, "rigid", "sign"), substeps=4)
     opts = controller_options(controller, scenario, reference, tuned or {})
+    if controller.startswith("hinf"):
+        opts.setdefault("design", settings.design)
+    elif controller == "ctc":  # the shared bandwidth of the design's tuning rule
+        opts.setdefault("omega", target_bandwidth(settings.dt, design=settings.design))
     ctrl = CONTROLLERS[controller](model, settings.dt, **opts)
     sensor = estimator = None
     if scenario.noise:
@@ -290,7 +294,7 @@ def tune_baselines(
 
     Returns ``{controller: {"opts": best_options, "cost": J, "trials": [...]}}``.
     """
-    wc = target_bandwidth(settings.dt)
+    wc = target_bandwidth(settings.dt, design=settings.design)
     out = {}
     for i, name in enumerate(controllers):
         rng = np.random.default_rng([settings.seed, i])

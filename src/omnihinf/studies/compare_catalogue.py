@@ -101,6 +101,10 @@ class CompareSettings:
         The plant of every case: :class:`~omnihinf.sim.plants.AnalyticPlant` (the rigid
         model) or the MuJoCo
         robot of :mod:`omnihinf.mujoco.plant` (extra ``mujoco``).
+    design : {"continuous", "discrete"}
+        The H-infinity laws' design (:mod:`omnihinf.control.sampled`) and the bandwidth
+        rule of the shared tuning (:func:`omnihinf.control.tuning.target_bandwidth`);
+        left out of the key when ``"continuous"``, so older case files stay valid.
     """
 
     dt: float = DEFAULT_DT
@@ -111,6 +115,7 @@ class CompareSettings:
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
     faults: FaultConfig | None = None
     plant: str = "rigid"
+    design: str = "continuous"
 
     def key(self) -> str:
         """Short hash of what determines a case's result.
@@ -124,6 +129,8 @@ class CompareSettings:
         d.pop("ipopt_scenarios")
         d["code"] = code_stamp()
         d.pop("faults")
+        if d.get("design") == "continuous":
+            d.pop("design")
         if self.faults is not None:
             d["faults"] = self.faults.as_dict()
         blob = json.dumps(d, sort_keys=True)

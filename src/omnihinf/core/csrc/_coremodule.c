@@ -517,6 +517,11 @@ static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nar
     P("ctrl.rtol_res", OFF(oh_ctrl, cfg.rtol_res));
     P("ctrl.maxiter", OFF(oh_ctrl, cfg.maxiter));
     P("ctrl.sign_maxiter", OFF(oh_ctrl, cfg.sign_maxiter));
+    P("ctrl.dt", OFF(oh_ctrl, cfg.dt));
+    P("ctrl.design", OFF(oh_ctrl, cfg.design));
+    P("ctrl.F", OFF(oh_ctrl, ws.F));
+    P("ctrl.Gam", OFF(oh_ctrl, ws.Gam));
+    P("ctrl.Sd", OFF(oh_ctrl, ws.Sd));
     P("ctrl.P", OFF(oh_ctrl, ws.P));
     P("ctrl.K", OFF(oh_ctrl, ws.K));
     P("ctrl.u", OFF(oh_ctrl, ws.u));

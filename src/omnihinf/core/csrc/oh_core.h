@@ -24,6 +24,9 @@
  *                         good torque of a fresh controller)
  *   OH_ERR_INFEASIBLE -8  filter: inv(P-) - theta W + C'R^-1C could not be made
  *                         positive definite (no update)
+ *   OH_ERR_CONCAVE    -9  discrete design: rho^2 dt I - Gamma'P Gamma was not positive
+ *                         definite (rho below the sampled game's rho_min; last good P
+ *                         and gain reused)
  *   OH_WARN_THETA      1  filter: theta was reduced for this update (the update ran)
  */
 #ifndef OMNIHINF_OH_CORE_H
@@ -75,6 +78,7 @@ enum {
     OH_ERR_SINGULAR = -6,
     OH_ERR_NO_GAIN = -7,
     OH_ERR_INFEASIBLE = -8,
+    OH_ERR_CONCAVE = -9,
     OH_WARN_THETA = 1
 };
 
@@ -114,7 +118,9 @@ typedef struct {
     oh_real tol;      /* Newton acceptance: estimated relative error of P */
     oh_real rtol_res; /* residual check tolerance */
     oh_real maxiter;  /* Newton iteration cap per solve */
-    oh_real sign_maxiter; /* cold solve: sign-function iteration cap */
+    oh_real sign_maxiter; /* cold solve: sign-function (discrete: doubling) iteration cap */
+    oh_real dt;       /* control period, s (the discrete design's hold) */
+    oh_real design;   /* 0: the paper's continuous-time law, 1: sampled-data (oh_dare.c) */
 } oh_ctrl_cfg;
 
 typedef struct {
@@ -130,6 +136,9 @@ typedef struct {
     oh_real b[OH_NSYM], b2[OH_NSYM], y[OH_NSYM], e[6];
     oh_real H[OH_NH * OH_NH], Z[OH_NH * OH_NH], Zi[OH_NH * OH_NH], HT[OH_NH * OH_NH];
     oh_real q12[OH_NH * 12];
+    /* discrete design: F = e^{A dt}, Gam = int_0^dt e^{As} ds, Sd = Gam S Gam'/dt, the
+     * game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P */
+    oh_real F[36], Gam[36], Sd[36], Fc[36], PF[36], Md[36];
     /* counters (reals: one array type) */
     oh_real steps, calls, iterations, factorisations, cold_solves, fallbacks;
     oh_real last_iters, last_status;
@@ -169,6 +178,18 @@ void oh_ctrl_applied(oh_ctrl *c, const oh_real u[4]);
 int oh_care_cold(oh_ctrl *c);
 /* Warm-started Newton-Kleinman with chord steps from ws->P (see oh_ctrl.c). */
 int oh_care_newton(oh_ctrl *c);
+
+/* Discrete design (cfg.design = 1, oh_dare.c): discretise ws->A, ws->B, ws->S over
+ * cfg.dt (exact zero-order hold), solve P = Q dt + F'P (I + Sd P)^{-1} F (warm
+ * Newton-Hewer, else the cold doubling solve, else the last good P and K are kept) and
+ * set K = (2/(r dt)) (Gam B)' P Fc. Returns a status; OH_ERR_NO_GAIN before any
+ * solution. */
+int oh_dare_gain(oh_ctrl *c);
+/* Warm-started Newton-Hewer with chord steps from ws->P at the present F, Sd. */
+int oh_dare_newton(oh_ctrl *c);
+/* Cold solve: structure-preserving doubling (at most cfg.sign_maxiter iterations), then
+ * the Newton polish and the acceptance checks. */
+int oh_dare_cold(oh_ctrl *c);
 
 /* ------------------------------------------------------------------ filter */
 typedef struct {

@@ -35,6 +35,8 @@ void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg)
 #endif
     cfg->maxiter = 12;
     cfg->sign_maxiter = 60;
+    cfg->dt = OH_R(1e-3);
+    cfg->design = 0;
     for (j = 0; j < 4; j++)
         cfg->mask[j] = 1;
 }
@@ -446,6 +448,8 @@ int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6])
             for (i = 0; i < 6; i++)
                 w->B[i * 4 + j] *= cfg->mask[j];
     riccati_S(w->B, cfg->r, cfg->rho, w->S);
+    if (cfg->design == 1)
+        return oh_dare_gain(c);
     st = oh_ctrl_solve(c);
     if (st == OH_ERR_NO_GAIN)
         return st;

@@ -53,6 +53,8 @@ int omnihinf_ctrl_init(omnihinf_ctrl *c)
     c->core.cfg.rho = OMNIHINF_RHO;
     oh_ctrl_cfg_defaults(&c->core.cfg);
     c->core.cfg.ulim = OMNIHINF_U_MAX;
+    c->core.cfg.dt = OMNIHINF_DT;
+    c->core.cfg.design = OMNIHINF_DESIGN;
     oh_ctrl_reset(&c->core);
     return OMNIHINF_OK;
 }

@@ -1,0 +1,447 @@
+/* The sampled-data design of the H-infinity controller (cfg.design = 1), the C twin of
+ * omnihinf.control.sampled:
+ *
+ *   F = e^{A dt}, Gamma = int_0^dt e^{As} ds   (scaling and squaring of a Taylor series)
+ *   S_d = Gamma S Gamma' / dt,  Q_d = Q dt,    S = (2/r) B B' - (1/rho^2) I
+ *   P = Q_d + F'P (I + S_d P)^{-1} F           (the sampled game's Riccati equation)
+ *   K = (2/(r dt)) (Gamma B)' P F_c,  F_c = (I + S_d P)^{-1} F.
+ *
+ * Warm solve: Newton-Hewer in correction form from the last step's P,
+ *     D_k - F_c' D_k F_c = R(P_k),  P_{k+1} = P_k + D_k,
+ * R(P) = Q_d + F'P F_c - P, the Stein equation solved on its 21 symmetric unknowns by a
+ * dense LU whose inverse is kept while the iteration contracts (chord steps), at most
+ * cfg.maxiter iterations. Cold solve (first step, or when the warm solve fails):
+ * structure-preserving doubling (at most cfg.sign_maxiter iterations), then the Newton
+ * polish. Accepted when the step is below tol |P|, the residual passes, P > 0,
+ * rho^2 dt I - Gamma'P Gamma > 0 (the disturbance block of the game is concave) and
+ * F_c is certified Schur stable (P - F_c'P F_c > 0, or the Stein equation with right side
+ * I has a positive definite solution). No heap, fixed sizes, bounded loops. */
+#include <math.h>
+
+#include "oh_core.h"
+
+static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
+                             2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
+                             4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
+
+/* Z = X Y (6x6, row-major), skipping exact zeros of X. */
+static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
+{
+    int i, j, k;
+    for (i = 0; i < 36; i++)
+        Z[i] = 0;
+    for (i = 0; i < 6; i++)
+        for (k = 0; k < 6; k++) {
+            oh_real x = X[i * 6 + k];
+            if (x != 0)
+                for (j = 0; j < 6; j++)
+                    Z[i * 6 + j] += x * Y[k * 6 + j];
+        }
+}
+
+/* Z = X' Y (6x6), skipping exact zeros of X. */
+static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
+{
+    int i, j, k;
+    for (i = 0; i < 36; i++)
+        Z[i] = 0;
+    for (k = 0; k < 6; k++)
+        for (i = 0; i < 6; i++) {
+            oh_real x = X[k * 6 + i];
+            if (x != 0)
+                for (j = 0; j < 6; j++)
+                    Z[i * 6 + j] += x * Y[k * 6 + j];
+        }
+}
+
+/* F = e^{A dt}, G = int_0^dt e^{As} ds: the Taylor series of both at h = dt / 2^s with
+ * |A h|_1 <= 0.5 (terms stop below 1e-18 relative, at most 16), then s doublings
+ * G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T: 36 reals of scratch. */
+static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *T, oh_real *U)
+{
+    oh_real norm = 0, h;
+    int i, j, k, s = 0;
+    for (j = 0; j < 6; j++) {
+        oh_real col = 0;
+        for (i = 0; i < 6; i++)
+            col += OH_FABS(A[i * 6 + j]);
+        if (col > norm)
+            norm = col;
+    }
+    norm *= dt;
+    while (norm > OH_R(0.5) && s < 60) {
+        norm *= OH_R(0.5);
+        s++;
+    }
+    h = dt;
+    for (i = 0; i < s; i++)
+        h *= OH_R(0.5);
+    /* T_0 = h I; G = sum_k T_k, T_k = (A h / (k + 1)) T_{k-1}; F = I + A G */
+    for (i = 0; i < 36; i++) {
+        T[i] = (i % 7 == 0) ? h : OH_R(0.0);
+        G[i] = T[i];
+    }
+    for (k = 1; k <= 16; k++) {
+        oh_real c = h / (oh_real)(k + 1), big = 0;
+        mul6(A, T, U);
+        for (i = 0; i < 36; i++) {
+            T[i] = c * U[i];
+            G[i] += T[i];
+            if (OH_FABS(T[i]) > big)
+                big = OH_FABS(T[i]);
+        }
+        if (big < OH_R(1e-18) * h)
+            break;
+    }
+    mul6(A, G, F);
+    for (i = 0; i < 6; i++)
+        F[i * 7] += OH_R(1.0);
+    for (k = 0; k < s; k++) {
+        for (i = 0; i < 36; i++)
+            T[i] = F[i];
+        for (i = 0; i < 6; i++)
+            T[i * 7] += OH_R(1.0);
+        mul6(G, T, U); /* G (I + F) */
+        for (i = 0; i < 36; i++)
+            G[i] = U[i];
+        mul6(F, F, U);
+        for (i = 0; i < 36; i++)
+            F[i] = U[i];
+    }
+}
+
+/* X = M^{-1} Y for the 6x6 LU factors in M (Y, X may alias). */
+static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X,
+                      oh_real *col)
+{
+    int i, j;
+    for (j = 0; j < 6; j++) {
+        for (i = 0; i < 6; i++)
+            col[i] = Y[i * 6 + j];
+        oh_lu_solve(M, 6, piv, col);
+        for (i = 0; i < 6; i++)
+            X[i * 6 + j] = col[i];
+    }
+}
+
+/* Fc = (I + Sd P)^{-1} F, PF = P Fc, R = Qd + F' P Fc - P (symmetric; upper triangle
+ * mirrored); returns max|R|, or -1 when I + Sd P is singular. */
+static oh_real dare_residual(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real dt = c->cfg.dt;
+    oh_real big = 0;
+    int i, j, k;
+    mul6(w->Sd, w->P, w->Md);
+    for (i = 0; i < 6; i++)
+        w->Md[i * 7] += OH_R(1.0);
+    if (!oh_lu_factor(w->Md, 6, w->piv12))
+        return -1;
+    lu_solve6(w->Md, w->piv12, w->F, w->Fc, w->y);
+    mul6(w->P, w->Fc, w->PF);
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            oh_real acc = 0, v;
+            for (k = 0; k < 6; k++)
+                acc += w->F[k * 6 + i] * w->PF[k * 6 + j];
+            v = (c->cfg.Q[i * 6 + j] * dt + acc) - w->P[i * 6 + j];
+            w->R[i * 6 + j] = v;
+            w->R[j * 6 + i] = v;
+            if (OH_FABS(v) > big)
+                big = OH_FABS(v);
+        }
+    return big;
+}
+
+/* Matrix of X -> X - Fc' X Fc on the 21 symmetric unknowns. */
+static void stein_operator(const oh_real *Fc, oh_real *L)
+{
+    int i, j, k, l;
+    for (i = 0; i < OH_NSYM * OH_NSYM; i++)
+        L[i] = 0;
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            int row = SYMD[i * 6 + j];
+            L[row * OH_NSYM + row] += OH_R(1.0);
+            for (k = 0; k < 6; k++)
+                for (l = 0; l < 6; l++)
+                    L[row * OH_NSYM + SYMD[k * 6 + l]] -= Fc[k * 6 + i] * Fc[l * 6 + j];
+        }
+}
+
+/* LU factors and inverse of the Stein operator at the present Fc (factored = 1 or 0). */
+static int stein_refactor(oh_ctrl_ws *w)
+{
+    int i, j;
+    stein_operator(w->Fc, w->L);
+    w->factorisations += 1;
+    w->factored = oh_lu_factor(w->L, OH_NSYM, w->piv) ? 1 : 0;
+    if (!w->factored)
+        return 0;
+    for (j = 0; j < OH_NSYM; j++) {
+        for (i = 0; i < OH_NSYM; i++)
+            w->b2[i] = 0;
+        w->b2[j] = 1;
+        oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+        for (i = 0; i < OH_NSYM; i++)
+            w->LiT[i * OH_NSYM + j] = w->b2[i];
+    }
+    return 1;
+}
+
+/* The acceptance checks at P_k (R, Fc, PF of P_k); see the file comment. */
+static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real dt = c->cfg.dt, rho2dt = c->cfg.rho * c->cfg.rho * c->cfg.dt;
+    oh_real ref = oh_maxabs(c->cfg.Q, 36) * dt + pmax;
+    int i, j, k;
+    if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
+        return OH_ERR_RESIDUAL;
+    if (!oh_is_posdef(w->P, 6, w->LC))
+        return OH_ERR_NOT_POSDEF;
+    /* rho^2 dt I - Gamma' P Gamma > 0 */
+    mul6(w->P, w->Gam, w->X);
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            oh_real acc = 0;
+            for (k = 0; k < 6; k++)
+                acc += w->Gam[k * 6 + i] * w->X[k * 6 + j];
+            w->W[i * 6 + j] = w->W[j * 6 + i] = (i == j ? rho2dt : OH_R(0.0)) - acc;
+        }
+    if (!oh_is_posdef(w->W, 6, w->LC))
+        return OH_ERR_CONCAVE;
+    /* P - Fc' P Fc > 0 certifies Fc Schur stable */
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            oh_real acc = 0;
+            for (k = 0; k < 6; k++)
+                acc += w->Fc[k * 6 + i] * w->PF[k * 6 + j];
+            w->W[i * 6 + j] = w->W[j * 6 + i] = w->P[i * 6 + j] - acc;
+        }
+    if (oh_is_posdef(w->W, 6, w->LC))
+        return OH_OK;
+    if (!stein_refactor(w))
+        return OH_ERR_UNSTABLE;
+    for (i = 0; i < OH_NSYM; i++)
+        w->b2[i] = 0;
+    for (i = 0; i < 6; i++)
+        w->b2[SYMD[i * 6 + i]] = 1;
+    oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++)
+            w->X[i * 6 + j] = w->b2[SYMD[i * 6 + j]];
+    return oh_is_posdef(w->X, 6, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+}
+
+int oh_dare_newton(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real tol = c->cfg.tol;
+    int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
+    int refactor = w->factored != 1;
+    oh_real prev = 0, ratio = 0;
+    w->last_iters = 0;
+    for (it = 1; it <= maxiter; it++) {
+        oh_real res = dare_residual(c), step = 0, pmax;
+        int done, status = OH_OK;
+        if (res < 0 || (refactor && !stein_refactor(w))) {
+            w->factored = 0;
+            w->last_iters = it;
+            return OH_ERR_SINGULAR;
+        }
+        for (i = 0; i < 6; i++)
+            for (j = i; j < 6; j++)
+                w->b[SYMD[i * 6 + j]] = w->R[i * 6 + j];
+        for (i = 0; i < OH_NSYM; i++) {
+            const oh_real *row = w->LiT + i * OH_NSYM;
+            oh_real acc = 0;
+            for (j = 0; j < OH_NSYM; j++)
+                acc += row[j] * w->b[j];
+            w->y[i] = acc;
+        }
+        for (i = 0; i < OH_NSYM; i++) {
+            w->b[i] = w->y[i];
+            if (OH_FABS(w->b[i]) > step)
+                step = OH_FABS(w->b[i]);
+        }
+        if (!oh_all_finite(w->b, OH_NSYM)) {
+            w->factored = 0;
+            w->last_iters = it;
+            return OH_ERR_MAXITER;
+        }
+        pmax = oh_maxabs(w->P, 36);
+        if (pmax < OH_TINY)
+            pmax = OH_TINY;
+        step /= pmax;
+        if (!first) {
+            ratio = step / prev;
+            done = ratio < OH_R(0.5) && step <= OH_R(1e3) * tol &&
+                   ratio * step <= (OH_R(1.0) - ratio) * tol;
+        } else {
+            ratio = 0;
+            done = step <= tol;
+        }
+        if (done)
+            status = dare_accept(c, res, pmax);
+        for (i = 0; i < 6; i++)
+            for (j = i; j < 6; j++) {
+                w->P[i * 6 + j] += w->b[SYMD[i * 6 + j]];
+                w->P[j * 6 + i] = w->P[i * 6 + j];
+            }
+        if (done) {
+            w->last_iters = it;
+            if (status == OH_OK && !oh_is_posdef(w->P, 6, w->LC))
+                status = OH_ERR_NOT_POSDEF;
+            return status;
+        }
+        if (!first && step > OH_R(1e3)) {
+            w->last_iters = it;
+            return OH_ERR_MAXITER;
+        }
+        refactor = (first && step > OH_R(1e-3)) || (!first && ratio > OH_R(0.2));
+        prev = step;
+        first = 0;
+    }
+    w->last_iters = maxiter;
+    return OH_ERR_MAXITER;
+}
+
+/* Structure-preserving doubling from (F, Sd, Qd): A <- A M^{-1}... with M = I + G H;
+ * H -> P. Uses Fc, PF, X, XT, W, R, Md as scratch. */
+int oh_dare_cold(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    oh_real *Ak = w->XT, *Gk = w->W, *Hk = w->P, *MA = w->Fc, *MG = w->PF, *T = w->X;
+    int it, i, maxit = (int)c->cfg.sign_maxiter;
+#ifdef OMNIHINF_FLOAT32
+    const oh_real sda_tol = OH_R(1e-6);
+#else
+    const oh_real sda_tol = 1e-14;
+#endif
+    for (i = 0; i < 36; i++) {
+        Ak[i] = w->F[i];
+        Gk[i] = w->Sd[i];
+        Hk[i] = c->cfg.Q[i] * c->cfg.dt;
+    }
+    for (it = 0; it < maxit; it++) {
+        oh_real step = 0, hmax;
+        mul6(Gk, Hk, w->Md);
+        for (i = 0; i < 6; i++)
+            w->Md[i * 7] += OH_R(1.0);
+        if (!oh_lu_factor(w->Md, 6, w->piv12))
+            return OH_ERR_SINGULAR;
+        lu_solve6(w->Md, w->piv12, Ak, MA, w->y);
+        lu_solve6(w->Md, w->piv12, Gk, MG, w->y);
+        /* H += A' H MA */
+        mul6(Hk, MA, T);
+        tmul6(Ak, T, w->R);
+        for (i = 0; i < 36; i++)
+            if (OH_FABS(w->R[i]) > step)
+                step = OH_FABS(w->R[i]);
+        /* G += A MG A' */
+        mul6(Ak, MG, T);
+        {
+            int r, s, k;
+            for (r = 0; r < 6; r++)
+                for (s = 0; s < 6; s++) {
+                    oh_real acc = 0;
+                    for (k = 0; k < 6; k++)
+                        acc += T[r * 6 + k] * Ak[s * 6 + k];
+                    w->LC[r * 6 + s] = acc;
+                }
+        }
+        /* A <- A MA */
+        mul6(Ak, MA, T);
+        for (i = 0; i < 36; i++) {
+            int r = i / 6, s = i % 6;
+            Ak[i] = T[i];
+            Gk[i] += OH_R(0.5) * (w->LC[i] + w->LC[s * 6 + r]);
+        }
+        for (i = 0; i < 36; i++) {
+            int r = i / 6, s = i % 6;
+            T[i] = OH_R(0.5) * (w->R[i] + w->R[s * 6 + r]);
+        }
+        for (i = 0; i < 36; i++)
+            Hk[i] += T[i];
+        if (!oh_all_finite(Hk, 36))
+            return OH_ERR_MAXITER;
+        hmax = oh_maxabs(Hk, 36);
+        if (step <= sda_tol * hmax) {
+            w->factored = 0;
+            return oh_dare_newton(c);
+        }
+    }
+    return OH_ERR_MAXITER;
+}
+
+/* Discretise at ws->A, ws->B, ws->S (set by oh_ctrl_gain), solve (warm, else cold, else
+ * keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The counters as oh_ctrl_solve. */
+int oh_dare_gain(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_ctrl_cfg *cfg = &c->cfg;
+    const oh_real dt = cfg->dt;
+    int i, j, k, a, st, had = w->factored >= 0;
+    oh_real kscale;
+    zoh6(w->A, dt, w->F, w->Gam, w->X, w->XT);
+    /* Sd = Gamma S Gamma' / dt */
+    mul6(w->Gam, w->S, w->X);
+    for (i = 0; i < 6; i++)
+        for (j = i; j < 6; j++) {
+            oh_real acc = 0;
+            for (k = 0; k < 6; k++)
+                acc += w->X[i * 6 + k] * w->Gam[j * 6 + k];
+            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = acc / dt;
+        }
+    w->calls += 1;
+    st = OH_ERR_NO_GAIN;
+    if (had) {
+        for (i = 0; i < 36; i++)
+            w->P0[i] = w->P[i];
+        st = oh_dare_newton(c);
+        w->last_status = st;
+        if (st == OH_OK)
+            w->iterations += w->last_iters;
+    }
+    if (st != OH_OK) {
+        w->cold_solves += 1;
+        st = oh_dare_cold(c);
+        w->last_status = st;
+        w->last_iters = 0;
+        if (st != OH_OK) {
+            if (!had) {
+                for (i = 0; i < 36; i++)
+                    w->P[i] = 0;
+                w->factored = -1;
+                return OH_ERR_NO_GAIN;
+            }
+            for (i = 0; i < 36; i++)
+                w->P[i] = w->P0[i];
+            w->factored = 0;
+            w->fallbacks += 1;
+            return st; /* the last good K is kept */
+        }
+    }
+    /* K = (2/(r dt)) B' Gamma' P Fc at the accepted P */
+    mul6(w->Sd, w->P, w->Md);
+    for (i = 0; i < 6; i++)
+        w->Md[i * 7] += OH_R(1.0);
+    if (oh_lu_factor(w->Md, 6, w->piv12))
+        lu_solve6(w->Md, w->piv12, w->F, w->Fc, w->y);
+    mul6(w->P, w->Fc, w->PF);
+    tmul6(w->Gam, w->PF, w->X);
+    kscale = OH_R(2.0) / (cfg->r * dt);
+    for (a = 0; a < 4; a++) {
+        oh_real acc[6] = {0, 0, 0, 0, 0, 0};
+        for (k = 0; k < 6; k++) {
+            oh_real bka = w->B[k * 4 + a];
+            if (bka != 0)
+                for (j = 0; j < 6; j++)
+                    acc[j] += bka * w->X[k * 6 + j];
+        }
+        for (j = 0; j < 6; j++)
+            w->K[a * 6 + j] = kscale * acc[j];
+    }
+    return OH_OK;
+}
