@@ -137,8 +137,9 @@ typedef struct {
     oh_real H[OH_NH * OH_NH], Z[OH_NH * OH_NH], Zi[OH_NH * OH_NH], HT[OH_NH * OH_NH];
     oh_real q12[OH_NH * 12];
     /* discrete design: F = e^{A dt}, Gam = int_0^dt e^{As} ds, Sd = Gam S Gam'/dt, the
-     * game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P */
+     * game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P_k */
     oh_real F[36], Gam[36], Sd[36], Fc[36], PF[36], Md[36];
+    oh_real Pk[36]; /* the last Newton iterate before its final correction */
     /* counters (reals: one array type) */
     oh_real steps, calls, iterations, factorisations, cold_solves, fallbacks;
     oh_real last_iters, last_status;

@@ -24,19 +24,28 @@ static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
                              2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
                              4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
 
-/* Z = X Y (6x6, row-major), skipping exact zeros of X. */
+/* Z = X Y (6x6, row-major; Z must not alias X or Y). */
 static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
-    int i, j, k;
-    for (i = 0; i < 36; i++)
-        Z[i] = 0;
-    for (i = 0; i < 6; i++)
+    int i, k;
+    for (i = 0; i < 6; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
         for (k = 0; k < 6; k++) {
-            oh_real x = X[i * 6 + k];
-            if (x != 0)
-                for (j = 0; j < 6; j++)
-                    Z[i * 6 + j] += x * Y[k * 6 + j];
+            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
         }
+        Z[i * 6] = z0;
+        Z[i * 6 + 1] = z1;
+        Z[i * 6 + 2] = z2;
+        Z[i * 6 + 3] = z3;
+        Z[i * 6 + 4] = z4;
+        Z[i * 6 + 5] = z5;
+    }
 }
 
 /* Z = X' Y (6x6), skipping exact zeros of X. */
@@ -55,7 +64,7 @@ static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 }
 
 /* F = e^{A dt}, G = int_0^dt e^{As} ds: the Taylor series of both at h = dt / 2^s with
- * |A h|_1 <= 0.5 (terms stop below 1e-18 relative, at most 16), then s doublings
+ * |A h|_1 <= 0.5 (terms stop below 1e-17 relative, at most 16), then s doublings
  * G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T: 36 reals of scratch. */
 static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *T, oh_real *U)
 {
@@ -83,14 +92,18 @@ static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *
     }
     for (k = 1; k <= 16; k++) {
         oh_real c = h / (oh_real)(k + 1), big = 0;
-        mul6(A, T, U);
+        if (k == 1)
+            for (i = 0; i < 36; i++)
+                U[i] = h * A[i];
+        else
+            mul6(A, T, U);
         for (i = 0; i < 36; i++) {
             T[i] = c * U[i];
             G[i] += T[i];
             if (OH_FABS(T[i]) > big)
                 big = OH_FABS(T[i]);
         }
-        if (big < OH_R(1e-18) * h)
+        if (big < OH_R(1e-17) * h)
             break;
     }
     mul6(A, G, F);
@@ -110,17 +123,91 @@ static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *
     }
 }
 
-/* X = M^{-1} Y for the 6x6 LU factors in M (Y, X may alias). */
-static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X,
-                      oh_real *col)
+/* In-place LU with partial pivoting of a 6x6 M, the rule and singularity threshold of
+ * oh_lu_factor (a pivot below 1e-14 max|M|, float: 1e-6), rows carried in scalars. */
+static int lu6(oh_real *M, int *piv)
 {
-    int i, j;
-    for (j = 0; j < 6; j++) {
-        for (i = 0; i < 6; i++)
-            col[i] = Y[i * 6 + j];
-        oh_lu_solve(M, 6, piv, col);
-        for (i = 0; i < 6; i++)
-            X[i * 6 + j] = col[i];
+    oh_real small = oh_maxabs(M, 36);
+    int i, k;
+#ifdef OMNIHINF_FLOAT32
+    small *= OH_R(1e-6);
+#else
+    small *= 1e-14;
+#endif
+    for (k = 0; k < 6; k++) {
+        int p = k;
+        oh_real a = OH_FABS(M[k * 7]), inv;
+        for (i = k + 1; i < 6; i++)
+            if (OH_FABS(M[i * 6 + k]) > a) {
+                a = OH_FABS(M[i * 6 + k]);
+                p = i;
+            }
+        piv[k] = p;
+        if (!(a > small))
+            return 0;
+        if (p != k)
+            for (i = 0; i < 6; i++) {
+                oh_real t = M[k * 6 + i];
+                M[k * 6 + i] = M[p * 6 + i];
+                M[p * 6 + i] = t;
+            }
+        inv = OH_R(1.0) / M[k * 7];
+        for (i = k + 1; i < 6; i++) {
+            oh_real *mi = M + i * 6;
+            const oh_real *mk = M + k * 6, f = mi[k] * inv;
+            int j;
+            mi[k] = f;
+            for (j = k + 1; j < 6; j++)
+                mi[j] -= f * mk[j];
+        }
+    }
+    return 1;
+}
+
+/* X = M^{-1} Y for the 6x6 LU factors in M (oh_lu_factor), all six columns at once
+ * (X must not alias Y); each row of X is carried in six scalars. */
+static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
+{
+    int i, k;
+    for (i = 0; i < 36; i++)
+        X[i] = Y[i];
+    for (k = 0; k < 6; k++) {
+        int p = piv[k];
+        if (p != k)
+            for (i = 0; i < 6; i++) {
+                oh_real t = X[k * 6 + i];
+                X[k * 6 + i] = X[p * 6 + i];
+                X[p * 6 + i] = t;
+            }
+    }
+    for (i = 1; i < 6; i++) {
+        oh_real *xi = X + i * 6;
+        oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3], r4 = xi[4], r5 = xi[5];
+        for (k = 0; k < i; k++) {
+            const oh_real m = M[i * 6 + k], *xk = X + k * 6;
+            r0 -= m * xk[0];
+            r1 -= m * xk[1];
+            r2 -= m * xk[2];
+            r3 -= m * xk[3];
+            r4 -= m * xk[4];
+            r5 -= m * xk[5];
+        }
+        xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3, xi[4] = r4, xi[5] = r5;
+    }
+    for (i = 5; i >= 0; i--) {
+        oh_real *xi = X + i * 6, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3], r4 = xi[4], r5 = xi[5];
+        for (k = i + 1; k < 6; k++) {
+            const oh_real m = M[i * 6 + k], *xk = X + k * 6;
+            r0 -= m * xk[0];
+            r1 -= m * xk[1];
+            r2 -= m * xk[2];
+            r3 -= m * xk[3];
+            r4 -= m * xk[4];
+            r5 -= m * xk[5];
+        }
+        xi[0] = r0 * inv, xi[1] = r1 * inv, xi[2] = r2 * inv;
+        xi[3] = r3 * inv, xi[4] = r4 * inv, xi[5] = r5 * inv;
     }
 }
 
@@ -135,9 +222,9 @@ static oh_real dare_residual(oh_ctrl *c)
     mul6(w->Sd, w->P, w->Md);
     for (i = 0; i < 6; i++)
         w->Md[i * 7] += OH_R(1.0);
-    if (!oh_lu_factor(w->Md, 6, w->piv12))
+    if (!lu6(w->Md, w->piv12))
         return -1;
-    lu_solve6(w->Md, w->piv12, w->F, w->Fc, w->y);
+    lu_solve6(w->Md, w->piv12, w->F, w->Fc);
     mul6(w->P, w->Fc, w->PF);
     for (i = 0; i < 6; i++)
         for (j = i; j < 6; j++) {
@@ -254,11 +341,14 @@ int oh_dare_newton(oh_ctrl *c)
             for (j = i; j < 6; j++)
                 w->b[SYMD[i * 6 + j]] = w->R[i * 6 + j];
         for (i = 0; i < OH_NSYM; i++) {
-            const oh_real *row = w->LiT + i * OH_NSYM;
-            oh_real acc = 0;
-            for (j = 0; j < OH_NSYM; j++)
-                acc += row[j] * w->b[j];
-            w->y[i] = acc;
+            const oh_real *row = w->LiT + i * OH_NSYM, *b = w->b;
+            oh_real a0 = 0, a1 = 0, a2 = 0;
+            for (j = 0; j < OH_NSYM; j += 3) {
+                a0 += row[j] * b[j];
+                a1 += row[j + 1] * b[j + 1];
+                a2 += row[j + 2] * b[j + 2];
+            }
+            w->y[i] = (a0 + a1) + a2;
         }
         for (i = 0; i < OH_NSYM; i++) {
             w->b[i] = w->y[i];
@@ -282,8 +372,11 @@ int oh_dare_newton(oh_ctrl *c)
             ratio = 0;
             done = step <= tol;
         }
-        if (done)
+        if (done) {
             status = dare_accept(c, res, pmax);
+            for (i = 0; i < 36; i++)
+                w->Pk[i] = w->P[i];
+        }
         for (i = 0; i < 6; i++)
             for (j = i; j < 6; j++) {
                 w->P[i * 6 + j] += w->b[SYMD[i * 6 + j]];
@@ -329,10 +422,10 @@ int oh_dare_cold(oh_ctrl *c)
         mul6(Gk, Hk, w->Md);
         for (i = 0; i < 6; i++)
             w->Md[i * 7] += OH_R(1.0);
-        if (!oh_lu_factor(w->Md, 6, w->piv12))
+        if (!lu6(w->Md, w->piv12))
             return OH_ERR_SINGULAR;
-        lu_solve6(w->Md, w->piv12, Ak, MA, w->y);
-        lu_solve6(w->Md, w->piv12, Gk, MG, w->y);
+        lu_solve6(w->Md, w->piv12, Ak, MA);
+        lu_solve6(w->Md, w->piv12, Gk, MG);
         /* H += A' H MA */
         mul6(Hk, MA, T);
         tmul6(Ak, T, w->R);
@@ -423,12 +516,16 @@ int oh_dare_gain(oh_ctrl *c)
             return st; /* the last good K is kept */
         }
     }
-    /* K = (2/(r dt)) B' Gamma' P Fc at the accepted P */
-    mul6(w->Sd, w->P, w->Md);
+    /* K = (2/(r dt)) B' Gamma' P Fc at the accepted P = P_k + D: Fc(P) = Fc(P_k) -
+     * M_k^{-1} Sd D Fc(P_k) + O(|D|^2) with M_k = I + Sd P_k, whose LU is still in Md */
     for (i = 0; i < 6; i++)
-        w->Md[i * 7] += OH_R(1.0);
-    if (oh_lu_factor(w->Md, 6, w->piv12))
-        lu_solve6(w->Md, w->piv12, w->F, w->Fc, w->y);
+        for (j = 0; j < 6; j++)
+            w->XT[i * 6 + j] = w->P[i * 6 + j] - w->Pk[i * 6 + j];
+    mul6(w->Sd, w->XT, w->X);
+    mul6(w->X, w->Fc, w->XT);
+    lu_solve6(w->Md, w->piv12, w->XT, w->X);
+    for (i = 0; i < 36; i++)
+        w->Fc[i] -= w->X[i];
     mul6(w->P, w->Fc, w->PF);
     tmul6(w->Gam, w->PF, w->X);
     kscale = OH_R(2.0) / (cfg->r * dt);
