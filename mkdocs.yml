@@ -21,6 +21,7 @@ nav:
       - Measured results: results.md
       - Reproducing Section 6: reproduce.md
       - Comparison: compare.md
+      - Designing for the sample period: sampled.md
       - Reliability and faults: faults.md
       - Speed: speed.md
   - Using it:

@@ -297,3 +297,14 @@ def test_stored_rate_figures_meet_the_targets():
             assert d1k <= base, (path, preset)
             for dt in mod.DTS:
                 assert STORED[mod.key(path, preset, dt, "discrete")]["controller_fallbacks"] == 0
+
+
+def test_docs_table_is_rendered_from_the_stored_runs():
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "sampled_rates.py"), "--check"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, "run python benchmarks/sampled_rates.py --render"

@@ -24,6 +24,17 @@ Backends (``method=``):
 
 Every backend's answer goes through :func:`check_solution`; failure raises
 :class:`~omnihinf.errors.RiccatiError`.
+
+The sampled game's discrete-time equation (:mod:`omnihinf.control.sampled`)
+
+.. math::
+    P = Q_d + F^T P (I + S_d P)^{-1} F
+
+is solved by :func:`solve_hinf_dare` (warm Newton-Hewer on the Stein equation
+``D - F_c' D F_c = R(P)``, structure-preserving doubling as the cold solve, or
+:func:`scipy.linalg.solve_discrete_are`) and checked by :func:`check_dare_solution`
+(``P > 0``, the residual, ``F_c = (I + S_d P)^{-1} F`` Schur stable and
+``rho^2 I - L_d' P L_d > 0``).
 """
 
 from __future__ import annotations
@@ -276,19 +287,14 @@ def rho_min(A, B, Q, r: float, L=None, rtol: float = 1e-3) -> float:
 
 
 # ------------------------------------------------------------------ discrete time
-r"""The discrete-time (sampled-data) game Riccati equation.
-
-.. math::
-    P = Q_d + F^T P (I + S_d P)^{-1} F
-
-with ``F = e^{A dt}``, ``S_d = E \bar R^{-1} E^T`` for the stacked input ``E = [G, \Gamma]``
-of the torques and the disturbance and the indefinite weight ``\bar R =
-\mathrm{blkdiag}(R_u, -\rho^2 dt I)``; :mod:`omnihinf.control.sampled` builds ``F``,
-``S_d``, ``Q_d`` of the paper's game held over one period. The wanted solution is
-symmetric positive definite, the game's closed loop ``F_c = (I + S_d P)^{-1} F`` is
-Schur stable, and the disturbance block of the game is concave,
-``rho^2 I - L_d' P L_d > 0`` with ``L_d = \Gamma / \sqrt{dt}``.
-"""
+# The discrete-time (sampled-data) game Riccati equation
+#     P = Q_d + F' P (I + S_d P)^{-1} F,
+# F = e^{A dt}, S_d = E Rbar^{-1} E' for the stacked input E = [G, Gamma] of the torques
+# and the disturbance and the indefinite weight Rbar = blkdiag(R_u, -rho^2 dt I);
+# omnihinf.control.sampled builds F, S_d, Q_d of the paper's game held over one period.
+# The wanted solution is symmetric positive definite, the game's closed loop
+# F_c = (I + S_d P)^{-1} F is Schur stable and the disturbance block is concave,
+# rho^2 I - L_d' P L_d > 0 with L_d = Gamma / sqrt(dt).
 
 DARE_METHODS = ("newton", "sda", "scipy")
 
