@@ -57,7 +57,7 @@ if not HAVE_CORE:  # pragma: no cover - depends on the build
 #: Status codes of the core (``oh_core.h``).
 OK, ERR_NONFINITE, ERR_MAXITER, ERR_NOT_POSDEF, ERR_RESIDUAL = 0, -1, -2, -3, -4
 ERR_UNSTABLE, ERR_SINGULAR, ERR_NO_GAIN, ERR_INFEASIBLE, WARN_THETA = -5, -6, -7, -8, 1
-ERR_CONCAVE = -9
+ERR_CONCAVE = -10  # -9 is the exported API's OMNIHINF_ERR_ARG
 STATUS = {
     OK: "ok",
     ERR_NONFINITE: "input not finite",

@@ -24,7 +24,7 @@
  *                         good torque of a fresh controller)
  *   OH_ERR_INFEASIBLE -8  filter: inv(P-) - theta W + C'R^-1C could not be made
  *                         positive definite (no update)
- *   OH_ERR_CONCAVE    -9  discrete design: rho^2 dt I - Gamma'P Gamma was not positive
+ *   OH_ERR_CONCAVE   -10  discrete design: rho^2 dt I - Gamma'P Gamma was not positive
  *                         definite (rho below the sampled game's rho_min; last good P
  *                         and gain reused)
  *   OH_WARN_THETA      1  filter: theta was reduced for this update (the update ran)
@@ -78,7 +78,7 @@ enum {
     OH_ERR_SINGULAR = -6,
     OH_ERR_NO_GAIN = -7,
     OH_ERR_INFEASIBLE = -8,
-    OH_ERR_CONCAVE = -9,
+    OH_ERR_CONCAVE = -10, /* -9 is the exported API's OMNIHINF_ERR_ARG */
     OH_WARN_THETA = 1
 };
 

@@ -18,6 +18,8 @@
  *   OMNIHINF_ERR_NO_GAIN    -7  no Riccati solution found yet: u = 0
  *   OMNIHINF_ERR_INFEASIBLE -8  filter update infeasible even with theta reduced: no update
  *   OMNIHINF_ERR_ARG        -9  a NULL pointer
+ *   OMNIHINF_ERR_CONCAVE   -10  discrete design (OMNIHINF_DESIGN 1): rho is below the
+ *                               sampled game's rho_min; last good gain used
  * Bounded work: at most 12 Newton iterations per warm solve; a cold solve (first step,
  * or a failed warm solve) adds at most 60 sign-function iterations and 12 Newton ones.
  */
@@ -40,6 +42,7 @@ typedef oh_real omnihinf_real;
 #define OMNIHINF_ERR_NO_GAIN (-7)
 #define OMNIHINF_ERR_INFEASIBLE (-8)
 #define OMNIHINF_ERR_ARG (-9)
+#define OMNIHINF_ERR_CONCAVE (-10)
 
 /* The structs are visible so that callers can declare static storage; treat them as
  * opaque (their layout changes between versions). */
