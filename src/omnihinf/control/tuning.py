@@ -25,6 +25,14 @@ here makes the same defaults work on any robot:
 
 :func:`check_bandwidth` warns when a user-supplied tuning puts poles faster than
 ``0.1 / dt`` (ten times past the rule above is not; ``|lambda| dt > 0.1`` is).
+
+**The discrete design** (``design="discrete"``, :mod:`omnihinf.control.sampled`) is
+designed for the hold, so it needs no such margin: ``kappa = 1.2``
+(:data:`KAPPA_DISCRETE`, ``omega_c = 60`` rad/s down to ``dt = 20 ms``), ``rho_min`` is
+the sampled game's (:func:`omnihinf.control.sampled.rho_min_sampled`) and step 4
+calibrates the continuous-time equivalents ``log(z) / dt`` of the sampled loop's poles
+``z`` of ``F - G K``. A target with ``omega_c dt >`` :data:`MAX_OMEGA_DT` is refused
+(:class:`ConfigError`), and :func:`check_bandwidth` warns past it.
 """
 
 from __future__ import annotations
@@ -325,7 +333,9 @@ def user_weights(
     Entries left ``None`` keep the default tuning (:func:`tune`); when ``Q`` or ``r``
     is given without ``rho``, ``rho = MARGIN * rho_min`` of the new ``Q``, ``r``.
     Returns ``None`` when nothing is given. ``rho <= rho_min`` is refused by the
-    controller (:func:`omnihinf.control.hinf.check_rho`).
+    controller (:func:`omnihinf.control.hinf.check_rho`). ``design`` is the controller
+    design the weights are for: its default tuning and its ``rho_min``
+    (:func:`design_rho_min`).
 
     Raises
     ------
