@@ -308,3 +308,23 @@ def test_docs_table_is_rendered_from_the_stored_runs():
         text=True,
     )
     assert r.returncode == 0, "run python benchmarks/sampled_rates.py --render"
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler")
+def test_generated_float32_discrete_example_runs_clean_at_100_hz(tmp_path):
+    """The exported example with --float32 --design discrete at 100 Hz: no error status
+    on any step and the double build's tracking to 1e-4 relative."""
+    from omnihinf.core.codegen import generate
+
+    vals = {}
+    for f32 in (False, True):
+        out = tmp_path / ("f32" if f32 else "f64")
+        generate(out, dt=1e-2, design="discrete", float32=f32)
+        r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
+        assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stderr
+        run = subprocess.run([str(out / "example")], capture_output=True, text=True, timeout=60)
+        assert run.returncode == 0, run.stdout + run.stderr
+        vals[f32] = dict(line.split() for line in run.stdout.splitlines()[1:])
+        assert vals[f32]["errors"] == "0"
+    for k in ("rmse_x_m", "rmse_y_m", "rmse_theta_rad"):
+        assert float(vals[True][k]) == pytest.approx(float(vals[False][k]), rel=1e-4)
