@@ -210,6 +210,8 @@ def test_cli_simulate_and_codegen_bake_the_design(tmp_path):
     assert r.exit_code == 0, r.output  # its own default rho is accepted at 100 Hz
     r = runner.invoke(main, ["simulate", "--path", "path1", "--design", "zoh"])
     assert r.exit_code == 2
+    r = runner.invoke(main, ["simulate", "--path", "path1", "--dt", "0.01", "--duration", "1"])
+    assert r.exit_code == 0 and "omega_c = 6 rad/s" in r.output and "--design discrete" in r.output
 
 
 CC = shutil.which("gcc") or shutil.which("cc")

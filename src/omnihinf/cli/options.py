@@ -7,7 +7,8 @@
   ``--reference-limits``.
 * :func:`run_record`: what ``metrics.json`` records about a run beyond its metrics.
 * :func:`start_warning`: the warning for a reference that does not start at rest.
-* :func:`design_option`: ``--design`` of the H-infinity controller.
+* :func:`design_option`: ``--design`` of the H-infinity controller;
+  :func:`detuning_warning`: the warning when the continuous design's tuning slows down.
 * :func:`params_option`, :func:`model_option`, :func:`plant_option`, :func:`dt_option`,
   :func:`duration_option`, :func:`seed_option`, :func:`out_option`, :func:`out_file_option`,
   :func:`estimator_option`, :func:`no_report_option`: the options several commands
@@ -137,6 +138,27 @@ def design_option(help: str = DESIGN_HELP) -> OptionDecorator:
         default=DEFAULT_DESIGN,
         show_default=True,
         help=help,
+    )
+
+
+def detuning_warning(params: RobotParams, dt: float, design: str, weights=None) -> str | None:
+    """The warning for the continuous design's default tuning slowed down by ``dt``.
+
+    ``None`` for the discrete design, user weights, or a ``dt`` at which the continuous
+    rule keeps its full bandwidth.
+    """
+    from omnihinf.control.tuning import OMEGA_CAP, target_bandwidth
+
+    if design != "continuous" or weights is not None:
+        return None
+    w = target_bandwidth(dt, design="continuous")
+    if w >= OMEGA_CAP:
+        return None
+    full = target_bandwidth(dt, design="discrete")
+    return (
+        f"at --dt {dt:g} the continuous design's default tuning slows the loop to "
+        f"omega_c = {w:.3g} rad/s (of {OMEGA_CAP:g}); --design discrete keeps "
+        f"{full:.3g} rad/s"
     )
 
 

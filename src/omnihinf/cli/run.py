@@ -22,6 +22,7 @@ from omnihinf.cli.options import (
     check_reference_option,
     deprecated_alias,
     design_option,
+    detuning_warning,
     dt_option,
     duration_option,
     estimator_option,
@@ -217,6 +218,9 @@ def simulate(
         )
     check_reference_option(ref, params, no_reference_check, reference_limits)
     _precheck(cfg)
+    detuned = detuning_warning(params, dt, design, weights)
+    if detuned:
+        warn(detuned)
     with make_progress() as prog:
         task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
         res = run(cfg, reference=ref, progress=lambda k, K: prog.update(task, completed=k, total=K))
