@@ -7,6 +7,8 @@
   ``--reference-limits``.
 * :func:`run_record`: what ``metrics.json`` records about a run beyond its metrics.
 * :func:`start_warning`: the warning for a reference that does not start at rest.
+* :func:`design_option`: ``--design`` of the H-infinity controller;
+  :func:`detuning_warning`: the warning when the continuous design's tuning slows down.
 * :func:`params_option`, :func:`model_option`, :func:`plant_option`, :func:`dt_option`,
   :func:`duration_option`, :func:`seed_option`, :func:`out_option`, :func:`out_file_option`,
   :func:`estimator_option`, :func:`no_report_option`: the options several commands
@@ -131,6 +133,47 @@ def plant_params_option() -> OptionDecorator:
     )
 
 
+DESIGN_HELP = (
+    "H-infinity controller design: 'discrete' solves the game sampled over --dt (exact "
+    "zero-order hold, discrete-time Riccati equation); 'continuous' is the paper's "
+    "continuous-time law held for one period."
+)
+
+
+def design_option(help: str = DESIGN_HELP) -> OptionDecorator:
+    """``--design``: the H-infinity controller's design (``discrete`` or ``continuous``)."""
+    from omnihinf.control.sampled import DEFAULT_DESIGN, DESIGNS
+
+    return click.option(
+        "--design",
+        type=click.Choice(list(DESIGNS)),
+        default=DEFAULT_DESIGN,
+        show_default=True,
+        help=help,
+    )
+
+
+def detuning_warning(params: RobotParams, dt: float, design: str, weights=None) -> str | None:
+    """The warning for the continuous design's default tuning slowed down by ``dt``.
+
+    ``None`` for the discrete design, user weights, or a ``dt`` at which the continuous
+    rule keeps its full bandwidth.
+    """
+    from omnihinf.control.tuning import OMEGA_CAP, target_bandwidth
+
+    if design != "continuous" or weights is not None:
+        return None
+    w = target_bandwidth(dt, design="continuous")
+    if w >= OMEGA_CAP:
+        return None
+    full = target_bandwidth(dt, design="discrete")
+    return (
+        f"at --dt {dt:g} the continuous design's default tuning slows the loop to "
+        f"omega_c = {w:.3g} rad/s (of {OMEGA_CAP:g}); --design discrete keeps "
+        f"{full:.3g} rad/s"
+    )
+
+
 def load_params(params_file: str | None) -> RobotParams:
     """The robot of ``--params`` (the built-in robot without one)."""
     from omnihinf.model.params import RobotParams
@@ -145,6 +188,7 @@ def file_weights(
     model: str,
     r: float | None = None,
     rho: float | None = None,
+    design: str | None = None,
 ) -> HInfWeights | None:
     """The controller weights of ``--params``' ``[controller]`` table, ``r`` and ``rho`` first.
 
@@ -160,6 +204,7 @@ def file_weights(
         Q=table.get("Q"),
         r=r if r is not None else table.get("r"),
         rho=rho if rho is not None else table.get("rho"),
+        **({} if design is None else {"design": design}),
     )
 
 

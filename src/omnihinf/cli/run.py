@@ -22,6 +22,8 @@ from omnihinf.cli.options import (
     bag_options,
     check_reference_option,
     deprecated_alias,
+    design_option,
+    detuning_warning,
     dt_option,
     duration_option,
     estimator_option,
@@ -67,6 +69,7 @@ from omnihinf.sim.metrics import compute_metrics
 )
 @duration_option()
 @dt_option()
+@design_option()
 @seed_option()
 @out_option(help="Write trajectory.csv and metrics.json here.")
 @click.option(
@@ -170,6 +173,7 @@ def simulate(
     plant_params_file=None,
     bag=False,
     bag_epoch=0.0,
+    design="continuous",
     **fault_kw,
 ) -> None:
     """Run one closed loop and report its metrics."""
@@ -185,7 +189,7 @@ def simulate(
     params = load_params(params_file)
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
-    weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho)
+    weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho, design=design)
     faults = faults_from_options(**fault_kw)
     try:
         noise_v = _parse_noise(noise)
@@ -211,6 +215,7 @@ def simulate(
         theta=theta,
         faults=faults,
         weights=weights,
+        design=design,
     )
     from omnihinf.sim.references import get_reference
 
@@ -228,6 +233,9 @@ def simulate(
         )
     check_reference_option(ref, params, no_reference_check, reference_limits)
     _precheck(cfg)
+    detuned = detuning_warning(params, dt, design, weights)
+    if detuned:
+        warn(detuned)
     with make_progress() as prog:
         task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
         res = run(cfg, reference=ref, progress=lambda k, K: prog.update(task, completed=k, total=K))

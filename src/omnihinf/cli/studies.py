@@ -23,6 +23,7 @@ from omnihinf.cli.app import (
 from omnihinf.cli.options import (
     SEED_HELP,
     check_reference_option,
+    design_option,
     dt_option,
     duration_option,
     estimator_option,
@@ -180,6 +181,7 @@ def reproduce(
 )
 @reference_options
 @fault_options
+@design_option()
 @stoppable
 @friendly_errors
 def compare(
@@ -198,6 +200,7 @@ def compare(
     no_report=False,
     params_file=None,
     plant_params_file=None,
+    design="continuous",
     **fault_kw,
 ) -> None:
     """Run every controller on the same plant, paths, limits and sensors."""
@@ -220,6 +223,7 @@ def compare(
         plant=plant,
         params=load_params(params_file).as_dict(),
         plant_params=load_params(plant_params_file).as_dict() if plant_params_file else None,
+        design=design,
     )
     from omnihinf.sim.references import get_reference
 

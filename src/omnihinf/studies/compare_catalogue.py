@@ -104,6 +104,10 @@ class CompareSettings:
     plant_params : dict or None
         The plant's robot (``None``: ``params``, the controllers' robot); the scenarios'
         changes apply to it (left out of the key when ``None``).
+    design : {"continuous", "discrete"}
+        The H-infinity laws' design (:mod:`omnihinf.control.sampled`) and the bandwidth
+        rule of the shared tuning (:func:`omnihinf.control.tuning.target_bandwidth`);
+        left out of the key when ``"continuous"``, so older case files stay valid.
     """
 
     dt: float = DEFAULT_DT
@@ -115,6 +119,7 @@ class CompareSettings:
     faults: FaultConfig | None = None
     plant: str = "rigid"
     plant_params: dict | None = None
+    design: str = "continuous"
 
     def key(self) -> str:
         """Short hash of what determines a case's result.
@@ -130,6 +135,8 @@ class CompareSettings:
         d.pop("faults")
         if self.plant_params is None:
             d.pop("plant_params")
+        if d.get("design") == "continuous":
+            d.pop("design")
         if self.faults is not None:
             d["faults"] = self.faults.as_dict()
         blob = json.dumps(d, sort_keys=True)
