@@ -8,6 +8,7 @@ import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -329,20 +330,33 @@ def test_report_in_browser(browser, folders, kind, tmp_path):
 
 @pytest.mark.browser
 def test_browser_zoom_follows_linked_axes(browser, folders):
+    # a mouse drag over the top subplot, as a user zooms (plotly.js 4 ignores a scripted
+    # relayout of a matching axis, so the drag itself is what is checked)
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
     _open(browser, folders["simulate"] / "report.html")
-    got = browser.execute_async_script("""
-      var done = arguments[arguments.length - 1];
-      var g = document.getElementById('plot1');
-      Plotly.relayout(g, {'xaxis.range': [0.25, 0.5]}).then(function(){
-        var L = g._fullLayout;
-        done({x: L.xaxis.range, x4: L.xaxis4.range, x10: L.xaxis10.range,
+    g = browser.find_element(By.ID, "plot1")
+    box = g.find_element(By.CSS_SELECTOR, "g.draglayer g.xy rect.nsewdrag")
+    browser.execute_script("arguments[0].scrollIntoView({block: 'center'})", box)
+    w = box.rect["width"]
+    drag = ActionChains(browser).move_to_element_with_offset(box, int(-0.25 * w), 0)
+    drag.click_and_hold().move_by_offset(int(0.1 * w), 0).move_by_offset(int(0.15 * w), 5)
+    drag.release().perform()
+    got = browser.execute_script("""
+      var g = document.getElementById('plot1'), L = g._fullLayout;
+      return {x: L.xaxis.range, x4: L.xaxis4.range, x10: L.xaxis10.range,
               ticks: Array.from(g.querySelectorAll('.x10tick text')).map(
-                function(e){ return e.textContent; })});
-      });""")
-    assert got["x"] == pytest.approx([0.25, 0.5])
-    assert got["x4"] == pytest.approx([0.25, 0.5]) and got["x10"] == pytest.approx([0.25, 0.5])
+                function(e){ return e.textContent; })};""")
+    t = np.loadtxt(folders["simulate"] / "trajectory.csv", delimiter=",", skiprows=1, usecols=0)
+    t_end = float(t[-1])
+    lo, hi = got["x"]
+    # the dragged quarter to half of the width, to a few pixels
+    assert lo == pytest.approx(0.25 * t_end, abs=0.01 * t_end)
+    assert hi == pytest.approx(0.5 * t_end, abs=0.01 * t_end)
+    assert got["x4"] == pytest.approx(got["x"]) and got["x10"] == pytest.approx(got["x"])
     ticks = [float(v) for v in got["ticks"]]  # the drawn time axis shows the zoomed range
-    assert len(ticks) >= 2 and all(0.25 <= v <= 0.5 for v in ticks)
+    assert len(ticks) >= 2 and all(lo <= v <= hi for v in ticks)
 
 
 @pytest.mark.browser
