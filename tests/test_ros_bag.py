@@ -319,3 +319,44 @@ def test_a_ros1_bag_imports(tmp_path):
     r = read_bag(path)
     assert np.allclose(r.x[:, 0], 0.1 * np.arange(5)) and np.allclose(r.x[:, 1], 0.1)
     assert r.info["torques"] == "none" and np.all(np.isnan(r.u))
+
+
+@pytest.mark.core
+def test_identify_reads_a_driver_bag_like_the_csv(ts, tmp_path):
+    from rosbags.rosbag2 import StoragePlugin
+
+    from omnihinf.model.params import PRESETS
+
+    true = PRESETS["light"]
+    r = CliRunner().invoke(
+        main,
+        ["excite", "--duration", "8", "--out", str(tmp_path / "ex.csv"), "--half-width", "0.8"],
+    )
+    assert r.exit_code == 0, r.output
+    run_ = run(RunConfig(path=str(tmp_path / "ex.csv"), params=true, dt=4e-3, duration=6.0))
+    rows = np.column_stack([run_.t, run_.x[:, [0, 2, 4]], run_.u])
+    csv = tmp_path / "log.csv"
+    np.savetxt(csv, rows, delimiter=",", header="t,x,y,theta,u1,u2,u3,u4", comments="", fmt="%.17g")
+    bag = tmp_path / "driver_bag"
+    global P
+    saved, P = P, true  # _foreign_bag logs joint efforts as the robot's I x motor torque
+    try:
+        _foreign_bag(run_, bag, ts, StoragePlugin.MCAP)
+    finally:
+        P = saved
+    known = tmp_path / "known.toml"
+    known.write_text("".join(f"{k} = {getattr(true, k)}\n" for k in ("r", "d", "I", "u_max")))
+    fitted = {}
+    for name, log in (("csv", csv), ("bag", bag)):
+        out = tmp_path / f"{name}.toml"
+        r = CliRunner().invoke(
+            main, ["identify", str(log), "--known", str(known), "--out", str(out)]
+        )
+        assert r.exit_code == 0, r.output
+        fitted[name] = RobotParams.from_toml(out)
+    for k in ("M", "J", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw"):
+        a, b = getattr(fitted["csv"], k), getattr(fitted["bag"], k)
+        # the bag's stamps (epoch 1.7e9 s + t in double) carry ~1e-7 s of rounding, which
+        # moves the fit by ~3e-5; a wrong effort scale or a dropped sample moves it by far more
+        assert b == pytest.approx(a, rel=1e-3), k
+    assert fitted["bag"].M == pytest.approx(true.M, rel=0.02)
