@@ -84,12 +84,13 @@ def _foreign_bag(res, path, ts, storage):
     from rosbags.rosbag2 import Writer
 
     T = ts.types
-    epoch = 1_700_000_000.0
+    epoch = 1_700_000_000  # whole seconds: the stamps are exact, as a driver's are
     with Writer(path, version=8, storage_plugin=storage) as w:
         co = w.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
         cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
         for k, t in enumerate(res.t):
-            sec, ns = cv.to_stamp(epoch + t)
+            sec, ns = cv.to_stamp(t)
+            sec += epoch
             hdr = T["std_msgs/msg/Header"](
                 stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=ns), frame_id="odom"
             )
@@ -114,7 +115,7 @@ def _foreign_bag(res, path, ts, storage):
                     covariance=np.zeros(36),
                 ),
             )
-            tns = int(round((epoch + t) * 1e9))
+            tns = epoch * 1_000_000_000 + int(round(t * 1e9))
             w.write(co, tns, ts.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
             # the driver lists its joints in its own order
             names = ["wheel_3", "wheel_1", "wheel_4", "wheel_2"]
@@ -356,7 +357,5 @@ def test_identify_reads_a_driver_bag_like_the_csv(ts, tmp_path):
         fitted[name] = RobotParams.from_toml(out)
     for k in ("M", "J", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw"):
         a, b = getattr(fitted["csv"], k), getattr(fitted["bag"], k)
-        # the bag's stamps (epoch 1.7e9 s + t in double) carry ~1e-7 s of rounding, which
-        # moves the fit by ~3e-5; a wrong effort scale or a dropped sample moves it by far more
-        assert b == pytest.approx(a, rel=1e-3), k
+        assert b == pytest.approx(a, rel=1e-6), k
     assert fitted["bag"].M == pytest.approx(true.M, rel=0.02)

@@ -82,13 +82,25 @@ def _read_topics(path: str | Path, topics: dict[str, str]) -> tuple[dict[str, li
     return out, names
 
 
-def _stamp(msg) -> float:
-    return cv.from_stamp(msg.header.stamp.sec, msg.header.stamp.nanosec)
+def _stamp(msg) -> int:
+    """A message's header stamp in integer nanoseconds.
+
+    Exact, where a float of an epoch stamp in s keeps only ~0.2 us.
+    """
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def _seconds(ns, ns0: int):
+    """Stamps ``ns`` (integer ns) as seconds since ``ns0``."""
+    return (np.asarray(ns, dtype=np.int64) - np.int64(ns0)) * 1e-9
 
 
 def _odometry(items, topic: str):
-    """Stamps, poses and twists of odometry messages; non-finite and out-of-order dropped."""
-    t: list[float] = []
+    """Stamps (integer ns), poses and twists of odometry messages.
+
+    Non-finite and out-of-order messages are dropped.
+    """
+    t: list[int] = []
     pose: list[list[float]] = []
     twist: list[list[float]] = []
     dropped = 0
@@ -111,7 +123,7 @@ def _odometry(items, topic: str):
         )
     pose_a = np.asarray(pose)
     pose_a[:, 2] = np.unwrap(pose_a[:, 2])
-    return np.asarray(t), pose_a, np.asarray(twist), dropped
+    return np.asarray(t, dtype=np.int64), pose_a, np.asarray(twist), dropped
 
 
 def _states(t, pose, twist, use_twist: bool | None):
@@ -126,8 +138,11 @@ def _states(t, pose, twist, use_twist: bool | None):
     return np.column_stack([pose[:, 0], vel[:, 0], pose[:, 1], vel[:, 1], pose[:, 2], vel[:, 2]])
 
 
-def _joint_efforts(items, names, t, topic: str):
-    """Joint efforts ``(K, 4)`` of the wheels on the stamps ``t`` (``None``: none in the bag)."""
+def _joint_efforts(items, names, t, topic: str, ns0: int):
+    """Joint efforts ``(K, 4)`` of the wheels on the times ``t``.
+
+    ``t`` is in s since the stamp ``ns0`` (integer ns); ``None``: no efforts in the bag.
+    """
     ts, eff, bad = [], [], 0
     for _, m in items:
         missing = [n for n in names if n not in m.name]
@@ -148,7 +163,7 @@ def _joint_efforts(items, names, t, topic: str):
             eff.append(row)
     if len(ts) < 1:
         return None, bad
-    ts_a, eff_a = np.asarray(ts), np.asarray(eff)
+    ts_a, eff_a = _seconds(ts, ns0), np.asarray(eff)
     order = np.argsort(ts_a, kind="stable")
     return np.column_stack([np.interp(t, ts_a[order], eff_a[order, j]) for j in range(4)]), bad
 
@@ -171,14 +186,14 @@ def _commands(items, t, t0_ns):
     return out, bad
 
 
-def _reference(items, t, stamp0):
+def _reference(items, t, ns0: int):
     """Reference states ``(K, 6)`` on ``t`` from the last Path message (NaN: none)."""
     if not items:
         return np.full((len(t), 6), np.nan)
     msg = items[-1][1]
     if len(msg.poses) < 2:
         return np.full((len(t), 6), np.nan)
-    rt = np.array([_stamp(p) for p in msg.poses]) - stamp0
+    rt = _seconds([_stamp(p) for p in msg.poses], ns0)
     rp = np.array(
         [
             [
@@ -262,12 +277,12 @@ def read_bag(
             f"{', '.join(names) or 'none'}); name the nav_msgs/msg/Odometry topic"
         )
     ts, pose, twist, dropped = _odometry(msgs["odom"], topics.odom)
-    stamp0 = float(ts[0])
-    t = ts - stamp0
+    ns0 = int(ts[0])
+    t = _seconds(ts, ns0)
     x = _states(t, pose, twist, use_twist)
-    t0_ns = msgs["odom"][0][0] - int(round((_stamp(msgs["odom"][0][1]) - stamp0) * 1e9))
+    t0_ns = msgs["odom"][0][0] - (_stamp(msgs["odom"][0][1]) - ns0)
     u, bad_cmd = _commands(msgs["command"], t, t0_ns)
-    eff, bad_js = _joint_efforts(msgs["joints"], list(topics.wheel_joints), ts, topics.joints)
+    eff, bad_js = _joint_efforts(msgs["joints"], list(topics.wheel_joints), t, topics.joints, ns0)
     if u is None:
         u = eff / params.I if eff is not None else np.full((len(t), 4), np.nan)
     else:
@@ -275,16 +290,17 @@ def read_bag(
     x_hat = x.copy()
     if msgs["estimate"]:
         te, pe, twe, _ = _odometry(msgs["estimate"], topics.estimate)
-        xe = _states(te - stamp0, pe, twe, True)
-        x_hat = np.column_stack([np.interp(t, te - stamp0, xe[:, j]) for j in range(6)])
-    x_ref = _reference(msgs["reference"], t, stamp0)
+        te_s = _seconds(te, ns0)
+        xe = _states(te_s, pe, twe, True)
+        x_hat = np.column_stack([np.interp(t, te_s, xe[:, j]) for j in range(6)])
+    x_ref = _reference(msgs["reference"], t, ns0)
     dt = float(np.median(np.diff(t)))
     info = {
         "reference": Path(path).name or "bag",
         "estimator": "bag" if msgs["estimate"] else "none",
         "dt": dt,
         "u_max": params.u_max,
-        "epoch": stamp0,
+        "epoch": ns0 * 1e-9,
         "source": str(path),
         "torques": "commands"
         if msgs["command"] and bad_cmd < len(msgs["command"])
@@ -346,8 +362,9 @@ def read_pose_log(
             f"{', '.join(names) or 'none'}); name the nav_msgs/msg/Odometry topic"
         )
     ts, pose, _, _ = _odometry(msgs["odom"], odom_topic)
-    out = {"t": ts - ts[0], "x": pose[:, 0], "y": pose[:, 1], "theta": pose[:, 2]}
-    eff, _ = _joint_efforts(msgs["joints"], list(wheel_joints), ts, joint_topic)
+    t = _seconds(ts, int(ts[0]))
+    out = {"t": t, "x": pose[:, 0], "y": pose[:, 1], "theta": pose[:, 2]}
+    eff, _ = _joint_efforts(msgs["joints"], list(wheel_joints), t, joint_topic, int(ts[0]))
     if eff is not None:
         for j in range(4):
             out[f"effort{j + 1}"] = eff[:, j]
