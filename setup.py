@@ -6,7 +6,7 @@ installs without it and runs on the NumPy reference path (with one warning at im
 
 from setuptools import Extension, setup
 
-CORE = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "oh_loop.c", "_coremodule.c"]
+CORE = ["oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "oh_latency.c", "oh_loop.c", "_coremodule.c"]
 
 setup(
     ext_modules=[

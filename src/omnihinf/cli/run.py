@@ -18,6 +18,7 @@ from omnihinf.cli.app import (
     make_progress,
     metrics_table,
 )
+from omnihinf.cli.latency_opts import latency_from_options, latency_options, pop_latency
 from omnihinf.cli.options import (
     check_reference_option,
     deprecated_alias,
@@ -131,6 +132,7 @@ from omnihinf.sim.metrics import compute_metrics
 @reference_options
 @plan_options
 @fault_options
+@latency_options
 @deprecated_alias("--r", "--r-weight", "r_weight", type=float)
 @deprecated_alias("--saturate", "--controller-clip", "saturate", is_flag=True, default=False)
 @friendly_errors
@@ -172,7 +174,8 @@ def simulate(
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
     weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho)
-    faults = faults_from_options(**fault_kw)
+    lat_kw = pop_latency(fault_kw)
+    latency, faults = latency_from_options(lat_kw, faults_from_options(**fault_kw))
     try:
         noise_v = _parse_noise(noise)
     except click.BadParameter as exc:
@@ -196,6 +199,7 @@ def simulate(
         theta=theta,
         faults=faults,
         weights=weights,
+        latency=latency,
     )
     from omnihinf.sim.references import get_reference
 

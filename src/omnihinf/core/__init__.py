@@ -85,7 +85,10 @@ CTRL_COUNTERS = (
 )
 #: Loop options (``oh_loop.h``).
 OPT_DIST, OPT_SENSOR, OPT_FILTER, OPT_STORE_X, OPT_STORE_ALL, OPT_TIMING, OPT_SUBSTEPS = range(7)
-OPT_END = 7
+OPT_LATENCY = 7
+OPT_END = 8
+#: Late-measurement counters of a robot's filter history (``late.counters``).
+LATE_COUNTERS = ("late", "dropped_old", "dropped_order", "missing", "repredicts")
 #: Robot status in the closed loop.
 LOOP_RUN, LOOP_DIVERGED, LOOP_NO_GAIN = 0, 1, 2
 #: Model block: physical parameters, derived ones, eps, paper, smooth (reals).

@@ -147,16 +147,15 @@ class CorePath(_Mixin):
         else:
             self.__dict__["_s_theta_max"] = value
 
-    def update(self, y) -> np.ndarray:
-        """Measurement update with ``y`` (``None`` or NaN: no update); returns ``x_post``.
+    def _update_present(self, z) -> np.ndarray:
+        """The update at the present time (``z`` checked, ``None``: none).
 
         Runs ``oh_filter_update`` in the core when :meth:`_lean` holds, else the NumPy
         reference of the base class.
         """
         if not self._lean():
-            return super().update(y)
+            return super()._update_present(z)
         fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
-        z = self._measurement(y)  # None for None / NaN; raises on a wrong shape, inf
         st = _c._core.filter_update(fb.buf, _NAN3 if z is None else np.ascontiguousarray(z))
         if st == _c.ERR_NONFINITE:
             self.stats.skipped_updates += 1
@@ -172,14 +171,24 @@ class CorePath(_Mixin):
             self._theta_stale = self.theta > 0
         return fb.v["x_post"].copy()
 
-    def predict(self, u) -> np.ndarray:
+    def _predict_h(self, u, h: float) -> None:
+        """Predict over ``h`` s in the core (``oh_filter_predict_h``) when :meth:`_lean` holds."""
+        if not self._lean() or abs(h - self.dt) <= 1e-9 * self.dt:
+            super()._predict_h(u, h)
+            return
+        fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
+        if _c._core.filter_predict_h(fb.buf, np.ascontiguousarray(u, dtype=float), h) != 0:
+            raise ConfigError("u: not finite; pass finite torques")
+        self.stats.repredicts += 1
+
+    def _predict_step(self, u) -> np.ndarray:
         """Time update over one period with ``u`` held; returns ``x_prior``.
 
         Runs ``oh_filter_predict`` in the core when :meth:`_lean` holds, else the NumPy
         reference of the base class.
         """
         if not self._lean():
-            return super().predict(u)
+            return super()._predict_step(u)
         if not (type(u) is np.ndarray and u.dtype is _F64 and u.flags.c_contiguous):
             u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (4,):

@@ -73,6 +73,7 @@ directly, or built by :func:`default_filter_tuning` (white acceleration noise).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,6 +91,7 @@ from omnihinf.estimation.tuning import (
 from omnihinf.model.angles import wrap
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import RobotParams
+from omnihinf.sim.latency import HISTORY
 from omnihinf.sim.plants import integrate
 from omnihinf.sim.sensors import C as C_MEAS
 
@@ -108,6 +110,10 @@ class FilterStats:
     updates: int = 0
     skipped_updates: int = 0
     theta_reductions: int = 0
+    late_updates: int = 0
+    dropped_old: int = 0
+    dropped_order: int = 0
+    repredicts: int = 0
 
 
 class _KalmanBase:
@@ -200,6 +206,11 @@ class _KalmanBase:
         self.K = np.zeros((self.n, self.m))
         self.y = np.zeros(self.m)
         self.stats = FilterStats()
+        # late measurements: the inputs of the last periods and the anchor (the estimate
+        # at the time of the last applied measurement)
+        self._k = 0
+        self._ring: deque[tuple[int, np.ndarray]] = deque(maxlen=self.history)
+        self._xa, self._Pa, self._ta = x0.copy(), self.P.copy(), 0.0
 
     def innovation(self, z: np.ndarray) -> np.ndarray:
         """``z - C x_prior`` with the angle component wrapped to (-pi, pi]."""
@@ -220,9 +231,32 @@ class _KalmanBase:
             raise ConfigError("y: measurement contains infinity; pass finite values or NaN")
         return z
 
-    def update(self, y) -> np.ndarray:
-        """Measurement update with ``y`` (``None`` or NaN: no update); returns ``x_post``."""
+    #: Periods of input history kept for late measurements.
+    history = HISTORY
+
+    def update(self, y, age: float = 0.0) -> np.ndarray:
+        r"""Measurement update with ``y`` taken ``age`` s ago; returns the present estimate.
+
+        ``y`` ``None`` or NaN: no update (counted in ``stats.skipped_updates``). With
+        ``age = 0`` this is the update of eqs. (64)-(65) at the present time. With
+        ``age > 0`` the measurement is applied at its own time ``t_m = t - age``: from
+        the estimate at the last applied measurement (the anchor, ``t_a <= t_m``) the
+        filter predicts with the stored inputs to ``t_m`` (a partial period ``h`` with
+        ``Q h / dt``), updates, and predicts forward to now; the result is the present
+        ``x``, ``P``. A measurement older than the anchor (out of order) or than the
+        :attr:`history` periods of stored inputs is dropped and counted
+        (``stats.dropped_order``, ``stats.dropped_old``).
+        """
+        if age:
+            return self._late_update(y, age)
         z = self._measurement(y)
+        out = self._update_present(z)
+        if z is not None:
+            self._xa, self._Pa, self._ta = self.x.copy(), self.P.copy(), self._k * self.dt
+        return out
+
+    def _update_present(self, z) -> np.ndarray:
+        """The update at the present time (``z`` checked; ``None``: none)."""
         # arrays are never modified in place, so the attributes may share them
         self.x_prior, self.P_prior = self.x, self.P
         if z is None:
@@ -236,24 +270,96 @@ class _KalmanBase:
 
     def predict(self, u) -> np.ndarray:
         """Time update over one period with the input ``u`` held; returns ``x_prior``."""
+        out = self._predict_step(u)
+        self._remember(u)
+        return out
+
+    def _predict_step(self, u) -> np.ndarray:
+        """The time update of :meth:`predict` (without the input history)."""
         u = np.asarray(u, dtype=float)
         x = self.x
         if self._pfb is not None:
             return self._c_predict(self._pfb, x, u)
+        return self._py_predict(x, u, self.dt)
+
+    def _py_predict(self, x, u, h: float) -> np.ndarray:
         A, _ = _jacobians(self.model, x, u)
         c = self.model.dynamics(x, u)
-        F, delta = discretise(A, c, self.dt, self.discretisation)
+        F, delta = discretise(A, c, h, self.discretisation)
         if self.prediction == "extended":
-            x_new = integrate(self.model, x, u, self.dt, self.substeps)
+            x_new = integrate(self.model, x, u, h, self.substeps)
         else:
             x_new = x + delta
-        P_new = F @ self.P @ F.T + self.Q
+        Q = self.Q if h == self.dt else self.Q * (h / self.dt)
+        P_new = F @ self.P @ F.T + Q
         self.F = F
         self.x = x_new
         self.P = 0.5 * (P_new + P_new.T)
         self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
         self.stats.predicts += 1
         return self.x_prior.copy()
+
+    # ---------------------------------------------------------------- late measurements
+    def _predict_h(self, u, h: float) -> None:
+        """Predict over ``h`` s (a full period or part of one); not counted in ``predicts``."""
+        n = self.stats.predicts
+        if abs(h - self.dt) <= 1e-9 * self.dt:
+            self._predict_step(u)
+        else:
+            self._py_predict(self.x, np.asarray(u, dtype=float), h)
+        self.stats.predicts = n
+        self.stats.repredicts += 1
+
+    def _remember(self, u) -> None:
+        """Store the input of the period just predicted; keep the anchor inside the history."""
+        ring = self._ring
+        if len(ring) == ring.maxlen:
+            k0, u0 = ring[0]
+            end = (k0 + 1) * self.dt
+            if self._ta < end - 1e-9 * self.dt:  # no measurement for the whole history
+                keep = (self.x, self.P, self.x_prior, self.P_prior, self.F)
+                self.x, self.P = self._xa, self._Pa
+                self._predict_h(u0, end - self._ta)
+                self._xa, self._Pa, self._ta = self.x.copy(), self.P.copy(), end
+                self.x, self.P, self.x_prior, self.P_prior, self.F = keep
+        ring.append((self._k, np.array(u, dtype=float)))
+        self._k += 1
+
+    def _propagate(self, t0: float, t1: float) -> None:
+        """Predict the present ``x``, ``P`` from ``t0`` to ``t1`` with the stored inputs."""
+        dt, tol = self.dt, 1e-9 * self.dt
+        ring = self._ring
+        k0 = ring[0][0] if ring else self._k
+        t = t0
+        while t < t1 - tol:
+            j = int(math.floor(t / dt + 1e-9))
+            end = min((j + 1) * dt, t1)
+            self._predict_h(ring[j - k0][1], end - t)
+            t = end
+
+    def _late_update(self, y, age) -> np.ndarray:
+        a = as_positive(age, "age", allow_zero=True)
+        z = self._measurement(y)
+        if z is None:
+            self.stats.skipped_updates += 1
+            return self.x.copy()
+        dt, tol = self.dt, 1e-9 * self.dt
+        tnow = self._k * dt
+        tm = tnow - a
+        oldest = self._ring[0][0] * dt if self._ring else tnow
+        if a > self.history * dt or tm < oldest - tol:
+            self.stats.dropped_old += 1
+            return self.x.copy()
+        if tm < self._ta - tol:
+            self.stats.dropped_order += 1
+            return self.x.copy()
+        self.x, self.P = self._xa, self._Pa
+        self._propagate(self._ta, tm)
+        self._update_present(z)
+        self._xa, self._Pa, self._ta = self.x.copy(), self.P.copy(), max(tm, self._ta)
+        self._propagate(self._ta, tnow)
+        self.stats.late_updates += 1
+        return self.x.copy()
 
     def _c_predict(self, fb: _c.FilterBuffer, x, u) -> np.ndarray:
         """:meth:`predict` in the compiled core (the filter's struct ``fb``).

@@ -16,6 +16,7 @@ from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
 from omnihinf.protocols import Plant
 from omnihinf.sim.faults import FaultConfig
+from omnihinf.sim.latency import LatencyConfig
 from omnihinf.sim.plants import AnalyticPlant
 from omnihinf.sim.references import Reference, get_reference
 from omnihinf.sim.simulate import simulate
@@ -62,6 +63,9 @@ class RunConfig:
         Faults injected during the run (:mod:`omnihinf.sim.faults`).
     weights : omnihinf.control.tuning.HInfWeights or None
         The controller's ``Q``, ``r``, ``rho`` (``None``: the default tuning).
+    latency : omnihinf.sim.latency.LatencyConfig or None
+        Measurement delay, drive dead time and lag, jitter and their compensation
+        (:mod:`omnihinf.sim.latency`).
     """
 
     path: str = "path1"
@@ -82,6 +86,7 @@ class RunConfig:
     filter_prediction: str = "linear"
     faults: FaultConfig | None = None
     weights: HInfWeights | None = None
+    latency: LatencyConfig | None = None
 
     def __post_init__(self) -> None:
         for name in ("params", "plant_params"):
@@ -109,6 +114,10 @@ class RunConfig:
             as_positive(self.theta, "theta", allow_zero=True)
         if self.faults is not None and not isinstance(self.faults, FaultConfig):
             raise ConfigError(f"faults: expected a FaultConfig, got {type(self.faults).__name__}")
+        if self.latency is not None and not isinstance(self.latency, LatencyConfig):
+            raise ConfigError(
+                f"latency: expected a LatencyConfig, got {type(self.latency).__name__}"
+            )
         if self.weights is not None and not isinstance(self.weights, HInfWeights):
             raise ConfigError(f"weights: expected HInfWeights, got {type(self.weights).__name__}")
         if self.filter_prediction not in ("linear", "extended"):
@@ -218,6 +227,7 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
         sensor=sensor,
         estimator=est,
         faults=cfg.faults,
+        latency=cfg.latency,
     )
     if est is not None:
         res.info.update(

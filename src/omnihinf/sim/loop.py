@@ -67,6 +67,8 @@ class _Loop:
         self.opts[_c.OPT_SUBSTEPS] = int(substeps)
         self.DNoise = np.zeros((n, 0, 3))
         self.SNoise = np.zeros((n, 0, 3))
+        self.JNoise = np.zeros((n, 0))
+        self.Xrc = self.Xref  # the reference the controller gets (latency: at t + horizon)
 
     def _col(self, key: str, width: int, extra: int = 0) -> np.ndarray:
         o = (_c.LAYOUT[key] + extra) // 8
@@ -89,6 +91,31 @@ class _Loop:
     def get_filter(self, i: int, buf: np.ndarray) -> None:
         buf[:] = self.R[i, self._block("robot.filter", "filter")]
 
+    def set_latency(self, i: int, cfg, dt: float) -> None:
+        """Write robot ``i``'s latency (a :class:`~omnihinf.sim.latency.LatencyConfig`).
+
+        Call after :meth:`set_filter` (the filter's history starts at its present state).
+        """
+        self.opts[_c.OPT_LATENCY] = 1
+        o = _c.LAYOUT["robot.lat"] // 8
+        self.R[i, o : o + 6] = [
+            cfg.measurement_delay,
+            cfg.age,
+            cfg.horizon,
+            cfg.jitter,
+            1.0 if cfg.compensate else 0.0,
+            0.0,
+        ]
+        _c._core.robot_latency_reset(
+            self.R[i], cfg.actuator_delay, cfg.actuator_lag, cfg.assumed_delay, cfg.assumed_lag
+        )
+
+    def late_counters(self, i: int) -> dict:
+        """Robot ``i``'s late-measurement counters (:data:`omnihinf.core.LATE_COUNTERS`)."""
+        o = (_c.LAYOUT["robot.late"] + _c.LAYOUT["late.counters"]) // 8
+        vals = self.R[i, o : o + len(_c.LATE_COUNTERS)]
+        return {k: int(v) for k, v in zip(_c.LATE_COUNTERS, vals, strict=True)}
+
     def set_plant(self, i: int, model_block: np.ndarray) -> None:
         o = _c.LAYOUT["robot.plant"] // 8
         self.R[i, o : o + model_block.size] = model_block
@@ -98,7 +125,7 @@ class _Loop:
 
         Threads over slices of robots, the GIL released in the core.
         """
-        m = self.DNoise.shape[1] if self.opts[_c.OPT_DIST] else self.SNoise.shape[1]
+        m = max(self.DNoise.shape[1], self.SNoise.shape[1], self.JNoise.shape[1])
 
         def span(i0: int, i1: int) -> None:
             _c._core.loop(
@@ -121,6 +148,8 @@ class _Loop:
                 self.Ucs,
                 self.Ys,
                 self.Ts,
+                self.JNoise,
+                self.Xrc,
             )
 
         if pool is None or threads <= 1:
@@ -217,6 +246,9 @@ def compiled_loop(
     rng=None,
     progress: Callable[[int, int], None] | None = None,
     timing: bool = True,
+    latency=None,
+    x_ref_ctrl: np.ndarray | None = None,
+    jitter_rng=None,
 ):
     """The compiled loop of :func:`omnihinf.sim.simulate.simulate`, or ``None``.
 
@@ -230,6 +262,10 @@ def compiled_loop(
     ``core_filter()`` (the H-infinity KF on the C path), and the sensor (if any) is a
     :class:`~omnihinf.sim.sensors.Sensor`. The caller has reset them; they are left as the
     Python loop leaves them (state, counters, last ``P``, ``K``, input, generators).
+
+    ``latency`` (an active :class:`~omnihinf.sim.latency.LatencyConfig`) runs the loop
+    with latency (``oh_loop.h``): ``x_ref_ctrl`` is the reference sampled at ``t +
+    latency.horizon``, ``jitter_rng`` the generator of the sampling jitter.
 
     Returns
     -------
@@ -276,6 +312,11 @@ def compiled_loop(
     if fb is not None:
         lp.set_filter(0, fb.buf)
         lp.opts[_c.OPT_FILTER] = 1
+    if latency is not None:
+        lp.set_latency(0, latency, dt)
+        if x_ref_ctrl is not None:
+            lp.Xrc = np.ascontiguousarray(x_ref_ctrl, dtype=float)
+    jit = latency is not None and latency.jitter > 0
     before = cb.counters.copy()
     fbefore = fb.counters.copy() if fb is not None else None
 
@@ -284,6 +325,8 @@ def compiled_loop(
             lp.DNoise = rng.standard_normal((m, 3))[None, :, :]
         if sensor is not None:
             lp.SNoise = sensor.rng.standard_normal((m, 3))[None, :, :]
+        if jit:
+            lp.JNoise = jitter_rng.random(m)[None, :]
 
     def after(k1: int, wall: float) -> None:
         if progress is not None:
@@ -316,5 +359,12 @@ def compiled_loop(
             estimator.stats.predicts += d_pred
             estimator.stats.theta_reductions += d_red
             estimator._theta_stale = d_upd > 0 and estimator.theta > 0
+            if latency is not None:
+                lc = lp.late_counters(0)
+                estimator.stats.late_updates += lc["late"]
+                estimator.stats.dropped_old += lc["dropped_old"]
+                estimator.stats.dropped_order += lc["dropped_order"]
+                estimator.stats.skipped_updates += lc["missing"]
+                estimator.stats.repredicts += lc["repredicts"]
     T = lp.Ts[0] if timing else np.zeros(K)
     return (lp.Xs[0], lp.Xhs[0], lp.Us[0], lp.Ucs[0], lp.Ys[0], T, lp.X[0].copy())

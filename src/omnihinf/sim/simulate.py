@@ -82,6 +82,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     faults=None,
     loop: str = "auto",
+    latency=None,
 ) -> SimResult:
     """Run one closed loop.
 
@@ -116,6 +117,10 @@ def simulate(
     faults : omnihinf.sim.faults.FaultConfig, optional
         Faults injected during the run (:mod:`omnihinf.sim.faults`); their counts go to
         ``info["faults"]``.
+    latency : omnihinf.sim.latency.LatencyConfig, optional
+        Measurement delay, drive dead time and lag, sampling jitter and their
+        compensation (:mod:`omnihinf.sim.latency`); runs in the compiled loop too. The
+        settings and the late-measurement counts go to ``info["latency"]``.
     loop : {"auto", "python", "compiled"}
         ``"auto"``: the compiled whole-loop kernel (:func:`omnihinf.sim.loop.compiled_loop`)
         when the set-up allows it (analytic RK4 plant and H-infinity controller on the
@@ -144,6 +149,8 @@ def simulate(
             "or use a plant that has one (omnihinf.protocols)"
         )
     limit = _limit(actuator_limit, plant)
+    lat = _latency(latency, dt, duration, estimator, faults)
+    rt = None
     fr = None
     if faults is not None:  # fault stages (omnihinf.sim.faults)
         from omnihinf.sim.faults import FaultRuntime
@@ -167,6 +174,16 @@ def simulate(
     fast = None  # compiled whole loop (omnihinf.sim.batch), additive
     if loop not in ("auto", "python", "compiled"):
         raise ConfigError(f"loop: unknown {loop!r}; use 'auto', 'python' or 'compiled'")
+    xrc, dxrc = x_ref, dx_ref  # the reference the controller gets
+    if lat is not None:
+        from omnihinf.sim.latency import LatencyRuntime
+
+        model = getattr(controller, "lin_model", None) or getattr(controller, "model", None)
+        if model is None:
+            model = getattr(estimator, "model", None) or getattr(plant, "model", None)
+        rt = LatencyRuntime(lat, dt, model, seed)
+        if lat.horizon > 0:
+            xrc, dxrc = reference.sample(t + lat.horizon)
     if loop != "python" and fr is None:
         from omnihinf.sim.loop import compiled_loop
 
@@ -184,6 +201,9 @@ def simulate(
             dist,
             rng,
             progress,
+            latency=lat,
+            x_ref_ctrl=xrc,
+            jitter_rng=None if rt is None else rt.rng,
         )
         if fast is not None:
             X, Xh, U, Uc, Y, T, x = fast
@@ -194,16 +214,23 @@ def simulate(
         )
     for k in range(K if fast is None else 0):
         X[k] = x
+        xs = x if rt is None else rt.sensed(k, x)
         if sensor is not None:
-            Y[k] = y_k = sensor.measure(x)
+            Y[k] = y_k = sensor.measure(xs)
             if fr is not None:
                 y_k = fr.measure(y_k)
                 Y[k] = np.where(np.isfinite(y_k), y_k, np.nan)
-        x_hat = estimator.update(y_k if fr is not None else Y[k]) if estimator is not None else x
+        if estimator is None:
+            x_hat = x
+        elif rt is not None and lat.age > 0:
+            x_hat = estimator.update(Y[k], age=lat.age)  # type: ignore[call-arg]  # a filter of omnihinf.estimation
+        else:
+            x_hat = estimator.update(y_k if fr is not None else Y[k])
         if fr is not None:
             fr.before_control(t[k])
+        x_c = x_hat if rt is None or lat.horizon <= 0 else rt.ahead(k, x_hat)
         t0 = perf()
-        u_cmd = controller.step(t[k], x_hat, x_ref[k], dx_ref[k])
+        u_cmd = controller.step(t[k], x_c, xrc[k], dxrc[k])
         T[k] = perf() - t0
         u = u_cmd
         if fr is not None:
@@ -218,11 +245,18 @@ def simulate(
         if fr is not None:
             u = fr.act.wheels(t[k], u)
         Xh[k], Uc[k], U[k] = x_hat, u_cmd, u
+        u_f = u if fr is None or faults.fault_aware else u_ctrl
+        if rt is not None:
+            u_f = rt.commanded(k, u_f)
         if estimator is not None:
-            estimator.predict(u if fr is None or faults.fault_aware else u_ctrl)
+            estimator.predict(u_f)
         if dist is not None:
             plant.set_disturbance(dist * rng.standard_normal(3))  # type: ignore[attr-defined]  # checked above
-        x = plant.advance(u, dt if fr is None else fr.period())
+        h = dt if fr is None else fr.period()
+        if rt is None:
+            x = plant.advance(u, h)
+        else:
+            x = rt.advance(plant, h if lat.jitter == 0 else rt.period())
         if not np.all(np.isfinite(x)):
             raise SimulationError(
                 f"simulation diverged at t = {t[k]:.3f} s (state not finite)", t=float(t[k])
@@ -244,6 +278,8 @@ def simulate(
         info["controller_fallbacks"] = int(getattr(stats, "fallbacks", 0))
     if fr is not None:
         info["faults"] = fr.counts()
+    if lat is not None:
+        info["latency"] = _latency_info(lat, estimator)
     rating = getattr(getattr(plant, "params", None), "u_max", np.inf)
     u_max = limit if limit is not None else rating
     return SimResult(t, X, x_ref, dx_ref, Xh, U, Uc, Y, T, x.copy(), dt, float(u_max), info)
@@ -268,3 +304,40 @@ def _limit(value, plant) -> float | None:
     if not v > 0:
         raise ConfigError(f"actuator_limit: must be > 0 N m (False: no limit), got {v}")
     return None if np.isinf(v) else v
+
+
+def _latency(latency, dt: float, duration: float, estimator, faults):
+    """The active, checked latency of a run, or ``None`` (see :func:`simulate`)."""
+    if latency is None:
+        return None
+    from omnihinf.sim.latency import LatencyConfig
+
+    if not isinstance(latency, LatencyConfig):
+        raise ConfigError(f"latency: expected a LatencyConfig, got {type(latency).__name__}")
+    latency.check(dt, duration)
+    if not latency.active:
+        return None
+    if latency.measurement_delay > 0 and estimator is None:
+        raise ConfigError(
+            "latency.measurement_delay: acts on measurements and needs an estimator "
+            "(estimator 'hinf' or 'ekf')"
+        )
+    if faults is not None:
+        if latency.jitter and faults.jitter:
+            raise ConfigError("latency.jitter: faults.jitter is set too; give the jitter once")
+        if latency.age > 0:
+            raise ConfigError(
+                "latency.measurement_delay: the guarded estimator of a fault run takes no "
+                "measurement age; run the latency without faults, or compensate=False"
+            )
+    return latency
+
+
+def _latency_info(lat, estimator) -> dict:
+    """``info["latency"]``: the settings and the estimator's late-measurement counts."""
+    out = lat.as_dict()
+    st = getattr(estimator, "stats", None)
+    for name in ("late_updates", "dropped_old", "dropped_order", "skipped_updates"):
+        if st is not None and hasattr(st, name):
+            out[name] = int(getattr(st, name))
+    return out

@@ -388,15 +388,15 @@ fail:
  *      snoise, Xs, Us, Xhs, Ucs, Ys, Ts): oh_loop with the GIL released. */
 static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    buf_t b[11];
+    buf_t b[13];
     memset(b, 0, sizeof b);
     long nt, i0, i1, k_end, k_noise, m_noise, K;
     double dt;
     oh_robot *rb;
     long long *opts;
-    oh_real *xref, *dn, *sn, *Xs, *Us, *Xhs, *Ucs, *Ys, *Ts;
+    oh_real *xref, *dn, *sn, *Xs, *Us, *Xhs, *Ucs, *Ys, *Ts, *jn, *xrc;
     (void)self;
-    ARGC(19);
+    ARGC(21);
     nt = PyLong_AsLong(args[1]);
     i0 = PyLong_AsLong(args[2]);
     i1 = PyLong_AsLong(args[3]);
@@ -432,15 +432,72 @@ static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs
             goto fail;
         if (!(Ts = take(args[18], &b[10], tim ? NEED(nk) : 0, 1, 'd', "Ts")))
             goto fail;
+        {
+            int lat = opts[OH_OPT_LATENCY] != 0;
+            Py_ssize_t need_j = (k_end > 0 && i1 > i0) ? (Py_ssize_t)nt * m_noise : 0;
+            if (!(jn = take(args[19], &b[11], lat ? NEED(need_j) : 0, 0, 'd', "jnoise")) ||
+                !(xrc = take(args[20], &b[12], NEED(K * 6), 0, 'd', "xref_ctrl")))
+                goto fail;
+        }
         Py_BEGIN_ALLOW_THREADS
         oh_loop(rb, i0, i1, k_end, k_noise, m_noise, opts, (oh_real)dt, xref, K, dn, sn, Xs,
-                Us, Xhs, Ucs, Ys, Ts);
+                Us, Xhs, Ucs, Ys, Ts, jn, xrc);
         Py_END_ALLOW_THREADS
     }
-    release(b, 11);
+    release(b, 13);
     Py_RETURN_NONE;
 fail:
-    release(b, 11);
+    release(b, 13);
+    return NULL;
+}
+
+/* filter_predict_h(filter, u, h): oh_filter_predict_h. */
+static PyObject *py_filter_predict_h(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    buf_t b[2];
+    memset(b, 0, sizeof b);
+    oh_filter *f;
+    oh_real *u;
+    double h;
+    int st;
+    (void)self;
+    ARGC(3);
+    h = PyFloat_AsDouble(args[2]);
+    if (PyErr_Occurred())
+        return NULL;
+    if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
+        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        goto fail;
+    st = oh_filter_predict_h(f, u, (oh_real)h);
+    release(b, 2);
+    return PyLong_FromLong(st);
+fail:
+    release(b, 2);
+    return NULL;
+}
+
+/* robot_latency_reset(robot, act_delay, act_lag, assumed_delay, assumed_lag). */
+static PyObject *py_robot_latency_reset(PyObject *self, PyObject *const *args,
+                                        Py_ssize_t nargs)
+{
+    buf_t b[1];
+    memset(b, 0, sizeof b);
+    oh_robot *rb;
+    double v[4];
+    int i;
+    (void)self;
+    ARGC(5);
+    for (i = 0; i < 4; i++)
+        v[i] = PyFloat_AsDouble(args[1 + i]);
+    if (PyErr_Occurred())
+        return NULL;
+    if (!(rb = take(args[0], &b[0], sizeof(oh_robot), 1, 'd', "robot")))
+        goto fail;
+    oh_robot_latency_reset(rb, (oh_real)v[0], (oh_real)v[1], (oh_real)v[2], (oh_real)v[3]);
+    release(b, 1);
+    Py_RETURN_NONE;
+fail:
+    release(b, 1);
     return NULL;
 }
 
@@ -560,6 +617,10 @@ static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nar
     P("robot.sq", OFF(oh_robot, sq));
     P("robot.ext", OFF(oh_robot, ext));
     P("robot.kpos", OFF(oh_robot, kpos)); /* kpos, status, iters */
+    P("robot.lat", OFF(oh_robot, lat_md)); /* md, age, horizon, jitter, comp, delta */
+    P("robot.late", OFF(oh_robot, late));
+    P("late.counters", OFF(oh_late, late)); /* late, dropped_old, dropped_order, missing,
+                                               repredicts */
 #undef P
     return d;
 }
@@ -582,6 +643,8 @@ static PyMethodDef methods[] = {
     {"filter_theta_bound", (PyCFunction)(void (*)(void))py_filter_theta_bound, METH_FASTCALL, "oh_filter_theta_bound."},
     {"time_filter", (PyCFunction)(void (*)(void))py_time_filter, METH_FASTCALL, "oh_time_filter (benchmarks)."},
     {"loop", (PyCFunction)(void (*)(void))py_loop, METH_FASTCALL, "oh_loop (GIL released)."},
+    {"filter_predict_h", (PyCFunction)(void (*)(void))py_filter_predict_h, METH_FASTCALL, "oh_filter_predict_h."},
+    {"robot_latency_reset", (PyCFunction)(void (*)(void))py_robot_latency_reset, METH_FASTCALL, "oh_robot_latency_reset."},
     {NULL, NULL, 0, NULL}};
 
 static struct PyModuleDef moddef = {PyModuleDef_HEAD_INIT, "_core",

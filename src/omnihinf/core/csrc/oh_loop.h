@@ -4,6 +4,7 @@
 #define OMNIHINF_OH_LOOP_H
 
 #include "oh_core.h"
+#include "oh_latency.h"
 
 typedef struct {
     oh_ctrl ctrl;
@@ -20,12 +21,26 @@ typedef struct {
     oh_real status;   /* OH_LOOP_* */
     oh_real iters;    /* Newton iterations */
     oh_real pad;
+    /* latency (OH_OPT_LATENCY): see omnihinf.sim.latency */
+    oh_real lat_md;      /* measurement delay, s */
+    oh_real lat_age;     /* age the filter is told, s (0: taken as current) */
+    oh_real lat_horizon; /* controller prediction horizon, s (0: none) */
+    oh_real lat_jitter;  /* sampling jitter half-width, s */
+    oh_real lat_comp;    /* 1: the filter predicts with the assumed drive's torque */
+    oh_real lat_delta;   /* jitter offset of the present sampling instant, s */
+    oh_real hist_n, hist_head;            /* state history: entries, oldest slot */
+    oh_real hT[OH_LAT_N], hX[OH_LAT_N * 6]; /* true instants and states */
+    oh_real xs[6], xc[6], um[4], rk2[30];
+    oh_late late;
+    oh_actuator act;  /* the plant's drive */
+    oh_actuator actm; /* the drive the compensation assumes */
+    oh_actuator actp; /* scratch copy for the prediction */
 } oh_robot;
 
 enum { OH_LOOP_RUN = 0, OH_LOOP_DIVERGED = 1, OH_LOOP_NO_GAIN = 2 };
 enum {
     OH_OPT_DIST, OH_OPT_SENSOR, OH_OPT_FILTER, OH_OPT_STORE_X, OH_OPT_STORE_ALL,
-    OH_OPT_TIMING, OH_OPT_SUBSTEPS, OH_OPT_END
+    OH_OPT_TIMING, OH_OPT_SUBSTEPS, OH_OPT_LATENCY, OH_OPT_END
 };
 
 /* Advance robots i0..i1-1 from their kpos to k_end. Per step k (the order of
@@ -35,10 +50,22 @@ enum {
  * prediction; disturbance acceleration [0, Fx/M, 0, Fy/M, 0, Tz/J] with
  * F = dist * dnoise; RK4. Noise arrays hold m_noise steps from step k_noise for every
  * robot (n_total x m_noise x 3); logs are n_total x K x (6|4|3|1). */
+/* With OH_OPT_LATENCY: the true instant T_k = k dt + delta_k (delta from jnoise,
+ * uniform draws u: delta = jitter (2 u - 1)); the state history logs (T_k, x_k); the
+ * sensor measures the Hermite-interpolated state at T_k - lat_md; the filter update
+ * is oh_late_update with lat_age; the controller acts on the state predicted
+ * lat_horizon ahead through its model with the assumed drive (actm), against
+ * xref_ctrl (the reference at t + horizon); the command goes to both drives; the filter
+ * predicts with the assumed drive's mean torque (lat_comp) or the command; the plant
+ * advances through its drive (act) over the true interval. */
 void oh_loop(oh_robot *robots, long i0, long i1, long k_end, long k_noise, long m_noise,
              const long long *opts, oh_real dt, const oh_real *xref, long K,
              const oh_real *dnoise, const oh_real *snoise, oh_real *Xs, oh_real *Us,
-             oh_real *Xhs, oh_real *Ucs, oh_real *Ys, oh_real *Ts);
+             oh_real *Xhs, oh_real *Ucs, oh_real *Ys, oh_real *Ts, const oh_real *jnoise,
+             const oh_real *xref_ctrl);
+/* Reset a robot's latency state (history, drives, filter history) for a run. */
+void oh_robot_latency_reset(oh_robot *rb, oh_real act_delay, oh_real act_lag,
+                            oh_real assumed_delay, oh_real assumed_lag);
 
 /* Benchmark helper: n filter periods (update with Y[k], predict with U[k]), the wall
  * time of each in T[k] (monotonic clock read in C). */
