@@ -167,6 +167,7 @@ def simulate_batch(
     sensor_seeds=None,
     theta: float | None = None,
     on_diverge: str = "raise",
+    latency=None,
 ) -> BatchResult:
     """Run ``N`` closed loops together; robot ``n`` equals ``simulate`` of its set-up.
 
@@ -216,6 +217,9 @@ def simulate_batch(
         A robot whose state stops being finite: raise :class:`SimulationError`, or record
         it (``BatchResult.diverged_at``, its ``rmse`` row NaN) and go on with the others
         (Monte-Carlo studies, :mod:`omnihinf.studies.montecarlo`).
+    latency : omnihinf.sim.latency.LatencyConfig, optional
+        The same latency for every robot (:mod:`omnihinf.sim.latency`), in the compiled
+        loop; robot ``n``'s jitter is drawn from its seed ``seeds[n]`` as in ``simulate``.
 
     Returns
     -------
@@ -244,13 +248,25 @@ def simulate_batch(
     K = int(round(duration / dt))
     if K < 1:
         raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
+    lat = _batch_latency(latency, dt, duration, use_filter)
     nthreads = _threads(threads)
     su = _Setup.of(
         n, x0, actuator_limit, disturbance_std, seeds, weights, noise, sensor_seeds, theta
     )
     if not _c.HAVE_CORE:
         return _batch_numpy(
-            reference, plants, ctrls, su, dt, duration, K, substeps, store, use_filter, on_diverge
+            reference,
+            plants,
+            ctrls,
+            su,
+            dt,
+            duration,
+            K,
+            substeps,
+            store,
+            use_filter,
+            on_diverge,
+            lat,
         )
 
     t_setup = time.perf_counter()
@@ -325,8 +341,20 @@ def simulate_batch(
                 )
             lp.set_filter(i, fb.buf)
         lp.opts[_c.OPT_SENSOR] = lp.opts[_c.OPT_FILTER] = 1
+    jrngs = None
+    if lat is not None:
+        from omnihinf.sim.latency import jitter_rng
+
+        for i in range(n):
+            lp.set_latency(i, lat, dt)
+        if lat.horizon > 0:
+            lp.Xrc = np.ascontiguousarray(reference.sample(t + lat.horizon)[0])
+        if lat.jitter > 0:
+            jrngs = [jitter_rng(int(s)) for s in su.seeds]
 
     def draw(k0: int, m: int) -> None:
+        if jrngs is not None:
+            lp.JNoise = np.ascontiguousarray(np.stack([g.random(m) for g in jrngs], axis=0))
         if rngs is not None:
             lp.DNoise = np.ascontiguousarray(
                 np.stack([g.standard_normal((m, 3)) for g in rngs], axis=0)
@@ -378,14 +406,42 @@ def simulate_batch(
             "parallel": parallel,
             "chunk": chunk,
             "estimator": "hinf" if use_filter else "none",
+            "latency": None if lat is None else lat.as_dict(),
         },
         x_hat=lp.Xhs if (store and use_filter) else None,
         diverged_at=div_at,
     )
 
 
+def _batch_latency(latency, dt: float, duration: float, use_filter: bool):
+    """The active, checked latency of a batch, or ``None``."""
+    if latency is None:
+        return None
+    from omnihinf.sim.latency import LatencyConfig
+
+    if not isinstance(latency, LatencyConfig):
+        raise ConfigError(f"latency: expected a LatencyConfig, got {type(latency).__name__}")
+    latency.check(dt, duration)
+    if latency.measurement_delay > 0 and not use_filter:
+        raise ConfigError(
+            "latency.measurement_delay: acts on measurements and needs the estimator 'hinf'"
+        )
+    return latency if latency.active else None
+
+
 def _batch_numpy(
-    reference, plants, ctrls, su: _Setup, dt, duration, K, substeps, store, use_filter, on_diverge
+    reference,
+    plants,
+    ctrls,
+    su: _Setup,
+    dt,
+    duration,
+    K,
+    substeps,
+    store,
+    use_filter,
+    on_diverge,
+    lat=None,
 ) -> BatchResult:
     """:func:`simulate_batch` without the core.
 
@@ -423,6 +479,7 @@ def _batch_numpy(
                 actuator_limit=False if lims is None else float(lims[i]),  # batch: no default
                 disturbance_std=None if dist is None else dist[i],
                 seed=int(seeds[i]),
+                latency=lat,
             )
         except SimulationError as exc:
             if on_diverge == "raise" or exc.t is None:

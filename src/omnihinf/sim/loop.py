@@ -96,7 +96,7 @@ class _Loop:
 
         Call after :meth:`set_filter` (the filter's history starts at its present state).
         """
-        self.opts[_c.OPT_LATENCY] = 1
+        self.opts[_c.OPT_LATENCY] = max(int(self.opts[_c.OPT_LATENCY]), 2 if cfg.jitter > 0 else 1)
         o = _c.LAYOUT["robot.lat"] // 8
         self.R[i, o : o + 6] = [
             cfg.measurement_delay,

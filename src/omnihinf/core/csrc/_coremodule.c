@@ -433,7 +433,7 @@ static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         if (!(Ts = take(args[18], &b[10], tim ? NEED(nk) : 0, 1, 'd', "Ts")))
             goto fail;
         {
-            int lat = opts[OH_OPT_LATENCY] != 0;
+            int lat = opts[OH_OPT_LATENCY] == 2; /* 2: with jitter draws */
             Py_ssize_t need_j = (k_end > 0 && i1 > i0) ? (Py_ssize_t)nt * m_noise : 0;
             if (!(jn = take(args[19], &b[11], lat ? NEED(need_j) : 0, 0, 'd', "jnoise")) ||
                 !(xrc = take(args[20], &b[12], NEED(K * 6), 0, 'd', "xref_ctrl")))

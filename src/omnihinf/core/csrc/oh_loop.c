@@ -264,7 +264,7 @@ static int latency_step(oh_robot *rb, long n, long k, long j, long m_noise,
         rb->ext[4] = 0;
         rb->ext[5] = (rb->dist[2] * dn[2]) / rb->plant.J;
     }
-    if (rb->lat_jitter > 0) {
+    if (rb->lat_jitter > 0 && opts[OH_OPT_LATENCY] == 2) {
         oh_real d_next = rb->lat_jitter * (2 * jnoise[n * m_noise + j] - 1);
         h = dt + d_next - rb->lat_delta;
         rb->lat_delta = d_next;

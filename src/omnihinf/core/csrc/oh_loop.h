@@ -50,7 +50,7 @@ enum {
  * prediction; disturbance acceleration [0, Fx/M, 0, Fy/M, 0, Tz/J] with
  * F = dist * dnoise; RK4. Noise arrays hold m_noise steps from step k_noise for every
  * robot (n_total x m_noise x 3); logs are n_total x K x (6|4|3|1). */
-/* With OH_OPT_LATENCY: the true instant T_k = k dt + delta_k (delta from jnoise,
+/* With OH_OPT_LATENCY (1; 2: with jitter draws in jnoise): the true instant T_k = k dt + delta_k (delta from jnoise,
  * uniform draws u: delta = jitter (2 u - 1)); the state history logs (T_k, x_k); the
  * sensor measures the Hermite-interpolated state at T_k - lat_md; the filter update
  * is oh_late_update with lat_age; the controller acts on the state predicted
