@@ -17,6 +17,7 @@ from omnihinf.sim.metrics import rmse
 from omnihinf.sim.simulate import simulate
 
 DT = 0.01
+needs_core = pytest.mark.skipif(not _c.HAVE_CORE, reason="needs the compiled core")
 LAT = LatencyConfig(
     measurement_delay=0.0137, actuator_lag=0.005, actuator_delay=0.003, jitter=0.001
 )
@@ -149,6 +150,7 @@ def test_a_long_gap_moves_the_anchor_and_keeps_working():
 
 # ------------------------------------------------------------------ loops
 @pytest.mark.core
+@needs_core
 def test_compiled_loop_equals_python_loop_with_latency():
     a = _run(LAT, loop="python")
     b = _run(LAT, loop="compiled")
@@ -159,6 +161,7 @@ def test_compiled_loop_equals_python_loop_with_latency():
 
 
 @pytest.mark.core
+@needs_core
 def test_batch_with_latency_equals_simulate():
     from omnihinf.control import HInfController
     from omnihinf.sim.batch import simulate_batch
@@ -260,7 +263,7 @@ def test_cli_bad_latency_exits_2_naming_the_flag(args, flag):
     assert line.startswith(f"error: {flag}:"), line
 
 
-@pytest.mark.skipif(not _c.HAVE_CORE, reason="needs the compiled core")
+@needs_core
 def test_cli_latency_run_writes_the_counts(tmp_path):
     res = CliRunner().invoke(
         main,
