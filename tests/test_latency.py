@@ -293,3 +293,59 @@ def test_cli_latency_run_writes_the_counts(tmp_path):
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["loop"] == "compiled"
     assert m["latency"]["jitter"] == 0.001 and m["latency"]["late_updates"] > 190
+
+
+# ------------------------------------------------------------------ the exported C API
+CC = __import__("shutil").which("gcc") or __import__("shutil").which("cc")
+
+
+@pytest.mark.core
+@needs_core
+@pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH")
+def test_exported_late_update_equals_python(tmp_path):
+    """omnihinf_late_* of the generated folder gives the Python filter's late updates."""
+    import ctypes
+    import subprocess
+
+    from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+
+    dt = 0.005  # codegen bakes the period in
+    generate(tmp_path, dt=dt)
+    lib = tmp_path / "liblat.so"
+    subprocess.run(
+        [CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC", "-shared"]
+        + ["-o", str(lib), *LIBRARY_SOURCES, "-lm"],
+        cwd=tmp_path,
+        check=True,
+        capture_output=True,
+    )
+    dll = ctypes.CDLL(str(lib))
+    vp, real = ctypes.c_void_p, ctypes.c_double
+    for name in ("omnihinf_filter_size", "omnihinf_late_size"):
+        getattr(dll, name).restype = ctypes.c_size_t
+    dll.omnihinf_late_update.argtypes = [vp, vp, vp, real]
+    dll.omnihinf_filter_init.argtypes = [vp, vp]
+    dll.omnihinf_late_init.argtypes = [vp, vp]
+    dll.omnihinf_late_predict.argtypes = [vp, vp, vp]
+    dll.omnihinf_filter_state.argtypes = [vp, vp]
+    filt = ctypes.create_string_buffer(dll.omnihinf_filter_size())
+    hist = ctypes.create_string_buffer(dll.omnihinf_late_size())
+    zero = np.zeros(6)
+    assert dll.omnihinf_filter_init(filt, zero.ctypes.data) == 0
+    assert dll.omnihinf_late_init(hist, filt) == 0
+    py = make_estimator("hinf", OmniModel(), dt)
+    py.reset(zero)
+    ys, us = _pairs(20)
+    age = 0.0137
+    x = np.zeros(6)
+    for k in range(20):
+        u = np.ascontiguousarray(us[k])
+        assert dll.omnihinf_late_predict(hist, filt, u.ctypes.data) == 0
+        py.predict(u)
+        y = np.ascontiguousarray(ys[k])
+        st = dll.omnihinf_late_update(hist, filt, y.ctypes.data, age)
+        xp = py.update(y, age=age)
+        dll.omnihinf_filter_state(filt, x.ctypes.data)
+        assert st == (2 if (k + 1) * dt < age else 0)  # taken before the start: dropped
+        assert x == pytest.approx(xp, abs=1e-12)
+    assert py.stats.late_updates == 18 and py.stats.dropped_old == 2

@@ -41,9 +41,24 @@ from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
 
 #: Core sources copied into the folder (the binding's loop and module stay behind).
-CORE_FILES = ("oh_core.h", "oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c")
+CORE_FILES = (
+    "oh_core.h",
+    "oh_model.c",
+    "oh_linalg.c",
+    "oh_ctrl.c",
+    "oh_filter.c",
+    "oh_latency.h",
+    "oh_latency.c",
+)
 #: The C files of the library in the generated folder (the core's and the API's).
-LIBRARY_SOURCES = ("oh_model.c", "oh_linalg.c", "oh_ctrl.c", "oh_filter.c", "omnihinf.c")
+LIBRARY_SOURCES = (
+    "oh_model.c",
+    "oh_linalg.c",
+    "oh_ctrl.c",
+    "oh_filter.c",
+    "oh_latency.c",
+    "omnihinf.c",
+)
 #: Files written by :func:`generate` besides :data:`CORE_FILES`.
 GENERATED = (
     "omnihinf_config.h",

@@ -53,7 +53,7 @@ static int propagate(oh_late *L, oh_filter *f, oh_real t0, oh_real t1)
     oh_real dt = f->cfg.dt, tol = TOL * dt, t = t0;
     int pieces = 0, st = OH_OK;
     while (t < t1 - tol && pieces <= OH_LAT_N + 1) {
-        long j = (long)floor(t / dt + OH_R(1e-9));
+        long j = (long)(t / dt + OH_R(1e-9)); /* t >= 0: truncation is floor */
         oh_real end = (oh_real)(j + 1) * dt;
         if (end > t1)
             end = t1;
@@ -188,7 +188,9 @@ static void piece(oh_actuator *a, oh_real length, const oh_model *m, oh_real x[6
     int n = 1, s, i;
     if (tau > 0) {
         oh_real q = OH_R(4.0) * length / tau - OH_R(1e-9);
-        n = (int)ceil(q);
+        n = q > 0 ? (int)q : 0;
+        if ((oh_real)n < q) /* ceil */
+            n++;
         if (n < 1)
             n = 1;
         if (n > 8)

@@ -1,7 +1,7 @@
 CC ?= cc
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
 LDLIBS ?= -lm
-SRC = oh_model.c oh_linalg.c oh_ctrl.c oh_filter.c omnihinf.c
+SRC = oh_model.c oh_linalg.c oh_ctrl.c oh_filter.c oh_latency.c omnihinf.c
 OBJ = $(SRC:.c=.o)
 
 all: libomnihinf.a example

@@ -141,3 +141,77 @@ void omnihinf_plant_step(omnihinf_real x[6], const omnihinf_real u[4], omnihinf_
     set_model(&m);
     oh_rk4(&m, x, u, 0, dt, 4, x, ws);
 }
+
+/* ------------------------------------------------------------------ latency */
+size_t omnihinf_late_size(void)
+{
+    return sizeof(omnihinf_late);
+}
+
+int omnihinf_late_init(omnihinf_late *h, const omnihinf_filter *f)
+{
+    if (!h || !f)
+        return OMNIHINF_ERR_ARG;
+    oh_late_reset(&h->core, &f->core);
+    return OMNIHINF_OK;
+}
+
+int omnihinf_late_predict(omnihinf_late *h, omnihinf_filter *f, const omnihinf_real u[4])
+{
+    if (!h || !f || !u)
+        return OMNIHINF_ERR_ARG;
+    return oh_late_predict(&h->core, &f->core, u);
+}
+
+int omnihinf_late_update(omnihinf_late *h, omnihinf_filter *f, const omnihinf_real y[3],
+                         omnihinf_real age)
+{
+    int st;
+    if (!h || !f || !y)
+        return OMNIHINF_ERR_ARG;
+    if (!(age >= 0) || !oh_all_finite(&age, 1))
+        return OMNIHINF_ERR_NONFINITE;
+    st = oh_late_update(&h->core, &f->core, y, age);
+    return st == OH_WARN_THETA ? OMNIHINF_OK : st;
+}
+
+int omnihinf_actuator_init(omnihinf_actuator *a, omnihinf_real delay, omnihinf_real lag)
+{
+    if (!a)
+        return OMNIHINF_ERR_ARG;
+    if (!(delay >= 0) || !(lag >= 0) || !oh_all_finite(&delay, 1) || !oh_all_finite(&lag, 1))
+        return OMNIHINF_ERR_NONFINITE;
+    oh_act_reset(&a->core, delay, lag);
+    return OMNIHINF_OK;
+}
+
+int omnihinf_actuator_command(omnihinf_actuator *a, omnihinf_real t, const omnihinf_real u[4],
+                              omnihinf_real mean[4])
+{
+    oh_real rk[30];
+    int st;
+    if (!a || !u || !mean)
+        return OMNIHINF_ERR_ARG;
+    if (!oh_all_finite(u, 4))
+        return OMNIHINF_ERR_NONFINITE;
+    st = oh_act_command(&a->core, t, u);
+    oh_act_advance(&a->core, t, OMNIHINF_DT, 0, 0, 0, 1, rk, mean);
+    return st;
+}
+
+int omnihinf_predict_ahead(const omnihinf_ctrl *c, const omnihinf_actuator *a,
+                           omnihinf_actuator *work, const omnihinf_real x[6], omnihinf_real t,
+                           omnihinf_real horizon, omnihinf_real out[6])
+{
+    oh_real rk[30], mean[4];
+    int i;
+    if (!c || !a || !work || !x || !out)
+        return OMNIHINF_ERR_ARG;
+    for (i = 0; i < 6; i++)
+        out[i] = x[i];
+    if (!(horizon > 0))
+        return OMNIHINF_OK;
+    work->core = a->core;
+    oh_act_advance(&work->core, t, horizon, &c->core.cfg.model, out, 0, 2, rk, mean);
+    return oh_all_finite(out, 6) ? OMNIHINF_OK : OMNIHINF_ERR_NONFINITE;
+}

@@ -27,6 +27,7 @@
 #include <stddef.h>
 
 #include "omnihinf_config.h"
+#include "oh_latency.h"
 
 typedef oh_real omnihinf_real;
 
@@ -74,5 +75,45 @@ void omnihinf_filter_state(const omnihinf_filter *f, omnihinf_real x[6]);
 
 /* Simulation helper: the built-in plant (the baked-in model, 4 RK4 substeps over dt). */
 void omnihinf_plant_step(omnihinf_real x[6], const omnihinf_real u[4], omnihinf_real dt);
+
+/* ------------------------------------------------------------------ latency
+ * Late (time-stamped) measurements and the drive's dead time and lag (oh_latency.h).
+ * omnihinf_late keeps the torques of the last OH_LAT_N periods and the estimate at the
+ * last applied measurement; a measurement of age a (s) is applied at its own time
+ * t - a and the estimate predicted forward to now (at most OH_LAT_N + 1 predictions).
+ * omnihinf_late_update returns 0, a negative status, or one of: */
+#define OMNIHINF_LATE_DROPPED_OLD 2   /* older than the history: not applied */
+#define OMNIHINF_LATE_DROPPED_ORDER 3 /* older than the last applied one: not applied */
+#define OMNIHINF_LATE_MISSING 4       /* y not finite: not applied */
+
+typedef struct omnihinf_late {
+    oh_late core;
+} omnihinf_late;
+
+typedef struct omnihinf_actuator {
+    oh_actuator core;
+} omnihinf_actuator;
+
+size_t omnihinf_late_size(void);
+/* Start the history at the filter's present estimate (after omnihinf_filter_init). */
+int omnihinf_late_init(omnihinf_late *h, const omnihinf_filter *f);
+/* Every period, instead of omnihinf_filter_predict: the time update with the torque the
+ * drive delivers over the period (omnihinf_actuator_command's mean), stored. */
+int omnihinf_late_predict(omnihinf_late *h, omnihinf_filter *f, const omnihinf_real u[4]);
+/* Measurement update with y = [x, y, theta] taken age s ago (age 0: now). */
+int omnihinf_late_update(omnihinf_late *h, omnihinf_filter *f, const omnihinf_real y[3],
+                         omnihinf_real age);
+/* The drive the controller assumes: dead time delay s, first-order lag s. */
+int omnihinf_actuator_init(omnihinf_actuator *a, omnihinf_real delay, omnihinf_real lag);
+/* The command u issued at time t (s); mean[4]: the torque the drive delivers over
+ * [t, t + dt) (give it to omnihinf_late_predict). */
+int omnihinf_actuator_command(omnihinf_actuator *a, omnihinf_real t, const omnihinf_real u[4],
+                              omnihinf_real mean[4]);
+/* The state horizon s after t (horizon = delay + lag of the drive) through the
+ * controller's model with the torques already committed; work: scratch actuator.
+ * Give out to omnihinf_ctrl_step with the reference at t + horizon. */
+int omnihinf_predict_ahead(const omnihinf_ctrl *c, const omnihinf_actuator *a,
+                           omnihinf_actuator *work, const omnihinf_real x[6], omnihinf_real t,
+                           omnihinf_real horizon, omnihinf_real out[6]);
 
 #endif
