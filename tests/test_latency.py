@@ -349,3 +349,31 @@ def test_exported_late_update_equals_python(tmp_path):
         assert st == (2 if (k + 1) * dt < age else 0)  # taken before the start: dropped
         assert x == pytest.approx(xp, abs=1e-12)
     assert py.stats.late_updates == 18 and py.stats.dropped_old == 2
+
+
+# ------------------------------------------------------------------ Gymnasium
+@pytest.mark.gym
+@pytest.mark.parametrize(
+    "lat",
+    [
+        LatencyConfig(measurement_delay=0.0137, jitter=0.001),
+        LatencyConfig(0.0137, 0.005, 0.003, 0.001, compensate=False),
+    ],
+)
+def test_gym_env_with_latency_reproduces_simulate(lat):
+    """The env's plant has the latency of simulate (the H-inf policy acting on x_hat)."""
+    gymnasium = pytest.importorskip("gymnasium")
+    import omnihinf.gym as og
+
+    env = gymnasium.make(
+        og.ENV_ID, path="path2", dt=DT, duration=3.0, estimator="hinf", latency=lat
+    )
+    policy = og.HInfPolicy(env)
+    obs, _ = env.reset(seed=5)
+    xs, trunc = [env.unwrapped.x.copy()], False
+    while not trunc:
+        obs, _, term, trunc, _ = env.step(policy(obs))
+        assert not term
+        xs.append(env.unwrapped.x.copy())
+    ref = run(RunConfig(path="path2", dt=DT, duration=3.0, estimator="hinf", seed=5, latency=lat))
+    assert np.abs(np.array(xs[:-1]) - ref.x).max() < 1e-9

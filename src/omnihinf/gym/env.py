@@ -33,6 +33,12 @@ s`` and, with ``randomize > 0``, the plant's parameters are
 :func:`omnihinf.sim.randomize.draw_params` ``(nominal, randomize, s, 0)``.
 ``options={"path": ..., "params": ...}`` switches the path or the nominal robot from
 this episode on.
+
+``latency`` (a :class:`~omnihinf.sim.latency.LatencyConfig`) gives the plant the latency
+of :func:`~omnihinf.sim.simulate.simulate`: the sensor reads the state ``measurement_delay``
+ago (the estimator is told the age), the torques pass the drive's dead time and lag,
+the sampling instants jitter. The agent is the controller, so no state is predicted
+ahead for it; the observation is the estimate at ``t_k``.
 """
 
 from __future__ import annotations
@@ -129,6 +135,8 @@ class OmniRobotEnv(gym.Env):
     max_position_error, max_heading_error : float
         Termination bounds, m and rad.
     render_mode : {None, "rgb_array", "human"}
+    latency : omnihinf.sim.latency.LatencyConfig, optional
+        Late measurements, a slow drive, jitter (module docstring).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 30}
@@ -142,6 +150,7 @@ class OmniRobotEnv(gym.Env):
         estimator: str = "none",
         faults=None,
         randomize=0.0,
+        latency=None,
         model: str = "rigid",
         plant: str = "rigid",
         duration: float | None = None,
@@ -174,6 +183,7 @@ class OmniRobotEnv(gym.Env):
             plant=plant,
             duration=duration,
             substeps=int(substeps),
+            latency=latency,
         )
         self._configure(as_reference(path), as_params(params))
         self._check_config()
@@ -221,10 +231,16 @@ class OmniRobotEnv(gym.Env):
             estimator=o["estimator"],
             noise=o["noise"],
             faults=o["faults"],
+            latency=o["latency"],
         )
 
     def _check_config(self) -> None:
         cfg = self.run_config(0)
+        if cfg.latency is not None:
+            from omnihinf.sim.simulate import _latency
+
+            has_est = True if cfg.estimator != "none" else None
+            _latency(cfg.latency, self.dt, self.duration, has_est, cfg.faults)
         if cfg.faults is not None:
             from omnihinf.sim.faults import check_faults
 
@@ -275,6 +291,12 @@ class OmniRobotEnv(gym.Env):
                     self.estimator, f.gate, f.gate_alpha, f.gate_reset
                 )
                 self._fr.estimator = self.estimator
+        self._rt = None
+        lat = cfg.latency
+        if lat is not None and lat.active:
+            from omnihinf.sim.latency import LatencyRuntime
+
+            self._rt = LatencyRuntime(lat, self.dt, self.model, ep_seed)
         self.x = self.plant.reset(self.reference.initial_state())
         if self.sensor is not None:
             self.sensor.reset()
@@ -303,10 +325,16 @@ class OmniRobotEnv(gym.Env):
         if fr is not None:  # the actuator stages of simulate(): limit, then wheel faults
             u_ctrl = fr.act.limit(u, self.plant_params.u_max)
             u_plant = fr.act.wheels(self._t, u_ctrl)
+        rt = self._rt
+        if rt is not None:
+            u_ctrl = rt.commanded(self._k, u_ctrl)
         if self.estimator is not None:
             self.estimator.predict(u_ctrl)
         h = self.dt if fr is None else fr.period()
-        self.x = self.plant.advance(u_plant, h)
+        if rt is None:
+            self.x = self.plant.advance(u_plant, h)
+        else:
+            self.x = rt.advance(self.plant, h if rt.cfg.jitter == 0 else rt.period())
         self._k += 1
         self._t = self._k * self.dt
         self._a_prev = a
@@ -330,11 +358,16 @@ class OmniRobotEnv(gym.Env):
     # ------------------------------------------------------------ pieces
     def _observe(self) -> np.ndarray:
         x = self.x
+        rt = self._rt
+        xs = x if rt is None else rt.sensed(int(self._k or 0), x)
         if self.estimator is not None:
-            y = self.sensor.measure(x)
+            y = self.sensor.measure(xs)
             if self._fr is not None:
                 y = self._fr.measure(y)
-            x_hat = self.estimator.update(y)
+            if rt is not None and rt.cfg.age > 0:
+                x_hat = self.estimator.update(y, age=rt.cfg.age)
+            else:
+                x_hat = self.estimator.update(y)
         else:
             x_hat = x
         self.x_hat = np.array(x_hat, dtype=float)

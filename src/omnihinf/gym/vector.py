@@ -60,6 +60,12 @@ class OmniRobotVectorEnv(VectorEnv):
                 "faults: not offered by the vector environment; use "
                 "OmniRobotEnv (gymnasium.make) for fault runs"
             )
+        lat = kwargs.get("latency")
+        if lat is not None and getattr(lat, "active", True):
+            raise ConfigError(
+                "latency: not offered by the vector environment; use "
+                "OmniRobotEnv (gymnasium.make) for runs with latency"
+            )
         if kwargs.get("plant", "rigid") not in ("rigid", "paper"):
             raise ConfigError(
                 "plant: the vector environment runs the analytic plants; use 'rigid' or 'paper'"
