@@ -20,6 +20,7 @@ from omnihinf.cli.app import (
     metrics_table,
     stoppable,
 )
+from omnihinf.cli.latency_opts import latency_from_options, latency_options, pop_latency
 from omnihinf.cli.options import (
     SEED_HELP,
     check_reference_option,
@@ -176,6 +177,7 @@ def reproduce(
 )
 @reference_options
 @fault_options
+@latency_options
 @stoppable
 @friendly_errors
 def compare(
@@ -205,13 +207,18 @@ def compare(
     if duration <= dt:
         raise click.BadParameter("must be longer than --dt", param_hint="--duration")
     ipopt = tuple(SCENARIOS) if ipopt_scenarios == "all" else tuple(split(ipopt_scenarios) or ())
+    lat_kw = pop_latency(fault_kw)
+    latency, faults = latency_from_options(lat_kw, faults_from_options(**fault_kw))
+    if latency is not None:
+        latency.check(dt, duration)
     settings = CompareSettings(
         dt=dt,
         duration=duration,
         seed=seed,
         ipopt_scenarios=ipopt,
-        faults=faults_from_options(**fault_kw),
+        faults=faults,
         plant=plant,
+        latency=latency,
     )
     from omnihinf.sim.references import get_reference
 

@@ -174,6 +174,12 @@ def simulate_case(
     opts = controller_options(controller, scenario, reference, tuned or {})
     ctrl = CONTROLLERS[controller](model, settings.dt, **opts)
     sensor = estimator = None
+    lat = settings.latency
+    if lat is not None and lat.measurement_delay > 0 and not scenario.noise:
+        from omnihinf.estimation.filters import make_estimator
+
+        sensor = Sensor(0.0, 0.0, seed=settings.seed)  # late but exact measurements
+        estimator = make_estimator("hinf", model, settings.dt, noise=NOISE)
     if scenario.noise:
         try:
             from omnihinf.estimation.filters import make_estimator
@@ -193,6 +199,7 @@ def simulate_case(
         actuator_limit=limit,
         seed=settings.seed,
         faults=settings.faults,
+        latency=settings.latency,
     )
     return res, ctrl
 

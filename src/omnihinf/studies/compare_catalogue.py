@@ -18,6 +18,7 @@ from omnihinf.sim.references import PATHS, Harmonic, PhasePath
 
 if TYPE_CHECKING:
     from omnihinf.sim.faults import FaultConfig
+    from omnihinf.sim.latency import LatencyConfig
 
 #: Position RMSE a controller must reach in the nominal scenario, m.
 TRACK_TOL = 1e-2
@@ -101,6 +102,11 @@ class CompareSettings:
         The plant of every case: :class:`~omnihinf.sim.plants.AnalyticPlant` (the rigid
         model) or the MuJoCo
         robot of :mod:`omnihinf.mujoco.plant` (extra ``mujoco``).
+    latency : omnihinf.sim.latency.LatencyConfig or None
+        The plant's latency in every case, and its compensation for every controller
+        (``None``: none; then left out of the key). With a measurement delay every case
+        acts on the H-infinity KF's estimate (a noise-free sensor where the scenario has
+        no noise).
     """
 
     dt: float = DEFAULT_DT
@@ -111,6 +117,7 @@ class CompareSettings:
     params: dict = field(default_factory=lambda: RobotParams().as_dict())
     faults: FaultConfig | None = None
     plant: str = "rigid"
+    latency: LatencyConfig | None = None
 
     def key(self) -> str:
         """Short hash of what determines a case's result.
@@ -126,5 +133,8 @@ class CompareSettings:
         d.pop("faults")
         if self.faults is not None:
             d["faults"] = self.faults.as_dict()
+        d.pop("latency")
+        if self.latency is not None:
+            d["latency"] = self.latency.as_dict()
         blob = json.dumps(d, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
