@@ -377,3 +377,32 @@ def test_gym_env_with_latency_reproduces_simulate(lat):
         xs.append(env.unwrapped.x.copy())
     ref = run(RunConfig(path="path2", dt=DT, duration=3.0, estimator="hinf", seed=5, latency=lat))
     assert np.abs(np.array(xs[:-1]) - ref.x).max() < 1e-9
+
+
+# ------------------------------------------------------------------ sweep keys
+def test_sweep_points_take_rate_and_latency():
+    from omnihinf.studies.points import Point, chunks_of
+
+    p = Point(rate=100, measurement_delay=0.01, actuator_lag=0.005)
+    assert p.dt(1e-3) == pytest.approx(0.01)
+    assert p.latency() == LatencyConfig(0.01, 0.005)
+    assert Point().latency() is None and Point().dt(1e-3) == 1e-3
+    (c,) = chunks_of([p], 2, 2, 0, 1e-3, None)
+    assert c.dt == pytest.approx(0.01)
+    with pytest.raises(ConfigError, match="^measurement_delay:"):
+        Point(measurement_delay=-0.01)
+    with pytest.raises(ConfigError, match="^compensate:"):
+        Point(compensate=0.5)
+    with pytest.raises(ConfigError, match="^delay, measurement_delay:"):
+        Point(delay=2, measurement_delay=0.01)
+
+
+@pytest.mark.core
+@needs_core
+def test_sweep_chunk_with_latency_runs_in_the_batch():
+    from omnihinf.studies.points import Chunk, Point, run_chunk
+
+    p = Point(rate=200, measurement_delay=0.0123, actuator_lag=0.005, spread=0.1)
+    fast = run_chunk(Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0))
+    slow = run_chunk(Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0), engine="loop")
+    assert fast["rmse_pos"] == pytest.approx(slow["rmse_pos"], rel=1e-9)

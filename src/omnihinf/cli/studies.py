@@ -455,6 +455,7 @@ def montecarlo(
 @out_option("sweep")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @engine_options
+@latency_options
 @stoppable
 @friendly_errors
 def sweep(
@@ -474,6 +475,7 @@ def sweep(
     no_plots,
     workers=None,
     scheduler=None,
+    **latency_kw,
 ) -> None:
     """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset.
 
@@ -493,7 +495,8 @@ def sweep(
                 g.update(
                     parse_grid([f"{key}={text}"], "--paths" if key == "path" else "--robot-files")
                 )
-        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, {"spread": spread})
+        base = {"spread": spread, **_sweep_latency(latency_kw)}
+        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, base)
         check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers)
         if scheduler is not None:
             probe_scheduler(scheduler)
@@ -574,3 +577,19 @@ def _report(out, no_report: bool) -> None:
     from omnihinf.studies.report import report_or_reason
 
     console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
+
+
+def _sweep_latency(kw: dict) -> dict:
+    """The sweep's point defaults from its latency options (assumed values not offered)."""
+    from omnihinf.errors import ConfigError
+
+    if kw.get("assumed_actuator_lag") is not None or kw.get("assumed_actuator_delay") is not None:
+        raise ConfigError(
+            "assumed_actuator_lag: not offered by the sweep (it assumes the plant's); "
+            "use omnihinf simulate for a wrong assumption"
+        )
+    out = {
+        k: float(kw.get(k) or 0.0) for k in ("measurement_delay", "actuator_lag", "actuator_delay")
+    }
+    out["compensate"] = 0.0 if kw.get("no_delay_compensation") else 1.0
+    return out

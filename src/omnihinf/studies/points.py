@@ -5,8 +5,11 @@ controller's weights ``Q = q_scale Q_0``, ``r`` and ``rho = rho_ratio rho_min(Q,
 (``Q_0`` the default tuning of :func:`omnihinf.control.tuning.tune`, ``rho_min`` of
 :func:`omnihinf.riccati.rho_min` on the rest linearisation), the H-infinity KF's
 ``theta``, the robots' parameter ``spread``, the sensor ``noise`` (position std m;
-heading std the same number in rad), the measurement ``delay`` (samples), the ``path``
-(built-in or CSV) and the nominal ``robot`` (a params TOML, ``""``: the built-in robot).
+heading std the same number in rad), the measurement ``delay`` (samples, a fault), the ``path``
+(built-in or CSV), the nominal ``robot`` (a params TOML, ``""``: the built-in robot), the
+control ``rate`` (Hz; 0: the study's ``dt``) and the plant's latency
+(:mod:`omnihinf.sim.latency`): ``measurement_delay``, ``actuator_lag``, ``actuator_delay``,
+``jitter`` (s) and ``compensate`` (1: latency compensation on, 0: the plain law).
 
 A **chunk** (:class:`Chunk`) is robots ``lo..hi-1`` of one point. Robot ``i`` draws its
 plant's mass, inertia and friction and its sensor seed from its own generator,
@@ -15,7 +18,8 @@ sees the same robots (common random numbers) and a chunk's numbers depend only o
 robots' seeds: the same bit for bit whichever process or machine runs it and in
 whatever order chunks finish. The controller and filter keep the nominal model.
 
-Without delay a chunk is one :func:`omnihinf.sim.batch.simulate_batch` call; with
+Without delay a chunk is one :func:`omnihinf.sim.batch.simulate_batch` call (with the
+latency, if any, in the compiled loop); with
 ``delay > 0`` (a measurement fault the batch does not model) every robot is one
 :func:`omnihinf.sim.simulate.simulate` loop with an
 :class:`omnihinf.sim.faults.FaultConfig` ``delay`` (the same closed loop, the same
@@ -37,6 +41,15 @@ from omnihinf.errors import ConfigError, OmniHinfError
 from omnihinf.model.params import RobotParams
 from omnihinf.sim.randomize import VARIED, robot_draws
 
+#: Keys of the control rate and the plant's latency (numbers >= 0).
+LATENCY_KEYS = (
+    "rate",
+    "measurement_delay",
+    "actuator_lag",
+    "actuator_delay",
+    "jitter",
+    "compensate",
+)
 #: Sweepable keys and their defaults (the default tuning and the default sensor).
 DEFAULTS: dict[str, Any] = {
     "q_scale": 1.0,
@@ -48,10 +61,16 @@ DEFAULTS: dict[str, Any] = {
     "delay": 0,
     "path": "path3",
     "robot": "",
+    "rate": 0.0,
+    "measurement_delay": 0.0,
+    "actuator_lag": 0.0,
+    "actuator_delay": 0.0,
+    "jitter": 0.0,
+    "compensate": 1.0,
 }
 KEYS = tuple(DEFAULTS)
 #: Keys that take numbers (the others take names: a path, a TOML file).
-NUMERIC = ("q_scale", "r", "rho_ratio", "theta", "spread", "noise", "delay")
+NUMERIC = ("q_scale", "r", "rho_ratio", "theta", "spread", "noise", "delay") + LATENCY_KEYS
 #: Keys of the controller's tuning (the Pareto figure marks their default values).
 TUNING = ("q_scale", "r", "rho_ratio")
 
@@ -87,6 +106,12 @@ class Point:
     delay: int = DEFAULTS["delay"]
     path: str = DEFAULTS["path"]
     robot: str = DEFAULTS["robot"]
+    rate: float = DEFAULTS["rate"]
+    measurement_delay: float = DEFAULTS["measurement_delay"]
+    actuator_lag: float = DEFAULTS["actuator_lag"]
+    actuator_delay: float = DEFAULTS["actuator_delay"]
+    jitter: float = DEFAULTS["jitter"]
+    compensate: float = DEFAULTS["compensate"]
 
     def __post_init__(self) -> None:
         for k in ("q_scale", "r", "rho_ratio", "theta", "spread", "noise"):
@@ -114,12 +139,43 @@ class Point:
         if isinstance(d, bool) or not float(d).is_integer() or d < 0:
             raise ConfigError(f"delay: need a whole number of samples >= 0, got {d!r}")
         object.__setattr__(self, "delay", int(d))
+        for k in LATENCY_KEYS:
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.number)):
+                raise ConfigError(f"{k}: need a number >= 0, got {v!r}")
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{k}: need a finite number >= 0, got {v!r}")
+            object.__setattr__(self, k, float(v))
+        if self.compensate not in (0.0, 1.0):
+            raise ConfigError(f"compensate: need 1 (on) or 0 (off), got {self.compensate!r}")
+        if self.delay and self.measurement_delay:
+            raise ConfigError(
+                "delay, measurement_delay: give one (delay: the fault in samples; "
+                "measurement_delay: the plant's latency in s)"
+            )
         object.__setattr__(self, "path", str(self.path))
         object.__setattr__(self, "robot", str(self.robot))
 
     def as_dict(self) -> dict:
         """The point's fields as a plain dict."""
         return asdict(self)
+
+    def latency(self):
+        """The point's :class:`~omnihinf.sim.latency.LatencyConfig`, or ``None``."""
+        from omnihinf.sim.latency import LatencyConfig
+
+        cfg = LatencyConfig(
+            self.measurement_delay,
+            self.actuator_lag,
+            self.actuator_delay,
+            self.jitter,
+            compensate=bool(self.compensate),
+        )
+        return cfg if cfg.active else None
+
+    def dt(self, study_dt: float) -> float:
+        """The point's control period: ``1 / rate``, or the study's ``dt``."""
+        return 1.0 / self.rate if self.rate else float(study_dt)
 
     def is_default_tuning(self) -> bool:
         """Whether the controller's weights are the default tuning."""
@@ -233,6 +289,7 @@ def run_chunk(chunk: Chunk, engine: str = "auto") -> dict[str, list]:
             actuator_limit=[q.u_max for q, _ in draws],
             store=True,
             on_diverge="record",
+            latency=p.latency(),
             **kw,
         )
         diverged_at, u = res.diverged_at, res.u
@@ -304,6 +361,7 @@ def _one_delayed(
             sensor=sensor,
             estimator=est,
             faults=faults,
+            latency=p.latency(),
         )
     except OmniHinfError as exc:
         return (np.full(6, np.nan), np.nan, np.nan, np.nan, _diverged_step(exc, chunk.dt))
@@ -323,7 +381,7 @@ def chunks_of(
 ) -> list[Chunk]:
     """Every chunk of a study, point by point (robots ``0..robots-1`` at each point)."""
     return [
-        Chunk(k, pt, lo, min(robots, lo + chunk), seed, dt, duration, estimator)
+        Chunk(k, pt, lo, min(robots, lo + chunk), seed, pt.dt(dt), duration, estimator)
         for k, pt in enumerate(points)
         for lo in range(0, robots, chunk)
     ]

@@ -185,16 +185,26 @@ def _check_inputs(robots, chunk, dt, duration, estimator, points) -> None:
     if estimator not in ("hinf", "none"):
         raise ConfigError(f"estimator: unknown {estimator!r}; use 'hinf' or 'none'")
     if estimator == "none" and any(
-        p.delay or p.noise != DEFAULTS["noise"] or p.theta != DEFAULTS["theta"] for p in points
+        p.delay
+        or p.measurement_delay
+        or p.noise != DEFAULTS["noise"]
+        or p.theta != DEFAULTS["theta"]
+        for p in points
     ):
         raise ConfigError(
-            "estimator: noise, theta and delay act on the measurements; "
+            "estimator: noise, theta, delay and measurement_delay act on the measurements; "
             "use estimator 'hinf' to sweep them"
         )
     from omnihinf.sim.references import get_reference
 
     for path in sorted({p.path for p in points}):
         get_reference(path)
+    for p in points:
+        lat = p.latency()
+        if lat is not None:
+            lat.check(
+                p.dt(dt), duration if duration is not None else get_reference(p.path).duration
+            )
     for robot in sorted({p.robot for p in points if p.robot}):
         from omnihinf.model.params import RobotParams
 
