@@ -22,6 +22,7 @@ nav:
       - Reproducing Section 6: reproduce.md
       - Comparison: compare.md
       - Reliability and faults: faults.md
+      - Rate and latency: latency.md
       - Speed: speed.md
   - Using it:
       - Built-in references: paths.md
