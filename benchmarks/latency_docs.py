@@ -214,7 +214,44 @@ def _compare(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+SWEEP = ROOT / "benchmarks" / "runs" / "latency_sweep.csv"
+#: The command that wrote :data:`SWEEP` (``summary.csv`` of its output folder).
+SWEEP_COMMAND = (
+    "omnihinf sweep --grid rate=50,100,200,1000 --grid measurement_delay=0,0.005,0.01,0.02 "
+    "--grid compensate=1,0 --actuator-lag 0.005 --robots 8 --chunk 8 --spread 0.2 "
+    "--paths path3 --out OUT --no-plots"
+)
+
+
+def _sweep(_d: dict) -> str:
+    import csv
+
+    rows = list(csv.DictReader(SWEEP.open()))
+    cell = {
+        (float(r["rate"]), float(r["measurement_delay"]), float(r["compensate"])): r for r in rows
+    }
+    lines = [
+        f"`{SWEEP_COMMAND}` (stored: `benchmarks/runs/latency_sweep.csv`). p90 of the "
+        "robots' position RMSE (m), compensated (plain law); divergences counted where any.",
+        "",
+        "| rate | " + " | ".join(f"{ms} ms" for ms in DELAYS_MS) + " |",
+        "|---|" + "---|" * len(DELAYS_MS),
+    ]
+    for rate in RATES:
+        cells = []
+        for ms in DELAYS_MS:
+            on, off = cell[(float(rate), ms * 1e-3, 1.0)], cell[(float(rate), ms * 1e-3, 0.0)]
+            text = f"{float(on['rmse_pos_p90']):.1e} ({float(off['rmse_pos_p90']):.1e})"
+            div = int(on["diverged"]) + int(off["diverged"])
+            if div:
+                text += f", {on['diverged']} ({off['diverged']}) diverged"
+            cells.append(text)
+        lines.append(f"| {rate} Hz | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 SECTIONS = {
+    "latency-sweep": _sweep,
     "latency-targets": _targets,
     "latency-summary": _summary,
     "latency-map-fb": lambda d: _map(d, "fb"),

@@ -48,3 +48,26 @@ def test_a_stored_run_is_what_the_code_computes(key, ff, compensate):
     stored = json.loads(STORE.read_text())["targets"][key]
     assert got["rmse_pos"] == pytest.approx(stored["rmse_pos"], rel=1e-9)
     assert got["rmse_heading"] == pytest.approx(stored["rmse_heading"], rel=1e-9)
+
+
+@pytest.mark.core
+def test_a_stored_sweep_cell_is_what_the_code_computes():
+    import csv
+
+    import numpy as np
+
+    from omnihinf.studies.points import Chunk, Point, run_chunk
+
+    rows = list(csv.DictReader((ROOT / "benchmarks" / "runs" / "latency_sweep.csv").open()))
+    (row,) = [
+        r
+        for r in rows
+        if float(r["rate"]) == 100
+        and float(r["measurement_delay"]) == 0.01
+        and r["compensate"] == "1.0"
+    ]
+    p = Point(rate=100, measurement_delay=0.01, actuator_lag=0.005, spread=0.2)
+    cols = run_chunk(Chunk(0, p, 0, int(row["robots"]), 0, p.dt(1e-3), None))
+    assert float(np.median(cols["rmse_pos"])) == pytest.approx(
+        float(row["rmse_pos_median"]), rel=1e-9
+    )
