@@ -406,3 +406,17 @@ def test_sweep_chunk_with_latency_runs_in_the_batch():
     fast = run_chunk(Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0))
     slow = run_chunk(Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0), engine="loop")
     assert fast["rmse_pos"] == pytest.approx(slow["rmse_pos"], rel=1e-9)
+
+
+def test_late_after_timely_updates_starts_its_anchor():
+    ys, us = _pairs(6)
+    f = HInfKalmanFilter(OmniModel(), DT)
+    for k in range(3):
+        f.update(ys[k])
+        f.predict(us[k])
+    f.update(ys[2], age=DT)  # the estimate already holds it: out of order
+    assert f.stats.dropped_order == 1
+    f.predict(us[3])
+    f.predict(us[4])
+    f.update(ys[3], age=1.5 * DT)
+    assert f.stats.late_updates == 1 and np.all(np.isfinite(f.x))

@@ -211,6 +211,9 @@ class _KalmanBase:
         self._k = 0
         self._ring: deque[tuple[int, np.ndarray]] = deque(maxlen=self.history)
         self._xa, self._Pa, self._ta = x0.copy(), self.P.copy(), 0.0
+        # the anchor is kept up to date by present-time updates only once a late
+        # measurement has been seen (a filter fed only timely ones pays nothing)
+        self._late_seen, self._anchor_ok = False, True
 
     def innovation(self, z: np.ndarray) -> np.ndarray:
         """``z - C x_prior`` with the angle component wrapped to (-pi, pi]."""
@@ -245,14 +248,20 @@ class _KalmanBase:
         ``Q h / dt``), updates, and predicts forward to now; the result is the present
         ``x``, ``P``. A measurement older than the anchor (out of order) or than the
         :attr:`history` periods of stored inputs is dropped and counted
-        (``stats.dropped_order``, ``stats.dropped_old``).
+        (``stats.dropped_order``, ``stats.dropped_old``). A filter fed only timely
+        measurements keeps no anchor; after such updates the first late measurement is
+        taken as out of order (the estimate already holds everything up to now) and
+        every later one is applied at its time.
         """
         if age:
             return self._late_update(y, age)
         z = self._measurement(y)
         out = self._update_present(z)
         if z is not None:
-            self._xa, self._Pa, self._ta = self.x.copy(), self.P.copy(), self._k * self.dt
+            if self._late_seen:
+                self._xa, self._Pa, self._ta = self.x.copy(), self.P.copy(), self._k * self.dt
+            else:
+                self._anchor_ok = False
         return out
 
     def _update_present(self, z) -> np.ndarray:
@@ -316,7 +325,7 @@ class _KalmanBase:
         if len(ring) == ring.maxlen:
             k0, u0 = ring[0]
             end = (k0 + 1) * self.dt
-            if self._ta < end - 1e-9 * self.dt:  # no measurement for the whole history
+            if self._anchor_ok and self._ta < end - 1e-9 * self.dt:  # none for the history
                 keep = (self.x, self.P, self.x_prior, self.P_prior, self.F)
                 self.x, self.P = self._xa, self._Pa
                 self._predict_h(u0, end - self._ta)
@@ -346,6 +355,9 @@ class _KalmanBase:
         dt, tol = self.dt, 1e-9 * self.dt
         tnow = self._k * dt
         tm = tnow - a
+        self._late_seen = True
+        if not self._anchor_ok:  # timely updates came first: everything so far is in x, P
+            self._xa, self._Pa, self._ta, self._anchor_ok = self.x.copy(), self.P.copy(), tnow, True
         oldest = self._ring[0][0] * dt if self._ring else tnow
         if a > self.history * dt or tm < oldest - tol:
             self.stats.dropped_old += 1
