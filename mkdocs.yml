@@ -23,6 +23,7 @@ nav:
       - Comparison: compare.md
       - Designing for the sample period: sampled.md
       - Reliability and faults: faults.md
+      - Rate and latency: latency.md
       - Speed: speed.md
   - Using it:
       - Built-in references: paths.md

@@ -18,6 +18,7 @@ from omnihinf.cli.app import (
     make_progress,
     metrics_table,
 )
+from omnihinf.cli.latency_opts import latency_from_options, latency_options, pop_latency
 from omnihinf.cli.options import (
     bag_options,
     check_reference_option,
@@ -138,6 +139,7 @@ from omnihinf.sim.metrics import compute_metrics
 @plan_options
 @fault_options
 @bag_options
+@latency_options
 @deprecated_alias("--r", "--r-weight", "r_weight", type=float)
 @deprecated_alias("--saturate", "--controller-clip", "saturate", is_flag=True, default=False)
 @friendly_errors
@@ -190,7 +192,8 @@ def simulate(
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
     weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho, design=design)
-    faults = faults_from_options(**fault_kw)
+    lat_kw = pop_latency(fault_kw)
+    latency, faults = latency_from_options(lat_kw, faults_from_options(**fault_kw))
     try:
         noise_v = _parse_noise(noise)
     except click.BadParameter as exc:
@@ -216,6 +219,7 @@ def simulate(
         faults=faults,
         weights=weights,
         design=design,
+        latency=latency,
     )
     from omnihinf.sim.references import get_reference
 

@@ -20,6 +20,7 @@ from omnihinf.cli.app import (
     metrics_table,
     stoppable,
 )
+from omnihinf.cli.latency_opts import latency_from_options, latency_options, pop_latency
 from omnihinf.cli.options import (
     SEED_HELP,
     check_reference_option,
@@ -182,6 +183,7 @@ def reproduce(
 @reference_options
 @fault_options
 @design_option()
+@latency_options
 @stoppable
 @friendly_errors
 def compare(
@@ -214,16 +216,21 @@ def compare(
     if duration <= dt:
         raise click.BadParameter("must be longer than --dt", param_hint="--duration")
     ipopt = tuple(SCENARIOS) if ipopt_scenarios == "all" else tuple(split(ipopt_scenarios) or ())
+    lat_kw = pop_latency(fault_kw)
+    latency, faults = latency_from_options(lat_kw, faults_from_options(**fault_kw))
+    if latency is not None:
+        latency.check(dt, duration)
     settings = CompareSettings(
         dt=dt,
         duration=duration,
         seed=seed,
         ipopt_scenarios=ipopt,
-        faults=faults_from_options(**fault_kw),
+        faults=faults,
         plant=plant,
         params=load_params(params_file).as_dict(),
         plant_params=load_params(plant_params_file).as_dict() if plant_params_file else None,
         design=design,
+        latency=latency,
     )
     from omnihinf.sim.references import get_reference
 
@@ -460,6 +467,7 @@ def montecarlo(
 @out_option("sweep")
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @engine_options
+@latency_options
 @stoppable
 @friendly_errors
 def sweep(
@@ -479,6 +487,7 @@ def sweep(
     no_plots,
     workers=None,
     scheduler=None,
+    **latency_kw,
 ) -> None:
     """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset.
 
@@ -498,7 +507,8 @@ def sweep(
                 g.update(
                     parse_grid([f"{key}={text}"], "--paths" if key == "path" else "--robot-files")
                 )
-        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, {"spread": spread})
+        base = {"spread": spread, **_sweep_latency(latency_kw)}
+        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, base)
         check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers)
         if scheduler is not None:
             probe_scheduler(scheduler)
@@ -579,3 +589,19 @@ def _report(out, no_report: bool) -> None:
     from omnihinf.studies.report import report_or_reason
 
     console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
+
+
+def _sweep_latency(kw: dict) -> dict:
+    """The sweep's point defaults from its latency options (assumed values not offered)."""
+    from omnihinf.errors import ConfigError
+
+    if kw.get("assumed_actuator_lag") is not None or kw.get("assumed_actuator_delay") is not None:
+        raise ConfigError(
+            "assumed_actuator_lag: not offered by the sweep (it assumes the plant's); "
+            "use omnihinf simulate for a wrong assumption"
+        )
+    out = {
+        k: float(kw.get(k) or 0.0) for k in ("measurement_delay", "actuator_lag", "actuator_delay")
+    }
+    out["compensate"] = 0.0 if kw.get("no_delay_compensation") else 1.0
+    return out

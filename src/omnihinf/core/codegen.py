@@ -51,6 +51,8 @@ CORE_FILES = (
     "oh_ctrl.c",
     "oh_dare.c",
     "oh_filter.c",
+    "oh_latency.h",
+    "oh_latency.c",
 )
 #: The C files of the library in the generated folder (the core's and the API's).
 LIBRARY_SOURCES = (
@@ -59,6 +61,7 @@ LIBRARY_SOURCES = (
     "oh_ctrl.c",
     "oh_dare.c",
     "oh_filter.c",
+    "oh_latency.c",
     "omnihinf.c",
 )
 #: Files written by :func:`generate` besides :data:`CORE_FILES`.

@@ -18,6 +18,7 @@ from omnihinf.sim.references import PATHS, Harmonic, PhasePath
 
 if TYPE_CHECKING:
     from omnihinf.sim.faults import FaultConfig
+    from omnihinf.sim.latency import LatencyConfig
 
 #: Position RMSE a controller must reach in the nominal scenario, m.
 TRACK_TOL = 1e-2
@@ -108,6 +109,11 @@ class CompareSettings:
         The H-infinity laws' design (:mod:`omnihinf.control.sampled`) and the bandwidth
         rule of the shared tuning (:func:`omnihinf.control.tuning.target_bandwidth`);
         left out of the key when ``"continuous"``, so older case files stay valid.
+    latency : omnihinf.sim.latency.LatencyConfig or None
+        The plant's latency in every case, and its compensation for every controller
+        (``None``: none; then left out of the key). With a measurement delay every case
+        acts on the H-infinity KF's estimate (a noise-free sensor where the scenario has
+        no noise).
     """
 
     dt: float = DEFAULT_DT
@@ -120,6 +126,7 @@ class CompareSettings:
     plant: str = "rigid"
     plant_params: dict | None = None
     design: str = "continuous"
+    latency: LatencyConfig | None = None
 
     def key(self) -> str:
         """Short hash of what determines a case's result.
@@ -139,5 +146,8 @@ class CompareSettings:
             d.pop("design")
         if self.faults is not None:
             d["faults"] = self.faults.as_dict()
+        d.pop("latency")
+        if self.latency is not None:
+            d["latency"] = self.latency.as_dict()
         blob = json.dumps(d, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
