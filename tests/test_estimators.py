@@ -282,3 +282,29 @@ def test_cli_simulate_with_estimator(tmp_path):
     assert not np.array_equal(data["xhat1"], data["x1"])
     bad = CliRunner().invoke(main, ["simulate", "--path", "path1", "--noise", "abc"])
     assert bad.exit_code == 2 and "--noise" in bad.output
+
+
+@pytest.mark.core
+def test_ekf_on_the_core_is_the_joseph_form_to_rounding():
+    """The EKF's core update (the H-inf update at theta = 0) and the NumPy Joseph form
+    give the same posteriors over a closed-loop run's data, NaN samples skipped alike;
+    a closed loop with the EKF runs in the compiled loop."""
+    from omnihinf.studies.reproduce import replay_ekf
+
+    cfg = RunConfig(path="path5", duration=1.0, estimator="ekf", seed=4)
+    res = run(cfg)
+    assert res.info["loop"] == "compiled" and res.info["filter_backend"] == "c"
+    res.y[100:105] = np.nan  # dropped samples: no update
+    Q, R = default_filter_tuning(cfg.params, cfg.dt, cfg.noise_levels)
+    ref = ExtendedKalmanFilter(OmniModel(), cfg.dt, Q, R, backend="numpy")
+    assert ref.core_filter() is None
+    assert ExtendedKalmanFilter(OmniModel(), cfg.dt, Q, R).core_filter() is not None
+    ref.reset(res.x[0].copy())
+    want = np.empty_like(res.x)
+    for k in range(res.t.size):
+        want[k] = ref.update(res.y[k])
+        ref.predict(res.u[k])
+    assert ref.stats.skipped_updates == 5
+    got = replay_ekf(res, cfg)  # on the core
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+    assert np.array_equal(got[102], got[101]) is False  # the prediction still moves it

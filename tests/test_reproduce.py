@@ -131,3 +131,22 @@ def test_acceptance_uses_the_runs_noise_std():
     for d in summ.values():
         d["noise_pos_std"] = 5e-4  # below the fake estimation RMSE (1e-4..1e-3)
     assert not _passes(summ)["table3 max H-inf KF position estimation RMSE < noise std"]
+
+
+def test_progress_counts_cases_then_figures_and_missing_figures_are_redrawn(tmp_path):
+    """Every case's numbers are reported before any figure (the bar moves from the
+    start); ``total`` counts both; a reused case whose figures are gone is run again."""
+    calls = []
+    kw = dict(seed=1, duration=0.1, jobs=1, only=["path1", "setpoint2", "path3_bw10"])
+    reproduce(tmp_path, plots=True, progress=lambda n, k, K: calls.append((n, k, K)), **kw)
+    names = [n for n, _, _ in calls]
+    assert names[:3] == ["path1", "setpoint2", "path3_bw10"]
+    assert sorted(names[3:]) == ["path1 (figures)", "setpoint2 (figures)"]  # no Bw figures
+    assert [k for _, k, _ in calls] == [1, 2, 3, 4, 5] and {K for _, _, K in calls} == {5}
+    (tmp_path / "figures" / "path1_inputs.png").unlink()
+    mtime = (tmp_path / "cases" / "setpoint2.json").stat().st_mtime_ns
+    calls.clear()
+    reproduce(tmp_path, plots=True, progress=lambda n, k, K: calls.append((n, k, K)), **kw)
+    assert (tmp_path / "figures" / "path1_inputs.png").exists()
+    assert (tmp_path / "cases" / "setpoint2.json").stat().st_mtime_ns == mtime  # reused
+    assert [n for n, _, _ in calls][-1] == "path1 (figures)"

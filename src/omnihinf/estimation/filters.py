@@ -334,13 +334,20 @@ class _KalmanBase:
         raise NotImplementedError
 
 
-class ExtendedKalmanFilter(_KalmanBase):
+class ExtendedKalmanFilter(CorePath, _KalmanBase):
     r"""Extended Kalman filter on the same model and discretisation.
 
     Update: ``S = C P^- C^T + R``, ``K = P^- C^T S^{-1}``, ``x = x^- + K wrap(y - C x^-)``,
     ``P = (I - K C) P^- (I - K C)^T + K R K^T`` (Joseph form). Prediction as in the
     module docstring; with ``prediction="extended"`` the state is propagated through
     the nonlinear model (the textbook EKF).
+
+    On the compiled core (``backend="auto"`` or ``"c"``, an OmniModel, the default ``C``
+    with the heading wrapped) the update runs in the core as the H-infinity KF update
+    with ``theta = 0``, ``P = (inv(P^-) + C^T R^{-1} C)^{-1}`` and ``K = P C^T R^{-1}``:
+    the same posterior as the Joseph form in exact arithmetic (the two agree to
+    rounding, tested); the filter then also runs inside the compiled closed loop
+    (``core_filter()``). Every other configuration runs the NumPy Joseph form.
 
     Parameters
     ----------
@@ -366,6 +373,21 @@ class ExtendedKalmanFilter(_KalmanBase):
     """
 
     name = "ekf"
+    # the core's update with theta = 0 is the Kalman update (CorePath reads these)
+    theta = 0.0
+    on_infeasible = "reduce"
+
+    @property
+    def W(self) -> np.ndarray:
+        """No H-infinity weight: the zero matrix (the core's update with ``theta = 0``)."""
+        return np.zeros((self.n, self.n))
+
+    @W.setter
+    def W(self, value) -> None:
+        raise ConfigError("W: the EKF has no H-infinity weight; use HInfKalmanFilter")
+
+    def _derive(self) -> None:
+        self.CtRiC = _frozen(self.C.T @ self.R_inv @ self.C)
 
     def _correct(self, z: np.ndarray) -> None:
         nu = self.innovation(z)

@@ -43,7 +43,7 @@ from typing import cast
 
 import numpy as np
 
-from omnihinf.errors import ConfigError
+from omnihinf.errors import ConfigError, FilterError
 from omnihinf.estimation.filters import (
     DEFAULT_NOISE,
     DEFAULT_THETA,
@@ -191,6 +191,9 @@ def replay_ekf(res, cfg: RunConfig) -> np.ndarray:
     Q, R = default_filter_tuning(cfg.params, cfg.dt, cfg.noise_levels)
     ekf = ExtendedKalmanFilter(model, cfg.dt, Q, R, prediction=cfg.filter_prediction)
     ekf.reset(res.x[0].copy())
+    fb = ekf.core_filter()
+    if fb is not None:  # the whole replay in the core, no Python per step but the call
+        return _replay_core(fb, res.y, res.u)
     out = np.empty_like(res.x)
     for k in range(res.t.size):
         out[k] = ekf.update(res.y[k])
@@ -198,10 +201,45 @@ def replay_ekf(res, cfg: RunConfig) -> np.ndarray:
     return out
 
 
-def _run_case(name: str, cfg: RunConfig, case_file: str, fig_dir: str | None) -> dict:
-    """Run one case, write its JSON (and figures); executed in a worker process."""
+def _replay_core(fb, Y: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """``update(y_k)``, ``predict(u_k)`` on the core's filter struct ``fb``; the posteriors.
+
+    A non-finite ``y_k`` skips that update, as :meth:`ExtendedKalmanFilter.update` does.
+    """
+    from omnihinf import core as _c
+
+    Y = np.ascontiguousarray(Y, dtype=float)
+    U = np.ascontiguousarray(U, dtype=float)
+    if not np.isfinite(U).all():
+        raise ConfigError("u: the logged inputs are not finite")
+    upd, pred = _c._core.filter_update, _c._core.filter_predict
+    buf, x_post = fb.buf, fb.v["x_post"]
+    out = np.empty((Y.shape[0], x_post.size))
+    for k in range(Y.shape[0]):
+        st = upd(buf, Y[k])
+        if st < 0 and st != _c.ERR_NONFINITE:
+            raise FilterError(f"EKF replay: update {k} failed ({_c.STATUS.get(st, st)})")
+        out[k] = x_post
+        pred(buf, U[k])
+    return out
+
+
+def _wants_figures(name: str, cfg: RunConfig) -> bool:
+    """Whether a case has figures (the Bw robustness runs have none)."""
+    return cfg.plant_params is None
+
+
+def _figure_files(fig_dir: Path, name: str) -> list[Path]:
+    return [fig_dir / f"{name}_{kind}.png" for kind in ("xy", "states", "inputs")]
+
+
+def _sim_case(name: str, cfg: RunConfig, case_file: str, keep: bool):
+    """Simulate one case, write its JSON; return ``(metrics, run or None)``.
+
+    The run itself comes back (``keep``) for its figures, drawn by :func:`_plot_case`
+    as a task of its own so the cases' numbers all finish first.
+    """
     from omnihinf.model.angles import state_error
-    from omnihinf.studies.plotting import plot_run
 
     t0 = time.perf_counter()
     res = run(cfg)
@@ -212,12 +250,18 @@ def _run_case(name: str, cfg: RunConfig, case_file: str, fig_dir: str | None) ->
         m["ekf_estimation_rmse"] = {
             f"x{i + 1}": float(v) for i, v in enumerate(np.sqrt(np.mean(e * e, axis=0)))
         }
-    if fig_dir is not None and cfg.plant_params is None:
-        plot_run(res, fig_dir, stem=name)
     m["wall_s"] = time.perf_counter() - t0
     m["reuse_key"] = result_key(cfg)  # settings + version + code hash (provenance.py)
     atomic_write_json(case_file, m)
-    return m
+    return m, (res if keep and _wants_figures(name, cfg) else None)
+
+
+def _plot_case(res, fig_dir: str, name: str) -> str:
+    """Write one case's three figures (xy, states, inputs); returns ``name``."""
+    from omnihinf.studies.plotting import plot_run
+
+    plot_run(res, fig_dir, stem=name)
+    return name
 
 
 def _rows(summary: dict, names, key: str = "rmse") -> dict[str, list[float]]:
@@ -305,7 +349,8 @@ def reproduce(
     plots : bool
         Write the figures.
     progress : callable, optional
-        ``progress(name, done, total)`` after each finished (or skipped) case.
+        ``progress(name, done, total)`` after each finished (or skipped) case and after
+        each case's figures (``name`` then ends in ``" (figures)"``); ``total`` counts both.
     jobs : int, optional
         Worker processes (default ``min(2, cpu_count)``; 1 runs in this process).
     noise : (float, float)
@@ -321,7 +366,8 @@ def reproduce(
         when its ``reuse_key`` (settings, package version and code hash,
         :func:`omnihinf.provenance.result_key`) matches; stale cases are recomputed.
     on_start : callable, optional
-        ``on_start(reused, total, jobs)`` once, before the first case runs.
+        ``on_start(reused, total, jobs)`` once, before the first case runs (``total``:
+        the number of cases).
     """
     out = Path(out)
     cases_dir = out / "cases"
@@ -360,33 +406,65 @@ def reproduce(
         configs = {n: c for n, c in configs.items() if n in only}
     summary: dict[str, dict] = {}
     todo = []
-    total = len(configs)
+    figs = str(fig_dir) if plots else None
     for name, cfg in configs.items():
         case_file = cases_dir / f"{name}.json"
         old = json.loads(case_file.read_text()) if case_file.exists() and not fresh else {}
-        if old.get("reuse_key") == result_key(cfg):
+        stale_figs = (
+            plots
+            and _wants_figures(name, cfg)
+            and not all(f.exists() for f in _figure_files(fig_dir, name))
+        )
+        if old.get("reuse_key") == result_key(cfg) and not stale_figs:
             summary[name] = old
-            if progress:
-                progress(name, len(summary), total)
         else:
-            todo.append((name, cfg, str(case_file), str(fig_dir) if plots else None))
+            todo.append((name, cfg, str(case_file), figs is not None))
+    n_figs = sum(1 for name, cfg, _, keep in todo if keep and _wants_figures(name, cfg))
+    total = len(configs) + n_figs  # progress: every case, then every case's figures
+    done = 0
+    for name in summary:
+        done += 1
+        if progress:
+            progress(name, done, total)
     jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
     if on_start:
-        on_start(len(summary), total, max(1, min(jobs, len(todo))))
+        on_start(len(summary), len(configs), max(1, min(jobs, len(todo))))
     t0 = time.perf_counter()
     if jobs <= 1 or len(todo) <= 1:
+        runs = []
         for item in todo:
-            summary[item[0]] = _run_case(*item)
+            summary[item[0]], res = _sim_case(*item)
+            runs.append((item[0], res))
+            done += 1
             if progress:
-                progress(item[0], len(summary), total)
+                progress(item[0], done, total)
+        for name, res in runs:
+            if res is not None and figs is not None:
+                _plot_case(res, figs, name)
+                done += 1
+                if progress:
+                    progress(f"{name} (figures)", done, total)
     else:
+        if figs is not None and n_figs:  # imported once here, not in every forked worker
+            import omnihinf.studies.plotting  # noqa: F401
         with WorkerPool(jobs) as pool:  # workers exit with this process
-            futs = {pool.submit(_run_case, *item): item[0] for item in todo}
+            # every simulation first (quick: the tables' numbers), then the figures
+            # (most of the time), each a task of its own: both workers busy throughout
+            futs = {pool.submit(_sim_case, *item): item[0] for item in todo}
+            plots_f = []
             for fut in as_completed(futs):
                 name = futs[fut]
-                summary[name] = fut.result()
+                summary[name], res = fut.result()
+                done += 1
                 if progress:
-                    progress(name, len(summary), total)
+                    progress(name, done, total)
+                if res is not None and figs is not None:
+                    plots_f.append(pool.submit(_plot_case, res, figs, name))
+            for fut in as_completed(plots_f):
+                name = fut.result()
+                done += 1
+                if progress:
+                    progress(f"{name} (figures)", done, total)
     wall = time.perf_counter() - t0
     if only is not None:
         return summary
