@@ -106,7 +106,7 @@ def _golden_summary() -> dict:
 
 def _csv_rows(path: Path) -> dict[tuple[str, str], list[float]]:
     with open(path) as fh:
-        rows = list(csv.reader(fh))[2:]  # header, units
+        rows = [r for r in list(csv.reader(fh))[1:] if r and r[0] != "unit"]  # header
     return {(r[0], r[1]): [float(v) for v in r[2:]] for r in rows}
 
 

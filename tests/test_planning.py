@@ -177,7 +177,7 @@ def test_cli_plan_and_simulate_waypoints(tmp_path):
         main, ["plan", "--waypoints", str(route), "--vmax", "2", "--wmax", "4", "--out", str(out)]
     )
     assert r.exit_code == 0, r.output
-    assert out.read_text().splitlines()[1] == "t,x,y,theta"
+    assert out.read_text().splitlines()[0] == "t,x,y,theta"  # plain CSV: header first
     assert out.with_suffix(".png").stat().st_size > 1000
     summary = json.loads(out.with_suffix(".plan.json").read_text())
     sim = tmp_path / "sim"

@@ -148,10 +148,18 @@ def test_reproduce_report_has_paper_values_and_checks(folders):
     assert "RMSE x1 (m)" in page and "RMSE x6 (rad/s)" in page
     assert repr(PAPER_TABLE1["path5"][0]) in page  # the paper's value, kept raw in data-v
     assert "Acceptance checks" in page and "data:image/png;base64," in page
-    # the table CSVs carry a units row; Markdown headers carry units
-    assert (folders["reproduce"] / "table1.csv").read_text().splitlines()[
-        1
-    ] == "unit,,m,m/s,m,m/s,rad,rad/s"
+    # the table CSVs are plain (header, then numbers); settings.json and the Markdown
+    # headers carry the units
+    assert (folders["reproduce"] / "table1.csv").read_text().splitlines()[1].startswith("path1,")
+    settings = json.loads((folders["reproduce"] / "settings.json").read_text())
+    assert settings["table_units"] == {
+        "x1": "m",
+        "x2": "m/s",
+        "x3": "m",
+        "x4": "m/s",
+        "x5": "rad",
+        "x6": "rad/s",
+    }
     assert "RMSE x5 (rad)" in (folders["reproduce"] / "table1.md").read_text()
 
 

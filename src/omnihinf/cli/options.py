@@ -222,7 +222,12 @@ def check_reference_option(ref, params, no_check: bool, limits: str | None) -> N
 
     The error names the flags that override it.
     """
-    from omnihinf.sim.refcheck import ReferenceBounds, ReferenceError, check_reference
+    from omnihinf.sim.refcheck import (
+        ImplausibleRobotError,
+        ReferenceBounds,
+        ReferenceError,
+        check_reference,
+    )
 
     if no_check:
         return
@@ -232,6 +237,8 @@ def check_reference_option(ref, params, no_check: bool, limits: str | None) -> N
         raise ConfigError(f"--reference-limits: {exc}") from None
     try:
         check_reference(ref, params, bounds)
+    except ImplausibleRobotError as exc:
+        raise ConfigError(f"--params: {exc}") from None
     except ReferenceError as exc:
         raise ConfigError(
             f"--path: {exc}; if it is meant, raise --reference-limits or add --no-reference-check"

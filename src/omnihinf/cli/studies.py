@@ -33,6 +33,7 @@ from omnihinf.cli.options import (
     reference_options,
     seed_option,
 )
+from omnihinf.errors import DependencyNotInstalled
 from omnihinf.model.params import RobotParams
 from omnihinf.provenance import reuse_message
 
@@ -58,8 +59,8 @@ from omnihinf.provenance import reuse_message
     "--duration",
     type=float,
     default=None,
-    hidden=True,
-    help="Shorten every case to this many seconds (tests).",
+    help="Shorten every case to this many seconds (a quick look; tables then differ "
+    "from the paper's). Default: each reference's own length.",
 )
 @fault_options
 @stoppable
@@ -490,6 +491,8 @@ def sweep(
         check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers)
         if scheduler is not None:
             probe_scheduler(scheduler)
+    except DependencyNotInstalled:
+        raise  # a missing extra keeps its type (exit 4)
     except Exception as exc:
         raise _flags(exc) from None
     with make_progress() as prog:
@@ -537,6 +540,8 @@ def sweep(
                 on_client=on_client,
                 report=True,
             )
+        except DependencyNotInstalled:
+            raise
         except Exception as exc:
             raise _flags(exc) from None
     from omnihinf.studies.sweep_report import swept

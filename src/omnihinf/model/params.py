@@ -157,11 +157,33 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(f"params: {path} is not valid TOML ({exc})") from None
 
 
+#: Words a user writes for each parameter (``nearest`` tries them before spelling).
+MEANINGS: dict[str, str] = {
+    **dict.fromkeys(("mass", "weight", "vehicle mass", "robot mass"), "M"),
+    **dict.fromkeys(
+        ("inertia", "moment of inertia", "yaw inertia", "rotational inertia", "izz"), "J"
+    ),
+    **dict.fromkeys(("wheel radius", "radius", "wheel r", "wheel diameter", "diameter"), "r"),
+    **dict.fromkeys(
+        ("wheel distance", "distance", "lever", "arm", "base radius", "wheelbase", "track"), "d"
+    ),
+    **dict.fromkeys(
+        ("gear", "gear ratio", "gearing", "ratio", "transmission", "reduction", "gearbox"), "I"
+    ),
+    **dict.fromkeys(
+        ("torque limit", "max torque", "torque max", "umax", "max u", "motor torque"), "u_max"
+    ),
+    **dict.fromkeys(("viscous", "viscous friction", "damping"), "Bv"),
+    **dict.fromkeys(("coulomb", "coulomb friction", "friction"), "Cv"),
+}
+
+
 def _check_keys(data: dict, source: str) -> None:
     valid = [f.name for f in fields(RobotParams)]
     for k in data:
         if k not in valid:
-            near = nearest(str(k), valid)  # transpositions first: Bnv -> Bvn
+            # the quantity's name first (mass -> M), then spelling (Bnv -> Bvn)
+            near = nearest(str(k), valid, MEANINGS)
             hint = f"; did you mean {near!r}?" if near else ""
             raise ConfigError(
                 f"{source}: unknown parameter {k!r}{hint} (valid keys: {', '.join(valid)})"
@@ -202,3 +224,71 @@ PRESETS: dict[str, RobotParams] = {
         u_max=0.3,
     ),
 }
+
+
+# --------------------------------------------------------------------- plausibility
+#: Typical ranges of a wheeled indoor/outdoor mobile robot (SI units): far outside them a
+#: value is almost always in another unit. ``(low, high, unit)``.
+TYPICAL: dict[str, tuple[float, float, str]] = {
+    "M": (0.3, 500.0, "kg"),
+    "r": (0.01, 0.5, "m"),
+    "d": (0.03, 2.0, "m"),
+    "I": (1.0, 300.0, ""),
+    "u_max": (1e-3, 50.0, "N m"),
+}
+#: Range of ``J / (M d^2)``: a plate whose wheels sit at ``d`` gives 0.3-1 (default 0.875).
+INERTIA_RATIO = (0.05, 5.0)
+#: Other units a value may have been written in: (name, factor to SI) per parameter.
+_OTHER_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
+    "M": (("grams", 1e-3), ("pounds", 0.4536)),
+    "r": (("millimetres", 1e-3), ("centimetres", 1e-2), ("a diameter", 0.5)),
+    "d": (("millimetres", 1e-3), ("centimetres", 1e-2)),
+    "u_max": (("mN m", 1e-3), ("N cm", 1e-2)),
+}
+
+
+def _unit_guess(name: str, value: float) -> str:
+    """``" (grams? use M = 14)"`` when ``value`` in another unit lands in the typical range."""
+    lo, hi, unit = TYPICAL[name]
+    if name == "I" and 0 < value < 1 and lo <= 1 / value <= hi:
+        return f"; written motor : wheel? (I is wheel torque / motor torque: I = {1 / value:.4g})"
+    for what, f in _OTHER_UNITS.get(name, ()):
+        if lo <= value * f <= hi:
+            return f"; {what}? (use {name} = {value * f:.4g} {unit})".replace(" )", ")")
+    return ""
+
+
+def plausibility(p: RobotParams) -> list[str]:
+    """What looks wrong with a robot's parameters, most likely mistake first.
+
+    Checks each of ``M``, ``r``, ``d``, ``I``, ``u_max`` against :data:`TYPICAL` (naming
+    the unit it was likely written in: ``M = 14000`` reads as grams), the wheel inside
+    the base (``r < d``), and the inertia against mass and size, ``0.05 <= J / (M d^2) <=
+    5`` (:data:`INERTIA_RATIO`; a plate of the robot's size gives about 0.3-1, so far off
+    ``J`` is in g m^2 or kg cm^2, or ``M`` or ``d`` in another unit). An empty list: the
+    robot looks plausible. Messages name the field (``params.M``) and the fix.
+    """
+    issues: list[str] = []
+    for name, (lo, hi, unit) in TYPICAL.items():
+        v = getattr(p, name)
+        if not lo <= v <= hi:
+            side = "above" if v > hi else "below"
+            issues.append(
+                f"params.{name} = {v:.6g} {unit} is {side} the typical {lo:g}-{hi:g} {unit} of a "
+                f"mobile robot{_unit_guess(name, v)}".replace("  ", " ")
+            )
+    if p.r >= p.d:
+        issues.append(
+            f"params.r = {p.r:.6g} m (wheel radius) is not smaller than params.d = {p.d:.6g} m "
+            "(wheel contact to centre); r and d swapped, or a diameter?"
+        )
+    ratio = p.J / (p.M * p.d**2)
+    lo, hi = INERTIA_RATIO
+    if not issues and not lo <= ratio <= hi:
+        hint = "J in g m^2 or kg cm^2?" if ratio > hi else "J in another unit, or M or d too large?"
+        issues.append(
+            f"params.J = {p.J:.6g} kg m^2 does not fit M = {p.M:.6g} kg and d = {p.d:.6g} m "
+            f"(J / (M d^2) = {ratio:.3g}, a robot has {lo:g}-{hi:g}); {hint} "
+            f"(a plate of this size: J about {0.8 * p.M * p.d**2:.3g} kg m^2)"
+        )
+    return issues

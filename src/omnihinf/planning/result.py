@@ -238,16 +238,16 @@ class Plan:
         """Write ``t,x,y,theta`` (s, m, m, rad) samples as a CSV path.
 
         Write ``t,x,y,theta`` (s, m, m, rad) samples every ``dt`` plus at every waypoint, readable
-        by :class:`omnihinf.sim.references.CSVPath` (``--path``).
+        by :class:`omnihinf.sim.references.CSVPath` (``--path``). A plain CSV: the header is
+        the first line (``pandas.read_csv``, ``numpy.genfromtxt(names=True)`` and polars read
+        it with their defaults); what the plan is (waypoints, duration, limits) is in
+        :meth:`summary` (``omnihinf plan`` writes it beside the CSV as ``<stem>.plan.json``).
         """
         from omnihinf.io import atomic_write_text
 
         t = self.sample_times(dt)
         p, _, _ = self.reference.pose(t)
-        lines = [
-            f"# omnihinf plan: {len(self.waypoints)} waypoints, duration {self.duration:.6g} s",
-            "t,x,y,theta",
-        ]
+        lines = ["t,x,y,theta"]
         lines += [
             f"{a!r},{b!r},{c!r},{d!r}"
             for a, b, c, d in zip(t.tolist(), p[:, 0].tolist(), p[:, 1].tolist(), p[:, 2].tolist())

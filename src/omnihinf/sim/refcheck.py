@@ -36,7 +36,7 @@ import numpy as np
 
 from omnihinf._validation import as_positive
 from omnihinf.errors import ConfigError
-from omnihinf.model.params import RobotParams
+from omnihinf.model.params import RobotParams, plausibility
 
 #: Factor on the torque-limited accelerations of the default bounds.
 ACCEL_FACTOR = 3.0
@@ -48,6 +48,15 @@ START_WINDOW = 1.0
 
 class ReferenceError(ConfigError):
     """A reference is beyond the plausibility bounds of the robot."""
+
+
+class ImplausibleRobotError(ReferenceError):
+    """The robot's own parameters are implausible (a unit mistake), not the reference.
+
+    Raised by :func:`check_reference` in place of a bound violation when
+    :func:`omnihinf.model.params.plausibility` finds the robot itself implausible: the
+    bounds are derived from the robot, so they say nothing about the reference then.
+    """
 
 
 def torque_limited_accel(params: RobotParams) -> tuple[float, float]:
@@ -166,7 +175,10 @@ def check_reference(
 
     Raise :class:`ReferenceError` when ``ref`` exceeds ``bounds`` (default
     :meth:`ReferenceBounds.for_robot` of ``params``), naming the first offending row (CSV) or time,
-    the value, the bound and the likely cause.
+    the value, the bound and the likely cause. When the robot itself is implausible
+    (:func:`omnihinf.model.params.plausibility`: ``M = 14000`` reads as grams) the bounds
+    derived from it are meaningless and :class:`ImplausibleRobotError` names the robot's
+    parameter instead.
     """
     bounds = bounds if bounds is not None else ReferenceBounds.for_robot(params)
     t1, r1, speed, w, t2, r2, a, alpha, is_rows = _kinematics(ref)
@@ -191,6 +203,12 @@ def check_reference(
         if bad.size == 0:
             continue
         i = int(bad[0])
+        robot = plausibility(params if params is not None else RobotParams())
+        if robot:  # the bounds come from the robot: blame the robot first
+            raise ImplausibleRobotError(
+                f"{robot[0]} (the reference's {name} then looks beyond what this robot can "
+                "follow; fix the robot first)"
+            )
         where = f"row {int(rr[i])} (t = {tt[i]:.6g} s)" if rr is not None else f"t = {tt[i]:.6g} s"
         between = " between rows" if is_rows else ""
         raise ReferenceError(

@@ -126,15 +126,14 @@ def table_markdown(
 def table_csv(
     rows: dict[str, list[float]], paper: dict[str, list[float]] | None, key: str = "path"
 ) -> str:
-    """CSV with columns ``<key>,source,x1..x6``.
+    """CSV with columns ``<key>,source,x1..x6``: a plain table, the header its first line.
 
-    The second line is a units row (``unit,,m,m/s,m,m/s,rad,rad/s``; e.g. ``pandas.read_csv(f,
-    skiprows=[1])``).
+    ``pandas.read_csv``, ``numpy.genfromtxt(f, delimiter=",", names=True)`` and polars read
+    it with their defaults (numeric columns numeric); the units of x1..x6
+    (:data:`STATE_UNITS`) are in the Markdown tables' headers and in ``settings.json``
+    (``table_units``).
     """
-    lines = [
-        f"{key},source," + ",".join(f"x{i}" for i in range(1, 7)),
-        "unit,," + ",".join(STATE_UNITS),
-    ]
+    lines = [f"{key},source," + ",".join(f"x{i}" for i in range(1, 7))]
     for name, vals in rows.items():
         base, _, src = name.partition(" ")
         src = src.strip("()") or "ours"
@@ -311,6 +310,7 @@ def settings_dict(
             "note": "plant Bw only; controller and filter keep the nominal Bw",
         },
         "table3_ekf": "EKF replayed on the same logged y and u (paired comparison)",
+        "table_units": {f"x{i}": u for i, u in enumerate(STATE_UNITS, 1)},
         "params": {
             k: getattr(params, k)
             for k in ("M", "J", "r", "d", "I", "Bv", "Bvn", "Bw", "Cv", "Cvn", "Cw", "u_max")

@@ -24,8 +24,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -33,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from omnihinf.errors import ConfigError
-from omnihinf.io import atomic_write_json
+from omnihinf.io import atomic_output, atomic_write_json
 from omnihinf.studies.points import (
     COLUMNS,
     DEFAULTS,
@@ -212,15 +210,8 @@ def write_part(path: Path, cols: dict[str, list]) -> None:
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pydict({c: cols[c] for c in COLUMNS})
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_output(path) as tmp:  # mode 0666 & ~umask, as a plain open() gives
         pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_dataset(out: str | Path):

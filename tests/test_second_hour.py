@@ -1,0 +1,220 @@
+"""A new user's second hour: files other tools read with their defaults, messages that
+point at the real mistake (a key named by its meaning, a robot in grams), the exit code
+of a missing extra, the help texts."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import stat
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from omnihinf.cli import main
+from omnihinf.errors import ConfigError
+from omnihinf.model.params import PRESETS, RobotParams, plausibility
+from omnihinf.sim.references import BUILTIN
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _has(mod: str) -> bool:
+    return importlib.util.find_spec(mod) is not None
+
+
+def _ok(r) -> None:
+    assert r.exit_code == 0, (r.output, r.exception)
+
+
+# --------------------------------------------------------------------- readable files
+def _commands(tmp: Path) -> list[list[str]]:
+    """Short runs of every command that writes a CSV (those whose extra is installed)."""
+    cmds = [
+        ["simulate", "--path", "path1", "--duration", "0.05", "--out", str(tmp / "sim")],
+        ["reproduce", "--duration", "0.02", "--no-plots", "--jobs", "1", "--out", str(tmp / "rep")],
+        ["montecarlo", "--robots", "3", "--duration", "0.05", "--out", str(tmp / "mc")],
+        [
+            "compare",
+            "--controllers",
+            "hinf,lqr",
+            "--scenarios",
+            "nominal",
+            "--paths",
+            "path1",
+            "--duration",
+            "0.1",
+            "--out",
+            str(tmp / "cmp"),
+        ],
+    ]
+    if _has("pyarrow") and _has("pandas"):
+        cmds.append(
+            ["sweep", "--grid", "theta=0.001,0.002", "--robots", "2", "--chunk", "1"]
+            + ["--duration", "0.05", "--no-plots", "--out", str(tmp / "sw")]
+        )
+    if _has("toppra"):
+        cmds.append(
+            ["plan", "--waypoints", str(ROOT / "examples" / "route10.csv")]
+            + ["--out", str(tmp / "plan" / "route.csv")]
+        )
+    return cmds
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    """The output folder of one short run of each command, under a 0o022 umask."""
+    tmp = tmp_path_factory.mktemp("out")
+    old = os.umask(0o022)
+    try:
+        for args in _commands(tmp):
+            _ok(CliRunner().invoke(main, args))
+    finally:
+        os.umask(old)
+    return tmp
+
+
+#: Columns that hold labels, not numbers.
+LABELS = {"path", "source", "dBw", "controller", "scenario", "status", "note", "robot_file"}
+
+
+def test_every_csv_the_commands_write_reads_with_pandas_defaults(written):
+    """``pandas.read_csv(f)`` with no options: the header is the first line (no comment
+    above it), every column but the labels is numeric, and no column is unnamed."""
+    pd = pytest.importorskip("pandas")
+    files = sorted(written.rglob("*.csv"))
+    names = {f.name for f in files}
+    assert {"trajectory.csv", "table1.csv", "robots.csv", "comparison.csv"} <= names
+    for f in files:
+        df = pd.read_csv(f)
+        assert len(df) > 0, f
+        assert not any(str(c).startswith(("#", "Unnamed")) for c in df.columns), (f, df.columns)
+        for c in df.columns:
+            if c in LABELS or df[c].isna().all():
+                continue
+            if df[c].dtype == bool:
+                continue
+            assert pd.api.types.is_numeric_dtype(df[c]), (f.name, c, df[c].head(3).tolist())
+    if _has("toppra"):
+        plan = pd.read_csv(written / "plan" / "route.csv")
+        assert list(plan.columns) == ["t", "x", "y", "theta"]
+        assert plan["t"].iloc[0] == 0.0 and plan["t"].is_monotonic_increasing
+
+
+def test_every_csv_reads_with_numpy_and_polars(written):
+    """``numpy.genfromtxt(..., names=True)`` finds the header and numbers under it;
+    polars (when installed) reads the same columns as pandas."""
+    for f in sorted(written.rglob("*.csv")):
+        a = np.genfromtxt(f, delimiter=",", names=True, dtype=None, encoding="utf-8")
+        assert a.dtype.names is not None and a.size > 0, f
+        head = f.read_text().splitlines()[0].split(",")
+        assert len(a.dtype.names) == len(head), f
+    if _has("polars"):
+        import polars as pl
+
+        for f in sorted(written.rglob("*.csv")):
+            assert pl.read_csv(f).columns == f.read_text().splitlines()[0].split(","), f
+
+
+def test_plan_provenance_is_in_its_sidecar(written):
+    if not _has("toppra"):
+        pytest.skip("optional dependency 'toppra' not installed (pip install 'omnihinf[plan]')")
+    import json
+
+    side = json.loads((written / "plan" / "route.plan.json").read_text())
+    assert side["waypoints"] == 10 and side["duration"] > 0
+    assert (written / "plan" / "route.csv").read_text().startswith("t,x,y,theta\n")
+
+
+def test_sweep_parquet_parts_have_the_umask_mode(written):
+    """docs/runs.md: every file (Parquet parts too) gets ``0666 & ~umask``."""
+    if not _has("pyarrow"):
+        pytest.skip("optional dependency 'pyarrow' not installed (pip install 'omnihinf[dist]')")
+    parts = sorted((written / "sw" / "dataset").glob("part-*.parquet"))
+    assert len(parts) == 4  # 2 points x 2 chunks of one robot
+    for f in parts + sorted(written.rglob("*.csv")) + sorted(written.rglob("*.json")):
+        assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
+
+
+# ------------------------------------------------------------------------- messages
+@pytest.mark.parametrize(
+    "key, want",
+    [
+        ("mass", "M"),
+        ("robot_mass_kg", "M"),
+        ("inertia", "J"),
+        ("moment_of_inertia", "J"),
+        ("wheel_radius", "r"),
+        ("wheelRadius", "r"),
+        ("gear", "I"),
+        ("gear_ratio", "I"),
+        ("torque_limit", "u_max"),
+        ("Bnv", "Bvn"),  # spelling still works where the name is a symbol
+        ("bw", "Bw"),
+    ],
+)
+def test_unknown_key_suggests_the_parameter_it_means(tmp_path, key, want):
+    f = tmp_path / "robot.toml"
+    f.write_text(f"{key} = 1.0\n")
+    with pytest.raises(ConfigError, match=f"unknown parameter '{key}'; did you mean '{want}'"):
+        RobotParams.from_toml(f)
+
+
+def test_presets_and_examples_are_plausible():
+    for name, p in PRESETS.items():
+        assert plausibility(p) == [], name
+
+
+@pytest.mark.parametrize(
+    "change, says",
+    [
+        ({"M": 14000.0}, r"params\.M = 14000 kg .*grams\? \(use M = 14 kg\)"),
+        ({"r": 50.0, "d": 200.0}, r"params\.r = 50 m .*millimetres\? \(use r = 0\.05 m\)"),
+        ({"d": 20.0}, r"params\.d = 20 m .*centimetres\? \(use d = 0\.2 m\)"),
+        ({"J": 3500.0}, r"params\.J = 3500 kg m\^2 does not fit .*kg cm\^2"),
+        ({"I": 0.05}, r"params\.I = 0\.05 .*motor : wheel\? .*I = 20"),
+        ({"r": 0.3}, r"params\.r = 0\.3 m \(wheel radius\) is not smaller than params\.d"),
+        ({"u_max": 150.0}, r"params\.u_max = 150 N m .*use u_max = 0\.15 N m"),
+    ],
+)
+def test_plausibility_names_the_field_and_the_likely_unit(change, says):
+    issues = plausibility(RobotParams().replace(**change))
+    assert issues and __import__("re").search(says, issues[0]), issues
+
+
+def test_a_robot_in_grams_is_blamed_before_the_reference(tmp_path):
+    """``M = 14000`` (grams) makes every reference look too fast for the robot; the
+    message names the mass and the unit, not the path."""
+    from omnihinf.sim.refcheck import ImplausibleRobotError, check_reference
+
+    with pytest.raises(ImplausibleRobotError, match=r"^params\.M = 14000 kg .*grams"):
+        check_reference(BUILTIN["path1"], RobotParams(M=14000.0))
+    check_reference(BUILTIN["path1"], RobotParams())  # the default robot passes
+    f = tmp_path / "grams.toml"
+    f.write_text("M = 14000\n")
+    r = CliRunner().invoke(main, ["simulate", "--path", "path1", "--params", str(f)])
+    assert r.exit_code == 2, r.output
+    line = r.output.strip().splitlines()[-1]
+    assert line.startswith("error: --params: params.M = 14000 kg") and "grams" in line
+    assert "faster than this robot" not in line
+
+
+def test_sweep_workers_without_dask_exits_4(tmp_path):
+    """A missing extra is exit 4 (DependencyNotInstalled) for sweep as for plan."""
+    with mock.patch("omnihinf.studies.dist.have_dask", lambda: False):
+        r = CliRunner().invoke(
+            main,
+            ["sweep", "--grid", "theta=0.001", "--robots", "2", "--workers", "2"]
+            + ["--out", str(tmp_path / "sw")],
+        )
+    assert r.exit_code == 4, r.output
+    assert "pip install 'omnihinf[dist]'" in r.output and "--workers" in r.output
+
+
+def test_reproduce_help_lists_duration():
+    r = CliRunner().invoke(main, ["reproduce", "--help"])
+    _ok(r)
+    assert "--duration" in r.output and "--jobs" in r.output
