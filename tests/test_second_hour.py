@@ -218,3 +218,23 @@ def test_reproduce_help_lists_duration():
     r = CliRunner().invoke(main, ["reproduce", "--help"])
     _ok(r)
     assert "--duration" in r.output and "--jobs" in r.output
+
+
+# --------------------------------------------------------------------------- sensor
+@pytest.mark.parametrize("pos_std, heading_std", [(2e-3, 2e-3), (5e-3, 1e-3)])
+def test_sensor_noise_has_the_stated_level(pos_std, heading_std):
+    """The sensor's noise, measured directly: zero mean, the stated std on x and y
+    (position) and on the heading, independent axes; 40 000 draws bound the sample std
+    to about 1 % (tolerance 3 %)."""
+    from omnihinf.estimation.tuning import DEFAULT_NOISE
+    from omnihinf.sim.sensors import Sensor
+
+    assert DEFAULT_NOISE == (2e-3, 2e-3)
+    s = Sensor(pos_std, heading_std, seed=7)
+    x = np.array([1.0, 0.3, -2.0, 0.1, 0.4, 0.0])
+    v = np.array([s.measure(x) for _ in range(40_000)]) - x[[0, 2, 4]]
+    std = v.std(axis=0)
+    np.testing.assert_allclose(std, [pos_std, pos_std, heading_std], rtol=0.03)
+    assert np.all(np.abs(v.mean(axis=0)) < 4 * std / np.sqrt(len(v)))
+    assert abs(np.corrcoef(v.T)[0, 1]) < 0.03
+    np.testing.assert_allclose(s.R, np.diag([pos_std**2, pos_std**2, heading_std**2]))
