@@ -5,12 +5,24 @@ the package as the README's quick start does (``pip install .``), then times the
 and second ``omnihinf simulate --path path1`` and the first ``omnihinf reproduce``.
 ``--numba-venv DIR`` also times the first ``simulate`` of a venv holding the previous
 release (numba kernels), its on-disk kernel cache emptied first.
+
+Every run records the machine it ran on (``machine``: CPUs, processor, Python, the load
+average before and after), since the figures are wall times of that machine.
+
+``--check STORED`` (CI, ``.ci/run``) compares this run with a stored one and exits 1,
+with a banner on stderr, when the first ``omnihinf reproduce`` or the first ``omnihinf
+simulate`` took more than :data:`SLOWDOWN` times the stored figure (a wide margin: the CI
+machine is not the one the figure was measured on, but a main job that got several times
+slower shows). Re-measure the stored figure with ``python benchmarks/cold_start.py --json
+benchmarks/runs/cold_start.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import subprocess
 import sys
 import tempfile
@@ -18,6 +30,22 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: A figure more than this many times its stored value fails ``--check``.
+SLOWDOWN = 2.0
+#: The figures ``--check`` compares.
+CHECKED = ("first_reproduce_s", "first_simulate_s")
+
+
+def machine() -> dict:
+    """What the timings depend on: CPUs, processor, Python and the load average now."""
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {
+        "cpus": os.cpu_count(),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "system": platform.system(),
+        "load_average_1_5_15_min": [round(v, 2) for v in load],
+    }
 
 
 def _timed(cmd, **kw) -> float:
@@ -27,6 +55,7 @@ def _timed(cmd, **kw) -> float:
 
 
 def cold_start(numba_venv: str | None = None) -> dict:
+    before = machine()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         subprocess.run(["git", "clone", "-q", str(ROOT), str(d / "repo")], check=True)
@@ -44,6 +73,8 @@ def cold_start(numba_venv: str | None = None) -> dict:
             "second_simulate_s": second,
             "first_reproduce_s": repro,
             "command": "python benchmarks/cold_start.py",
+            "machine": before,
+            "load_average_after": machine()["load_average_1_5_15_min"],
         }
     if numba_venv:
         v = Path(numba_venv)
@@ -59,15 +90,44 @@ def cold_start(numba_venv: str | None = None) -> dict:
     return out
 
 
+def check(doc: dict, stored: dict, factor: float = SLOWDOWN) -> list[str]:
+    """The figures of ``doc`` more than ``factor`` times their value in ``stored``."""
+    bad = []
+    for key in CHECKED:
+        if key in stored and key in doc and doc[key] > factor * stored[key]:
+            bad.append(
+                f"{key}: {doc[key]:.1f} s is more than {factor:g}x the stored {stored[key]:.1f} s"
+            )
+    return bad
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="benchmarks/cold_start.py")
-    ap.add_argument("--json", default=None)
+    ap.add_argument("--json", default=None, help="write the run to this file")
     ap.add_argument("--numba-venv", default=None)
+    ap.add_argument(
+        "--check",
+        default=None,
+        metavar="STORED",
+        help=f"exit 1 when a first run is more than {SLOWDOWN:g}x slower than STORED's",
+    )
     a = ap.parse_args(argv)
     doc = cold_start(a.numba_venv)
     print(json.dumps(doc, indent=2))
     if a.json:
         Path(a.json).write_text(json.dumps(doc, indent=2) + "\n")
+    if a.check:
+        bad = check(doc, json.loads(Path(a.check).read_text()))
+        if bad:
+            bar = "=" * 72
+            print(
+                f"{bar}\nCOLD START REGRESSION (benchmarks/cold_start.py --check {a.check}):\n"
+                + "\n".join(f"  {b}" for b in bad)
+                + f"\n  machine: {doc['machine']}\n{bar}",
+                file=sys.stderr,
+            )
+            return 1
+        print(f"cold start within {SLOWDOWN:g}x of {a.check}", file=sys.stderr)
     return 0
 
 

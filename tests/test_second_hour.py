@@ -238,3 +238,48 @@ def test_sensor_noise_has_the_stated_level(pos_std, heading_std):
     assert np.all(np.abs(v.mean(axis=0)) < 4 * std / np.sqrt(len(v)))
     assert abs(np.corrcoef(v.T)[0, 1]) < 0.03
     np.testing.assert_allclose(s.R, np.diag([pos_std**2, pos_std**2, heading_std**2]))
+
+
+# ------------------------------------------------------------------ example robots
+EXAMPLE_ROBOTS = {"small": "light", "medium": "default", "heavy": "heavy"}
+
+
+@pytest.mark.parametrize("name", list(EXAMPLE_ROBOTS))
+def test_example_robot_files_load_explain_every_key_and_simulate(name, tmp_path):
+    """``examples/robots/<name>.toml``: the preset's values, a comment with the unit
+    above every key, plausible, and ``simulate --params`` runs it."""
+    f = ROOT / "examples" / "robots" / f"{name}.toml"
+    p = RobotParams.from_toml(f)
+    assert p == PRESETS[EXAMPLE_ROBOTS[name]]
+    assert plausibility(p) == []
+    lines = f.read_text().splitlines()
+    keys = [i for i, ln in enumerate(lines) if "=" in ln and not ln.startswith("#")]
+    assert {lines[i].split("=")[0].strip() for i in keys} == set(p.as_dict())
+    units = ("kg", "m", "N", "dimensionless", "rad")
+    for i in keys:
+        assert lines[i - 1].startswith("#"), f"no comment above {lines[i]!r}"
+        comment = " ".join(ln for ln in lines[max(0, i - 2) : i] if ln.startswith("#"))
+        assert any(u in comment for u in units), (lines[i], comment)
+    r = CliRunner().invoke(
+        main, ["simulate", "--path", "path1", "--duration", "0.1", "--params", str(f)]
+    )
+    _ok(r)
+
+
+# ----------------------------------------------------------------- cold-start check
+def test_cold_start_check_fails_beyond_twice_the_stored_figure():
+    """``benchmarks/cold_start.py --check`` (CI): a first reproduce more than 2x the
+    stored figure is reported, within 2x it is not; the stored run has the figures."""
+    import json
+
+    spec = importlib.util.spec_from_file_location("cold_start", ROOT / "benchmarks/cold_start.py")
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    stored = json.loads((ROOT / "benchmarks" / "runs" / "cold_start.json").read_text())
+    assert all(stored[k] > 0 for k in cs.CHECKED)
+    ok = {k: 1.9 * stored[k] for k in cs.CHECKED}
+    assert cs.check(ok, stored) == []
+    slow = {**ok, "first_reproduce_s": 2.1 * stored["first_reproduce_s"]}
+    (msg,) = cs.check(slow, stored)
+    assert msg.startswith("first_reproduce_s:") and "2x the stored" in msg
+    assert cs.machine()["cpus"] == os.cpu_count()
