@@ -283,3 +283,62 @@ def test_cold_start_check_fails_beyond_twice_the_stored_figure():
     (msg,) = cs.check(slow, stored)
     assert msg.startswith("first_reproduce_s:") and "2x the stored" in msg
     assert cs.machine()["cpus"] == os.cpu_count()
+
+
+# ------------------------------------------------------------------- sweep report
+def _fake_summary():
+    pd = pytest.importorskip("pandas")
+    from omnihinf.studies.points import DEFAULTS
+    from omnihinf.studies.sweep_report import SUMMARY
+
+    rng = np.random.default_rng(3)
+    rows = []
+    for i, (q, r) in enumerate((q, r) for q in (0.25, 0.5, 1, 2, 4, 8) for r in (0.5, 1, 2)):
+        row = {"point": i, **DEFAULTS, "q_scale": q, "r": r}
+        row.update(dict.fromkeys(SUMMARY, 0.0))
+        row.update(
+            robots=4,
+            energy_median=1.234567e-5 * q / r + rng.uniform(0, 1e-6),
+            rmse_pos_p90=4e-4 / np.sqrt(q) * r**0.3,
+        )
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_pareto_x_tick_labels_do_not_run_together():
+    """The tick labels of the energy axis are short and do not overlap (the power of ten
+    is in the axis label)."""
+    import matplotlib.pyplot as plt
+
+    from omnihinf.studies.sweep_report import pareto_figure
+
+    fig = pareto_figure(_fake_summary())
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    ticks = [t for t in ax.get_xticklabels() if t.get_text()]
+    assert 3 <= len(ticks) <= 7
+    assert all(len(t.get_text()) <= 6 for t in ticks), [t.get_text() for t in ticks]
+    boxes = sorted((t.get_window_extent() for t in ticks), key=lambda b: b.x0)
+    assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:]))
+    assert "1e-5 N^2 m^2 s" in ax.get_xlabel() or "1e-4 N^2 m^2 s" in ax.get_xlabel()
+    assert not ax.xaxis.get_offset_text().get_text()
+    plt.close(fig)
+
+
+def test_report_on_a_sweep_folder(tmp_path):
+    """``omnihinf report SWEEP``: the summary table (one row per point), the Pareto front
+    and the robustness map, interactive (plotly)."""
+    pytest.importorskip("plotly")
+    if not _has("pyarrow"):
+        pytest.skip("optional dependency 'pyarrow' not installed (pip install 'omnihinf[dist]')")
+    out = tmp_path / "sw"
+    args = ["sweep", "--grid", "q_scale=0.5,1", "--grid", "r=0.5,1", "--robots", "2"]
+    _ok(CliRunner().invoke(main, args + ["--duration", "0.05", "--no-plots", "--out", str(out)]))
+    r = CliRunner().invoke(main, ["report", str(out)])
+    _ok(r)
+    page = (out / "report.html").read_text()
+    assert "omnihinf sweep: sw" in page and "Accuracy-energy Pareto front" in page
+    assert "Robustness map over q_scale and r" in page and '"type":"heatmap"' in page
+    assert page.count('class="sortable"') == 1 and "rmse_pos_p90 (m)" in page
+    body = page.split('class="sortable"')[1].split("</table>")[0]
+    assert body.count("<tr>") == 1 + 4  # header + one row per point

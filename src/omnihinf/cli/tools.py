@@ -39,7 +39,7 @@ def report(folder, out_file) -> None:
     """One self-contained HTML report of an output folder.
 
     One self-contained HTML report (opens with no network) of an output folder of simulate (--out),
-    reproduce, compare or montecarlo.
+    reproduce, compare, montecarlo or sweep.
     """
     from omnihinf.studies.report import write_report
 

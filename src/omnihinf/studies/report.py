@@ -494,6 +494,18 @@ def _montecarlo(page: Page, folder: Path) -> None:
     page.raw("</details>")
 
 
+def _sweep(page: Page, folder: Path) -> None:
+    from omnihinf.studies import sweep_report as sr
+    from omnihinf.studies.sweep import read_dataset
+
+    _header(page, "sweep", folder, _read_json(folder / "settings.json"))
+    summary = sr.summarise(read_dataset(folder))
+    page.h("Summary: one row per point (click a column header to sort)")
+    page.table(*sr.summary_table(summary), sortable=True)
+    for fig in sr.interactive_figures(summary):
+        page.figure(fig)
+
+
 def _is_reproduce(d: Path) -> bool:
     return "table2" in _read_json(d / "settings.json") and (d / "cases").is_dir()
 
@@ -504,6 +516,7 @@ KINDS: list[tuple[str, Callable[[Path], bool], Callable[[Page, Path], None]]] = 
     ("reproduce", _is_reproduce, _reproduce),
     ("compare", lambda d: (d / "comparison.csv").is_file(), _compare),
     ("montecarlo", lambda d: (d / "robots.csv").is_file(), _montecarlo),
+    ("sweep", lambda d: any((d / "dataset").glob("part-*.parquet")), _sweep),
 ]
 
 
@@ -528,9 +541,9 @@ def detect_kind(folder: str | Path) -> str:
             "trajectory.csv (write the run with the csv trajectory format)"
         )
     raise ConfigError(
-        f"report: {d} is not an output folder of simulate, reproduce, compare "
-        "or montecarlo (no trajectory.csv, comparison.csv, robots.csv or "
-        "reproduce's settings.json)"
+        f"report: {d} is not an output folder of simulate, reproduce, compare, "
+        "montecarlo or sweep (no trajectory.csv, comparison.csv, robots.csv, "
+        "dataset/part-*.parquet or reproduce's settings.json)"
     )
 
 
@@ -541,7 +554,8 @@ def write_report(folder: str | Path, out: str | Path | None = None) -> Path:
     ----------
     folder : path
         An output folder of ``simulate`` (with ``trajectory.csv``), ``reproduce``,
-        ``compare`` or ``montecarlo``.
+        ``compare``, ``montecarlo`` or ``sweep`` (its summary, Pareto front and
+        robustness maps).
     out : path, optional
         The HTML file to write (atomically).
 

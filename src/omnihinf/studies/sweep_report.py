@@ -147,8 +147,8 @@ def _markdown(summary) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_pareto(summary, path: Path) -> Path:
-    """The accuracy-energy figure (module docstring)."""
+def pareto_figure(summary):
+    """The accuracy-energy figure (module docstring); a matplotlib figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -158,9 +158,13 @@ def plot_pareto(summary, path: Path) -> Path:
     wc = worst_case(summary, list(TUNING))
     e = wc["energy_median"].to_numpy(float)
     p = wc["rmse_pos_p90"].to_numpy(float)
+    # energies are ~1e-5..1e-3: the power of ten goes into the label, ticks stay short
+    top = float(np.nanmax(np.abs(e))) if np.isfinite(e).any() else 0.0
+    power = int(np.floor(np.log10(top))) if top > 0 else 0
+    fr = pareto_front(e, p)
+    e = e / 10.0**power
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.scatter(e, p, s=18, color="0.6", label="tunings")
-    fr = pareto_front(e, p)
     if fr.size:
         ax.plot(e[fr], p[fr], "-o", color="tab:blue", ms=4, label="Pareto front")
     d = np.ones(len(wc), dtype=bool)
@@ -171,12 +175,30 @@ def plot_pareto(summary, path: Path) -> Path:
     for i in fr:
         lab = ", ".join(f"{k}={wc[k].iloc[i]:g}" for k in tk)
         ax.annotate(lab, (e[i], p[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel("median control energy (N^2 m^2 s), worst case over the other keys")
+    unit = "N^2 m^2 s" if power == 0 else f"1e{power} N^2 m^2 s"
+    ax.set_xlabel(f"median control energy ({unit}), worst case over the other keys")
     ax.set_ylabel("p90 position RMSE (m)")
     ax.set_yscale("log")
+    _readable_ticks(ax.xaxis)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def _readable_ticks(axis, nbins: int = 5) -> None:
+    """At most ``nbins`` ticks with plain labels of at most four significant digits."""
+    from matplotlib.ticker import FormatStrFormatter, MaxNLocator
+
+    axis.set_major_locator(MaxNLocator(nbins=nbins))
+    axis.set_major_formatter(FormatStrFormatter("%.4g"))
+
+
+def plot_pareto(summary, path: Path) -> Path:
+    """Write :func:`pareto_figure` to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+
+    fig = pareto_figure(summary)
     atomic_savefig(fig, path, dpi=120)
     plt.close(fig)
     return path
@@ -256,3 +278,95 @@ def write_report(out: str | Path, plots: bool = True):
         for x, y in map_axes(summary):
             plot_map(summary, x, y, out / f"fig_map_{x}_{y}.png")
     return summary
+
+
+# ------------------------------------------------------------------ interactive page
+#: Units of the summary's columns (the HTML report's headers).
+UNITS = {
+    "rmse_pos_median": "m",
+    "rmse_pos_p90": "m",
+    "rmse_pos_max": "m",
+    "energy_median": "N^2 m^2 s",
+    "peak_torque_max": "N m",
+    "saturation_time_mean": "s",
+    "noise": "m, rad",
+    "delay": "steps",
+    "theta": "-",
+}
+
+
+def summary_table(summary) -> tuple[list[str], list[list]]:
+    """``(header, rows)`` of the summary: the point, the swept keys, :data:`SUMMARY`."""
+    cols = ["point", *swept(summary), *SUMMARY]
+    header = [f"{c} ({UNITS[c]})" if c in UNITS else c for c in cols]
+    rows = []
+    for _, r in summary.iterrows():
+        rows.append([r[c].item() if hasattr(r[c], "item") else r[c] for c in cols])
+    return header, rows
+
+
+def interactive_figures(summary) -> list:
+    """Plotly figures: the Pareto front (hover: the tuning) and each robustness map."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    figs = []
+    tk = [k for k in TUNING if summary[k].nunique() > 1] or list(TUNING)
+    wc = worst_case(summary, list(TUNING))
+    e = wc["energy_median"].to_numpy(float)
+    p = wc["rmse_pos_p90"].to_numpy(float)
+    labels = [", ".join(f"{k}={wc[k].iloc[i]:g}" for k in tk) for i in range(len(wc))]
+    f = go.Figure()
+    f.add_trace(go.Scatter(x=e, y=p, mode="markers", name="tunings", text=labels))
+    fr = pareto_front(e, p)
+    if fr.size:
+        f.add_trace(
+            go.Scatter(
+                x=e[fr],
+                y=p[fr],
+                mode="lines+markers",
+                name="Pareto front",
+                text=[labels[i] for i in fr],
+            )
+        )
+    f.update_traces(hovertemplate="%{text}<br>energy %{x:.3g}<br>p90 RMSE %{y:.3g} m")
+    f.update_xaxes(
+        title_text="median control energy (N^2 m^2 s), worst case over the other keys",
+        exponentformat="power",
+        nticks=6,
+    )
+    f.update_yaxes(title_text="p90 position RMSE (m)", type="log")
+    f.update_layout(title="Accuracy-energy Pareto front", height=480, template="plotly_white")
+    figs.append(f)
+    for x, y in map_axes(summary):
+        m = worst_case(summary, [x, y])
+        xs, ys = sorted(m[x].unique()), sorted(m[y].unique())
+        D = np.full((len(ys), len(xs)), np.nan)
+        P = np.full((len(ys), len(xs)), np.nan)
+        for _, r in m.iterrows():
+            D[ys.index(r[y]), xs.index(r[x])] = r["divergence_rate"]
+            P[ys.index(r[y]), xs.index(r[x])] = r["rmse_pos_p90"]
+        h = make_subplots(1, 2, subplot_titles=("divergence rate", "p90 position RMSE (m)"))
+        xl, yl = [f"{v:g}" for v in xs], [f"{v:g}" for v in ys]
+        h.add_trace(go.Heatmap(z=D, x=xl, y=yl, zmin=0, zmax=1, colorbar={"x": 0.45}), 1, 1)
+        h.add_trace(
+            go.Heatmap(
+                z=np.log10(P),
+                x=xl,
+                y=yl,
+                text=[[f"{v:.3g} m" for v in row] for row in P],
+                hovertemplate=f"{x}=%{{x}}<br>{y}=%{{y}}<br>p90 %{{text}}<extra></extra>",
+                colorbar={"title": "log10"},
+            ),
+            1,
+            2,
+        )
+        h.update_xaxes(title_text=x, type="category")
+        h.update_yaxes(title_text=y, type="category")
+        h.update_layout(
+            title=f"Robustness map over {x} and {y} (worst case over the other keys)",
+            height=420,
+            template="plotly_white",
+        )
+        figs.append(h)
+    return figs
