@@ -180,7 +180,11 @@ def render() -> str:
             f"{_f(cold['first_simulate_s'], '.1f')} s (target <= 3 s), second "
             f"{_f(cold['second_simulate_s'], '.1f')} s; first `omnihinf reproduce` "
             f"{_f(cold['first_reproduce_s'], '.1f')} s (target <= 20 s); the install "
-            f"itself {_f(cold['install_s'], '.0f')} s.",
+            f"itself {_f(cold['install_s'], '.0f')} s. "
+            + _cold_machine(cold)
+            + " Re-measure with `python benchmarks/cold_start.py --json "
+            "benchmarks/runs/cold_start.json`; CI (`.ci/run`) runs it with `--check` and fails "
+            "when a first run takes more than twice the stored figure.",
         ]
     if side and old:
         b = side
@@ -247,6 +251,21 @@ def page(text: str, section: str) -> str:
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
     return f"{head}{BEGIN}\n{section}{END}{tail}"
+
+
+def _cold_machine(cold: dict) -> str:
+    """The sentence naming the machine of the cold-start run (stored with the run)."""
+    m = cold.get("machine")
+    if not m:
+        return (
+            "Measured on the project's shared 2-core development machine (this stored run "
+            "predates recording the machine)."
+        )
+    load = m.get("load_average_1_5_15_min", ["?"])[0]
+    return (
+        f"Measured on {m.get('cpus')} CPUs ({m.get('processor')}, Python {m.get('python')}), "
+        f"load average {load} at the start."
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
