@@ -133,20 +133,32 @@ def test_acceptance_uses_the_runs_noise_std():
     assert not _passes(summ)["table3 max H-inf KF position estimation RMSE < noise std"]
 
 
-def test_progress_counts_cases_then_figures_and_missing_figures_are_redrawn(tmp_path):
+def test_progress_counts_cases_then_figures_and_missing_figures_are_redrawn(tmp_path, monkeypatch):
     """Every case's numbers are reported before any figure (the bar moves from the
-    start); ``total`` counts both; a reused case whose figures are gone is run again."""
+    start); ``total`` counts both; a reused case whose figures are gone is run again.
+    (The figures themselves are drawn by the test above; here a stand-in writes them.)"""
+    from omnihinf.studies import reproduce as rp
+
+    drawn = []
+
+    def fake_plot(res, fig_dir, name):
+        drawn.append(name)
+        for f in rp._figure_files(rp.Path(fig_dir), name):
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_bytes(b"png")
+        return name
+
+    monkeypatch.setattr(rp, "_plot_case", fake_plot)
     calls = []
-    kw = dict(seed=1, duration=0.1, jobs=1, only=["path1", "setpoint2", "path3_bw10"])
+    kw = dict(seed=1, duration=0.05, jobs=1, only=["path1", "path3_bw10"])
     reproduce(tmp_path, plots=True, progress=lambda n, k, K: calls.append((n, k, K)), **kw)
-    names = [n for n, _, _ in calls]
-    assert names[:3] == ["path1", "setpoint2", "path3_bw10"]
-    assert sorted(names[3:]) == ["path1 (figures)", "setpoint2 (figures)"]  # no Bw figures
-    assert [k for _, k, _ in calls] == [1, 2, 3, 4, 5] and {K for _, _, K in calls} == {5}
+    assert [n for n, _, _ in calls] == ["path1", "path3_bw10", "path1 (figures)"]  # no Bw figures
+    assert [k for _, k, _ in calls] == [1, 2, 3] and {K for _, _, K in calls} == {3}
     (tmp_path / "figures" / "path1_inputs.png").unlink()
-    mtime = (tmp_path / "cases" / "setpoint2.json").stat().st_mtime_ns
+    mtime = (tmp_path / "cases" / "path3_bw10.json").stat().st_mtime_ns
     calls.clear()
     reproduce(tmp_path, plots=True, progress=lambda n, k, K: calls.append((n, k, K)), **kw)
     assert (tmp_path / "figures" / "path1_inputs.png").exists()
-    assert (tmp_path / "cases" / "setpoint2.json").stat().st_mtime_ns == mtime  # reused
-    assert [n for n, _, _ in calls][-1] == "path1 (figures)"
+    assert (tmp_path / "cases" / "path3_bw10.json").stat().st_mtime_ns == mtime  # reused
+    assert [n for n, _, _ in calls] == ["path3_bw10", "path1", "path1 (figures)"]
+    assert drawn == ["path1", "path1"]

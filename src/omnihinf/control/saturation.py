@@ -34,15 +34,20 @@ def saturate_heading(u, limit: float) -> np.ndarray:
     n0 = float(u @ null) / 4.0
     t = u - a - n0 * null
 
-    # wheel i carries a + sign_i n + s t_i; the largest feasible s for a given n:
+    # wheel i carries a + sign_i n + s t_i; the largest feasible s for a given n (plain
+    # floats: the search below calls this some 200 times per saturated step)
+    signs = (1.0, -1.0, 1.0, -1.0)
+    tabs = [abs(float(ti)) for ti in t]
+
     def s_of(n: float) -> float:
-        v = a + n * null
-        if np.any(np.abs(v) > limit):
-            return -1.0
-        room = limit - np.abs(v)
-        with np.errstate(divide="ignore"):
-            q = np.where(np.abs(t) > 0, room / np.abs(t), np.inf)
-        return float(q.min())
+        best = math.inf
+        for sg, ta in zip(signs, tabs):
+            v = abs(a + n * sg)
+            if v > limit:
+                return -1.0
+            if ta > 0:
+                best = min(best, (limit - v) / ta)
+        return best
 
     w = limit - abs(a)  # |a +- n| <= limit on this interval, where s_of is concave
     lo, hi = -w, w  # golden-section search for the largest s
