@@ -445,8 +445,6 @@ def reproduce(
                 if progress:
                     progress(f"{name} (figures)", done, total)
     else:
-        if figs is not None and n_figs:  # imported once here, not in every forked worker
-            import omnihinf.studies.plotting  # noqa: F401
         with WorkerPool(jobs) as pool:  # workers exit with this process
             # every simulation first (quick: the tables' numbers), then the figures
             # (most of the time), each a task of its own: both workers busy throughout
