@@ -23,6 +23,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -48,10 +49,17 @@ def machine() -> dict:
     }
 
 
-def _timed(cmd, **kw) -> float:
+def _timed(cmd, cpu: dict | None = None, key: str = "", **kw) -> float:
+    """Wall seconds of ``cmd``; its CPU seconds (user + system, with its children) go
+    into ``cpu[key]`` (far less sensitive to the machine's load than the wall time)."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, **kw)
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    if cpu is not None:
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu[key] = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return wall
 
 
 def cold_start(numba_venv: str | None = None) -> dict:
@@ -63,15 +71,24 @@ def cold_start(numba_venv: str | None = None) -> dict:
         py = d / "venv" / "bin" / "python"
         exe = d / "venv" / "bin" / "omnihinf"
         install = _timed([str(py), "-m", "pip", "install", "-q", "."], cwd=d / "repo")
-        first = _timed([str(exe), "simulate", "--path", "path1"], cwd=d)
+        cpu: dict = {}
+        first = _timed(
+            [str(exe), "simulate", "--path", "path1"], cpu, "first_simulate_cpu_s", cwd=d
+        )
         second = _timed([str(exe), "simulate", "--path", "path1"], cwd=d)
-        repro = _timed([str(exe), "reproduce", "--out", str(d / "results")], cwd=d)
+        repro = _timed(
+            [str(exe), "reproduce", "--out", str(d / "results")],
+            cpu,
+            "first_reproduce_cpu_s",
+            cwd=d,
+        )
         out = {
             "install": "pip install .",
             "install_s": install,
             "first_simulate_s": first,
             "second_simulate_s": second,
             "first_reproduce_s": repro,
+            **cpu,
             "command": "python benchmarks/cold_start.py",
             "machine": before,
             "load_average_after": machine()["load_average_1_5_15_min"],
