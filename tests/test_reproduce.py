@@ -131,3 +131,34 @@ def test_acceptance_uses_the_runs_noise_std():
     for d in summ.values():
         d["noise_pos_std"] = 5e-4  # below the fake estimation RMSE (1e-4..1e-3)
     assert not _passes(summ)["table3 max H-inf KF position estimation RMSE < noise std"]
+
+
+def test_progress_counts_cases_then_figures_and_missing_figures_are_redrawn(tmp_path, monkeypatch):
+    """Every case's numbers are reported before any figure (the bar moves from the
+    start); ``total`` counts both; a reused case whose figures are gone is run again.
+    (The figures themselves are drawn by the test above; here a stand-in writes them.)"""
+    from omnihinf.studies import reproduce as rp
+
+    drawn = []
+
+    def fake_plot(res, fig_dir, name):
+        drawn.append(name)
+        for f in rp._figure_files(rp.Path(fig_dir), name):
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_bytes(b"png")
+        return name
+
+    monkeypatch.setattr(rp, "_plot_case", fake_plot)
+    calls = []
+    kw = dict(seed=1, duration=0.05, jobs=1, only=["path1", "path3_bw10"])
+    reproduce(tmp_path, plots=True, progress=lambda n, k, K: calls.append((n, k, K)), **kw)
+    assert [n for n, _, _ in calls] == ["path1", "path3_bw10", "path1 (figures)"]  # no Bw figures
+    assert [k for _, k, _ in calls] == [1, 2, 3] and {K for _, _, K in calls} == {3}
+    (tmp_path / "figures" / "path1_inputs.png").unlink()
+    mtime = (tmp_path / "cases" / "path3_bw10.json").stat().st_mtime_ns
+    calls.clear()
+    reproduce(tmp_path, plots=True, progress=lambda n, k, K: calls.append((n, k, K)), **kw)
+    assert (tmp_path / "figures" / "path1_inputs.png").exists()
+    assert (tmp_path / "cases" / "path3_bw10.json").stat().st_mtime_ns == mtime  # reused
+    assert [n for n, _, _ in calls] == ["path3_bw10", "path1", "path1 (figures)"]
+    assert drawn == ["path1", "path1"]

@@ -37,6 +37,7 @@ from omnihinf.cli.options import (
     reference_options,
     seed_option,
 )
+from omnihinf.errors import DependencyNotInstalled
 from omnihinf.model.params import RobotParams
 from omnihinf.provenance import reuse_message
 
@@ -62,8 +63,8 @@ from omnihinf.provenance import reuse_message
     "--duration",
     type=float,
     default=None,
-    hidden=True,
-    help="Shorten every case to this many seconds (tests).",
+    help="Shorten every case to this many seconds (a quick look; tables then differ "
+    "from the paper's). Default: each reference's own length.",
 )
 @fault_options
 @stoppable
@@ -512,6 +513,8 @@ def sweep(
         check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers)
         if scheduler is not None:
             probe_scheduler(scheduler)
+    except DependencyNotInstalled:
+        raise  # a missing extra keeps its type (exit 4)
     except Exception as exc:
         raise _flags(exc) from None
     with make_progress() as prog:
@@ -559,6 +562,8 @@ def sweep(
                 on_client=on_client,
                 report=True,
             )
+        except DependencyNotInstalled:
+            raise
         except Exception as exc:
             raise _flags(exc) from None
     from omnihinf.studies.sweep_report import swept

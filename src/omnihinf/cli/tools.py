@@ -42,7 +42,7 @@ def report(folder, out_file) -> None:
     """One self-contained HTML report of an output folder.
 
     One self-contained HTML report (opens with no network) of an output folder of simulate (--out),
-    reproduce, compare or montecarlo, or of a ROS 2 bag (see 'omnihinf ros import').
+    reproduce, compare, montecarlo or sweep, or of a ROS 2 bag (see 'omnihinf ros import').
     """
     from omnihinf.ros.bag import is_bag
     from omnihinf.studies.report import write_report
