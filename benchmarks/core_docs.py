@@ -11,7 +11,9 @@ Stored runs (each written by the command in its ``"command"`` key):
   kernels) run at the same time, each pinned to one core;
 - ``embedded.json``: ``python benchmarks/embedded.py --json``;
 - ``soak.json``: ``python benchmarks/soak.py``;
-- ``cold_start.json``: ``python benchmarks/cold_start.py``.
+- ``cold_start.json``: ``python benchmarks/cold_start.py``;
+- ``float32_sweep.json``: ``python benchmarks/float32_sweep.py --robots 50``;
+- ``pil.json``: ``python benchmarks/embedded.py --pil --duration 5``.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+
+from omnihinf.core.codegen import FLOAT32_COND_MAX
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "runs"
@@ -160,6 +164,8 @@ def render() -> str:
                 f"({arm['compiler']}; the stack is the largest sum of GCC's "
                 "`-fcallgraph-info=su` frames along a call chain.)",
             ]
+    out += _float32_section(_load("float32_sweep.json"))
+    out += _pil_section(_load("pil.json"))
     if soak:
         out += [
             "",
@@ -241,6 +247,74 @@ def render() -> str:
                 f"{_f(cold['first_simulate_s'], '.1f')} |"
             )
     return "\n".join(out) + "\n"
+
+
+def _float32_section(sw: dict | None) -> list[str]:
+    """The float32 sweep: robots, error statuses, RMSE ratios, conditioning."""
+    if not sw:
+        return []
+    s = sw["summary"]
+    ran = [r for r in sw["robots"] if "paths" in r]
+    ratios = [c["ratio"] for r in ran for c in r["paths"].values()]
+    drawn = sum(r["name"].startswith("drawn") for r in sw["robots"])
+    lo, hi = s["cond_unscaled_range"]
+    return [
+        "",
+        f"float32 across the robot range (`{sw['command']}`): the light and heavy presets "
+        f"at 1, 5 and 20 ms and {drawn} robots drawn across the ranges (masses "
+        f"{s['mass_range_kg'][0]:.1f}-{s['mass_range_kg'][1]:.1f} kg, periods "
+        f"{s['dt_range_s'][0] * 1e3:g}-{s['dt_range_s'][1] * 1e3:g} ms), the six built-in "
+        f"paths for {sw['duration_s']:g} s each with the generated filter in the loop:",
+        "",
+        "| measure | value | target |",
+        "|---|---|---|",
+        f"| robots refused by `codegen --float32` | {len(s['refused_float32'])} | |",
+        f"| path runs with an error status, float32 / double build | "
+        f"{s['float32_runs_with_error_status']} / {s['double_runs_with_error_status']} "
+        f"of {s['path_runs']} | 0 |",
+        f"| position RMSE float32 / double: median, worst | "
+        f"{sorted(ratios)[len(ratios) // 2]:.5f}, {s['worst_rmse_ratio']:.5f} | <= 2 |",
+        f"| condition number of the Riccati problem unscaled (min-max) | {lo:.2g}-{hi:.2g} | |",
+        f"| the same, scaled (the float32 solve), worst | {s['cond_scaled_max']:.3g} | "
+        f"<= {FLOAT32_COND_MAX:g} (refused above) |",
+        f"| robots whose double build scales too (unscaled above 1e8) | "
+        f"{s['robots_double_scaled']} | |",
+    ]
+
+
+def _pil_section(pl: dict | None) -> list[str]:
+    """The processor-in-the-loop runs: one row per target, robot and path."""
+    if not pl or "runs" not in pl:
+        return []
+    out = [
+        "",
+        f"Processor in the loop (`{pl['command']}`: QEMU `mps2-an386` Cortex-M4F with the "
+        "float32 build, `mps2-an500` Cortex-M7 with the double build, "
+        f"{pl['duration_s']:g} s per run, plant and sensor noise on the host; instructions "
+        "counted with `-icount shift=0` and SysTick, see the text above):",
+        "",
+        "| target / robot / path | controller step: instructions, mean (first) | "
+        "filter update + predict | error steps | torques vs host build, max rel. | "
+        "RMSE / host double | stack (B) | library flash (B) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for key, r in pl["runs"].items():
+        ic, fi = r["instructions_ctrl_step"], r["instructions_filter_step"]
+        out.append(
+            f"| {key} ({r['precision']}) | {ic['warm_mean']:,.0f} ({ic['first']:,.0f}) | "
+            f"{fi['warm_mean']:,.0f} | {sum(r['error_steps'].values())} | "
+            f"{r['torques_vs_host_same_precision']['max_rel']:.1e} | "
+            f"{r['rmse_pos_ratio_to_host_double']:.4f} | {r['stack_api_bytes']} | "
+            f"{r['library_flash_bytes']} |"
+        )
+    out += [
+        "",
+        "Targets: controller step <= 25,000 instructions (Cortex-M4F float32) and "
+        "<= 22,000 (Cortex-M7 double), stack <= 1 KiB, library flash <= 20 KiB, torques "
+        "equal to the host build of the same precision to 1e-3 (float32) and 1e-9 (double), "
+        "RMSE within 1.2x of the host double run.",
+    ]
+    return out
 
 
 def page(text: str, section: str) -> str:

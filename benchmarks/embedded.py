@@ -9,6 +9,13 @@
   call graph with each function's frame: the largest sum of frames along a call chain
   from the entry point).
 
+- processor-in-the-loop (``--pil``, :func:`omnihinf.core.pil.run_pil`): the presets on
+  two paths each, on the emulated Cortex-M4F (float32) and Cortex-M7 (double); the
+  instructions per step counted by QEMU (``-icount``), the measured stack, the flash of
+  the library, the torques against the host build of the same precision, the tracking
+  against the host double run. Stored in ``benchmarks/runs/pil.json`` (written as each
+  run finishes; a rerun skips the runs already there unless ``--fresh``).
+
 Each part is skipped, with the reason, where its tool is missing.
 """
 
@@ -144,10 +151,68 @@ def callgrind_report(folder: Path) -> dict:
     return out
 
 
+PIL_OUT = Path(__file__).resolve().parent / "runs" / "pil.json"
+PIL_ROBOTS = ("default", "light", "heavy")
+PIL_PATHS = ("path1", "path4")
+PIL_KEYS = (
+    "precision",
+    "steps",
+    "rmse_pos",
+    "rmse_heading",
+    "error_steps",
+    "instructions_per_tick",
+    "instructions_ctrl_step",
+    "instructions_filter_step",
+    "stack_high_water_bytes",
+    "stack_api_bytes",
+    "image_flash_bytes",
+    "image_ram_bytes",
+    "library_flash_bytes",
+    "library_ram_static_bytes",
+    "torques_vs_host_same_precision",
+    "host_double",
+    "rmse_pos_ratio_to_host_double",
+)
+
+
+def pil_report(duration: float, out: Path = PIL_OUT, fresh: bool = False) -> dict:
+    """Both emulated cores on the presets and :data:`PIL_PATHS` (``duration`` s each)."""
+    from omnihinf.core.hostlib import ToolMissing
+    from omnihinf.core.pil import run_pil
+    from omnihinf.model.params import PRESETS
+
+    doc = json.loads(out.read_text()) if out.exists() and not fresh else {}
+    runs = doc.get("runs", {})
+    cmd = f"python benchmarks/embedded.py --pil --duration {duration:g}"
+    for target in ("cortex-m4f", "cortex-m7"):
+        for robot in PIL_ROBOTS:
+            for path in PIL_PATHS:
+                key = f"{target}/{robot}/{path}"
+                if key in runs:
+                    continue
+                with tempfile.TemporaryDirectory() as tmp:
+                    try:
+                        m = run_pil(PRESETS[robot], path, duration, target, tmp)
+                    except ToolMissing as exc:
+                        return {"reason": str(exc)}
+                runs[key] = {k: m[k] for k in PIL_KEYS}
+                doc = {"command": cmd, "duration_s": duration, "runs": runs}
+                out.write_text(json.dumps(doc, indent=1) + "\n")
+                print(key, m["instructions_ctrl_step"]["warm_mean"], flush=True)
+    return doc
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="benchmarks/embedded.py")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--pil", action="store_true", help="only the processor-in-the-loop runs")
+    ap.add_argument("--duration", type=float, default=5.0, help="simulated s of each PIL run")
+    ap.add_argument("--fresh", action="store_true")
     a = ap.parse_args(argv)
+    if a.pil:
+        doc = pil_report(a.duration, fresh=a.fresh)
+        print(json.dumps(doc.get("reason", "done")))
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         doc = {
             "callgrind": callgrind_report(Path(tmp) / "host"),

@@ -1,7 +1,7 @@
 """``omnihinf codegen``: the exported C folder compiles warning-free as strict C99, equals
 the Python controller when loaded with ctypes, and its float32 build tracks the paths."""
 
-import ctypes
+import json
 import shutil
 import subprocess
 import sys
@@ -9,10 +9,29 @@ import sys
 import numpy as np
 import pytest
 
-from omnihinf.control.hinf import HInfController
-from omnihinf.core.codegen import CORE_FILES, GENERATED, LIBRARY_SOURCES, generate
+from omnihinf.control.hinf import HInfController, check_rho
+from omnihinf.control.tuning import tune
+from omnihinf.core.codegen import (
+    CORE_FILES,
+    FLOAT32_COND_MAX,
+    GENERATED,
+    LIBRARY_SOURCES,
+    TARGET_FILES,
+    conditioning,
+    generate,
+    solve_scaling,
+)
+from omnihinf.core.hostlib import build_host
 from omnihinf.errors import ConfigError
+from omnihinf.estimation.filters import (
+    DEFAULT_NOISE,
+    DEFAULT_THETA,
+    HInfKalmanFilter,
+    default_filter_tuning,
+    make_estimator,
+)
 from omnihinf.model.equations import OmniModel
+from omnihinf.model.params import PRESETS
 from omnihinf.sim.metrics import rmse
 from omnihinf.sim.plants import AnalyticPlant
 from omnihinf.sim.references import get_reference
@@ -28,52 +47,15 @@ LIB_SRC = list(LIBRARY_SOURCES)
 
 def _build(folder, float32=False, **kw):
     generate(folder, float32=float32, **kw)
-    lib = folder / "libomnihinf.so"
-    subprocess.run(
-        [CC, *STRICT, "-fPIC", "-shared", "-o", str(lib), *LIB_SRC, "-lm"],
-        cwd=folder,
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    return _Lib(lib, np.float32 if float32 else np.float64)
-
-
-class _Lib:
-    """The generated API through ctypes, on numpy arrays."""
-
-    def __init__(self, path, dtype):
-        self.dll = ctypes.CDLL(str(path))
-        self.dtype = dtype
-        for name in ("omnihinf_ctrl_size", "omnihinf_filter_size"):
-            getattr(self.dll, name).restype = ctypes.c_size_t
-        real = ctypes.c_float if dtype == np.float32 else ctypes.c_double
-        vp = ctypes.c_void_p
-        self.dll.omnihinf_plant_step.argtypes = [vp, vp, real]
-        self.dll.omnihinf_ctrl_init.argtypes = [vp]
-        self.dll.omnihinf_ctrl_step.argtypes = [vp, vp, vp, vp]
-        self.dll.omnihinf_ctrl_applied.argtypes = [vp, vp]
-        self.ctrl = ctypes.create_string_buffer(self.dll.omnihinf_ctrl_size())
-        self.filt = ctypes.create_string_buffer(self.dll.omnihinf_filter_size())
-        assert self.dll.omnihinf_ctrl_init(self.ctrl) == 0
-
-    def arr(self, a):
-        return np.ascontiguousarray(a, dtype=self.dtype)
-
-    def step(self, x_hat, x_ref):
-        xh, xr, u = self.arr(x_hat), self.arr(x_ref), np.zeros(4, self.dtype)
-        st = self.dll.omnihinf_ctrl_step(self.ctrl, xh.ctypes.data, xr.ctypes.data, u.ctypes.data)
-        return st, u.astype(float)
-
-    def applied(self, u):
-        self.dll.omnihinf_ctrl_applied(self.ctrl, self.arr(u).ctypes.data)
+    return build_host(folder)
 
 
 def test_generated_folder_builds_strict_c99_and_runs(tmp_path):
     for f32 in (False, True):
         out = tmp_path / ("f32" if f32 else "f64")
         files = generate(out, float32=f32)
-        assert sorted(p.name for p in files) == sorted(CORE_FILES + GENERATED)
+        names = sorted(str(p.relative_to(out)) for p in files)
+        assert names == sorted(CORE_FILES + GENERATED + tuple(f"targets/{f}" for f in TARGET_FILES))
         r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr + r.stdout
         assert "warning" not in (r.stderr + r.stdout).lower()
@@ -232,3 +214,144 @@ def test_library_needs_only_libm_and_no_heap(tmp_path):
         external = {s for s in undefined if not s.startswith(("oh_", "omnihinf_"))}
         allowed = LIBM | {f + "f" for f in LIBM} | {"memset", "memmove", "memcpy"}
         assert external <= allowed, external - allowed
+
+
+def _filter_loop(lib, model, steps, seed=3):
+    """The generated filter and the Python H-inf KF fed the same y and u, step by step.
+
+    The inputs come from a closed loop of the Python controller on the NumPy plant with
+    seeded sensor noise; returns the worst relative differences of the estimates against
+    the Python filter on the C path and on the NumPy reference path."""
+    from omnihinf.sim.sensors import Sensor
+
+    dt = 1e-3
+    kf = make_estimator("hinf", model, dt, DEFAULT_NOISE, theta=DEFAULT_THETA)
+    Q, R = default_filter_tuning(model.params, dt, DEFAULT_NOISE)
+    kf_np = HInfKalmanFilter(model, dt, Q, R, theta=DEFAULT_THETA, backend="numpy")
+    ctrl = HInfController(model, saturate=True)
+    plant = AnalyticPlant(model, backend="numpy")
+    sensor = Sensor(*DEFAULT_NOISE, seed=seed)
+    ref = get_reference("path2")
+    xr, _ = ref.sample(np.arange(steps) * dt)
+    x = plant.reset(ref.initial_state())
+    for f in (kf, kf_np):
+        f.reset(x)
+    lib.reset(x)
+    worst = worst_np = 0.0
+    for k in range(steps):
+        y = sensor.measure(x)
+        assert lib.update(y) == 0
+        kf.update(y)
+        kf_np.update(y)
+        xh = lib.state()
+        scale = np.abs(kf.x).max() + 1e-3
+        worst = max(worst, np.abs(xh - kf.x).max() / scale)
+        worst_np = max(worst_np, np.abs(xh - kf_np.x).max() / scale)
+        u = ctrl.step(k * dt, kf.x, xr[k])
+        assert lib.predict(u) == 0
+        kf.predict(u)
+        kf_np.predict(u)
+        x = plant.advance(u, dt)
+    return worst, worst_np
+
+
+def test_ctypes_filter_equals_python_filter(tmp_path):
+    """The generated double filter's estimate equals the Python H-inf KF's at every step
+    (update and predict), with sensor noise: a filter with other baked-in matrices (a
+    scaled R^-1, another theta or P0) fails this."""
+    m = OmniModel()
+    worst, worst_np = _filter_loop(_build(tmp_path), m, 1500)
+    assert worst <= 1e-10, worst
+    assert worst_np <= 1e-7, worst_np
+
+
+def test_ctypes_filter_comparison_catches_a_scaled_rinv(tmp_path):
+    """The comparison can fail: the same folder with the baked-in R^-1 scaled by 1.1
+    differs from the Python filter."""
+    generate(tmp_path, OmniModel().params)
+    cfg = tmp_path / "omnihinf_config.h"
+    lines = cfg.read_text().splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("#define OMNIHINF_FRINV {"):
+            vals = [float(v) * 1.1 for v in line.split("{")[1].rstrip("}").split(",")]
+            lines[i] = "#define OMNIHINF_FRINV {" + ", ".join(f"{v:.17g}" for v in vals) + "}"
+    cfg.write_text("\n".join(lines) + "\n")
+    worst, _ = _filter_loop(build_host(tmp_path), OmniModel(), 300)
+    assert worst > 1e-4, worst
+
+
+def test_float32_filter_follows_python_filter(tmp_path):
+    m = OmniModel()
+    worst, _ = _filter_loop(_build(tmp_path, float32=True), m, 1500)
+    assert worst <= 1e-3, worst
+
+
+def _sweep_module():
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "benchmarks"))
+    import float32_sweep
+
+    return float32_sweep
+
+
+@pytest.mark.slow
+def test_float32_robot_sample_tracks_like_double(tmp_path):
+    """A sample of the float32 sweep (benchmarks/float32_sweep.py): the light and heavy
+    presets at slow rates and two drawn robots; filter and controller in the loop, no
+    error status on any step, position RMSE within 2x the double build's."""
+    fs = _sweep_module()
+    sample = [r for r in fs.robots(8) if r[0] in ("light@20ms", "heavy@5ms", "drawn4", "drawn7")]
+    assert len(sample) == 4
+    for name, p, dt in sample:
+        rho, _ = fs.weights_rho(p, dt)
+        d = _build(tmp_path / f"{name}d", params=p, dt=dt, rho=rho)
+        f = _build(tmp_path / f"{name}f", float32=True, params=p, dt=dt, rho=rho)
+        for path in ("path1", "path4"):
+            rd, rf = fs.track(d, d, path, dt, 4.0), fs.track(f, d, path, dt, 4.0)
+            assert rd["ctrl_errors"] == rd["filter_errors"] == 0, (name, path, rd)
+            assert rf["ctrl_errors"] == rf["filter_errors"] == 0, (name, path, rf)
+            assert rf["rmse_pos"] <= 2.0 * rd["rmse_pos"], (name, path, rf, rd)
+
+
+def test_float32_scaling_balances_the_solve():
+    """The scaling is powers of two, and the scaled problem of every preset is well
+    conditioned where the unscaled one is not (the light robot's: 4e7)."""
+    for name in ("default", "light", "heavy"):
+        p = PRESETS[name]
+        m, w = OmniModel(p), tune(p, 1e-3, "rigid")
+        D = solve_scaling(m, w)
+        np.testing.assert_array_equal(np.exp2(np.round(np.log2(D))), D)
+        assert conditioning(m, w, D)["worst"] < 100
+    p = PRESETS["light"]
+    assert conditioning(OmniModel(p), tune(p, 1e-3, "rigid"), np.ones(6))["worst"] > 1e6
+
+
+def test_float32_refused_at_generation_time_with_the_reason(tmp_path):
+    """rho at 1.01 rho_min makes the closed loop nearly marginal: the float32 build would
+    return error statuses (benchmarks show it), so codegen --float32 refuses it, naming
+    the condition number; the double build is written."""
+    p = PRESETS["default"]
+    rmin = check_rho(OmniModel(p), tune(p, 1e-3, "rigid"))
+    with pytest.raises(ConfigError, match=r"^float32: .*condition number .*double build"):
+        generate(tmp_path / "f", p, rho=1.01 * rmin, float32=True)
+    assert not (tmp_path / "f" / "omnihinf_config.h").exists()
+    generate(tmp_path / "d", p, rho=1.01 * rmin)
+    assert FLOAT32_COND_MAX >= 100
+
+
+def test_stored_float32_sweep_meets_targets():
+    """The stored sweep (benchmarks/runs/float32_sweep.json, the figures of docs/core.md):
+    50 drawn robots and the presets, six paths each; recomputed from the per-path records."""
+    fs = _sweep_module()
+    doc = json.loads(fs.OUT.read_text())
+    recs = doc["robots"]
+    assert sum(r["name"].startswith("drawn") for r in recs) >= 50
+    assert {r["name"] for r in recs} >= {"light@1ms", "heavy@1ms", "light@20ms", "heavy@20ms"}
+    for r in recs:
+        if "refused" in r:
+            assert r["refused"].startswith("float32:")
+            continue
+        assert set(r["paths"]) == set(fs.PATHS), r["name"]
+        for path, c in r["paths"].items():
+            assert c["float32"]["ctrl_errors"] == c["float32"]["filter_errors"] == 0, (r, path)
+            assert c["float32"]["rmse_pos"] <= 2.0 * c["double"]["rmse_pos"], (r["name"], path)
+    assert doc["summary"] == fs.summary(recs)

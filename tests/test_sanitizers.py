@@ -19,8 +19,8 @@ LIB_SRC = list(LIBRARY_SOURCES)
 FUZZ = Path(__file__).parent / "c" / "fuzz_main.c"
 
 
-def _sanitizer_build(folder, float32=False):
-    generate(folder, float32=float32)
+def _sanitizer_build(folder, float32=False, **kw):
+    generate(folder, float32=float32, **kw)
     shutil.copy(FUZZ, folder / "fuzz_main.c")
     flags = [
         "-std=c99",
@@ -54,6 +54,21 @@ def test_loop_and_fuzz_clean_under_asan_ubsan(tmp_path, float32):
         "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
     }
     r = subprocess.run([str(exe), "20000"], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "runtime error" not in r.stderr and "AddressSanitizer" not in r.stderr
+    assert "every torque finite" in r.stdout
+
+
+def test_scaled_double_solve_clean_under_asan_ubsan(tmp_path):
+    """The light robot at 20 ms: its double build runs the scaled Riccati solve (the
+    unscaled problem's condition number is above 1e8); the same loop and fuzz, clean."""
+    from omnihinf.model.params import PRESETS
+
+    # rho: twice the rho_min that check_rho states for this period
+    exe = _sanitizer_build(tmp_path, params=PRESETS["light"], dt=0.02, rho=0.19)
+    cfg = (tmp_path / "omnihinf_config.h").read_text()
+    assert "#define OMNIHINF_SCALE {1.0, 1.0, 1.0, 1.0, 1.0, 1.0}" not in cfg
+    r = subprocess.run([str(exe), "2000"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "runtime error" not in r.stderr and "AddressSanitizer" not in r.stderr
     assert "every torque finite" in r.stdout

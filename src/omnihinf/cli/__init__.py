@@ -24,7 +24,7 @@ step failed, :class:`~omnihinf.errors.SimulationError`) or 4 (a missing optional
 dependency, :class:`~omnihinf.errors.DependencyNotInstalled`).
 """
 
-from omnihinf.cli import run, studies, tools  # noqa: F401  (registers the commands)
+from omnihinf.cli import embedded, run, studies, tools  # noqa: F401  (registers the commands)
 from omnihinf.cli.app import main
 
 __all__ = ["main"]

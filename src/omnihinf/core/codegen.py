@@ -5,7 +5,14 @@ the Python binding compiles, ``csrc/``), ``omnihinf_config.h`` with the robot's
 parameters, the period, the controller's weights and the filter's matrices baked in as
 constants, the public header ``omnihinf.h``, its implementation ``omnihinf.c``, an
 ``example_main.c`` that closes a loop on the built-in RK4 plant and prints the tracking
-RMSE and the step time, a ``Makefile``, a ``CMakeLists.txt`` and a README.
+RMSE and the step time, a ``Makefile``, a ``CMakeLists.txt``, a README and
+``targets/``: bare-metal mains for the QEMU MPS2 boards (what ``omnihinf pil`` runs,
+:mod:`omnihinf.core.pil`) and skeletons for an STM32F4 and a Teensy 4.x.
+
+With ``float32=True`` the Riccati solve runs on the state scaled by
+:func:`solve_scaling` (baked in as ``OMNIHINF_SCALE``), so that single precision holds
+across robots; a robot whose scaled problem is still ill-conditioned is refused
+(:func:`check_float32`).
 
 The API (``omnihinf_real`` is ``double``, or ``float`` with ``float32=True``)::
 
@@ -54,6 +61,17 @@ GENERATED = (
     "CMakeLists.txt",
     "README.md",
 )
+#: Files of ``targets/`` (bare-metal mains, startup, linker script, Makefile).
+TARGET_FILES = (
+    "Makefile",
+    "mps2.ld",
+    "startup_cortex_m.c",
+    "startup_cortex_m.h",
+    "semihost.h",
+    "pil_main.c",
+    "stm32f4_main.c",
+    "teensy4_main.c",
+)
 
 
 def _num(v: float, float32: bool) -> str:
@@ -71,7 +89,96 @@ def _array(name: str, a, float32: bool) -> str:
     return f"#define {name} {{{vals}}}\n"
 
 
-def _config_header(model: OmniModel, w: HInfWeights, filt, dt: float, float32: bool, noise) -> str:
+def solve_scaling(model: OmniModel, w: HInfWeights) -> np.ndarray:
+    r"""State scaling ``D`` of the float32 Riccati solve, from the double solution at rest.
+
+    ``D_i = 2^round(-log2(P_ii) / 2)`` with ``P`` the solution of the controller's
+    equation at ``x = 0, u = 0`` in double precision, so that ``P_s = D P D`` has a
+    diagonal within a factor ``sqrt(2)`` of one and the scaled equation
+    ``A_s = D^-1 A D``, ``S_s = D^-1 S D^-1``, ``Q_s = D Q D`` is balanced (the
+    solve's pivots, residual and stopping tests are then relative to every entry, not
+    to the largest). Powers of two make the scaling exact in binary floating point.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        The scaling (dimensionless factors on the state's units).
+    """
+    from omnihinf.model.linearisation import linearise
+    from omnihinf.riccati import solve_hinf_care
+
+    A, B = linearise(model, np.zeros(6), np.zeros(4))
+    P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method="schur")
+    return np.exp2(np.round(-0.5 * np.log2(np.diag(P))))
+
+
+#: Largest condition number of the scaled problem that ``float32=True`` accepts.
+FLOAT32_COND_MAX = 1e3
+#: Condition number of the unscaled problem above which the double build scales too.
+DOUBLE_COND_MAX = 1e8
+
+
+def _lyapunov_operator(Ac: np.ndarray) -> np.ndarray:
+    """Matrix of ``X -> Ac' X + X Ac`` on the 21 symmetric unknowns (the C core's)."""
+    sym = [(i, j) for i in range(6) for j in range(i, 6)]
+    L = np.zeros((len(sym), len(sym)))
+    for c, (k, m) in enumerate(sym):
+        E = np.zeros((6, 6))
+        E[k, m] = E[m, k] = 1.0
+        R = Ac.T @ E + E @ Ac
+        L[:, c] = [R[i, j] for i, j in sym]
+    return L
+
+
+def conditioning(model: OmniModel, w: HInfWeights, scale) -> dict:
+    r"""Condition numbers of the (scaled) Riccati problem the solve works on.
+
+    At rest (``x = 0, u = 0``), in the coordinates ``z = D^{-1} x`` of ``scale``: the
+    Hamiltonian ``[[A_s, -S_s], [-Q_s, -A_s']]`` (the cold solve's sign iteration and
+    its LU), the Lyapunov operator of ``A_s - S_s P_s`` (every Newton step) and
+    ``P_s``. A relative error of about ``kappa * 1.2e-7`` enters each of them in single
+    precision.
+
+    Returns
+    -------
+    dict
+        ``hamiltonian``, ``lyapunov``, ``P`` (2-norm condition numbers) and ``worst``.
+    """
+    from omnihinf.model.linearisation import linearise
+    from omnihinf.riccati import solve_hinf_care
+
+    A, B = linearise(model, np.zeros(6), np.zeros(4))
+    S = (2.0 / w.r) * B @ B.T - np.eye(6) / w.rho**2
+    P = solve_hinf_care(A, B, w.Q, w.r, w.rho, method="schur")
+    D, Di = np.diag(scale), np.diag(1.0 / np.asarray(scale))
+    As, Ss, Qs, Ps = Di @ A @ D, Di @ S @ Di, D @ w.Q @ D, D @ P @ D
+    out = {
+        "hamiltonian": float(np.linalg.cond(np.block([[As, -Ss], [-Qs, -As.T]]))),
+        "lyapunov": float(np.linalg.cond(_lyapunov_operator(As - Ss @ Ps))),
+        "P": float(np.linalg.cond(Ps)),
+    }
+    out["worst"] = max(out.values())
+    return out
+
+
+def check_float32(model: OmniModel, w: HInfWeights, scale) -> dict:
+    """Raise ``ConfigError`` when single precision cannot serve this robot; the figures.
+
+    The refusal names the condition number and the way out (a double build).
+    """
+    c = conditioning(model, w, scale)
+    if not (c["worst"] <= FLOAT32_COND_MAX):
+        raise ConfigError(
+            f"float32: the scaled Riccati problem of this robot, period and weights has "
+            f"condition number {c['worst']:.3g} (> {FLOAT32_COND_MAX:g}); single precision "
+            "would not find a gain reliably; generate the double build (float32=False)"
+        )
+    return c
+
+
+def _config_header(
+    model: OmniModel, w: HInfWeights, filt, dt: float, float32: bool, noise, scale
+) -> str:
     p = model.params
     lines = [
         "/* Generated by omnihinf codegen: the robot, period and weights baked in.",
@@ -95,6 +202,8 @@ def _config_header(model: OmniModel, w: HInfWeights, filt, dt: float, float32: b
     lines.append(f"#define OMNIHINF_R_WEIGHT {_num(w.r, float32)}")
     lines.append(f"#define OMNIHINF_RHO {_num(w.rho, float32)}")
     lines.append(_array("OMNIHINF_Q", w.Q, float32))
+    lines.append("/* state scaling of the Riccati solve (all ones: none) */")
+    lines.append(_array("OMNIHINF_SCALE", scale, float32))
     lines.append(
         f"/* filter: sensor noise std {noise[0]:g} m, {noise[1]:g} rad; theta {filt.theta:g} */"
     )
@@ -113,7 +222,7 @@ def _template(name: str) -> str:
         resources.files("omnihinf.core")
         .joinpath("csrc")
         .joinpath("export")
-        .joinpath(name)
+        .joinpath(*name.split("/"))
         .read_text()
     )
 
@@ -146,6 +255,11 @@ def generate(
         see :func:`omnihinf.control.tuning.user_weights`.
     float32 : bool
         ``omnihinf_real`` is ``float`` (microcontrollers with a single-precision FPU).
+        The Riccati solve then runs on the state scaled by :func:`solve_scaling`;
+        refused (``ConfigError``) when the scaled problem's condition number exceeds
+        :data:`FLOAT32_COND_MAX` (:func:`check_float32`). The double build scales only
+        where the unscaled problem's condition number exceeds :data:`DOUBLE_COND_MAX`
+        (elsewhere it is the Python controller's arithmetic, step for step).
     noise : (float, float)
         Sensor standard deviations (m, rad) the filter is tuned for.
     theta : float
@@ -191,10 +305,22 @@ def generate(
                 1,
             )
         )
-    files = {"omnihinf_config.h": _config_header(model, w, filt, float(dt), float32, noise)}
+    if float32:
+        scale = solve_scaling(model, w)
+        check_float32(model, w, scale)
+    elif conditioning(model, w, np.ones(6))["worst"] > DOUBLE_COND_MAX:
+        scale = solve_scaling(model, w)
+    else:  # the build then runs the same arithmetic as the Python controller
+        scale = np.ones(6)
+    files = {"omnihinf_config.h": _config_header(model, w, filt, float(dt), float32, noise, scale)}
     for name in GENERATED[1:]:
         files[name] = _template(name)
     for name, text in files.items():
         (out / name).write_text(text)
         written.append(out / name)
+    (out / "targets").mkdir(exist_ok=True)
+    for name in TARGET_FILES:
+        dest = out / "targets" / name
+        dest.write_text(_template(f"targets/{name}"))
+        written.append(dest)
     return written

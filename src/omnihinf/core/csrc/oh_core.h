@@ -115,6 +115,8 @@ typedef struct {
     oh_real rtol_res; /* residual check tolerance */
     oh_real maxiter;  /* Newton iteration cap per solve */
     oh_real sign_maxiter; /* cold solve: sign-function iteration cap */
+    oh_real scale[6]; /* state scaling D of the solve (x = D z; all 1: none), see
+                       * oh_ctrl_solve */
 } oh_ctrl_cfg;
 
 typedef struct {
@@ -137,6 +139,7 @@ typedef struct {
     int piv12[OH_NH];
     int factored; /* -1: no P yet, 0: P valid (no LU), 1: P and LU valid */
     int pad;
+    oh_real Qphys[36]; /* cfg.Q kept here while a scaled solve runs */
 } oh_ctrl_ws;
 
 typedef struct {
@@ -150,7 +153,10 @@ void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg);
 void oh_ctrl_reset(oh_ctrl *c);
 /* Riccati solve at the ws->A, ws->B, ws->S already set: warm Newton from ws->P when
  * there is one, else (or when it fails) the cold solve. Returns a status; on failure
- * ws->P keeps the last good solution. */
+ * ws->P keeps the last good solution. With cfg.scale = D (not all ones) the solve runs
+ * on the equivalent equation of z = D^-1 x (A_s = D^-1 A D, S_s = D^-1 S D^-1,
+ * Q_s = D Q D, P_s = D P D) and P is mapped back; powers of two make the mapping exact.
+ * A solve in single precision needs it where P spans many decades. */
 int oh_ctrl_solve(oh_ctrl *c);
 /* One control step: linearise at (x_hat, u_last), solve, K = (1/r) B'P,
  * u = clip(-K e) with e = x_hat - x_ref (heading wrapped). Returns a status; u is

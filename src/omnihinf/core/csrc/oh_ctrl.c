@@ -37,6 +37,8 @@ void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg)
     cfg->sign_maxiter = 60;
     for (j = 0; j < 4; j++)
         cfg->mask[j] = 1;
+    for (j = 0; j < 6; j++)
+        cfg->scale[j] = 1;
 }
 
 void oh_ctrl_reset(oh_ctrl *c)
@@ -397,7 +399,7 @@ int oh_care_cold(oh_ctrl *c)
     return oh_care_newton(c);
 }
 
-int oh_ctrl_solve(oh_ctrl *c)
+static int solve_unscaled(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
     int st, i, had = w->factored >= 0;
@@ -430,6 +432,64 @@ int oh_ctrl_solve(oh_ctrl *c)
         w->P[i] = w->P0[i];
     w->factored = 0;
     w->fallbacks += 1;
+    return st;
+}
+
+/* 1 when cfg.scale is not all ones (and every entry is positive). */
+static int scaling_on(const oh_ctrl_cfg *cfg)
+{
+    int i, on = 0;
+    for (i = 0; i < 6; i++) {
+        if (!(cfg->scale[i] > 0))
+            return 0;
+        on |= cfg->scale[i] != 1;
+    }
+    return on;
+}
+
+/* X <- diag(l) X diag(r) on a 6x6 array; l, r of 6 (or NULL: ones). */
+static void scale_both(oh_real *X, const oh_real *l, const oh_real *r, int invl, int invr)
+{
+    int i, j;
+    for (i = 0; i < 6; i++)
+        for (j = 0; j < 6; j++) {
+            oh_real v = X[i * 6 + j];
+            if (l)
+                v = invl ? v / l[i] : v * l[i];
+            if (r)
+                v = invr ? v / r[j] : v * r[j];
+            X[i * 6 + j] = v;
+        }
+}
+
+/* to = 1: A, S, P, cfg.Q to the scaled equation (cfg.Q saved in ws.Qphys);
+ * to = 0: back (P of the solution, A, S and cfg.Q restored). */
+static void scale_problem(oh_ctrl *c, int to)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real *D = c->cfg.scale;
+    int i;
+    if (to) {
+        for (i = 0; i < 36; i++)
+            w->Qphys[i] = c->cfg.Q[i];
+        scale_both(c->cfg.Q, D, D, 0, 0);
+    } else {
+        for (i = 0; i < 36; i++)
+            c->cfg.Q[i] = w->Qphys[i];
+    }
+    scale_both(w->A, D, D, to, !to);
+    scale_both(w->S, D, D, to, to);
+    scale_both(w->P, D, D, !to, !to);
+}
+
+int oh_ctrl_solve(oh_ctrl *c)
+{
+    int st;
+    if (!scaling_on(&c->cfg))
+        return solve_unscaled(c);
+    scale_problem(c, 1);
+    st = solve_unscaled(c);
+    scale_problem(c, 0);
     return st;
 }
 

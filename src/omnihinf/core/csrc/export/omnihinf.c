@@ -7,6 +7,7 @@ static const oh_real W_FILT[36] = OMNIHINF_FW;
 static const oh_real CTRIC[36] = OMNIHINF_FCTRIC;
 static const oh_real RINV[9] = OMNIHINF_FRINV;
 static const oh_real P0[36] = OMNIHINF_FP0;
+static const oh_real SCALE[6] = OMNIHINF_SCALE;
 
 static void zero(void *p, size_t n)
 {
@@ -52,6 +53,8 @@ int omnihinf_ctrl_init(omnihinf_ctrl *c)
     c->core.cfg.r = OMNIHINF_R_WEIGHT;
     c->core.cfg.rho = OMNIHINF_RHO;
     oh_ctrl_cfg_defaults(&c->core.cfg);
+    for (i = 0; i < 6; i++)
+        c->core.cfg.scale[i] = SCALE[i];
     c->core.cfg.ulim = OMNIHINF_U_MAX;
     oh_ctrl_reset(&c->core);
     return OMNIHINF_OK;
