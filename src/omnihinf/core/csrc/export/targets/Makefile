@@ -8,7 +8,8 @@ ARM_CC ?= arm-none-eabi-gcc
 M4F = -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 M7 = -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic -ffunction-sections -fdata-sections
-LIB = ../oh_model.c ../oh_linalg.c ../oh_ctrl.c ../oh_filter.c ../omnihinf.c
+# the library: every .c file of the generated folder but the hosted example
+LIB = $(filter-out ../example_main.c,$(wildcard ../*.c))
 LDFLAGS = -nostartfiles --specs=nano.specs --specs=nosys.specs -Wl,--gc-sections -T mps2.ld
 PIL = pil_main.c startup_cortex_m.c $(LIB)
 
