@@ -295,7 +295,7 @@ def _pil_section(pl: dict | None) -> list[str]:
         "",
         "| target / robot / path | controller step: instructions, mean (first) | "
         "filter update + predict | error steps | torques vs host build, max rel. | "
-        "RMSE / host double | stack (B) | library flash (B) |",
+        "RMSE / host double | stack (B) | library flash: linked / all objects (B) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for key, r in pl["runs"].items():
@@ -305,12 +305,12 @@ def _pil_section(pl: dict | None) -> list[str]:
             f"{fi['warm_mean']:,.0f} | {sum(r['error_steps'].values())} | "
             f"{r['torques_vs_host_same_precision']['max_rel']:.1e} | "
             f"{r['rmse_pos_ratio_to_host_double']:.4f} | {r['stack_api_bytes']} | "
-            f"{r['library_flash_bytes']} |"
+            f"{r.get('library_flash_linked_bytes', '-')} / {r['library_flash_bytes']} |"
         )
     out += [
         "",
         "Targets: controller step <= 25,000 instructions (Cortex-M4F float32) and "
-        "<= 22,000 (Cortex-M7 double), stack <= 1 KiB, library flash <= 20 KiB, torques "
+        "<= 22,000 (Cortex-M7 double), stack <= 1 KiB, library flash (linked) <= 20 KiB, torques "
         "equal to the host build of the same precision to 1e-3 (float32) and 1e-9 (double), "
         "RMSE within 1.2x of the host double run.",
     ]

@@ -168,6 +168,7 @@ PIL_KEYS = (
     "image_flash_bytes",
     "image_ram_bytes",
     "library_flash_bytes",
+    "library_flash_linked_bytes",
     "library_ram_static_bytes",
     "torques_vs_host_same_precision",
     "host_double",

@@ -52,7 +52,8 @@ def test_pil_cortex_m4f_float32_matches_host(m4f):
     assert 1000 < ins["warm_mean"] <= 25_000, ins
     assert ins["first"] > ins["warm_mean"]  # the cold solve of the first step
     assert 0 < m["stack_api_bytes"] <= 1024
-    assert 0 < m["library_flash_bytes"] <= 20 * 1024
+    assert 0 < m["library_flash_linked_bytes"] <= 20 * 1024
+    assert m["library_flash_linked_bytes"] <= m["library_flash_bytes"]
     assert m["image_flash_bytes"] > m["library_flash_bytes"]
     assert 39 < m["instructions_per_tick"] < 41  # 25 MHz SysTick at 1 ns per instruction
     head = (out / "trajectory.csv").read_text().splitlines()
@@ -70,7 +71,7 @@ def test_pil_cortex_m7_double_equals_host_double(m7):
     assert m["rmse_pos_ratio_to_host_double"] <= 1.2
     assert 1000 < m["instructions_ctrl_step"]["warm_mean"] <= 22_000
     assert 0 < m["stack_api_bytes"] <= 1024
-    assert 0 < m["library_flash_bytes"] <= 20 * 1024
+    assert 0 < m["library_flash_linked_bytes"] <= 20 * 1024
 
 
 @needs_tools

@@ -50,7 +50,7 @@ def pil(params_file, path, duration, target, dt, precision, seed, out) -> None:
         f"{sum(m['error_steps'].values())}, position RMSE {m['rmse_pos']:.4g} m "
         f"({m['rmse_pos_ratio_to_host_double']:.4f}x the host double run), controller step "
         f"{ins['warm_mean']:.0f} instructions (mean after the first), stack "
-        f"{m['stack_api_bytes']} B, library flash {m['library_flash_bytes']} B; "
+        f"{m['stack_api_bytes']} B, library flash {m['library_flash_linked_bytes']} B; "
         f"wrote {out}/metrics.json and trajectory.csv",
         markup=False,
         highlight=False,

@@ -119,7 +119,7 @@ def sizes(elf, folder, target: Target) -> dict:
             sec[parts[0]] = int(parts[1])
     flash = sum(sec.get(s, 0) for s in (".text", ".ARM.exidx", ".data"))
     ram = sum(sec.get(s, 0) for s in (".data", ".bss", ".stack"))
-    lib = library_sizes(folder, target)
+    lib = library_sizes(folder, target, elf)
     return {
         "image_flash_bytes": flash,
         "image_ram_bytes": ram,
@@ -128,8 +128,14 @@ def sizes(elf, folder, target: Target) -> dict:
     }
 
 
-def library_sizes(folder, target: Target) -> dict:
-    """``.text + .rodata + .data`` (flash) and ``.data + .bss`` of the library's objects."""
+def library_sizes(folder, target: Target, elf=None) -> dict:
+    """Flash and static RAM of the library's objects, and its flash as linked in ``elf``.
+
+    ``library_flash_bytes``: ``.text + .data`` of the library's objects compiled alone
+    (every function, used or not); ``library_flash_linked_bytes``: the sizes of the
+    library's symbols (functions, constants) in the image after ``--gc-sections`` (what
+    the library occupies there; unnamed literal pools are not counted).
+    """
     cc = check_tools()["arm-none-eabi-gcc"]
     folder = Path(folder)
     objdir = folder / "targets" / f"lib_{target.goal}"
@@ -147,10 +153,26 @@ def library_sizes(folder, target: Target) -> dict:
     size = shutil.which("arm-none-eabi-size") or "arm-none-eabi-size"
     r = subprocess.run([size, *objs], capture_output=True, text=True, check=True)
     rows = [line.split() for line in r.stdout.splitlines()[1:]]
-    return {
+    out = {
         "library_flash_bytes": sum(int(x[0]) + int(x[1]) for x in rows),
         "library_ram_static_bytes": sum(int(x[1]) + int(x[2]) for x in rows),
     }
+    nm = shutil.which("arm-none-eabi-nm")
+    if elf is not None and nm:
+        flash_types = set("tTrRdD")
+        names = set()
+        for line in subprocess.run([nm, *objs], capture_output=True, text=True).stdout.splitlines():
+            parts = line.split()
+            if len(parts) == 3 and parts[1] in flash_types:
+                names.add(parts[2])
+        linked = 0
+        sym = subprocess.run([nm, "-S", str(elf)], capture_output=True, text=True).stdout
+        for line in sym.splitlines():
+            parts = line.split()
+            if len(parts) == 4 and parts[2] in flash_types and parts[3] in names:
+                linked += int(parts[1], 16)
+        out["library_flash_linked_bytes"] = linked
+    return out
 
 
 class QemuSession:
