@@ -48,28 +48,90 @@ static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
     }
 }
 
-/* Z = X' Y (6x6), skipping exact zeros of X. */
+/* Z = X' Y (6x6; Z must not alias X or Y), each row of Z carried in six scalars. */
 static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
-    int i, j, k;
-    for (i = 0; i < 36; i++)
-        Z[i] = 0;
-    for (k = 0; k < 6; k++)
-        for (i = 0; i < 6; i++) {
-            oh_real x = X[k * 6 + i];
-            if (x != 0)
-                for (j = 0; j < 6; j++)
-                    Z[i * 6 + j] += x * Y[k * 6 + j];
+    int i, k;
+    for (i = 0; i < 6; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
+        for (k = 0; k < 6; k++) {
+            const oh_real x = X[k * 6 + i], *y = Y + k * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
         }
+        Z[i * 6] = z0;
+        Z[i * 6 + 1] = z1;
+        Z[i * 6 + 2] = z2;
+        Z[i * 6 + 3] = z3;
+        Z[i * 6 + 4] = z4;
+        Z[i * 6 + 5] = z5;
+    }
 }
 
-/* F = e^{A dt}, G = int_0^dt e^{As} ds: the Taylor series of both at h = dt / 2^s with
- * |A h|_1 <= 0.5 (terms stop below 1e-17 relative, at most 16), then s doublings
- * G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T: 36 reals of scratch. */
-static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *T, oh_real *U)
+/* The nonzeros of a 6x6 X by rows (values v, columns col, row starts at[7]): the
+ * linearisation A has two zero columns and three kinematic rows, a dozen nonzeros of 36. */
+static void sparse6(const oh_real *X, oh_real *v, int *col, int *at)
 {
-    oh_real norm = 0, h;
-    int i, j, k, s = 0;
+    int i, k, n = 0;
+    for (i = 0; i < 6; i++) {
+        at[i] = n;
+        for (k = 0; k < 6; k++)
+            if (X[i * 6 + k] != 0) {
+                v[n] = X[i * 6 + k];
+                col[n++] = k;
+            }
+    }
+    at[6] = n;
+}
+
+/* Z = X Y (6x6) for X given by its nonzeros (sparse6; Z must not alias Y). */
+static void spmul6(const oh_real *v, const int *col, const int *at, const oh_real *Y,
+                   oh_real *Z)
+{
+    int i, p;
+    for (i = 0; i < 6; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
+        for (p = at[i]; p < at[i + 1]; p++) {
+            const oh_real x = v[p], *y = Y + col[p] * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
+        }
+        Z[i * 6] = z0;
+        Z[i * 6 + 1] = z1;
+        Z[i * 6 + 2] = z2;
+        Z[i * 6 + 3] = z3;
+        Z[i * 6 + 4] = z4;
+        Z[i * 6 + 5] = z5;
+    }
+}
+
+/* The upper triangle of a matrix that is symmetric in exact arithmetic, mirrored. */
+static void symm6(oh_real *Z)
+{
+    int i, j;
+    for (i = 0; i < 6; i++)
+        for (j = i + 1; j < 6; j++)
+            Z[j * 6 + i] = Z[i * 6 + j];
+}
+
+/* F = e^{A dt}, G = int_0^dt e^{As} ds: at h = dt / 2^s with |A h|_1 <= 0.5, the Taylor
+ * series G(h) = h sum_{k=0}^{m} (A h)^k / (k + 1)! in Horner form, m the first order
+ * whose term bound |A h|_1^m / (m + 1)! is below 1e-17 (at most 16), F(h) = I + A G(h),
+ * then s doublings G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T, U: 36 reals of scratch. */
+static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *T, oh_real *U)
+{
+    const oh_real *A = w->A;
+    oh_real *F = w->F, *G = w->Gam;
+    oh_real norm = 0, h, bound, c;
+    int i, j, k, m, s = 0;
     for (j = 0; j < 6; j++) {
         oh_real col = 0;
         for (i = 0; i < 6; i++)
@@ -85,28 +147,30 @@ static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *
     h = dt;
     for (i = 0; i < s; i++)
         h *= OH_R(0.5);
-    /* T_0 = h I; G = sum_k T_k, T_k = (A h / (k + 1)) T_{k-1}; F = I + A G */
-    for (i = 0; i < 36; i++) {
-        T[i] = (i % 7 == 0) ? h : OH_R(0.0);
-        G[i] = T[i];
-    }
-    for (k = 1; k <= 16; k++) {
-        oh_real c = h / (oh_real)(k + 1), big = 0;
-        if (k == 1)
-            for (i = 0; i < 36; i++)
-                U[i] = h * A[i];
-        else
-            mul6(A, T, U);
-        for (i = 0; i < 36; i++) {
-            T[i] = c * U[i];
-            G[i] += T[i];
-            if (OH_FABS(T[i]) > big)
-                big = OH_FABS(T[i]);
-        }
-        if (big < OH_R(1e-17) * h)
+    sparse6(A, w->Anz, w->Acol, w->Aat);
+    bound = OH_R(1.0);
+    for (m = 1; m < 16; m++) {
+        bound *= norm / (oh_real)(m + 1);
+        if (bound < OH_R(1e-17))
             break;
     }
-    mul6(A, G, F);
+    /* G/h = I + (A h / 2)(I + (A h / 3)(... (I + A h / (m + 1)))) */
+    c = h / (oh_real)(m + 1);
+    for (i = 0; i < 36; i++)
+        G[i] = c * A[i];
+    for (i = 0; i < 6; i++)
+        G[i * 7] += OH_R(1.0);
+    for (k = m - 1; k >= 1; k--) {
+        spmul6(w->Anz, w->Acol, w->Aat, G, U);
+        c = h / (oh_real)(k + 1);
+        for (i = 0; i < 36; i++)
+            G[i] = c * U[i];
+        for (i = 0; i < 6; i++)
+            G[i * 7] += OH_R(1.0);
+    }
+    for (i = 0; i < 36; i++)
+        G[i] *= h;
+    spmul6(w->Anz, w->Acol, w->Aat, G, F);
     for (i = 0; i < 6; i++)
         F[i * 7] += OH_R(1.0);
     for (k = 0; k < s; k++) {
@@ -218,7 +282,7 @@ static oh_real dare_residual(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt;
     oh_real big = 0;
-    int i, j, k;
+    int i, j;
     mul6(w->Sd, w->P, w->Md);
     for (i = 0; i < 6; i++)
         w->Md[i * 7] += OH_R(1.0);
@@ -226,12 +290,10 @@ static oh_real dare_residual(oh_ctrl *c)
         return -1;
     lu_solve6(w->Md, w->piv12, w->F, w->Fc);
     mul6(w->P, w->Fc, w->PF);
+    tmul6(w->F, w->PF, w->X);
     for (i = 0; i < 6; i++)
         for (j = i; j < 6; j++) {
-            oh_real acc = 0, v;
-            for (k = 0; k < 6; k++)
-                acc += w->F[k * 6 + i] * w->PF[k * 6 + j];
-            v = (c->cfg.Q[i * 6 + j] * dt + acc) - w->P[i * 6 + j];
+            const oh_real v = (c->cfg.Q[i * 6 + j] * dt + w->X[i * 6 + j]) - w->P[i * 6 + j];
             w->R[i * 6 + j] = v;
             w->R[j * 6 + i] = v;
             if (OH_FABS(v) > big)
@@ -276,36 +338,67 @@ static int stein_refactor(oh_ctrl_ws *w)
     return 1;
 }
 
+/* max_i sum_j |X_ij| and max_j sum_i |X_ij| of a 6x6 X. */
+static oh_real norm_inf6(const oh_real *X)
+{
+    oh_real big = 0;
+    int i, j;
+    for (i = 0; i < 6; i++) {
+        oh_real row = 0;
+        for (j = 0; j < 6; j++)
+            row += OH_FABS(X[i * 6 + j]);
+        if (row > big)
+            big = row;
+    }
+    return big;
+}
+
+static oh_real norm1_6(const oh_real *X)
+{
+    oh_real big = 0;
+    int i, j;
+    for (j = 0; j < 6; j++) {
+        oh_real col = 0;
+        for (i = 0; i < 6; i++)
+            col += OH_FABS(X[i * 6 + j]);
+        if (col > big)
+            big = col;
+    }
+    return big;
+}
+
 /* The acceptance checks at P_k (R, Fc, PF of P_k); see the file comment. */
 static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt, rho2dt = c->cfg.rho * c->cfg.rho * c->cfg.dt;
     oh_real ref = oh_maxabs(c->cfg.Q, 36) * dt + pmax;
-    int i, j, k;
+    int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
     if (!oh_is_posdef(w->P, 6, w->LC))
         return OH_ERR_NOT_POSDEF;
     /* rho^2 dt I - Gamma' P Gamma > 0 */
-    mul6(w->P, w->Gam, w->X);
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->Gam[k * 6 + i] * w->X[k * 6 + j];
-            w->W[i * 6 + j] = w->W[j * 6 + i] = (i == j ? rho2dt : OH_R(0.0)) - acc;
-        }
-    if (!oh_is_posdef(w->W, 6, w->LC))
-        return OH_ERR_CONCAVE;
+    /* rho^2 dt I - Gamma' P Gamma > 0, certified without a factorisation where
+     * lambda_max(Gamma' P Gamma) <= |P|_2 |Gamma|_2^2 <= |P|_inf |Gamma|_1 |Gamma|_inf
+     * (P symmetric: |P|_2 <= |P|_inf; |X|_2^2 <= |X|_1 |X|_inf) lies below it with a margin
+     * far above rounding; otherwise by its Cholesky factorisation */
+    if (!(norm_inf6(w->P) * norm1_6(w->Gam) * norm_inf6(w->Gam) < OH_R(0.5) * rho2dt)) {
+        mul6(w->P, w->Gam, w->X);
+        tmul6(w->Gam, w->X, w->W);
+        for (i = 0; i < 36; i++)
+            w->W[i] = -w->W[i];
+        for (i = 0; i < 6; i++)
+            w->W[i * 7] += rho2dt;
+        symm6(w->W);
+        if (!oh_is_posdef(w->W, 6, w->LC))
+            return OH_ERR_CONCAVE;
+    }
     /* P - Fc' P Fc > 0 certifies Fc Schur stable */
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->Fc[k * 6 + i] * w->PF[k * 6 + j];
-            w->W[i * 6 + j] = w->W[j * 6 + i] = w->P[i * 6 + j] - acc;
-        }
+    tmul6(w->Fc, w->PF, w->W);
+    for (i = 0; i < 36; i++)
+        w->W[i] = w->P[i] - w->W[i];
+    symm6(w->W);
     if (oh_is_posdef(w->W, 6, w->LC))
         return OH_OK;
     if (!stein_refactor(w))
@@ -468,6 +561,93 @@ int oh_dare_cold(oh_ctrl *c)
     return OH_ERR_MAXITER;
 }
 
+/* Z = V M^{-1} for the 4 rows of V (4x6) and the LU factors of M in Md (lu6: Pm M = L U
+ * with Pm the row swaps piv[0], then piv[1], ...): Z = ((V U^{-1}) L^{-1}) Pm, each row a
+ * forward pass through U, a backward one through the unit L, then the column swaps in
+ * reverse order. */
+static void lu_rsolve4(const oh_real *M, const int *piv, const oh_real *V, oh_real *Z)
+{
+    int r, i, j;
+    for (r = 0; r < 4; r++) {
+        const oh_real *v = V + r * 6;
+        oh_real *z = Z + r * 6;
+        for (j = 0; j < 6; j++) {
+            oh_real t = v[j];
+            for (i = 0; i < j; i++)
+                t -= z[i] * M[i * 6 + j];
+            z[j] = t / M[j * 7];
+        }
+        for (j = 4; j >= 0; j--) {
+            oh_real t = z[j];
+            for (i = j + 1; i < 6; i++)
+                t -= z[i] * M[i * 6 + j];
+            z[j] = t;
+        }
+        for (j = 5; j >= 0; j--)
+            if (piv[j] != j) {
+                oh_real t = z[j];
+                z[j] = z[piv[j]];
+                z[piv[j]] = t;
+            }
+    }
+}
+
+/* Z = X Y for X 4x6 and Y 6x6 (row-major; Z must not alias X or Y). */
+static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
+{
+    int i, k;
+    for (i = 0; i < 4; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
+        for (k = 0; k < 6; k++) {
+            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
+        }
+        Z[i * 6] = z0;
+        Z[i * 6 + 1] = z1;
+        Z[i * 6 + 2] = z2;
+        Z[i * 6 + 3] = z3;
+        Z[i * 6 + 4] = z4;
+        Z[i * 6 + 5] = z5;
+    }
+}
+
+/* K = (2/(r dt)) B' Gamma' P Fc at the accepted P = P_k + D, with Fc(P) = Fc(P_k) -
+ * M_k^{-1} Sd D Fc(P_k) + O(|D|^2), M_k = I + Sd P_k (its LU still in Md): with
+ * V = (Gamma B)' P, K = (2/(r dt)) (V - (V M_k^{-1}) Sd D) Fc(P_k), four rows throughout. */
+static void dare_gain_rows(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    oh_real *GBt = w->R, *V = w->X, *Z = w->XT, *T = w->W, *D = w->LC;
+    const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
+    int a, i, k;
+    /* GBt = (Gamma B)' (4x6), skipping the zero entries of B */
+    for (i = 0; i < 24; i++)
+        GBt[i] = 0;
+    for (k = 0; k < 6; k++)
+        for (a = 0; a < 4; a++) {
+            const oh_real bka = w->B[k * 4 + a];
+            if (bka != 0)
+                for (i = 0; i < 6; i++)
+                    GBt[a * 6 + i] += w->Gam[i * 6 + k] * bka;
+        }
+    mul46(GBt, w->P, V);
+    lu_rsolve4(w->Md, w->piv12, V, Z);
+    mul46(Z, w->Sd, T);
+    for (i = 0; i < 36; i++)
+        D[i] = w->P[i] - w->Pk[i];
+    mul46(T, D, Z);
+    for (i = 0; i < 24; i++)
+        V[i] -= Z[i];
+    mul46(V, w->Fc, Z);
+    for (i = 0; i < 24; i++)
+        w->K[i] = kscale * Z[i];
+}
+
 /* Discretise at ws->A, ws->B, ws->S (set by oh_ctrl_gain), solve (warm, else cold, else
  * keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The counters as oh_ctrl_solve. */
 int oh_dare_gain(oh_ctrl *c)
@@ -475,9 +655,8 @@ int oh_dare_gain(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
     const oh_real dt = cfg->dt;
-    int i, j, k, a, st, had = w->factored >= 0;
-    oh_real kscale;
-    zoh6(w->A, dt, w->F, w->Gam, w->X, w->XT);
+    int i, j, k, st, had = w->factored >= 0;
+    zoh6(w, dt, w->X, w->XT);
     /* Sd = Gamma S Gamma' / dt */
     mul6(w->Gam, w->S, w->X);
     for (i = 0; i < 6; i++)
@@ -516,29 +695,6 @@ int oh_dare_gain(oh_ctrl *c)
             return st; /* the last good K is kept */
         }
     }
-    /* K = (2/(r dt)) B' Gamma' P Fc at the accepted P = P_k + D: Fc(P) = Fc(P_k) -
-     * M_k^{-1} Sd D Fc(P_k) + O(|D|^2) with M_k = I + Sd P_k, whose LU is still in Md */
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++)
-            w->XT[i * 6 + j] = w->P[i * 6 + j] - w->Pk[i * 6 + j];
-    mul6(w->Sd, w->XT, w->X);
-    mul6(w->X, w->Fc, w->XT);
-    lu_solve6(w->Md, w->piv12, w->XT, w->X);
-    for (i = 0; i < 36; i++)
-        w->Fc[i] -= w->X[i];
-    mul6(w->P, w->Fc, w->PF);
-    tmul6(w->Gam, w->PF, w->X);
-    kscale = OH_R(2.0) / (cfg->r * dt);
-    for (a = 0; a < 4; a++) {
-        oh_real acc[6] = {0, 0, 0, 0, 0, 0};
-        for (k = 0; k < 6; k++) {
-            oh_real bka = w->B[k * 4 + a];
-            if (bka != 0)
-                for (j = 0; j < 6; j++)
-                    acc[j] += bka * w->X[k * 6 + j];
-        }
-        for (j = 0; j < 6; j++)
-            w->K[a * 6 + j] = kscale * acc[j];
-    }
+    dare_gain_rows(c);
     return OH_OK;
 }
