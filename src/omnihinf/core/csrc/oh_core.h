@@ -140,6 +140,7 @@ typedef struct {
      * game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P_k */
     oh_real F[36], Gam[36], Sd[36], Fc[36], PF[36], Md[36];
     oh_real Pk[36]; /* the last Newton iterate before its final correction */
+    oh_real Pp[36];  /* the solution accepted the step before P (warm-start extrapolation) */
     oh_real Anz[36]; /* the nonzeros of A by rows (columns in Acol, row starts in Aat) */
     /* counters (reals: one array type) */
     oh_real steps, calls, iterations, factorisations, cold_solves, fallbacks;
@@ -147,6 +148,8 @@ typedef struct {
     int piv[OH_NSYM];
     int piv12[OH_NH];
     int Acol[36], Aat[8];
+    int pp_ok; /* Pp holds the previous warm solution */
+    int pad2;
     int factored; /* -1: no P yet, 0: P valid (no LU), 1: P and LU valid */
     int pad;
 } oh_ctrl_ws;

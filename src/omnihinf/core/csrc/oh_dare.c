@@ -668,13 +668,34 @@ int oh_dare_gain(oh_ctrl *c)
         }
     w->calls += 1;
     st = OH_ERR_NO_GAIN;
+    if (!had)
+        w->pp_ok = 0;
     if (had) {
-        for (i = 0; i < 36; i++)
+        /* warm start: the last solution, extrapolated linearly along the last two
+         * accepted ones where both came from warm solves (the linearisation point moves
+         * smoothly at the control rate, so the first Newton correction is then second
+         * order in the step); the last good P is kept in P0 for the fallback */
+        for (i = 0; i < 36; i++) {
             w->P0[i] = w->P[i];
+            if (w->pp_ok)
+                w->P[i] = OH_R(2.0) * w->P[i] - w->Pp[i];
+        }
         st = oh_dare_newton(c);
         w->last_status = st;
         if (st == OH_OK)
             w->iterations += w->last_iters;
+        if (st != OH_OK && w->pp_ok) {
+            /* retry from the last good P itself before the cold solve */
+            for (i = 0; i < 36; i++)
+                w->P[i] = w->P0[i];
+            st = oh_dare_newton(c);
+            w->last_status = st;
+            if (st == OH_OK)
+                w->iterations += w->last_iters;
+        }
+        w->pp_ok = st == OH_OK;
+        for (i = 0; i < 36; i++)
+            w->Pp[i] = w->P0[i];
     }
     if (st != OH_OK) {
         w->cold_solves += 1;
