@@ -88,9 +88,9 @@ static void sparse6(const oh_real *X, oh_real *v, int *col, int *at)
     at[6] = n;
 }
 
-/* Z = X Y (6x6) for X given by its nonzeros (sparse6; Z must not alias Y). */
+/* Z = e I + c X Y (6x6) for X given by its nonzeros (sparse6; Z must not alias Y). */
 static void spmul6(const oh_real *v, const int *col, const int *at, const oh_real *Y,
-                   oh_real *Z)
+                   oh_real c, oh_real e, oh_real *Z)
 {
     int i, p;
     for (i = 0; i < 6; i++) {
@@ -104,12 +104,13 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * 6] = c * z0;
+        Z[i * 6 + 1] = c * z1;
+        Z[i * 6 + 2] = c * z2;
+        Z[i * 6 + 3] = c * z3;
+        Z[i * 6 + 4] = c * z4;
+        Z[i * 6 + 5] = c * z5;
+        Z[i * 7] += e;
     }
 }
 
@@ -129,7 +130,7 @@ static void symm6(oh_real *Z)
 static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *T, oh_real *U)
 {
     const oh_real *A = w->A;
-    oh_real *F = w->F, *G = w->Gam;
+    oh_real *F = w->F, *G = w->Gam, *cur = G, *nxt = U, *tmp;
     oh_real norm = 0, h, bound, c;
     int i, j, k, m, s = 0;
     for (j = 0; j < 6; j++) {
@@ -160,19 +161,15 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *T, oh_real *U)
         G[i] = c * A[i];
     for (i = 0; i < 6; i++)
         G[i * 7] += OH_R(1.0);
-    for (k = m - 1; k >= 1; k--) {
-        spmul6(w->Anz, w->Acol, w->Aat, G, U);
-        c = h / (oh_real)(k + 1);
-        for (i = 0; i < 36; i++)
-            G[i] = c * U[i];
-        for (i = 0; i < 6; i++)
-            G[i * 7] += OH_R(1.0);
+    for (k = m - 1; k >= 1; k--) { /* alternating between G and U */
+        spmul6(w->Anz, w->Acol, w->Aat, cur, h / (oh_real)(k + 1), OH_R(1.0), nxt);
+        tmp = cur;
+        cur = nxt;
+        nxt = tmp;
     }
+    spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(1.0), F);
     for (i = 0; i < 36; i++)
-        G[i] *= h;
-    spmul6(w->Anz, w->Acol, w->Aat, G, F);
-    for (i = 0; i < 6; i++)
-        F[i * 7] += OH_R(1.0);
+        G[i] = h * cur[i];
     for (k = 0; k < s; k++) {
         for (i = 0; i < 36; i++)
             T[i] = F[i];
@@ -338,6 +335,32 @@ static int stein_refactor(oh_ctrl_ws *w)
     return 1;
 }
 
+/* X > 0 for a symmetric 6x6 X (its lower triangle read): the Cholesky factor X = L L'
+ * exists with positive pivots; L (lower triangle, 36 reals) is scratch. */
+static int posdef6(const oh_real *X, oh_real *L)
+{
+    int i, j, k;
+    for (j = 0; j < 6; j++) {
+        const oh_real *lj = L + j * 6;
+        oh_real d = X[j * 7], inv;
+        for (k = 0; k < j; k++)
+            d -= lj[k] * lj[k];
+        if (!(d > 0))
+            return 0;
+        d = OH_SQRT(d);
+        L[j * 7] = d;
+        inv = OH_R(1.0) / d;
+        for (i = j + 1; i < 6; i++) {
+            const oh_real *li = L + i * 6;
+            oh_real t = X[i * 6 + j];
+            for (k = 0; k < j; k++)
+                t -= li[k] * lj[k];
+            L[i * 6 + j] = t * inv;
+        }
+    }
+    return 1;
+}
+
 /* max_i sum_j |X_ij| and max_j sum_i |X_ij| of a 6x6 X. */
 static oh_real norm_inf6(const oh_real *X)
 {
@@ -376,7 +399,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!oh_is_posdef(w->P, 6, w->LC))
+    if (!posdef6(w->P, w->LC))
         return OH_ERR_NOT_POSDEF;
     /* rho^2 dt I - Gamma' P Gamma > 0 */
     /* rho^2 dt I - Gamma' P Gamma > 0, certified without a factorisation where
@@ -391,7 +414,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
         for (i = 0; i < 6; i++)
             w->W[i * 7] += rho2dt;
         symm6(w->W);
-        if (!oh_is_posdef(w->W, 6, w->LC))
+        if (!posdef6(w->W, w->LC))
             return OH_ERR_CONCAVE;
     }
     /* P - Fc' P Fc > 0 certifies Fc Schur stable */
@@ -399,7 +422,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     for (i = 0; i < 36; i++)
         w->W[i] = w->P[i] - w->W[i];
     symm6(w->W);
-    if (oh_is_posdef(w->W, 6, w->LC))
+    if (posdef6(w->W, w->LC))
         return OH_OK;
     if (!stein_refactor(w))
         return OH_ERR_UNSTABLE;
@@ -411,7 +434,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     for (i = 0; i < 6; i++)
         for (j = 0; j < 6; j++)
             w->X[i * 6 + j] = w->b2[SYMD[i * 6 + j]];
-    return oh_is_posdef(w->X, 6, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+    return posdef6(w->X, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
 int oh_dare_newton(oh_ctrl *c)
@@ -477,7 +500,7 @@ int oh_dare_newton(oh_ctrl *c)
             }
         if (done) {
             w->last_iters = it;
-            if (status == OH_OK && !oh_is_posdef(w->P, 6, w->LC))
+            if (status == OH_OK && !posdef6(w->P, w->LC))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
@@ -561,37 +584,6 @@ int oh_dare_cold(oh_ctrl *c)
     return OH_ERR_MAXITER;
 }
 
-/* Z = V M^{-1} for the 4 rows of V (4x6) and the LU factors of M in Md (lu6: Pm M = L U
- * with Pm the row swaps piv[0], then piv[1], ...): Z = ((V U^{-1}) L^{-1}) Pm, each row a
- * forward pass through U, a backward one through the unit L, then the column swaps in
- * reverse order. */
-static void lu_rsolve4(const oh_real *M, const int *piv, const oh_real *V, oh_real *Z)
-{
-    int r, i, j;
-    for (r = 0; r < 4; r++) {
-        const oh_real *v = V + r * 6;
-        oh_real *z = Z + r * 6;
-        for (j = 0; j < 6; j++) {
-            oh_real t = v[j];
-            for (i = 0; i < j; i++)
-                t -= z[i] * M[i * 6 + j];
-            z[j] = t / M[j * 7];
-        }
-        for (j = 4; j >= 0; j--) {
-            oh_real t = z[j];
-            for (i = j + 1; i < 6; i++)
-                t -= z[i] * M[i * 6 + j];
-            z[j] = t;
-        }
-        for (j = 5; j >= 0; j--)
-            if (piv[j] != j) {
-                oh_real t = z[j];
-                z[j] = z[piv[j]];
-                z[piv[j]] = t;
-            }
-    }
-}
-
 /* Z = X Y for X 4x6 and Y 6x6 (row-major; Z must not alias X or Y). */
 static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
@@ -616,36 +608,45 @@ static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
     }
 }
 
-/* K = (2/(r dt)) B' Gamma' P Fc at the accepted P = P_k + D, with Fc(P) = Fc(P_k) -
- * M_k^{-1} Sd D Fc(P_k) + O(|D|^2), M_k = I + Sd P_k (its LU still in Md): with
- * V = (Gamma B)' P, K = (2/(r dt)) (V - (V M_k^{-1}) Sd D) Fc(P_k), four rows throughout. */
+/* K = (2/(r dt)) B' Gamma' P Fc(P) at the accepted P = P_k + D, to first order in D:
+ * P Fc(P) = P (I + Sd P)^{-1} F = P_k Fc(P_k) + M_k'^{-1} D Fc(P_k) + O(|D|^2) with
+ * M_k = I + Sd P_k (its LU still in Md, P_k Fc(P_k) in PF), so with Y = M_k^{-1} Gamma B,
+ * K = (2/(r dt)) ((Gamma B)' PF + (Y' D) Fc(P_k)), four rows throughout. */
 static void dare_gain_rows(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    oh_real *GBt = w->R, *V = w->X, *Z = w->XT, *T = w->W, *D = w->LC;
+    oh_real *GBt = w->R, *GB = w->X, *Y = w->XT, *T = w->W, *D = w->LC;
     const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
     int a, i, k;
-    /* GBt = (Gamma B)' (4x6), skipping the zero entries of B */
-    for (i = 0; i < 24; i++)
-        GBt[i] = 0;
-    for (k = 0; k < 6; k++)
-        for (a = 0; a < 4; a++) {
-            const oh_real bka = w->B[k * 4 + a];
-            if (bka != 0)
-                for (i = 0; i < 6; i++)
-                    GBt[a * 6 + i] += w->Gam[i * 6 + k] * bka;
+    /* GB = Gamma B in the first four columns of a 6x6 (the last two zero), skipping the
+     * zero rows of B */
+    for (i = 0; i < 36; i++)
+        GB[i] = 0;
+    for (k = 0; k < 6; k++) {
+        const oh_real *bk = w->B + k * 4;
+        if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
+            continue;
+        for (i = 0; i < 6; i++) {
+            const oh_real g = w->Gam[i * 6 + k];
+            GB[i * 6] += g * bk[0];
+            GB[i * 6 + 1] += g * bk[1];
+            GB[i * 6 + 2] += g * bk[2];
+            GB[i * 6 + 3] += g * bk[3];
         }
-    mul46(GBt, w->P, V);
-    lu_rsolve4(w->Md, w->piv12, V, Z);
-    mul46(Z, w->Sd, T);
+    }
+    lu_solve6(w->Md, w->piv12, GB, Y);
+    for (a = 0; a < 4; a++)
+        for (i = 0; i < 6; i++) {
+            GBt[a * 6 + i] = GB[i * 6 + a];
+            T[a * 6 + i] = Y[i * 6 + a];
+        }
     for (i = 0; i < 36; i++)
         D[i] = w->P[i] - w->Pk[i];
-    mul46(T, D, Z);
+    mul46(T, D, Y);
+    mul46(Y, w->Fc, T);
+    mul46(GBt, w->PF, Y);
     for (i = 0; i < 24; i++)
-        V[i] -= Z[i];
-    mul46(V, w->Fc, Z);
-    for (i = 0; i < 24; i++)
-        w->K[i] = kscale * Z[i];
+        w->K[i] = kscale * (Y[i] + T[i]);
 }
 
 /* Discretise at ws->A, ws->B, ws->S (set by oh_ctrl_gain), solve (warm, else cold, else
