@@ -272,13 +272,14 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
     }
 }
 
-/* Fc = (I + Sd P)^{-1} F, PF = P Fc, R = Qd + F' P Fc - P (symmetric; upper triangle
- * mirrored); returns max|R|, or -1 when I + Sd P is singular. */
-static oh_real dare_residual(oh_ctrl *c)
+/* Fc = (I + Sd P)^{-1} F, PF = P Fc, R = Qd + F' P Fc - P (symmetric: its upper triangle,
+ * in the 21 unknowns' order, into b); returns max|R| (and max|P| in pmax), or -1 when
+ * I + Sd P is singular. */
+static oh_real dare_residual(oh_ctrl *c, oh_real *pmax)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt;
-    oh_real big = 0;
+    oh_real big = 0, pbig = 0;
     int i, j;
     mul6(w->Sd, w->P, w->Md);
     for (i = 0; i < 6; i++)
@@ -290,12 +291,14 @@ static oh_real dare_residual(oh_ctrl *c)
     tmul6(w->F, w->PF, w->X);
     for (i = 0; i < 6; i++)
         for (j = i; j < 6; j++) {
-            const oh_real v = (c->cfg.Q[i * 6 + j] * dt + w->X[i * 6 + j]) - w->P[i * 6 + j];
-            w->R[i * 6 + j] = v;
-            w->R[j * 6 + i] = v;
+            const oh_real p = w->P[i * 6 + j], v = (c->cfg.Q[i * 6 + j] * dt + w->X[i * 6 + j]) - p;
+            w->b[SYMD[i * 6 + j]] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
+            if (OH_FABS(p) > pbig)
+                pbig = OH_FABS(p);
         }
+    *pmax = pbig;
     return big;
 }
 
@@ -437,6 +440,31 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     return posdef6(w->X, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
+/* sum_j x_j y_j over 21 entries in three interleaved partial sums (fully unrolled). */
+static oh_real dot21(const oh_real *x, const oh_real *y)
+{
+    oh_real a0 = x[0] * y[0], a1 = x[1] * y[1], a2 = x[2] * y[2];
+    a0 += x[3] * y[3];
+    a1 += x[4] * y[4];
+    a2 += x[5] * y[5];
+    a0 += x[6] * y[6];
+    a1 += x[7] * y[7];
+    a2 += x[8] * y[8];
+    a0 += x[9] * y[9];
+    a1 += x[10] * y[10];
+    a2 += x[11] * y[11];
+    a0 += x[12] * y[12];
+    a1 += x[13] * y[13];
+    a2 += x[14] * y[14];
+    a0 += x[15] * y[15];
+    a1 += x[16] * y[16];
+    a2 += x[17] * y[17];
+    a0 += x[18] * y[18];
+    a1 += x[19] * y[19];
+    a2 += x[20] * y[20];
+    return (a0 + a1) + a2;
+}
+
 int oh_dare_newton(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
@@ -446,37 +474,23 @@ int oh_dare_newton(oh_ctrl *c)
     oh_real prev = 0, ratio = 0;
     w->last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
-        oh_real res = dare_residual(c), step = 0, pmax;
+        oh_real pmax = 0, res = dare_residual(c, &pmax), step = 0;
         int done, status = OH_OK;
         if (res < 0 || (refactor && !stein_refactor(w))) {
             w->factored = 0;
             w->last_iters = it;
             return OH_ERR_SINGULAR;
         }
-        for (i = 0; i < 6; i++)
-            for (j = i; j < 6; j++)
-                w->b[SYMD[i * 6 + j]] = w->R[i * 6 + j];
-        for (i = 0; i < OH_NSYM; i++) {
-            const oh_real *row = w->LiT + i * OH_NSYM, *b = w->b;
-            oh_real a0 = 0, a1 = 0, a2 = 0;
-            for (j = 0; j < OH_NSYM; j += 3) {
-                a0 += row[j] * b[j];
-                a1 += row[j + 1] * b[j + 1];
-                a2 += row[j + 2] * b[j + 2];
-            }
-            w->y[i] = (a0 + a1) + a2;
-        }
-        for (i = 0; i < OH_NSYM; i++) {
-            w->b[i] = w->y[i];
-            if (OH_FABS(w->b[i]) > step)
-                step = OH_FABS(w->b[i]);
-        }
-        if (!oh_all_finite(w->b, OH_NSYM)) {
+        for (i = 0; i < OH_NSYM; i++) /* y = L^{-1} b, the 21 products of a row unrolled */
+            w->y[i] = dot21(w->LiT + i * OH_NSYM, w->b);
+        for (i = 0; i < OH_NSYM; i++)
+            if (OH_FABS(w->y[i]) > step)
+                step = OH_FABS(w->y[i]);
+        if (!oh_all_finite(w->y, OH_NSYM)) {
             w->factored = 0;
             w->last_iters = it;
             return OH_ERR_MAXITER;
         }
-        pmax = oh_maxabs(w->P, 36);
         if (pmax < OH_TINY)
             pmax = OH_TINY;
         step /= pmax;
@@ -495,7 +509,7 @@ int oh_dare_newton(oh_ctrl *c)
         }
         for (i = 0; i < 6; i++)
             for (j = i; j < 6; j++) {
-                w->P[i * 6 + j] += w->b[SYMD[i * 6 + j]];
+                w->P[i * 6 + j] += w->y[SYMD[i * 6 + j]];
                 w->P[j * 6 + i] = w->P[i * 6 + j];
             }
         if (done) {
