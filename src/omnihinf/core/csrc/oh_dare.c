@@ -272,6 +272,48 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
     }
 }
 
+/* X = M^{-1} Y for the 6x6 LU factors in M (lu6) and a 6x4 Y (row-major; X must not
+ * alias Y), each row of X carried in four scalars. */
+static void lu_solve64(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
+{
+    int i, k;
+    for (i = 0; i < 24; i++)
+        X[i] = Y[i];
+    for (k = 0; k < 6; k++) {
+        int p = piv[k];
+        if (p != k)
+            for (i = 0; i < 4; i++) {
+                oh_real t = X[k * 4 + i];
+                X[k * 4 + i] = X[p * 4 + i];
+                X[p * 4 + i] = t;
+            }
+    }
+    for (i = 1; i < 6; i++) {
+        oh_real *xi = X + i * 4;
+        oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
+        for (k = 0; k < i; k++) {
+            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+            r0 -= m * xk[0];
+            r1 -= m * xk[1];
+            r2 -= m * xk[2];
+            r3 -= m * xk[3];
+        }
+        xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3;
+    }
+    for (i = 5; i >= 0; i--) {
+        oh_real *xi = X + i * 4, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
+        for (k = i + 1; k < 6; k++) {
+            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+            r0 -= m * xk[0];
+            r1 -= m * xk[1];
+            r2 -= m * xk[2];
+            r3 -= m * xk[3];
+        }
+        xi[0] = r0 * inv, xi[1] = r1 * inv, xi[2] = r2 * inv, xi[3] = r3 * inv;
+    }
+}
+
 /* Fc = (I + Sd P)^{-1} F, PF = P Fc, R = Qd + F' P Fc - P (symmetric: its upper triangle,
  * in the 21 unknowns' order, into b); returns max|R| (and max|P| in pmax), or -1 when
  * I + Sd P is singular. */
@@ -474,7 +516,7 @@ int oh_dare_newton(oh_ctrl *c)
     oh_real prev = 0, ratio = 0;
     w->last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
-        oh_real pmax = 0, res = dare_residual(c, &pmax), step = 0;
+        oh_real pmax = 0, res = dare_residual(c, &pmax), step = 0, sum = 0;
         int done, status = OH_OK;
         if (res < 0 || (refactor && !stein_refactor(w))) {
             w->factored = 0;
@@ -483,10 +525,12 @@ int oh_dare_newton(oh_ctrl *c)
         }
         for (i = 0; i < OH_NSYM; i++) /* y = L^{-1} b, the 21 products of a row unrolled */
             w->y[i] = dot21(w->LiT + i * OH_NSYM, w->b);
-        for (i = 0; i < OH_NSYM; i++)
+        for (i = 0; i < OH_NSYM; i++) {
+            sum += w->y[i];
             if (OH_FABS(w->y[i]) > step)
                 step = OH_FABS(w->y[i]);
-        if (!oh_all_finite(w->y, OH_NSYM)) {
+        }
+        if (!(sum - sum == 0)) { /* a NaN or an infinity in y */
             w->factored = 0;
             w->last_iters = it;
             return OH_ERR_MAXITER;
@@ -632,9 +676,8 @@ static void dare_gain_rows(oh_ctrl *c)
     oh_real *GBt = w->R, *GB = w->X, *Y = w->XT, *T = w->W, *D = w->LC;
     const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
     int a, i, k;
-    /* GB = Gamma B in the first four columns of a 6x6 (the last two zero), skipping the
-     * zero rows of B */
-    for (i = 0; i < 36; i++)
+    /* GB = Gamma B (6x4), skipping the zero rows of B */
+    for (i = 0; i < 24; i++)
         GB[i] = 0;
     for (k = 0; k < 6; k++) {
         const oh_real *bk = w->B + k * 4;
@@ -642,17 +685,17 @@ static void dare_gain_rows(oh_ctrl *c)
             continue;
         for (i = 0; i < 6; i++) {
             const oh_real g = w->Gam[i * 6 + k];
-            GB[i * 6] += g * bk[0];
-            GB[i * 6 + 1] += g * bk[1];
-            GB[i * 6 + 2] += g * bk[2];
-            GB[i * 6 + 3] += g * bk[3];
+            GB[i * 4] += g * bk[0];
+            GB[i * 4 + 1] += g * bk[1];
+            GB[i * 4 + 2] += g * bk[2];
+            GB[i * 4 + 3] += g * bk[3];
         }
     }
-    lu_solve6(w->Md, w->piv12, GB, Y);
+    lu_solve64(w->Md, w->piv12, GB, Y);
     for (a = 0; a < 4; a++)
         for (i = 0; i < 6; i++) {
-            GBt[a * 6 + i] = GB[i * 6 + a];
-            T[a * 6 + i] = Y[i * 6 + a];
+            GBt[a * 6 + i] = GB[i * 4 + a];
+            T[a * 6 + i] = Y[i * 4 + a];
         }
     for (i = 0; i < 36; i++)
         D[i] = w->P[i] - w->Pk[i];
@@ -690,11 +733,16 @@ int oh_dare_gain(oh_ctrl *c)
          * accepted ones where both came from warm solves (the linearisation point moves
          * smoothly at the control rate, so the first Newton correction is then second
          * order in the step); the last good P is kept in P0 for the fallback */
-        for (i = 0; i < 36; i++) {
-            w->P0[i] = w->P[i];
-            if (w->pp_ok)
-                w->P[i] = OH_R(2.0) * w->P[i] - w->Pp[i];
-        }
+        if (w->pp_ok)
+            for (i = 0; i < 36; i++) {
+                const oh_real p = w->P[i];
+                w->P0[i] = p;
+                w->P[i] = OH_R(2.0) * p - w->Pp[i];
+                w->Pp[i] = p;
+            }
+        else
+            for (i = 0; i < 36; i++)
+                w->P0[i] = w->Pp[i] = w->P[i];
         st = oh_dare_newton(c);
         w->last_status = st;
         if (st == OH_OK)
@@ -709,8 +757,6 @@ int oh_dare_gain(oh_ctrl *c)
                 w->iterations += w->last_iters;
         }
         w->pp_ok = st == OH_OK;
-        for (i = 0; i < 36; i++)
-            w->Pp[i] = w->P0[i];
     }
     if (st != OH_OK) {
         w->cold_solves += 1;
