@@ -381,28 +381,50 @@ static int stein_refactor(oh_ctrl_ws *w)
 }
 
 /* X > 0 for a symmetric 6x6 X (its lower triangle read): the Cholesky factor X = L L'
- * exists with positive pivots; L (lower triangle, 36 reals) is scratch. */
-static int posdef6(const oh_real *X, oh_real *L)
+ * exists with positive pivots (unrolled; l_ij the entries of L, q_j = 1 / l_jj). */
+static int posdef6(const oh_real *X)
 {
-    int i, j, k;
-    for (j = 0; j < 6; j++) {
-        const oh_real *lj = L + j * 6;
-        oh_real d = X[j * 7], inv;
-        for (k = 0; k < j; k++)
-            d -= lj[k] * lj[k];
-        if (!(d > 0))
-            return 0;
-        d = OH_SQRT(d);
-        L[j * 7] = d;
-        inv = OH_R(1.0) / d;
-        for (i = j + 1; i < 6; i++) {
-            const oh_real *li = L + i * 6;
-            oh_real t = X[i * 6 + j];
-            for (k = 0; k < j; k++)
-                t -= li[k] * lj[k];
-            L[i * 6 + j] = t * inv;
-        }
-    }
+    oh_real d, q0, q1, q2, q3, q4;
+    oh_real l10, l20, l30, l40, l50, l21, l31, l41;
+    oh_real l51, l32, l42, l52, l43, l53, l54;
+    d = X[0];
+    if (!(d > 0))
+        return 0;
+    q0 = OH_R(1.0) / OH_SQRT(d);
+    l10 = X[6] * q0;
+    l20 = X[12] * q0;
+    l30 = X[18] * q0;
+    l40 = X[24] * q0;
+    l50 = X[30] * q0;
+    d = X[7] - l10 * l10;
+    if (!(d > 0))
+        return 0;
+    q1 = OH_R(1.0) / OH_SQRT(d);
+    l21 = (X[13] - l20 * l10) * q1;
+    l31 = (X[19] - l30 * l10) * q1;
+    l41 = (X[25] - l40 * l10) * q1;
+    l51 = (X[31] - l50 * l10) * q1;
+    d = X[14] - l20 * l20 - l21 * l21;
+    if (!(d > 0))
+        return 0;
+    q2 = OH_R(1.0) / OH_SQRT(d);
+    l32 = (X[20] - l30 * l20 - l31 * l21) * q2;
+    l42 = (X[26] - l40 * l20 - l41 * l21) * q2;
+    l52 = (X[32] - l50 * l20 - l51 * l21) * q2;
+    d = X[21] - l30 * l30 - l31 * l31 - l32 * l32;
+    if (!(d > 0))
+        return 0;
+    q3 = OH_R(1.0) / OH_SQRT(d);
+    l43 = (X[27] - l40 * l30 - l41 * l31 - l42 * l32) * q3;
+    l53 = (X[33] - l50 * l30 - l51 * l31 - l52 * l32) * q3;
+    d = X[28] - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43;
+    if (!(d > 0))
+        return 0;
+    q4 = OH_R(1.0) / OH_SQRT(d);
+    l54 = (X[34] - l50 * l40 - l51 * l41 - l52 * l42 - l53 * l43) * q4;
+    d = X[35] - l50 * l50 - l51 * l51 - l52 * l52 - l53 * l53 - l54 * l54;
+    if (!(d > 0))
+        return 0;
     return 1;
 }
 
@@ -444,7 +466,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!posdef6(w->P, w->LC))
+    if (!posdef6(w->P))
         return OH_ERR_NOT_POSDEF;
     /* rho^2 dt I - Gamma' P Gamma > 0 */
     /* rho^2 dt I - Gamma' P Gamma > 0, certified without a factorisation where
@@ -459,7 +481,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
         for (i = 0; i < 6; i++)
             w->W[i * 7] += rho2dt;
         symm6(w->W);
-        if (!posdef6(w->W, w->LC))
+        if (!posdef6(w->W))
             return OH_ERR_CONCAVE;
     }
     /* P - Fc' P Fc > 0 certifies Fc Schur stable */
@@ -467,7 +489,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     for (i = 0; i < 36; i++)
         w->W[i] = w->P[i] - w->W[i];
     symm6(w->W);
-    if (posdef6(w->W, w->LC))
+    if (posdef6(w->W))
         return OH_OK;
     if (!stein_refactor(w))
         return OH_ERR_UNSTABLE;
@@ -479,7 +501,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     for (i = 0; i < 6; i++)
         for (j = 0; j < 6; j++)
             w->X[i * 6 + j] = w->b2[SYMD[i * 6 + j]];
-    return posdef6(w->X, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+    return posdef6(w->X) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
 /* sum_j x_j y_j over 21 entries in three interleaved partial sums (fully unrolled). */
@@ -558,7 +580,7 @@ int oh_dare_newton(oh_ctrl *c)
             }
         if (done) {
             w->last_iters = it;
-            if (status == OH_OK && !posdef6(w->P, w->LC))
+            if (status == OH_OK && !posdef6(w->P))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
