@@ -127,10 +127,10 @@ static void symm6(oh_real *Z)
  * series G(h) = h sum_{k=0}^{m} (A h)^k / (k + 1)! in Horner form, m the first order
  * whose term bound |A h|_1^m / (m + 1)! is below 1e-17 (at most 16), F(h) = I + A G(h),
  * then s doublings G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T, U: 36 reals of scratch. */
-static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *T, oh_real *U)
+static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
 {
     const oh_real *A = w->A;
-    oh_real *F = w->F, *G = w->Gam, *cur = G, *nxt = U, *tmp;
+    oh_real *F = w->F, *E = w->E, *G = w->Gam, *cur = G, *nxt = U, *tmp;
     oh_real norm = 0, h, bound, c;
     int i, j, k, m, s = 0;
     for (j = 0; j < 6; j++) {
@@ -167,21 +167,22 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *T, oh_real *U)
         cur = nxt;
         nxt = tmp;
     }
-    spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(1.0), F);
+    spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(0.0), E);
     for (i = 0; i < 36; i++)
         G[i] = h * cur[i];
+    /* doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E */
     for (k = 0; k < s; k++) {
+        mul6(G, E, U);
         for (i = 0; i < 36; i++)
-            T[i] = F[i];
-        for (i = 0; i < 6; i++)
-            T[i * 7] += OH_R(1.0);
-        mul6(G, T, U); /* G (I + F) */
+            G[i] = OH_R(2.0) * G[i] + U[i];
+        mul6(E, E, U);
         for (i = 0; i < 36; i++)
-            G[i] = U[i];
-        mul6(F, F, U);
-        for (i = 0; i < 36; i++)
-            F[i] = U[i];
+            E[i] = OH_R(2.0) * E[i] + U[i];
     }
+    for (i = 0; i < 36; i++)
+        F[i] = E[i];
+    for (i = 0; i < 6; i++)
+        F[i * 7] += OH_R(1.0);
 }
 
 /* In-place LU with partial pivoting of a 6x6 M, the rule and singularity threshold of
@@ -323,17 +324,28 @@ static oh_real dare_residual(oh_ctrl *c, oh_real *pmax)
     const oh_real dt = c->cfg.dt;
     oh_real big = 0, pbig = 0;
     int i, j;
+    /* in the deviations from I (F = I + E, Fc = I + Ec), which are O(dt): M Ec = E - Sd P,
+     * R = Qd + P Ec + E' P Fc, no O(|P|) terms cancelling at a short period */
     mul6(w->Sd, w->P, w->Md);
+    for (i = 0; i < 36; i++)
+        w->X[i] = w->E[i] - w->Md[i];
     for (i = 0; i < 6; i++)
         w->Md[i * 7] += OH_R(1.0);
     if (!lu6(w->Md, w->piv12))
         return -1;
-    lu_solve6(w->Md, w->piv12, w->F, w->Fc);
-    mul6(w->P, w->Fc, w->PF);
-    tmul6(w->F, w->PF, w->X);
+    lu_solve6(w->Md, w->piv12, w->X, w->Ec);
+    mul6(w->P, w->Ec, w->PE);
+    for (i = 0; i < 36; i++) {
+        w->Fc[i] = w->Ec[i];
+        w->PF[i] = w->P[i] + w->PE[i];
+    }
+    for (i = 0; i < 6; i++)
+        w->Fc[i * 7] += OH_R(1.0);
+    tmul6(w->E, w->PF, w->X);
     for (i = 0; i < 6; i++)
         for (j = i; j < 6; j++) {
-            const oh_real p = w->P[i * 6 + j], v = (c->cfg.Q[i * 6 + j] * dt + w->X[i * 6 + j]) - p;
+            const oh_real p = w->P[i * 6 + j];
+            const oh_real v = (c->cfg.Q[i * 6 + j] * dt + w->PE[i * 6 + j]) + w->X[i * 6 + j];
             w->b[SYMD[i * 6 + j]] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
@@ -484,10 +496,10 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
         if (!posdef6(w->W))
             return OH_ERR_CONCAVE;
     }
-    /* P - Fc' P Fc > 0 certifies Fc Schur stable */
-    tmul6(w->Fc, w->PF, w->W);
+    /* P - Fc' P Fc = -(P Ec + Ec' P Fc) > 0 certifies Fc Schur stable */
+    tmul6(w->Ec, w->PF, w->W);
     for (i = 0; i < 36; i++)
-        w->W[i] = w->P[i] - w->W[i];
+        w->W[i] = -(w->PE[i] + w->W[i]);
     symm6(w->W);
     if (posdef6(w->W))
         return OH_OK;
@@ -736,7 +748,7 @@ int oh_dare_gain(oh_ctrl *c)
     const oh_ctrl_cfg *cfg = &c->cfg;
     const oh_real dt = cfg->dt;
     int i, j, k, st, had = w->factored >= 0;
-    zoh6(w, dt, w->X, w->XT);
+    zoh6(w, dt, w->XT);
     /* Sd = Gamma S Gamma' / dt */
     mul6(w->Gam, w->S, w->X);
     for (i = 0; i < 6; i++)
