@@ -170,6 +170,27 @@ def test_c_backend_equals_numpy_reference(dt, smooth):
 
 
 @core
+def test_c_backend_extrapolated_warm_start_survives_jumps():
+    """The core's warm start extrapolated along its last two solutions: along a moving
+    sequence at 1 kHz, then after a jump of the state (the extrapolation far off, the
+    retry from the last solution), the NumPy reference's P, K and torque to 1e-9."""
+    m = OmniModel()
+    kw = dict(dt=1e-3, design="discrete", saturate=True)
+    cc = HInfController(m, backend="c", **kw)
+    cn = HInfController(m, backend="numpy", **kw)
+    X, _ = _states(3, seed=4)
+    worst, n = 0.0, 200
+    for k in range(n):
+        x = X[0] + (X[1] - X[0]) * k / n if k < n - 5 else X[2]  # the last 5: a jump
+        xr = x + 0.01 * np.sin(0.01 * k + np.arange(6))
+        uc, un = cc.step(k * 1e-3, x, xr), cn.step(k * 1e-3, x, xr)
+        for a, b in ((cc.P, cn.P), (cc.K, cn.K), (uc, un)):
+            worst = max(worst, np.abs(a - b).max() / np.abs(b).max())
+    assert worst < 1e-9, worst
+    assert cc.stats.fallbacks == 0
+
+
+@core
 def test_c_backend_wheel_mask_and_first_solve_failure():
     m = OmniModel()
     cc = HInfController(m, 1e-2, design="discrete", backend="c")
@@ -313,20 +334,24 @@ def test_docs_table_is_rendered_from_the_stored_runs():
 
 
 @pytest.mark.skipif(CC is None, reason="no C compiler")
-def test_generated_float32_discrete_example_runs_clean_at_100_hz(tmp_path):
-    """The exported example with --float32 --design discrete at 100 Hz: no error status
-    on any step and the double build's tracking to 1e-4 relative."""
+@pytest.mark.parametrize("dt", [1e-2, 1e-3])
+def test_generated_float32_discrete_example_runs_clean(tmp_path, dt):
+    """The exported example with --float32 --design discrete at 100 Hz and 1 kHz: no error
+    status (no fallback to the last good P) on any step and the double build's tracking
+    (to 1e-4 relative at 100 Hz, 1e-3 at 1 kHz)."""
     from omnihinf.core.codegen import generate
 
     vals = {}
     for f32 in (False, True):
         out = tmp_path / ("f32" if f32 else "f64")
-        generate(out, dt=1e-2, design="discrete", float32=f32)
+        generate(out, dt=dt, design="discrete", float32=f32)
         r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
         assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stderr
         run = subprocess.run([str(out / "example")], capture_output=True, text=True, timeout=60)
         assert run.returncode == 0, run.stdout + run.stderr
         vals[f32] = dict(line.split() for line in run.stdout.splitlines()[1:])
         assert vals[f32]["errors"] == "0"
+    # at 1 kHz the float32 filter's rounding alone moves the RMSE by a few 1e-4
+    rel = 1e-4 if dt >= 1e-2 else 1e-3
     for k in ("rmse_x_m", "rmse_y_m", "rmse_theta_rad"):
-        assert float(vals[True][k]) == pytest.approx(float(vals[False][k]), rel=1e-4)
+        assert float(vals[True][k]) == pytest.approx(float(vals[False][k]), rel=rel)

@@ -6,14 +6,21 @@
  *   P = Q_d + F'P (I + S_d P)^{-1} F           (the sampled game's Riccati equation)
  *   K = (2/(r dt)) (Gamma B)' P F_c,  F_c = (I + S_d P)^{-1} F.
  *
- * Warm solve: Newton-Hewer in correction form from the last step's P,
+ * Warm solve: Newton-Hewer in correction form,
  *     D_k - F_c' D_k F_c = R(P_k),  P_{k+1} = P_k + D_k,
  * R(P) = Q_d + F'P F_c - P, the Stein equation solved on its 21 symmetric unknowns by a
  * dense LU whose inverse is kept while the iteration contracts (chord steps), at most
- * cfg.maxiter iterations. Cold solve (first step, or when the warm solve fails):
- * structure-preserving doubling (at most cfg.sign_maxiter iterations), then the Newton
- * polish. Accepted when the step is below tol |P|, the residual passes, P > 0,
- * rho^2 dt I - Gamma'P Gamma > 0 (the disturbance block of the game is concave) and
+ * cfg.maxiter iterations. It starts from the last step's P extrapolated along the one
+ * before (2 P_{t-1} - P_{t-2}: at the control rate the first correction is then of second
+ * order in the step, usually below tol, and one iteration suffices), and retries from
+ * P_{t-1} itself before the cold solve. R, F_c and the stability certificate are formed
+ * in the deviations E = F - I, E_c = F_c - I, which are O(dt): R = Q_d + P E_c + E'P F_c,
+ * (I + S_d P) E_c = E - S_d P, P - F_c'P F_c = -(P E_c + E_c'P F_c), so no O(|P|) terms
+ * cancel at a short period (float32 at 1 kHz). Cold solve (first step, or when the warm
+ * solve fails): structure-preserving doubling (at most cfg.sign_maxiter iterations), then
+ * the Newton polish. Accepted when the step is below tol |P|, the residual passes, P > 0,
+ * rho^2 dt I - Gamma'P Gamma > 0 (the disturbance block of the game is concave: certified
+ * by a norm bound where it holds with a wide margin, else by its Cholesky factor) and
  * F_c is certified Schur stable (P - F_c'P F_c > 0, or the Stein equation with right side
  * I has a positive definite solution). No heap, fixed sizes, bounded loops. */
 #include <math.h>
@@ -125,8 +132,9 @@ static void symm6(oh_real *Z)
 
 /* F = e^{A dt}, G = int_0^dt e^{As} ds: at h = dt / 2^s with |A h|_1 <= 0.5, the Taylor
  * series G(h) = h sum_{k=0}^{m} (A h)^k / (k + 1)! in Horner form, m the first order
- * whose term bound |A h|_1^m / (m + 1)! is below 1e-17 (at most 16), F(h) = I + A G(h),
- * then s doublings G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T, U: 36 reals of scratch. */
+ * whose term bound |A h|_1^m / (m + 1)! is below 1e-17 (at most 16), E(h) = A G(h),
+ * then s doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E (E kept in ws->E
+ * for the residual). U: 36 reals of scratch. */
 static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
 {
     const oh_real *A = w->A;
