@@ -147,6 +147,14 @@ def render() -> str:
             f"| instructions per filter update + predict | "
             f"{_f(cg.get('filter_update_predict_instructions_per_call'), '.0f')} | |",
         ]
+        disc = _load("embedded_discrete.json")
+        dcg = (disc or {}).get("callgrind", {})
+        if dcg.get("controller_step_instructions_per_call"):
+            out += [
+                f"| instructions per controller step, `--design discrete` "
+                f"(`python benchmarks/embedded_discrete.py`) | "
+                f"{_f(dcg['controller_step_instructions_per_call'], '.0f')} | <= 20,000 |",
+            ]
         if "text_bytes" in arm:
             out += [
                 f"| Cortex-M4F float32 library: code (.text) | {arm['text_bytes']} B | |",
