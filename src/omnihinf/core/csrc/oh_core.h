@@ -140,6 +140,7 @@ typedef struct {
      * game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P_k */
     oh_real F[36], Gam[36], Sd[36], Fc[36], PF[36], Md[36];
     oh_real Pk[36]; /* the last Newton iterate before its final correction */
+    oh_real GB[24]; /* Gamma B */
     oh_real E[36], Ec[36], PE[36]; /* F - I, Fc - I, P Ec (the O(dt) parts) */
     oh_real Pp[36];  /* the solution accepted the step before P (warm-start extrapolation) */
     oh_real Anz[36]; /* the nonzeros of A by rows (columns in Acol, row starts in Aat) */

@@ -715,24 +715,10 @@ static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void dare_gain_rows(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    oh_real *GBt = w->R, *GB = w->X, *Y = w->XT, *T = w->W, *D = w->LC;
+    const oh_real *GB = w->GB;
+    oh_real *GBt = w->R, *Y = w->XT, *T = w->W, *D = w->LC;
     const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
-    int a, i, k;
-    /* GB = Gamma B (6x4), skipping the zero rows of B */
-    for (i = 0; i < 24; i++)
-        GB[i] = 0;
-    for (k = 0; k < 6; k++) {
-        const oh_real *bk = w->B + k * 4;
-        if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
-            continue;
-        for (i = 0; i < 6; i++) {
-            const oh_real g = w->Gam[i * 6 + k];
-            GB[i * 4] += g * bk[0];
-            GB[i * 4 + 1] += g * bk[1];
-            GB[i * 4 + 2] += g * bk[2];
-            GB[i * 4 + 3] += g * bk[3];
-        }
-    }
+    int a, i;
     lu_solve64(w->Md, w->piv12, GB, Y);
     for (a = 0; a < 4; a++)
         for (i = 0; i < 6; i++) {
@@ -748,6 +734,48 @@ static void dare_gain_rows(oh_ctrl *c)
         w->K[i] = kscale * (Y[i] + T[i]);
 }
 
+/* GB = Gamma B (6x4, ws->GB) skipping the zero rows of B, and
+ * Sd = Gamma S Gamma' / dt = (2/(r dt)) GB GB' - (1/(rho^2 dt)) Gamma Gamma'
+ * (S = (2/r) B B' - (1/rho^2) I), its upper triangle from row dot products, mirrored. */
+static void sampled_inputs(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real dt = c->cfg.dt, cu = OH_R(2.0) / (c->cfg.r * dt);
+    const oh_real cw = OH_R(1.0) / (c->cfg.rho * c->cfg.rho * dt);
+    oh_real *GB = w->GB;
+    int i, j, k;
+    for (i = 0; i < 24; i++)
+        GB[i] = 0;
+    for (k = 0; k < 6; k++) {
+        const oh_real *bk = w->B + k * 4;
+        if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
+            continue;
+        for (i = 0; i < 6; i++) {
+            const oh_real g = w->Gam[i * 6 + k];
+            GB[i * 4] += g * bk[0];
+            GB[i * 4 + 1] += g * bk[1];
+            GB[i * 4 + 2] += g * bk[2];
+            GB[i * 4 + 3] += g * bk[3];
+        }
+    }
+    for (i = 0; i < 6; i++) {
+        const oh_real *ui = GB + i * 4, *gi = w->Gam + i * 6;
+        for (j = i; j < 6; j++) {
+            const oh_real *uj = GB + j * 4, *gj = w->Gam + j * 6;
+            oh_real su = ui[0] * uj[0], sw = gi[0] * gj[0];
+            su += ui[1] * uj[1];
+            su += ui[2] * uj[2];
+            su += ui[3] * uj[3];
+            sw += gi[1] * gj[1];
+            sw += gi[2] * gj[2];
+            sw += gi[3] * gj[3];
+            sw += gi[4] * gj[4];
+            sw += gi[5] * gj[5];
+            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = cu * su - cw * sw;
+        }
+    }
+}
+
 /* Discretise at ws->A, ws->B, ws->S (set by oh_ctrl_gain), solve (warm, else cold, else
  * keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The counters as oh_ctrl_solve. */
 int oh_dare_gain(oh_ctrl *c)
@@ -755,17 +783,9 @@ int oh_dare_gain(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
     const oh_real dt = cfg->dt;
-    int i, j, k, st, had = w->factored >= 0;
+    int i, st, had = w->factored >= 0;
     zoh6(w, dt, w->XT);
-    /* Sd = Gamma S Gamma' / dt */
-    mul6(w->Gam, w->S, w->X);
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->X[i * 6 + k] * w->Gam[j * 6 + k];
-            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = acc / dt;
-        }
+    sampled_inputs(c);
     w->calls += 1;
     st = OH_ERR_NO_GAIN;
     if (!had)
