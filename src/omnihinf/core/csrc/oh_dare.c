@@ -776,8 +776,10 @@ static void sampled_inputs(oh_ctrl *c)
     }
 }
 
-/* Discretise at ws->A, ws->B, ws->S (set by oh_ctrl_gain), solve (warm, else cold, else
- * keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The counters as oh_ctrl_solve. */
+/* Discretise at ws->A, ws->B (set by oh_ctrl_gain; S_d is formed from Gamma B and Gamma,
+ * the S of the continuous design is not read), solve (warm from the extrapolated P, then
+ * from the last P, else cold, else keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The
+ * counters as oh_ctrl_solve. */
 int oh_dare_gain(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
