@@ -6,14 +6,21 @@
  *   P = Q_d + F'P (I + S_d P)^{-1} F           (the sampled game's Riccati equation)
  *   K = (2/(r dt)) (Gamma B)' P F_c,  F_c = (I + S_d P)^{-1} F.
  *
- * Warm solve: Newton-Hewer in correction form from the last step's P,
+ * Warm solve: Newton-Hewer in correction form,
  *     D_k - F_c' D_k F_c = R(P_k),  P_{k+1} = P_k + D_k,
  * R(P) = Q_d + F'P F_c - P, the Stein equation solved on its 21 symmetric unknowns by a
  * dense LU whose inverse is kept while the iteration contracts (chord steps), at most
- * cfg.maxiter iterations. Cold solve (first step, or when the warm solve fails):
- * structure-preserving doubling (at most cfg.sign_maxiter iterations), then the Newton
- * polish. Accepted when the step is below tol |P|, the residual passes, P > 0,
- * rho^2 dt I - Gamma'P Gamma > 0 (the disturbance block of the game is concave) and
+ * cfg.maxiter iterations. It starts from the last step's P extrapolated along the one
+ * before (2 P_{t-1} - P_{t-2}: at the control rate the first correction is then of second
+ * order in the step, usually below tol, and one iteration suffices), and retries from
+ * P_{t-1} itself before the cold solve. R, F_c and the stability certificate are formed
+ * in the deviations E = F - I, E_c = F_c - I, which are O(dt): R = Q_d + P E_c + E'P F_c,
+ * (I + S_d P) E_c = E - S_d P, P - F_c'P F_c = -(P E_c + E_c'P F_c), so no O(|P|) terms
+ * cancel at a short period (float32 at 1 kHz). Cold solve (first step, or when the warm
+ * solve fails): structure-preserving doubling (at most cfg.sign_maxiter iterations), then
+ * the Newton polish. Accepted when the step is below tol |P|, the residual passes, P > 0,
+ * rho^2 dt I - Gamma'P Gamma > 0 (the disturbance block of the game is concave: certified
+ * by a norm bound where it holds with a wide margin, else by its Cholesky factor) and
  * F_c is certified Schur stable (P - F_c'P F_c > 0, or the Stein equation with right side
  * I has a positive definite solution). No heap, fixed sizes, bounded loops. */
 #include <math.h>
@@ -48,28 +55,92 @@ static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
     }
 }
 
-/* Z = X' Y (6x6), skipping exact zeros of X. */
+/* Z = X' Y (6x6; Z must not alias X or Y), each row of Z carried in six scalars. */
 static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
-    int i, j, k;
-    for (i = 0; i < 36; i++)
-        Z[i] = 0;
-    for (k = 0; k < 6; k++)
-        for (i = 0; i < 6; i++) {
-            oh_real x = X[k * 6 + i];
-            if (x != 0)
-                for (j = 0; j < 6; j++)
-                    Z[i * 6 + j] += x * Y[k * 6 + j];
+    int i, k;
+    for (i = 0; i < 6; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
+        for (k = 0; k < 6; k++) {
+            const oh_real x = X[k * 6 + i], *y = Y + k * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
         }
+        Z[i * 6] = z0;
+        Z[i * 6 + 1] = z1;
+        Z[i * 6 + 2] = z2;
+        Z[i * 6 + 3] = z3;
+        Z[i * 6 + 4] = z4;
+        Z[i * 6 + 5] = z5;
+    }
 }
 
-/* F = e^{A dt}, G = int_0^dt e^{As} ds: the Taylor series of both at h = dt / 2^s with
- * |A h|_1 <= 0.5 (terms stop below 1e-17 relative, at most 16), then s doublings
- * G(2h) = G(h) (I + F(h)), F(2h) = F(h)^2. T: 36 reals of scratch. */
-static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *T, oh_real *U)
+/* The nonzeros of a 6x6 X by rows (values v, columns col, row starts at[7]): the
+ * linearisation A has two zero columns and three kinematic rows, a dozen nonzeros of 36. */
+static void sparse6(const oh_real *X, oh_real *v, int *col, int *at)
 {
-    oh_real norm = 0, h;
-    int i, j, k, s = 0;
+    int i, k, n = 0;
+    for (i = 0; i < 6; i++) {
+        at[i] = n;
+        for (k = 0; k < 6; k++)
+            if (X[i * 6 + k] != 0) {
+                v[n] = X[i * 6 + k];
+                col[n++] = k;
+            }
+    }
+    at[6] = n;
+}
+
+/* Z = e I + c X Y (6x6) for X given by its nonzeros (sparse6; Z must not alias Y). */
+static void spmul6(const oh_real *v, const int *col, const int *at, const oh_real *Y,
+                   oh_real c, oh_real e, oh_real *Z)
+{
+    int i, p;
+    for (i = 0; i < 6; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
+        for (p = at[i]; p < at[i + 1]; p++) {
+            const oh_real x = v[p], *y = Y + col[p] * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
+        }
+        Z[i * 6] = c * z0;
+        Z[i * 6 + 1] = c * z1;
+        Z[i * 6 + 2] = c * z2;
+        Z[i * 6 + 3] = c * z3;
+        Z[i * 6 + 4] = c * z4;
+        Z[i * 6 + 5] = c * z5;
+        Z[i * 7] += e;
+    }
+}
+
+/* The upper triangle of a matrix that is symmetric in exact arithmetic, mirrored. */
+static void symm6(oh_real *Z)
+{
+    int i, j;
+    for (i = 0; i < 6; i++)
+        for (j = i + 1; j < 6; j++)
+            Z[j * 6 + i] = Z[i * 6 + j];
+}
+
+/* F = e^{A dt}, G = int_0^dt e^{As} ds: at h = dt / 2^s with |A h|_1 <= 0.5, the Taylor
+ * series G(h) = h sum_{k=0}^{m} (A h)^k / (k + 1)! in Horner form, m the first order
+ * whose term bound |A h|_1^m / (m + 1)! is below 1e-17 (at most 16), E(h) = A G(h),
+ * then s doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E (E kept in ws->E
+ * for the residual). U: 36 reals of scratch. */
+static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
+{
+    const oh_real *A = w->A;
+    oh_real *F = w->F, *E = w->E, *G = w->Gam, *cur = G, *nxt = U, *tmp;
+    oh_real norm = 0, h, bound, c;
+    int i, j, k, m, s = 0;
     for (j = 0; j < 6; j++) {
         oh_real col = 0;
         for (i = 0; i < 6; i++)
@@ -85,42 +156,41 @@ static void zoh6(const oh_real *A, oh_real dt, oh_real *F, oh_real *G, oh_real *
     h = dt;
     for (i = 0; i < s; i++)
         h *= OH_R(0.5);
-    /* T_0 = h I; G = sum_k T_k, T_k = (A h / (k + 1)) T_{k-1}; F = I + A G */
-    for (i = 0; i < 36; i++) {
-        T[i] = (i % 7 == 0) ? h : OH_R(0.0);
-        G[i] = T[i];
-    }
-    for (k = 1; k <= 16; k++) {
-        oh_real c = h / (oh_real)(k + 1), big = 0;
-        if (k == 1)
-            for (i = 0; i < 36; i++)
-                U[i] = h * A[i];
-        else
-            mul6(A, T, U);
-        for (i = 0; i < 36; i++) {
-            T[i] = c * U[i];
-            G[i] += T[i];
-            if (OH_FABS(T[i]) > big)
-                big = OH_FABS(T[i]);
-        }
-        if (big < OH_R(1e-17) * h)
+    sparse6(A, w->Anz, w->Acol, w->Aat);
+    bound = OH_R(1.0);
+    for (m = 1; m < 16; m++) {
+        bound *= norm / (oh_real)(m + 1);
+        if (bound < OH_R(1e-17))
             break;
     }
-    mul6(A, G, F);
+    /* G/h = I + (A h / 2)(I + (A h / 3)(... (I + A h / (m + 1)))) */
+    c = h / (oh_real)(m + 1);
+    for (i = 0; i < 36; i++)
+        G[i] = c * A[i];
+    for (i = 0; i < 6; i++)
+        G[i * 7] += OH_R(1.0);
+    for (k = m - 1; k >= 1; k--) { /* alternating between G and U */
+        spmul6(w->Anz, w->Acol, w->Aat, cur, h / (oh_real)(k + 1), OH_R(1.0), nxt);
+        tmp = cur;
+        cur = nxt;
+        nxt = tmp;
+    }
+    spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(0.0), E);
+    for (i = 0; i < 36; i++)
+        G[i] = h * cur[i];
+    /* doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E */
+    for (k = 0; k < s; k++) {
+        mul6(G, E, U);
+        for (i = 0; i < 36; i++)
+            G[i] = OH_R(2.0) * G[i] + U[i];
+        mul6(E, E, U);
+        for (i = 0; i < 36; i++)
+            E[i] = OH_R(2.0) * E[i] + U[i];
+    }
+    for (i = 0; i < 36; i++)
+        F[i] = E[i];
     for (i = 0; i < 6; i++)
         F[i * 7] += OH_R(1.0);
-    for (k = 0; k < s; k++) {
-        for (i = 0; i < 36; i++)
-            T[i] = F[i];
-        for (i = 0; i < 6; i++)
-            T[i * 7] += OH_R(1.0);
-        mul6(G, T, U); /* G (I + F) */
-        for (i = 0; i < 36; i++)
-            G[i] = U[i];
-        mul6(F, F, U);
-        for (i = 0; i < 36; i++)
-            F[i] = U[i];
-    }
 }
 
 /* In-place LU with partial pivoting of a 6x6 M, the rule and singularity threshold of
@@ -211,32 +281,86 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
     }
 }
 
-/* Fc = (I + Sd P)^{-1} F, PF = P Fc, R = Qd + F' P Fc - P (symmetric; upper triangle
- * mirrored); returns max|R|, or -1 when I + Sd P is singular. */
-static oh_real dare_residual(oh_ctrl *c)
+/* X = M^{-1} Y for the 6x6 LU factors in M (lu6) and a 6x4 Y (row-major; X must not
+ * alias Y), each row of X carried in four scalars. */
+static void lu_solve64(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
+{
+    int i, k;
+    for (i = 0; i < 24; i++)
+        X[i] = Y[i];
+    for (k = 0; k < 6; k++) {
+        int p = piv[k];
+        if (p != k)
+            for (i = 0; i < 4; i++) {
+                oh_real t = X[k * 4 + i];
+                X[k * 4 + i] = X[p * 4 + i];
+                X[p * 4 + i] = t;
+            }
+    }
+    for (i = 1; i < 6; i++) {
+        oh_real *xi = X + i * 4;
+        oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
+        for (k = 0; k < i; k++) {
+            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+            r0 -= m * xk[0];
+            r1 -= m * xk[1];
+            r2 -= m * xk[2];
+            r3 -= m * xk[3];
+        }
+        xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3;
+    }
+    for (i = 5; i >= 0; i--) {
+        oh_real *xi = X + i * 4, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
+        for (k = i + 1; k < 6; k++) {
+            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+            r0 -= m * xk[0];
+            r1 -= m * xk[1];
+            r2 -= m * xk[2];
+            r3 -= m * xk[3];
+        }
+        xi[0] = r0 * inv, xi[1] = r1 * inv, xi[2] = r2 * inv, xi[3] = r3 * inv;
+    }
+}
+
+/* Fc = (I + Sd P)^{-1} F, PF = P Fc, R = Qd + F' P Fc - P (symmetric: its upper triangle,
+ * in the 21 unknowns' order, into b); returns max|R| (and max|P| in pmax), or -1 when
+ * I + Sd P is singular. */
+static oh_real dare_residual(oh_ctrl *c, oh_real *pmax)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt;
-    oh_real big = 0;
-    int i, j, k;
+    oh_real big = 0, pbig = 0;
+    int i, j;
+    /* in the deviations from I (F = I + E, Fc = I + Ec), which are O(dt): M Ec = E - Sd P,
+     * R = Qd + P Ec + E' P Fc, no O(|P|) terms cancelling at a short period */
     mul6(w->Sd, w->P, w->Md);
+    for (i = 0; i < 36; i++)
+        w->X[i] = w->E[i] - w->Md[i];
     for (i = 0; i < 6; i++)
         w->Md[i * 7] += OH_R(1.0);
     if (!lu6(w->Md, w->piv12))
         return -1;
-    lu_solve6(w->Md, w->piv12, w->F, w->Fc);
-    mul6(w->P, w->Fc, w->PF);
+    lu_solve6(w->Md, w->piv12, w->X, w->Ec);
+    mul6(w->P, w->Ec, w->PE);
+    for (i = 0; i < 36; i++) {
+        w->Fc[i] = w->Ec[i];
+        w->PF[i] = w->P[i] + w->PE[i];
+    }
+    for (i = 0; i < 6; i++)
+        w->Fc[i * 7] += OH_R(1.0);
+    tmul6(w->E, w->PF, w->X);
     for (i = 0; i < 6; i++)
         for (j = i; j < 6; j++) {
-            oh_real acc = 0, v;
-            for (k = 0; k < 6; k++)
-                acc += w->F[k * 6 + i] * w->PF[k * 6 + j];
-            v = (c->cfg.Q[i * 6 + j] * dt + acc) - w->P[i * 6 + j];
-            w->R[i * 6 + j] = v;
-            w->R[j * 6 + i] = v;
+            const oh_real p = w->P[i * 6 + j];
+            const oh_real v = (c->cfg.Q[i * 6 + j] * dt + w->PE[i * 6 + j]) + w->X[i * 6 + j];
+            w->b[SYMD[i * 6 + j]] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
+            if (OH_FABS(p) > pbig)
+                pbig = OH_FABS(p);
         }
+    *pmax = pbig;
     return big;
 }
 
@@ -276,37 +400,116 @@ static int stein_refactor(oh_ctrl_ws *w)
     return 1;
 }
 
+/* X > 0 for a symmetric 6x6 X (its lower triangle read): the Cholesky factor X = L L'
+ * exists with positive pivots (unrolled; l_ij the entries of L, q_j = 1 / l_jj). */
+static int posdef6(const oh_real *X)
+{
+    oh_real d, q0, q1, q2, q3, q4;
+    oh_real l10, l20, l30, l40, l50, l21, l31, l41;
+    oh_real l51, l32, l42, l52, l43, l53, l54;
+    d = X[0];
+    if (!(d > 0))
+        return 0;
+    q0 = OH_R(1.0) / OH_SQRT(d);
+    l10 = X[6] * q0;
+    l20 = X[12] * q0;
+    l30 = X[18] * q0;
+    l40 = X[24] * q0;
+    l50 = X[30] * q0;
+    d = X[7] - l10 * l10;
+    if (!(d > 0))
+        return 0;
+    q1 = OH_R(1.0) / OH_SQRT(d);
+    l21 = (X[13] - l20 * l10) * q1;
+    l31 = (X[19] - l30 * l10) * q1;
+    l41 = (X[25] - l40 * l10) * q1;
+    l51 = (X[31] - l50 * l10) * q1;
+    d = X[14] - l20 * l20 - l21 * l21;
+    if (!(d > 0))
+        return 0;
+    q2 = OH_R(1.0) / OH_SQRT(d);
+    l32 = (X[20] - l30 * l20 - l31 * l21) * q2;
+    l42 = (X[26] - l40 * l20 - l41 * l21) * q2;
+    l52 = (X[32] - l50 * l20 - l51 * l21) * q2;
+    d = X[21] - l30 * l30 - l31 * l31 - l32 * l32;
+    if (!(d > 0))
+        return 0;
+    q3 = OH_R(1.0) / OH_SQRT(d);
+    l43 = (X[27] - l40 * l30 - l41 * l31 - l42 * l32) * q3;
+    l53 = (X[33] - l50 * l30 - l51 * l31 - l52 * l32) * q3;
+    d = X[28] - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43;
+    if (!(d > 0))
+        return 0;
+    q4 = OH_R(1.0) / OH_SQRT(d);
+    l54 = (X[34] - l50 * l40 - l51 * l41 - l52 * l42 - l53 * l43) * q4;
+    d = X[35] - l50 * l50 - l51 * l51 - l52 * l52 - l53 * l53 - l54 * l54;
+    if (!(d > 0))
+        return 0;
+    return 1;
+}
+
+/* max_i sum_j |X_ij| and max_j sum_i |X_ij| of a 6x6 X. */
+static oh_real norm_inf6(const oh_real *X)
+{
+    oh_real big = 0;
+    int i, j;
+    for (i = 0; i < 6; i++) {
+        oh_real row = 0;
+        for (j = 0; j < 6; j++)
+            row += OH_FABS(X[i * 6 + j]);
+        if (row > big)
+            big = row;
+    }
+    return big;
+}
+
+static oh_real norm1_6(const oh_real *X)
+{
+    oh_real big = 0;
+    int i, j;
+    for (j = 0; j < 6; j++) {
+        oh_real col = 0;
+        for (i = 0; i < 6; i++)
+            col += OH_FABS(X[i * 6 + j]);
+        if (col > big)
+            big = col;
+    }
+    return big;
+}
+
 /* The acceptance checks at P_k (R, Fc, PF of P_k); see the file comment. */
 static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt, rho2dt = c->cfg.rho * c->cfg.rho * c->cfg.dt;
     oh_real ref = oh_maxabs(c->cfg.Q, 36) * dt + pmax;
-    int i, j, k;
+    int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!oh_is_posdef(w->P, 6, w->LC))
+    if (!posdef6(w->P))
         return OH_ERR_NOT_POSDEF;
     /* rho^2 dt I - Gamma' P Gamma > 0 */
-    mul6(w->P, w->Gam, w->X);
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->Gam[k * 6 + i] * w->X[k * 6 + j];
-            w->W[i * 6 + j] = w->W[j * 6 + i] = (i == j ? rho2dt : OH_R(0.0)) - acc;
-        }
-    if (!oh_is_posdef(w->W, 6, w->LC))
-        return OH_ERR_CONCAVE;
-    /* P - Fc' P Fc > 0 certifies Fc Schur stable */
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->Fc[k * 6 + i] * w->PF[k * 6 + j];
-            w->W[i * 6 + j] = w->W[j * 6 + i] = w->P[i * 6 + j] - acc;
-        }
-    if (oh_is_posdef(w->W, 6, w->LC))
+    /* rho^2 dt I - Gamma' P Gamma > 0, certified without a factorisation where
+     * lambda_max(Gamma' P Gamma) <= |P|_2 |Gamma|_2^2 <= |P|_inf |Gamma|_1 |Gamma|_inf
+     * (P symmetric: |P|_2 <= |P|_inf; |X|_2^2 <= |X|_1 |X|_inf) lies below it with a margin
+     * far above rounding; otherwise by its Cholesky factorisation */
+    if (!(norm_inf6(w->P) * norm1_6(w->Gam) * norm_inf6(w->Gam) < OH_R(0.5) * rho2dt)) {
+        mul6(w->P, w->Gam, w->X);
+        tmul6(w->Gam, w->X, w->W);
+        for (i = 0; i < 36; i++)
+            w->W[i] = -w->W[i];
+        for (i = 0; i < 6; i++)
+            w->W[i * 7] += rho2dt;
+        symm6(w->W);
+        if (!posdef6(w->W))
+            return OH_ERR_CONCAVE;
+    }
+    /* P - Fc' P Fc = -(P Ec + Ec' P Fc) > 0 certifies Fc Schur stable */
+    tmul6(w->Ec, w->PF, w->W);
+    for (i = 0; i < 36; i++)
+        w->W[i] = -(w->PE[i] + w->W[i]);
+    symm6(w->W);
+    if (posdef6(w->W))
         return OH_OK;
     if (!stein_refactor(w))
         return OH_ERR_UNSTABLE;
@@ -318,7 +521,32 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     for (i = 0; i < 6; i++)
         for (j = 0; j < 6; j++)
             w->X[i * 6 + j] = w->b2[SYMD[i * 6 + j]];
-    return oh_is_posdef(w->X, 6, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+    return posdef6(w->X) ? OH_OK : OH_ERR_UNSTABLE;
+}
+
+/* sum_j x_j y_j over 21 entries in three interleaved partial sums (fully unrolled). */
+static oh_real dot21(const oh_real *x, const oh_real *y)
+{
+    oh_real a0 = x[0] * y[0], a1 = x[1] * y[1], a2 = x[2] * y[2];
+    a0 += x[3] * y[3];
+    a1 += x[4] * y[4];
+    a2 += x[5] * y[5];
+    a0 += x[6] * y[6];
+    a1 += x[7] * y[7];
+    a2 += x[8] * y[8];
+    a0 += x[9] * y[9];
+    a1 += x[10] * y[10];
+    a2 += x[11] * y[11];
+    a0 += x[12] * y[12];
+    a1 += x[13] * y[13];
+    a2 += x[14] * y[14];
+    a0 += x[15] * y[15];
+    a1 += x[16] * y[16];
+    a2 += x[17] * y[17];
+    a0 += x[18] * y[18];
+    a1 += x[19] * y[19];
+    a2 += x[20] * y[20];
+    return (a0 + a1) + a2;
 }
 
 int oh_dare_newton(oh_ctrl *c)
@@ -330,37 +558,25 @@ int oh_dare_newton(oh_ctrl *c)
     oh_real prev = 0, ratio = 0;
     w->last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
-        oh_real res = dare_residual(c), step = 0, pmax;
+        oh_real pmax = 0, res = dare_residual(c, &pmax), step = 0, sum = 0;
         int done, status = OH_OK;
         if (res < 0 || (refactor && !stein_refactor(w))) {
             w->factored = 0;
             w->last_iters = it;
             return OH_ERR_SINGULAR;
         }
-        for (i = 0; i < 6; i++)
-            for (j = i; j < 6; j++)
-                w->b[SYMD[i * 6 + j]] = w->R[i * 6 + j];
+        for (i = 0; i < OH_NSYM; i++) /* y = L^{-1} b, the 21 products of a row unrolled */
+            w->y[i] = dot21(w->LiT + i * OH_NSYM, w->b);
         for (i = 0; i < OH_NSYM; i++) {
-            const oh_real *row = w->LiT + i * OH_NSYM, *b = w->b;
-            oh_real a0 = 0, a1 = 0, a2 = 0;
-            for (j = 0; j < OH_NSYM; j += 3) {
-                a0 += row[j] * b[j];
-                a1 += row[j + 1] * b[j + 1];
-                a2 += row[j + 2] * b[j + 2];
-            }
-            w->y[i] = (a0 + a1) + a2;
+            sum += w->y[i];
+            if (OH_FABS(w->y[i]) > step)
+                step = OH_FABS(w->y[i]);
         }
-        for (i = 0; i < OH_NSYM; i++) {
-            w->b[i] = w->y[i];
-            if (OH_FABS(w->b[i]) > step)
-                step = OH_FABS(w->b[i]);
-        }
-        if (!oh_all_finite(w->b, OH_NSYM)) {
+        if (!(sum - sum == 0)) { /* a NaN or an infinity in y */
             w->factored = 0;
             w->last_iters = it;
             return OH_ERR_MAXITER;
         }
-        pmax = oh_maxabs(w->P, 36);
         if (pmax < OH_TINY)
             pmax = OH_TINY;
         step /= pmax;
@@ -379,12 +595,12 @@ int oh_dare_newton(oh_ctrl *c)
         }
         for (i = 0; i < 6; i++)
             for (j = i; j < 6; j++) {
-                w->P[i * 6 + j] += w->b[SYMD[i * 6 + j]];
+                w->P[i * 6 + j] += w->y[SYMD[i * 6 + j]];
                 w->P[j * 6 + i] = w->P[i * 6 + j];
             }
         if (done) {
             w->last_iters = it;
-            if (status == OH_OK && !oh_is_posdef(w->P, 6, w->LC))
+            if (status == OH_OK && !posdef6(w->P))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
@@ -468,34 +684,143 @@ int oh_dare_cold(oh_ctrl *c)
     return OH_ERR_MAXITER;
 }
 
-/* Discretise at ws->A, ws->B, ws->S (set by oh_ctrl_gain), solve (warm, else cold, else
- * keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The counters as oh_ctrl_solve. */
+/* Z = X Y for X 4x6 and Y 6x6 (row-major; Z must not alias X or Y). */
+static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
+{
+    int i, k;
+    for (i = 0; i < 4; i++) {
+        oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
+        for (k = 0; k < 6; k++) {
+            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+            z0 += x * y[0];
+            z1 += x * y[1];
+            z2 += x * y[2];
+            z3 += x * y[3];
+            z4 += x * y[4];
+            z5 += x * y[5];
+        }
+        Z[i * 6] = z0;
+        Z[i * 6 + 1] = z1;
+        Z[i * 6 + 2] = z2;
+        Z[i * 6 + 3] = z3;
+        Z[i * 6 + 4] = z4;
+        Z[i * 6 + 5] = z5;
+    }
+}
+
+/* K = (2/(r dt)) B' Gamma' P Fc(P) at the accepted P = P_k + D, to first order in D:
+ * P Fc(P) = P (I + Sd P)^{-1} F = P_k Fc(P_k) + M_k'^{-1} D Fc(P_k) + O(|D|^2) with
+ * M_k = I + Sd P_k (its LU still in Md, P_k Fc(P_k) in PF), so with Y = M_k^{-1} Gamma B,
+ * K = (2/(r dt)) ((Gamma B)' PF + (Y' D) Fc(P_k)), four rows throughout. */
+static void dare_gain_rows(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real *GB = w->GB;
+    oh_real *GBt = w->R, *Y = w->XT, *T = w->W, *D = w->LC;
+    const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
+    int a, i;
+    lu_solve64(w->Md, w->piv12, GB, Y);
+    for (a = 0; a < 4; a++)
+        for (i = 0; i < 6; i++) {
+            GBt[a * 6 + i] = GB[i * 4 + a];
+            T[a * 6 + i] = Y[i * 4 + a];
+        }
+    for (i = 0; i < 36; i++)
+        D[i] = w->P[i] - w->Pk[i];
+    mul46(T, D, Y);
+    mul46(Y, w->Fc, T);
+    mul46(GBt, w->PF, Y);
+    for (i = 0; i < 24; i++)
+        w->K[i] = kscale * (Y[i] + T[i]);
+}
+
+/* GB = Gamma B (6x4, ws->GB) skipping the zero rows of B, and
+ * Sd = Gamma S Gamma' / dt = (2/(r dt)) GB GB' - (1/(rho^2 dt)) Gamma Gamma'
+ * (S = (2/r) B B' - (1/rho^2) I), its upper triangle from row dot products, mirrored. */
+static void sampled_inputs(oh_ctrl *c)
+{
+    oh_ctrl_ws *w = &c->ws;
+    const oh_real dt = c->cfg.dt, cu = OH_R(2.0) / (c->cfg.r * dt);
+    const oh_real cw = OH_R(1.0) / (c->cfg.rho * c->cfg.rho * dt);
+    oh_real *GB = w->GB;
+    int i, j, k;
+    for (i = 0; i < 24; i++)
+        GB[i] = 0;
+    for (k = 0; k < 6; k++) {
+        const oh_real *bk = w->B + k * 4;
+        if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
+            continue;
+        for (i = 0; i < 6; i++) {
+            const oh_real g = w->Gam[i * 6 + k];
+            GB[i * 4] += g * bk[0];
+            GB[i * 4 + 1] += g * bk[1];
+            GB[i * 4 + 2] += g * bk[2];
+            GB[i * 4 + 3] += g * bk[3];
+        }
+    }
+    for (i = 0; i < 6; i++) {
+        const oh_real *ui = GB + i * 4, *gi = w->Gam + i * 6;
+        for (j = i; j < 6; j++) {
+            const oh_real *uj = GB + j * 4, *gj = w->Gam + j * 6;
+            oh_real su = ui[0] * uj[0], sw = gi[0] * gj[0];
+            su += ui[1] * uj[1];
+            su += ui[2] * uj[2];
+            su += ui[3] * uj[3];
+            sw += gi[1] * gj[1];
+            sw += gi[2] * gj[2];
+            sw += gi[3] * gj[3];
+            sw += gi[4] * gj[4];
+            sw += gi[5] * gj[5];
+            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = cu * su - cw * sw;
+        }
+    }
+}
+
+/* Discretise at ws->A, ws->B (set by oh_ctrl_gain; S_d is formed from Gamma B and Gamma,
+ * the S of the continuous design is not read), solve (warm from the extrapolated P, then
+ * from the last P, else cold, else keep the last P), K = (2/(r dt)) (Gamma B)' P Fc. The
+ * counters as oh_ctrl_solve. */
 int oh_dare_gain(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
     const oh_real dt = cfg->dt;
-    int i, j, k, a, st, had = w->factored >= 0;
-    oh_real kscale;
-    zoh6(w->A, dt, w->F, w->Gam, w->X, w->XT);
-    /* Sd = Gamma S Gamma' / dt */
-    mul6(w->Gam, w->S, w->X);
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += w->X[i * 6 + k] * w->Gam[j * 6 + k];
-            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = acc / dt;
-        }
+    int i, st, had = w->factored >= 0;
+    zoh6(w, dt, w->XT);
+    sampled_inputs(c);
     w->calls += 1;
     st = OH_ERR_NO_GAIN;
+    if (!had)
+        w->pp_ok = 0;
     if (had) {
-        for (i = 0; i < 36; i++)
-            w->P0[i] = w->P[i];
+        /* warm start: the last solution, extrapolated linearly along the last two
+         * accepted ones where both came from warm solves (the linearisation point moves
+         * smoothly at the control rate, so the first Newton correction is then second
+         * order in the step); the last good P is kept in P0 for the fallback */
+        if (w->pp_ok)
+            for (i = 0; i < 36; i++) {
+                const oh_real p = w->P[i];
+                w->P0[i] = p;
+                w->P[i] = OH_R(2.0) * p - w->Pp[i];
+                w->Pp[i] = p;
+            }
+        else
+            for (i = 0; i < 36; i++)
+                w->P0[i] = w->Pp[i] = w->P[i];
         st = oh_dare_newton(c);
         w->last_status = st;
         if (st == OH_OK)
             w->iterations += w->last_iters;
+        if (st != OH_OK && w->pp_ok) {
+            /* retry from the last good P itself before the cold solve */
+            for (i = 0; i < 36; i++)
+                w->P[i] = w->P0[i];
+            st = oh_dare_newton(c);
+            w->last_status = st;
+            if (st == OH_OK)
+                w->iterations += w->last_iters;
+        }
+        w->pp_ok = st == OH_OK;
     }
     if (st != OH_OK) {
         w->cold_solves += 1;
@@ -516,29 +841,6 @@ int oh_dare_gain(oh_ctrl *c)
             return st; /* the last good K is kept */
         }
     }
-    /* K = (2/(r dt)) B' Gamma' P Fc at the accepted P = P_k + D: Fc(P) = Fc(P_k) -
-     * M_k^{-1} Sd D Fc(P_k) + O(|D|^2) with M_k = I + Sd P_k, whose LU is still in Md */
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++)
-            w->XT[i * 6 + j] = w->P[i * 6 + j] - w->Pk[i * 6 + j];
-    mul6(w->Sd, w->XT, w->X);
-    mul6(w->X, w->Fc, w->XT);
-    lu_solve6(w->Md, w->piv12, w->XT, w->X);
-    for (i = 0; i < 36; i++)
-        w->Fc[i] -= w->X[i];
-    mul6(w->P, w->Fc, w->PF);
-    tmul6(w->Gam, w->PF, w->X);
-    kscale = OH_R(2.0) / (cfg->r * dt);
-    for (a = 0; a < 4; a++) {
-        oh_real acc[6] = {0, 0, 0, 0, 0, 0};
-        for (k = 0; k < 6; k++) {
-            oh_real bka = w->B[k * 4 + a];
-            if (bka != 0)
-                for (j = 0; j < 6; j++)
-                    acc[j] += bka * w->X[k * 6 + j];
-        }
-        for (j = 0; j < 6; j++)
-            w->K[a * 6 + j] = kscale * acc[j];
-    }
+    dare_gain_rows(c);
     return OH_OK;
 }
