@@ -16,8 +16,10 @@ from omnihinf.sim.trajlog import read_trajectory  # noqa: E402
 from omnihinf.studies.animate import _frames, animate, check_output  # noqa: E402
 from omnihinf.studies.plotting import (  # noqa: E402
     arrow_indices,
+    envelope_indices,
     inputs_figure,
     lowpass,
+    path_indices,
     plot_run,
     states_figure,
     xy_figure,
@@ -167,3 +169,44 @@ def test_animate_bad_input(tmp_path, monkeypatch):
 def test_animate_mp4(tmp_path):
     out = animate(fake_run(K=300), tmp_path / "a.mp4", speed=1.0, fps=5, dpi=30)
     assert out.stat().st_size > 1000
+
+
+def test_envelope_keeps_every_chunks_extremes():
+    rng = np.random.default_rng(1)
+    y = np.cumsum(rng.standard_normal(20003))
+    y[12345] = 1e3  # a one-sample spike survives
+    n = 800
+    i = envelope_indices(y, n)
+    assert i[0] == 0 and i[-1] == y.size - 1 and np.all(np.diff(i) > 0)
+    assert i.size <= 2 * n + 4 and 12345 in i
+    c = y.size // n
+    for k in range(0, n, 97):  # each chunk's min and max are among the kept samples
+        ch = y[k * c : (k + 1) * c]
+        kept = y[i[(i >= k * c) & (i < (k + 1) * c)]]
+        assert kept.min() == ch.min() and kept.max() == ch.max()
+    assert np.array_equal(envelope_indices(y[:100], 50), np.arange(100))  # short: all
+
+
+def test_path_indices_within_tolerance():
+    t = np.linspace(0, 2 * np.pi, 20000)
+    xy = np.c_[np.cos(t), np.sin(t)] + 1e-5 * np.random.default_rng(2).standard_normal((t.size, 2))
+    tol = 2e-3
+    i = path_indices(xy, tol)
+    assert i[0] == 0 and i[-1] == t.size - 1 and i.size < t.size / 3
+    # every dropped sample lies within tol (per axis) of the last kept one before it
+    last = np.maximum.accumulate(np.isin(np.arange(t.size), i) * np.arange(t.size))
+    assert np.abs(xy - xy[last]).max() <= tol
+
+
+@pytest.mark.parametrize("kind", ["xy", "states", "inputs"])
+def test_fixed_layout_keeps_every_text_inside_the_figure(kind):
+    """The fixed margins leave room for the labels, titles and legends of a long run."""
+    res = fake_run(K=20000, dt=1e-3)
+    res.x[:, 0] *= 40.0  # wide tick labels (tens of metres)
+    fig = {"xy": xy_figure, "states": states_figure, "inputs": inputs_figure}[kind](res)
+    fig.canvas.draw()
+    bb = fig.get_tightbbox(fig.canvas.get_renderer())  # every drawn artist, inches
+    W, H = fig.get_size_inches()
+    assert bb.x0 >= -0.01 and bb.y0 >= -0.01 and bb.x1 <= W + 0.01 and bb.y1 <= H + 0.01, bb
+    assert max(len(ln.get_xdata()) for ln in fig.axes[0].lines) < 5000  # drawn thinned
+    plt.close(fig)

@@ -7,6 +7,12 @@ mm or mrad), the xy plot marks the heading at intervals, and the torques get one
 panel per wheel with the limit ``u_max`` drawn (or its distance stated when it is far
 off scale) and, for runs with noisy measurements, a light zero-phase low-pass beside
 the raw signal.
+
+Drawing cost: every figure has a fixed layout in inches (:func:`fixed_layout`, no
+``tight_layout`` pass), and a long time series is drawn as its envelope at the
+figure's pixel width (:func:`envelope_indices`: the minimum and maximum of every chunk
+narrower than one pixel column, so the rendered line covers the same pixels); an xy
+path keeps the samples that move at least half a pixel (:func:`path_indices`).
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ from omnihinf.model.angles import state_error  # noqa: E402
 REF, REAL, EST = "tab:red", "tab:blue", "tab:green"
 #: Cut-off of the low-pass drawn over the torques of noisy runs, Hz.
 LOWPASS_HZ = 5.0
+#: Resolution of the figure files, dots per inch.
+DPI = 110
 #: Number of heading arrows along the xy path.
 N_ARROWS = 12
 #: (label, unit, scale to the error unit) of x1..x6's errors.
@@ -98,13 +106,96 @@ def arrow_indices(x, n: int, lever: float = 0.2) -> np.ndarray:
     return np.searchsorted(s, np.linspace(0.0, s[-1], n)).clip(0, x.shape[0] - 1)
 
 
+def envelope_indices(y, n: int) -> np.ndarray:
+    """Sample indices that draw ``y`` as its envelope over ``n`` chunks.
+
+    The ``K`` samples are cut into ``n`` consecutive chunks of ``K // n`` (the rest in
+    one more); the indices of each chunk's minimum and maximum, with the first and last
+    sample, are returned in time order. With ``n`` at least the plotted width in pixels
+    every chunk is narrower than a pixel column, so the line drawn through the kept
+    samples covers the same pixels as the full line (spikes and noise bands included).
+    All indices when ``K <= 2 n``.
+    """
+    y = np.asarray(y, dtype=float)
+    K = y.size
+    if K <= 2 * n:
+        return np.arange(K)
+    c = K // n
+    body = y[: n * c].reshape(n, c)
+    starts = np.arange(n) * c
+    parts = [starts + body.argmin(axis=1), starts + body.argmax(axis=1), [0, K - 1]]
+    if n * c < K:
+        tail = y[n * c :]
+        parts.append([n * c + int(tail.argmin()), n * c + int(tail.argmax())])
+    return np.unique(np.concatenate(parts).astype(int))
+
+
+def path_indices(xy, tol: float) -> np.ndarray:
+    """Sample indices of a planar path ``xy`` (``(K, 2)``, m) that move by ``tol`` or more.
+
+    A sample is kept when it falls in another cell of a ``tol`` grid than the sample
+    before it (and the first and last always), so the dropped ones lie within ``tol``
+    per axis of a kept one; ``tol`` half a pixel leaves the drawn path unchanged.
+    """
+    xy = np.asarray(xy, dtype=float)
+    K = xy.shape[0]
+    if K <= 2 or not tol > 0:
+        return np.arange(K)
+    cell = np.floor((xy - np.nanmin(xy, axis=0)) / tol)
+    moved = np.any(cell[1:] != cell[:-1], axis=1)
+    moved |= ~np.isfinite(xy[1:]).all(axis=1)
+    keep = np.concatenate([[True], moved])
+    keep[-1] = True
+    return np.flatnonzero(keep)
+
+
+def _pixels(fig) -> int:
+    """The figure's width in pixels at :data:`DPI` (an upper bound on any axes' width)."""
+    return int(np.ceil(fig.get_figwidth() * DPI))
+
+
+def _plot_env(ax, t, y, n: int, **style):
+    """``ax.plot(t, y)`` through the samples of :func:`envelope_indices` (``n`` chunks)."""
+    i = envelope_indices(y, n)
+    return ax.plot(t[i], y[i], **style)
+
+
+def _plot_path(ax, x, tol: float, **style):
+    """``(x1, x3)`` of the states ``x`` in the xy plane through :func:`path_indices`."""
+    i = path_indices(x[:, [0, 2]], tol)
+    return ax.plot(x[i, 0], x[i, 2], **style)
+
+
+def fixed_layout(fig, left, right, bottom, top, hspace=0.0, wspace=0.0) -> None:
+    """Place the figure's subplot grid with margins and gaps given in inches.
+
+    ``left``, ``right``, ``bottom``, ``top``: space (in) between the figure's edges and
+    the grid, for the tick labels, axis labels and titles; ``hspace`` / ``wspace``: gap
+    (in) between rows / columns. A fixed layout replaces a ``tight_layout`` pass, which
+    measures every text of the figure once more before it is drawn.
+    """
+    W, H = fig.get_size_inches()
+    gs = fig.axes[0].get_subplotspec().get_gridspec()
+    rows, cols = gs.get_geometry()
+    ah = (H - top - bottom - (rows - 1) * hspace) / rows  # mean axes height, in
+    aw = (W - left - right - (cols - 1) * wspace) / cols
+    fig.subplots_adjust(
+        left=left / W,
+        right=1 - right / W,
+        bottom=bottom / H,
+        top=1 - top / H,
+        hspace=hspace / ah,
+        wspace=wspace / aw,
+    )
+
+
 def _title(res, what: str, title: str) -> str:
     return title or f"{res.info.get('reference', '')}: {what}"
 
 
 def _save(fig, path: str | Path) -> None:
     try:
-        atomic_savefig(fig, path, dpi=110)
+        atomic_savefig(fig, path, dpi=DPI)
     finally:
         plt.close(fig)
 
@@ -132,11 +223,12 @@ def xy_figure(res, title: str = "", show_estimate: bool = True):
     Returns the matplotlib figure.
     """
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    ax.plot(res.x_ref[:, 0], res.x_ref[:, 2], color=REF, lw=2.5, alpha=0.6, label="reference")
-    ax.plot(res.x[:, 0], res.x[:, 2], color=REAL, lw=1.2, label="real")
-    if show_estimate and has_estimate(res):
-        ax.plot(res.x_hat[:, 0], res.x_hat[:, 2], color=EST, lw=0.8, ls="--", label="estimate")
     ext = max(np.ptp(res.x[:, 0]), np.ptp(res.x[:, 2]), 0.05)
+    tol = 0.5 * max(np.ptp(res.x_ref[:, 0]), np.ptp(res.x_ref[:, 2]), ext) / _pixels(fig)
+    _plot_path(ax, res.x_ref, tol, color=REF, lw=2.5, alpha=0.6, label="reference")
+    _plot_path(ax, res.x, tol, color=REAL, lw=1.2, label="real")
+    if show_estimate and has_estimate(res):
+        _plot_path(ax, res.x_hat, tol, color=EST, lw=0.8, ls="--", label="estimate")
     idx = arrow_indices(res.x, N_ARROWS)
     L = 0.08 * ext
     ax.quiver(
@@ -170,14 +262,14 @@ def xy_figure(res, title: str = "", show_estimate: bool = True):
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=7)
-    ax.set_title(_title(res, "xy tracking", title))
-    fig.tight_layout()
+    ax.set_title(_title(res, "xy tracking", title), y=1.0)  # y: no auto-placement pass
+    fixed_layout(fig, left=0.75, right=0.15, bottom=0.5, top=0.35)
     return fig
 
 
-def _error_line(ax, t, e, what: str, unit: str, **style) -> None:
-    """Plot the error ``e`` against ``t`` with its RMS in the legend label."""
-    ax.plot(t, e, label=f"{what} (RMS {np.sqrt(np.mean(e**2)):.3g} {unit})", **style)
+def _error_line(ax, t, e, what: str, unit: str, n: int, **style) -> None:
+    """Plot the error ``e`` against ``t`` (envelope over ``n`` chunks), its RMS in the label."""
+    _plot_env(ax, t, e, n, label=f"{what} (RMS {np.sqrt(np.mean(e**2)):.3g} {unit})", **style)
 
 
 def states_figure(res, title: str = "", states=(0, 2, 4)):
@@ -198,19 +290,20 @@ def states_figure(res, title: str = "", states=(0, 2, 4)):
     est = has_estimate(res)
     e_trk = state_error(res.x, res.x_ref)
     e_est = state_error(res.x_hat, res.x)
+    px, t = _pixels(fig), res.t
     for j, i in enumerate(states):
         ax, ae = axes[2 * j], axes[2 * j + 1]
-        ax.plot(res.t, res.x_ref[:, i], color=REF, lw=2.5, alpha=0.6, label="reference")
-        ax.plot(res.t, res.x[:, i], color=REAL, lw=1.2, label="real")
+        _plot_env(ax, t, res.x_ref[:, i], px, color=REF, lw=2.5, alpha=0.6, label="reference")
+        _plot_env(ax, t, res.x[:, i], px, color=REAL, lw=1.2, label="real")
         if est:
-            ax.plot(res.t, res.x_hat[:, i], color=EST, lw=0.8, ls="--", label="estimate")
+            _plot_env(ax, t, res.x_hat[:, i], px, color=EST, lw=0.8, ls="--", label="estimate")
         ax.set_ylabel(STATE_LABELS[i], fontsize=8)
         ax.grid(alpha=0.3)
         name, unit, k = ERROR_UNITS[i]
-        _error_line(ae, res.t, e_trk[:, i] * k, "real - ref", unit, color=REAL, lw=0.9)
+        _error_line(ae, t, e_trk[:, i] * k, "real - ref", unit, px, color=REAL, lw=0.9)
         if est:
             _error_line(
-                ae, res.t, e_est[:, i] * k, "estimate - real", unit, color=EST, lw=0.7, alpha=0.8
+                ae, t, e_est[:, i] * k, "estimate - real", unit, px, color=EST, lw=0.7, alpha=0.8
             )
         ae.axhline(0.0, color="k", lw=0.6)
         ae.set_ylabel(f"error {name} ({unit})", fontsize=8)
@@ -218,8 +311,8 @@ def states_figure(res, title: str = "", states=(0, 2, 4)):
         ae.legend(loc="upper left", fontsize=6.5, ncol=2)
     axes[0].legend(loc="best", fontsize=7)
     axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(_title(res, "states and errors", title))
-    fig.tight_layout()
+    axes[0].set_title(_title(res, "states and errors", title), y=1.0)
+    fixed_layout(fig, left=0.85, right=0.15, bottom=0.5, top=0.35, hspace=0.18)
     return fig
 
 
@@ -236,14 +329,16 @@ def inputs_figure(res, title: str = ""):
     umax = float(res.u_max)
     peak = float(np.abs(res.u).max()) or 1e-12
     show_limit = np.isfinite(umax) and umax <= 3 * peak
+    px, t = _pixels(fig), res.t
     for i, ax in enumerate(axes.flat):
         col = f"C{i}"
         if noisy:
-            ax.plot(res.t, res.u[:, i], color=col, lw=0.5, alpha=0.3, label="raw")
+            _plot_env(ax, t, res.u[:, i], px, color=col, lw=0.5, alpha=0.3, label="raw")
             assert smooth is not None  # computed above for a noisy run
-            ax.plot(res.t, smooth[:, i], color=col, lw=1.4, label=f"low-pass {LOWPASS_HZ:g} Hz")
+            lab = f"low-pass {LOWPASS_HZ:g} Hz"
+            _plot_env(ax, t, smooth[:, i], px, color=col, lw=1.4, label=lab)
         else:
-            ax.plot(res.t, res.u[:, i], color=col, lw=1.1)
+            _plot_env(ax, t, res.u[:, i], px, color=col, lw=1.1)
         if show_limit:
             for s in (-1, 1):
                 ax.axhline(s * umax, color="k", ls="--", lw=0.8, label="+-u_max" if s > 0 else None)
@@ -259,7 +354,7 @@ def inputs_figure(res, title: str = ""):
                 bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"},
             )
         ax.axhline(0.0, color="k", lw=0.4)
-        ax.set_title(f"wheel {i + 1}", fontsize=9)
+        ax.set_title(f"wheel {i + 1}", fontsize=9, y=1.0)
         ax.grid(alpha=0.3)
         if noisy or show_limit:
             ax.legend(loc="upper right", fontsize=6.5)
@@ -267,8 +362,8 @@ def inputs_figure(res, title: str = ""):
         ax.set_ylabel("torque u (N m)", fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
-    fig.suptitle(_title(res, "wheel torques", title), fontsize=10)
-    fig.tight_layout()
+    fig.suptitle(_title(res, "wheel torques", title), fontsize=10, y=1 - 0.08 / 4.8)
+    fixed_layout(fig, left=0.75, right=0.15, bottom=0.5, top=0.55, hspace=0.35, wspace=0.15)
     return fig
 
 
