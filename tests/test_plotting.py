@@ -15,6 +15,7 @@ from omnihinf.sim.simulate import SimResult  # noqa: E402
 from omnihinf.sim.trajlog import read_trajectory  # noqa: E402
 from omnihinf.studies.animate import _frames, animate, check_output  # noqa: E402
 from omnihinf.studies.plotting import (  # noqa: E402
+    DPI,
     arrow_indices,
     envelope_indices,
     inputs_figure,
@@ -210,3 +211,41 @@ def test_fixed_layout_keeps_every_text_inside_the_figure(kind):
     assert bb.x0 >= -0.01 and bb.y0 >= -0.01 and bb.x1 <= W + 0.01 and bb.y1 <= H + 0.01, bb
     assert max(len(ln.get_xdata()) for ln in fig.axes[0].lines) < 5000  # drawn thinned
     plt.close(fig)
+
+
+def _pixels(fig):
+    fig.set_dpi(DPI)
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba()).copy()
+
+
+@pytest.mark.parametrize("builder", [states_figure, inputs_figure])
+def test_reused_figure_draws_the_same_image_as_a_new_one(builder):
+    """A figure drawn again for another run (plot_run's reuse) equals a new figure of it."""
+    a = fake_run(K=3000, noisy=True, u_max=0.015, seed=3)  # u_max drawn
+    b = fake_run(K=2000, dt=3e-3, noisy=False, seed=4)  # other length, limits, no estimate
+    b.x[:, 2] *= 5.0
+    b.info["reference"] = "other"
+    new = _pixels(builder(b))
+    fig = builder(a)
+    first = _pixels(fig)
+    again = _pixels(builder(b, fig=fig))
+    assert not np.array_equal(first, new)
+    assert np.array_equal(again, new)
+    plt.close("all")
+
+
+def test_plot_run_reuses_its_figures(tmp_path):
+    from PIL import Image
+
+    a, b = fake_run(seed=5), fake_run(K=900, noisy=False, seed=6)
+    plot_run(a, tmp_path / "a", stem="a")
+    reused = plot_run(b, tmp_path / "b", stem="b")
+    from omnihinf.studies import plotting
+
+    plotting._KEPT.clear()
+    fresh = plot_run(b, tmp_path / "c", stem="b")
+    for f, g in zip(reused, fresh):
+        with Image.open(f) as im, Image.open(g) as jm:
+            assert np.array_equal(np.asarray(im), np.asarray(jm)), f.name
+    assert plt.get_fignums() == []  # kept figures are out of pyplot's list

@@ -189,6 +189,21 @@ def fixed_layout(fig, left, right, bottom, top, hspace=0.0, wspace=0.0) -> None:
     )
 
 
+def clear_data(fig) -> None:
+    """Remove every line, text, collection, patch and legend of ``fig``'s axes.
+
+    The axes, their tick objects (the costly part of a new figure) and the layout stay;
+    the data limits are reset so the next lines autoscale the axes as in a new figure.
+    """
+    for ax in fig.axes:
+        for a in [*ax.lines, *ax.texts, *ax.collections, *ax.patches]:
+            a.remove()
+        if ax.legend_ is not None:
+            ax.legend_.remove()
+        ax.relim()
+        ax.set_autoscale_on(True)
+
+
 def _title(res, what: str, title: str) -> str:
     return title or f"{res.info.get('reference', '')}: {what}"
 
@@ -272,21 +287,26 @@ def _error_line(ax, t, e, what: str, unit: str, n: int, **style) -> None:
     _plot_env(ax, t, e, n, label=f"{what} (RMS {np.sqrt(np.mean(e**2)):.3g} {unit})", **style)
 
 
-def states_figure(res, title: str = "", states=(0, 2, 4)):
+def states_figure(res, title: str = "", states=(0, 2, 4), fig=None):
     """States (real / estimated / reference) against time, each with an error panel.
 
     Under each state the tracking error ``x_i - x_ref,i`` (heading wrapped) and, with an
     estimator, the estimation error ``x_hat,i - x_i`` are drawn in mm, mm/s, mrad or
-    mrad/s on a linear scale, with their RMS in the legend.
+    mrad/s on a linear scale, with their RMS in the legend. ``fig``: a figure an earlier
+    call made with as many states, drawn again with this run (:func:`clear_data`).
     """
     n = len(states)
-    fig, axes = plt.subplots(
-        2 * n,
-        1,
-        figsize=(7.5, 2.6 * n + 0.6),
-        sharex=True,
-        gridspec_kw={"height_ratios": [2, 1.2] * n},
-    )
+    if fig is not None and len(fig.axes) == 2 * n:
+        clear_data(fig)
+        axes = fig.axes
+    else:
+        fig, axes = plt.subplots(
+            2 * n,
+            1,
+            figsize=(7.5, 2.6 * n + 0.6),
+            sharex=True,
+            gridspec_kw={"height_ratios": [2, 1.2] * n},
+        )
     est = has_estimate(res)
     e_trk = state_error(res.x, res.x_ref)
     e_est = state_error(res.x_hat, res.x)
@@ -316,14 +336,19 @@ def states_figure(res, title: str = "", states=(0, 2, 4)):
     return fig
 
 
-def inputs_figure(res, title: str = ""):
+def inputs_figure(res, title: str = "", fig=None):
     """The four wheel torques, one small panel each, with the limit ``u_max``.
 
     ``+-u_max`` is drawn as dashed lines when it lies within three times the plotted
     range; otherwise the panel states the peak as a fraction of ``u_max``. For noisy runs
     (:func:`is_noisy`) the raw torque is drawn light and :func:`lowpass` over it.
+    ``fig``: a figure an earlier call made, drawn again with this run (:func:`clear_data`).
     """
-    fig, axes = plt.subplots(2, 2, figsize=(8, 4.8), sharex=True, sharey=True)
+    if fig is not None and len(fig.axes) == 4:
+        clear_data(fig)
+        axes = np.array(fig.axes).reshape(2, 2)
+    else:
+        fig, axes = plt.subplots(2, 2, figsize=(8, 4.8), sharex=True, sharey=True)
     noisy = is_noisy(res)
     smooth = lowpass(res.t, res.u) if noisy else None
     umax = float(res.u_max)
@@ -367,13 +392,32 @@ def inputs_figure(res, title: str = ""):
     return fig
 
 
+#: The states and inputs figures of the last :func:`plot_run` in this process, drawn
+#: again for the next run (their axes and ticks reused: a third of a figure's cost).
+_KEPT: dict[str, object] = {}
+
+
+def _save_kept(kind: str, fig, path: Path) -> None:
+    """Write ``fig`` to ``path``, then keep it (out of pyplot's figure list) for reuse."""
+    _KEPT.pop(kind, None)
+    try:
+        atomic_savefig(fig, path, dpi=DPI)
+    finally:
+        plt.close(fig)
+    _KEPT[kind] = fig
+
+
 def plot_run(res, out_dir: str | Path, stem: str = "") -> list[Path]:
-    """All three figures of one run into ``out_dir``; returns the files written."""
+    """All three figures of one run into ``out_dir``; returns the files written.
+
+    The states and inputs figures are drawn on those of the previous call in this
+    process when there is one (:func:`clear_data`; the same images as new figures).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = stem or res.info.get("reference", "run")
     files = [out / f"{stem}_xy.png", out / f"{stem}_states.png", out / f"{stem}_inputs.png"]
     plot_xy(res, files[0])
-    plot_states(res, files[1])
-    plot_inputs(res, files[2])
+    _save_kept("states", states_figure(res, fig=_KEPT.pop("states", None)), files[1])
+    _save_kept("inputs", inputs_figure(res, fig=_KEPT.pop("inputs", None)), files[2])
     return files
