@@ -219,7 +219,7 @@ def _pixels(fig):
     return np.asarray(fig.canvas.buffer_rgba()).copy()
 
 
-@pytest.mark.parametrize("builder", [states_figure, inputs_figure])
+@pytest.mark.parametrize("builder", [xy_figure, states_figure, inputs_figure])
 def test_reused_figure_draws_the_same_image_as_a_new_one(builder):
     """A figure drawn again for another run (plot_run's reuse) equals a new figure of it."""
     a = fake_run(K=3000, noisy=True, u_max=0.015, seed=3)  # u_max drawn

@@ -33,6 +33,9 @@ REF, REAL, EST = "tab:red", "tab:blue", "tab:green"
 LOWPASS_HZ = 5.0
 #: Resolution of the figure files, dots per inch.
 DPI = 110
+#: zlib level of the PNG files (3: about half the encoding time of the default 6 for
+#: files a few per cent larger).
+PNG_COMPRESS = 3
 #: Number of heading arrows along the xy path.
 N_ARROWS = 12
 #: (label, unit, scale to the error unit) of x1..x6's errors.
@@ -208,9 +211,13 @@ def _title(res, what: str, title: str) -> str:
     return title or f"{res.info.get('reference', '')}: {what}"
 
 
+def _write_png(fig, path: str | Path) -> None:
+    atomic_savefig(fig, path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESS})
+
+
 def _save(fig, path: str | Path) -> None:
     try:
-        atomic_savefig(fig, path, dpi=DPI)
+        _write_png(fig, path)
     finally:
         plt.close(fig)
 
@@ -230,14 +237,19 @@ def plot_inputs(res, path: str | Path, title: str = "") -> None:
     _save(inputs_figure(res, title), path)
 
 
-def xy_figure(res, title: str = "", show_estimate: bool = True):
+def xy_figure(res, title: str = "", show_estimate: bool = True, fig=None):
     """Tracking in the xy plane, heading arrows at intervals, start and end marked.
 
     The arrows (length 8 % of the path's extent) point along the robot's true heading
     ``x5`` at :data:`N_ARROWS` points evenly spaced along the path (:func:`arrow_indices`).
-    Returns the matplotlib figure.
+    Returns the matplotlib figure; ``fig``: a figure an earlier call made, drawn again
+    with this run (:func:`clear_data`).
     """
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    if fig is not None and len(fig.axes) == 1:
+        clear_data(fig)
+        ax = fig.axes[0]
+    else:
+        fig, ax = plt.subplots(figsize=(5.5, 5.5))
     ext = max(np.ptp(res.x[:, 0]), np.ptp(res.x[:, 2]), 0.05)
     tol = 0.5 * max(np.ptp(res.x_ref[:, 0]), np.ptp(res.x_ref[:, 2]), ext) / _pixels(fig)
     _plot_path(ax, res.x_ref, tol, color=REF, lw=2.5, alpha=0.6, label="reference")
@@ -392,7 +404,7 @@ def inputs_figure(res, title: str = "", fig=None):
     return fig
 
 
-#: The states and inputs figures of the last :func:`plot_run` in this process, drawn
+#: The three figures of the last :func:`plot_run` in this process, drawn
 #: again for the next run (their axes and ticks reused: a third of a figure's cost).
 _KEPT: dict[str, object] = {}
 
@@ -401,7 +413,7 @@ def _save_kept(kind: str, fig, path: Path) -> None:
     """Write ``fig`` to ``path``, then keep it (out of pyplot's figure list) for reuse."""
     _KEPT.pop(kind, None)
     try:
-        atomic_savefig(fig, path, dpi=DPI)
+        _write_png(fig, path)
     finally:
         plt.close(fig)
     _KEPT[kind] = fig
@@ -410,14 +422,14 @@ def _save_kept(kind: str, fig, path: Path) -> None:
 def plot_run(res, out_dir: str | Path, stem: str = "") -> list[Path]:
     """All three figures of one run into ``out_dir``; returns the files written.
 
-    The states and inputs figures are drawn on those of the previous call in this
+    The figures are drawn on those of the previous call in this
     process when there is one (:func:`clear_data`; the same images as new figures).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = stem or res.info.get("reference", "run")
     files = [out / f"{stem}_xy.png", out / f"{stem}_states.png", out / f"{stem}_inputs.png"]
-    plot_xy(res, files[0])
+    _save_kept("xy", xy_figure(res, fig=_KEPT.pop("xy", None)), files[0])
     _save_kept("states", states_figure(res, fig=_KEPT.pop("states", None)), files[1])
     _save_kept("inputs", inputs_figure(res, fig=_KEPT.pop("inputs", None)), files[2])
     return files
