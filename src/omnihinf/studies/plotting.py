@@ -400,7 +400,7 @@ def inputs_figure(res, title: str = "", fig=None):
     for ax in axes[1]:
         ax.set_xlabel("t (s)")
     fig.suptitle(_title(res, "wheel torques", title), fontsize=10, y=1 - 0.08 / 4.8)
-    fixed_layout(fig, left=0.75, right=0.15, bottom=0.5, top=0.55, hspace=0.35, wspace=0.15)
+    fixed_layout(fig, left=0.75, right=0.15, bottom=0.5, top=0.55, hspace=0.35, wspace=0.3)
     return fig
 
 
