@@ -13,6 +13,8 @@ Drawing cost: every figure has a fixed layout in inches (:func:`fixed_layout`, n
 figure's pixel width (:func:`envelope_indices`: the minimum and maximum of every chunk
 narrower than one pixel column, so the rendered line covers the same pixels); an xy
 path keeps the samples that move at least half a pixel (:func:`path_indices`).
+:func:`plot_run` draws each run on the figures of its previous call in the process
+(:func:`clear_data`: axes and ticks kept; the same image as a new figure).
 """
 
 from __future__ import annotations
