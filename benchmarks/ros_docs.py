@@ -16,7 +16,7 @@ exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
 ``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
 ``--zero`` only the delay of the zero command.
 
-    python benchmarks/ros_docs.py --run      # about 2 minutes
+    python benchmarks/ros_docs.py --run      # about 3 minutes
     python benchmarks/ros_docs.py            # the page from the stored file
 """
 
@@ -38,6 +38,11 @@ DOC = ROOT / "docs" / "ros2.md"
 MARK = re.compile(r"(<!-- ros-loop -->\n)(.*?)(<!-- /ros-loop -->)", re.S)
 MODES = ("effort", "wheel-velocity", "twist")
 DURATION = 20.0
+#: The ``omnihinf simulate`` run the simulated clock is compared with.
+SIMULATE = (
+    "omnihinf simulate --path path1 --dt 0.01 --duration 20 --design discrete "
+    "--estimator hinf --noise 0,0 --measurement-delay 0.01 --actuator-delay 0.01"
+)
 
 
 def simulated() -> dict:
@@ -50,8 +55,26 @@ def simulated() -> dict:
     for mode in MODES:
         node, _, _ = simulated_loop(get_reference("path1"), mode, duration=DURATION)
         out[mode] = node.summary()
-    m = compute_metrics(run(RunConfig(path="path1", dt=0.01, duration=DURATION)))
-    out["simulate"] = {"rmse_position": m["rmse_pos"], "rmse_theta": m["rmse_heading"]}
+    from omnihinf.sim.latency import LatencyConfig
+
+    # the same information as the node's: odometry of the state 10 ms old, the command
+    # taking effect at the robot's next step (10 ms after the tick's grid time)
+    lat = LatencyConfig(measurement_delay=0.01, actuator_delay=0.01)
+    cfg = RunConfig(
+        path="path1",
+        dt=0.01,
+        duration=DURATION,
+        design="discrete",
+        estimator="hinf",
+        noise=(0.0, 0.0),
+        latency=lat,
+    )
+    m = compute_metrics(run(cfg))
+    out["simulate"] = {
+        "rmse_position": m["rmse_pos"],
+        "rmse_theta": m["rmse_heading"],
+        "command": SIMULATE,
+    }
     return out
 
 
@@ -223,23 +246,25 @@ def _row(kind: str, mode: str, s: dict) -> str:
     age = s.get("odom_age_s")
     age_s = f"{1e3 * age['p50']:.1f} / {1e3 * age['p99']:.1f}" if age else "-"
     drop = sum(s["dropped"].values())
+    missed = s.get("missed_periods", "-")
     return (
         f"| {kind} | {mode} | {tr['rmse_position']:.2e} | {tr['rmse_theta']:.2e} | "
-        f"{age_s} | {s['accepted']} | {drop} |"
+        f"{age_s} | {s['accepted']} | {drop} | {missed} | {s['timeouts']} |"
     )
 
 
 def render(res: dict) -> str:
     lines = [
         "| loop | output | position RMSE (m) | heading RMSE (rad) | odometry age p50 / p99 (ms)"
-        " | odometry used | dropped |",
-        "|---|---|---|---|---|---|---|",
+        " | odometry used | dropped | missed periods | timeouts |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     sim = res["simulated"].get("simulate")
     if sim:
+        label = f"`{sim['command']}`" if "command" in sim else "`omnihinf simulate --dt 0.01`"
         lines.append(
-            f"| `omnihinf simulate --dt 0.01` (true state, no latency) | effort | "
-            f"{sim['rmse_position']:.2e} | {sim['rmse_theta']:.2e} | - | - | - |"
+            f"| {label} | effort | "
+            f"{sim['rmse_position']:.2e} | {sim['rmse_theta']:.2e} | - | - | - | - | - |"
         )
     for mode in MODES:
         lines.append(_row("simulated clock", mode, res["simulated"][mode]))

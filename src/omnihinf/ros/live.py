@@ -190,10 +190,13 @@ def run_robot(
                 if isinstance(s, (m.Twist, m.Float64MultiArray)):
                     robot.on_command(command_values(robot.input, s), now)
             if time.monotonic() >= mono0 + k * h:
-                robot.step(now, h)
+                # the sample's time is its place on the grid, also when this process was
+                # late (the state then is of that time, not of when it was computed)
+                tk = start + k * h
+                robot.step(tk, h)
                 k += 1
                 ang, om, eff = robot.joint_state()
-                sec, ns = cv.to_stamp(now + h)
+                sec, ns = cv.to_stamp(tk + h)
                 js_w.write(
                     m.JointState(
                         header=m.Header(m.Time(sec, ns), ""),

@@ -23,6 +23,7 @@ out-of-order stamp, or older than ``odom_timeout`` is dropped and counted
 from __future__ import annotations
 
 import inspect
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +34,7 @@ from omnihinf.model.angles import wrap
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import RobotParams
 from omnihinf.ros import convert as cv
+from omnihinf.sim.plants import integrate
 
 #: Output modes of the node.
 OUTPUTS = ("effort", "wheel-velocity", "twist")
@@ -64,6 +66,7 @@ class NodeStats:
     ticks: int = 0
     zero_ticks: int = 0
     timeouts: int = 0
+    missed: int = 0
     ages: list = field(default_factory=list)
     errors: list = field(default_factory=list)
 
@@ -121,6 +124,9 @@ class HInfNode:
         :func:`make_controller`).
     """
 
+    #: Assumed time a command takes to reach the robot, s (:meth:`_delay`).
+    transport = 1e-3
+
     def __init__(
         self,
         params: RobotParams,
@@ -133,6 +139,7 @@ class HInfNode:
         relative: bool = False,
         controller=None,
         design: str | None = "auto",
+        command_delay: float | None = None,
     ) -> None:
         from omnihinf._validation import as_positive
         from omnihinf.estimation.filters import DEFAULT_NOISE, HInfKalmanFilter
@@ -168,6 +175,13 @@ class HInfNode:
         #: The filter's posterior of the last running tick (``None`` before).
         self.x_hat: np.ndarray | None = None
         self._x_meas = np.full(6, np.nan)
+        self.command_delay = (
+            None if command_delay is None else as_positive(command_delay, "command_delay", True)
+        )
+        self._stamps: deque[float] = deque(maxlen=9)
+        self._tg: float | None = None
+        self._fresh = True
+        self._held = np.zeros(4)
 
     # ------------------------------------------------------------ odometry in
     def on_odometry(self, sample: OdomSample, now: float) -> bool:
@@ -189,17 +203,31 @@ class HInfNode:
         st.ages.append(age)
         self.last_stamp, self.last_rx = sample.stamp, now
         self.pending = sample
+        self._stamps.append(sample.stamp)
         if self.t0 is None:
             self._start(sample)
         else:
-            if self.timed_out:  # the filter's prior is stale: restart it at this pose
-                self._reset_estimate(sample)
+            if self.timed_out:  # restart the filter at this pose
+                self._reset_estimate(sample, keep_velocity=self.output == "effort")
             self._record_error(sample)
         return True
 
-    def _reset_estimate(self, s: OdomSample) -> None:
-        vel = cv.world_velocity(s.pose[2], s.twist) if self.use_twist else np.zeros(3)
+    def _reset_estimate(self, s: OdomSample, keep_velocity: bool = False) -> None:
+        """Restart the filter at the pose of ``s`` (velocities: the twist, the filter's, or 0).
+
+        ``keep_velocity``: the filter's velocities, predicted through the zero torques of
+        a timeout (what an effort-driven robot coasted with).
+        """
+        if self.use_twist:
+            vel = cv.world_velocity(s.pose[2], s.twist)
+        elif keep_velocity:
+            vel = np.asarray(self.estimator.x, dtype=float)[[1, 3, 5]]
+        else:
+            vel = np.zeros(3)
         self.estimator.reset(np.array([s.pose[0], vel[0], s.pose[1], vel[1], s.pose[2], vel[2]]))
+        self._tg = s.stamp - self.dt  # as if predicted to the pose's time by a tick
+        self._fresh = True
+        self._held = np.zeros(4)
 
     def _start(self, s: OdomSample) -> None:
         self.t0 = s.stamp
@@ -252,45 +280,91 @@ class HInfNode:
         if self.t0 is None or self.last_rx is None:
             st.zero_ticks += 1
             return self.zero_command(), "waiting"
+        tg = self._advance_clock(now)
         if now - self.last_rx > self.odom_timeout:
             if not self.timed_out:
                 st.timeouts += 1
             self.timed_out = True
             st.zero_ticks += 1
             self.pending = None
+            self._held = np.zeros(4)
+            self.estimator.predict(np.zeros(4))
             return self.zero_command(), "timeout"
         self.timed_out = False
-        y = None
         if self.pending is not None:
-            s = self.pending
-            y = s.pose.copy()
-            if self.use_twist:
-                y = np.r_[y, cv.world_velocity(s.pose[2], s.twist)]
-            if self.aged_update:
-                x_hat = self.estimator.update(y, age=max(0.0, now - s.stamp))
-            else:
-                x_hat = self.estimator.update(y)
-            self._x_meas = np.array([s.pose[0], np.nan, s.pose[1], np.nan, s.pose[2], np.nan])
+            x_hat = self._measure(self.pending, tg)
             self.pending = None
         else:
             x_hat = self.estimator.update(None)
-        t = now - self.t0
-        xr, dxr = self.reference_at(t)
-        u = np.asarray(self.controller.step(t, x_hat, xr, dxr), dtype=float)
+        d = self._delay(now, tg)
+        held = self._held
+        x_act = integrate(self.model, x_hat, held, d) if d > 0 else x_hat
+        t = tg - self.t0
+        xr, dxr = self.reference_at(t + d)
+        u = np.asarray(self.controller.step(t + d, x_act, xr, dxr), dtype=float)
         umax = self.params.u_max
         uc = np.clip(u, -umax, umax)
         if np.any(uc != u):
             self.controller.applied(uc)
-        self.estimator.predict(uc)
+        # the torque over [tg, tg + dt): the held one until the command takes effect
+        self.estimator.predict(((d * held + (self.dt - d) * uc) / self.dt) if d > 0 else uc)
+        self._held = uc
         self.x_hat = np.asarray(x_hat, dtype=float)
         self.log.append(np.r_[t, self._x_meas, xr, x_hat, uc])
-        return self._command(x_hat, uc), "running"
+        return self._command(x_act, uc), "running"
+
+    def _advance_clock(self, now: float) -> float:
+        """The node's grid time of this tick; predicts the filter over missed periods.
+
+        The filter advances one period per predict: when the timer missed periods (a
+        loaded machine), it is predicted over them with the torque the robot held, so
+        that its time stays that of the wall clock (the odometry's age is then right).
+        """
+        if self._tg is None:
+            self._tg = now
+            return now
+        n = max(1, int(round((now - self._tg) / self.dt)))
+        for _ in range(n - 1):
+            self.estimator.predict(self._held)
+        if not self._fresh:  # the first tick after a (re)start catches up from the pose
+            self.stats.missed += n - 1
+        self._fresh = False
+        self._tg += n * self.dt
+        return self._tg
+
+    def _measure(self, s: OdomSample, tg: float) -> np.ndarray:
+        """The filter's update with the odometry ``s`` at grid time ``tg``."""
+        y = s.pose.copy()
+        if self.use_twist:
+            y = np.r_[y, cv.world_velocity(s.pose[2], s.twist)]
+        self._x_meas = np.array([s.pose[0], np.nan, s.pose[1], np.nan, s.pose[2], np.nan])
+        if self.aged_update:
+            # a small positive age keeps the filter on its late-measurement path
+            return self.estimator.update(y, age=max(1e-9 * self.dt, tg - s.stamp))
+        return self.estimator.update(y)
+
+    def _delay(self, now: float, tg: float) -> float:
+        """Assumed time from this tick to when its command takes effect, s (in [0, dt]).
+
+        ``command_delay`` when given; otherwise the time to the robot's next sample
+        after ``now`` as its odometry stamps show it (the stamps' median spacing and the
+        newest stamp; a driver reads its sensors and writes its commands in the same
+        cycle), counted from the grid time ``tg``.
+        """
+        if self.command_delay is not None:
+            return min(self.dt, self.command_delay)
+        if len(self._stamps) < 3:
+            return 0.0
+        h = float(np.median(np.diff(self._stamps)))
+        if not h > 0:
+            return 0.0
+        s = self._stamps[-1]
+        t_next = s + np.ceil((now + self.transport - s) / h) * h
+        return float(min(self.dt, max(0.0, t_next - tg)))
 
     def _command(self, x_hat: np.ndarray, u: np.ndarray) -> np.ndarray:
         if self.output == "effort":
             return self.params.I * u
-        from omnihinf.sim.plants import integrate
-
         x_next = integrate(self.model, x_hat, u, self.dt)
         tw = cv.body_twist(x_next)
         if self.output == "twist":
@@ -313,6 +387,7 @@ class HInfNode:
             "ticks": st.ticks,
             "zero_ticks": st.zero_ticks,
             "timeouts": st.timeouts,
+            "missed_periods": st.missed,
             "controller": getattr(self.controller, "name", "?"),
         }
         if ages.size:
