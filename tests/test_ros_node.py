@@ -170,3 +170,33 @@ def test_node_resumes_after_a_timeout():
     cmd, state = node.tick(0.305)
     assert state == "running" and np.all(np.isfinite(cmd))
     assert np.allclose(node.log[-1][13:19][[0, 2, 4]], [0.5, 0.1, 0.2], atol=1e-3)
+
+
+def test_the_node_uses_the_discrete_design_and_the_odometrys_age():
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    assert node.controller.design == "discrete" and node.aged_update
+
+
+def test_a_late_tick_predicts_the_missed_periods_with_the_held_torque():
+    """The filter's clock stays the wall clock's when the timer misses periods."""
+    node = HInfNode(P, get_reference("path1"), dt=0.01, command_delay=0.0)
+    for k in range(3):  # odometry at 0, 10, 20 ms, each received 10 ms late
+        node.on_odometry(OdomSample(0.01 * k, np.zeros(3), np.zeros(3)), 0.01 * k + 0.01)
+        node.tick(0.01 * k + 0.011)
+    n = node.estimator.stats.predicts
+    assert node.stats.missed == 0
+    node.on_odometry(OdomSample(0.05, np.zeros(3), np.zeros(3)), 0.061)
+    node.tick(0.061)  # three periods after the last tick's grid time
+    assert node.stats.missed == 2 and node.estimator.stats.predicts == n + 3
+    assert node.estimator.stats.dropped_old == 0 and node.estimator.stats.dropped_order == 0
+
+
+def test_the_command_delay_is_the_time_to_the_robots_next_sample():
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    for k in range(4):  # robot samples at 3 ms + k 10 ms
+        node.on_odometry(OdomSample(0.003 + 0.01 * k, np.zeros(3), np.zeros(3)), 0.013 + 0.01 * k)
+    # the next sample after the tick and the command's 1 ms transport: 43 or 53 ms
+    assert node._delay(0.0415, 0.043) == pytest.approx(0.0)
+    assert node._delay(0.0435, 0.043) == pytest.approx(0.01)
+    assert node._delay(0.0435, 0.045) == pytest.approx(0.008)
+    assert HInfNode(P, get_reference("path1"), command_delay=0.004)._delay(0.0, 0.0) == 0.004

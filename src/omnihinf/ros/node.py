@@ -2,22 +2,33 @@ r"""The H-infinity controller as a ROS 2 node (the logic; the DDS loop is :func:
 
 Each period ``dt`` of its own timer (:meth:`HInfNode.tick`) the node
 
-1. takes the newest accepted odometry pose :math:`y = [x, y, \theta]` as the filter's
+1. advances its clock: the filter's time is a grid of ``dt`` started at the first
+   odometry's stamp (the robot's sample instants), and a tick that comes late (a loaded
+   machine) first predicts the filter over the periods it missed with the torque the
+   robot held meanwhile, so that the filter's time stays the wall clock's,
+2. takes the newest accepted odometry pose :math:`y = [x, y, \theta]` as the filter's
    measurement (the paper's filter, eq. (29); the twist too with ``use_twist``) and runs
-   the H-infinity Kalman filter's update, giving it the measurement's age (now minus its
-   stamp) when the estimator's ``update`` accepts ``age`` (latency compensation),
-2. steps the H-infinity controller at the reference time :math:`t = t_{now} - t_0`
-   (:math:`t_0` the stamp of the first odometry received), clips the motor torques at
-   ``u_max`` and predicts the filter one period ahead with them,
-3. returns the command of its output mode: the wheel joint efforts :math:`I u` (N m,
-   ``effort``), the wheel speeds (rad/s) the model predicts one period ahead
-   (``wheel-velocity``), or that predicted body twist ``(v, v_n, omega)`` (``twist``).
+   the H-infinity Kalman filter's update, giving it the measurement's age (the grid time
+   minus its stamp) when the estimator's ``update`` accepts ``age`` (latency
+   compensation: the update is applied at the measurement's time and predicted to now),
+3. predicts the estimate through the command's dead time :math:`d` (the time from the
+   tick to the robot's next sample, from the odometry's stamps, or ``command_delay``)
+   with the torque still held, steps the H-infinity controller on that state at the
+   reference time :math:`t + d` (:math:`t = t_{grid} - t_0`, :math:`t_0` the stamp of the
+   first odometry received), clips the motor torques at ``u_max`` and predicts the filter
+   one period with the torque the robot applies over it (the held one for :math:`d`, the
+   new one after),
+4. returns the command of its output mode: the wheel joint efforts :math:`I u` (N m,
+   ``effort``), the wheel speeds (rad/s) the model predicts one period after the
+   command takes effect (``wheel-velocity``), or that predicted body twist
+   ``(v, v_n, omega)`` (``twist``).
 
 Safety: before the first odometry and when none arrived for ``odom_timeout`` s the
-command is zero (zero efforts, zero speeds); the filter restarts at the first pose that
-arrives after a timeout. Odometry with a non-finite pose, an
-out-of-order stamp, or older than ``odom_timeout`` is dropped and counted
-(:attr:`HInfNode.dropped`).
+command is zero (zero efforts, zero speeds) and the filter is predicted with zero
+torque; at the first pose after a timeout the filter restarts at that pose (with the
+velocities it predicted for an effort-driven robot, zero for a velocity drive, which the
+zero command stopped). Odometry with a non-finite pose, an out-of-order stamp, or older
+than ``odom_timeout`` is dropped and counted (:attr:`HInfNode.dropped`).
 """
 
 from __future__ import annotations
@@ -122,6 +133,11 @@ class HInfNode:
     controller : optional
         A controller with the :class:`~omnihinf.protocols.Controller` API (default
         :func:`make_controller`).
+    design : str or None
+        The controller's design (:func:`make_controller`; ``"auto"``: discrete).
+    command_delay : float, optional
+        Time from a tick to when its command takes effect, s (clipped at ``dt``);
+        ``None``: to the robot's next sample as the odometry's stamps show it.
     """
 
     #: Assumed time a command takes to reach the robot, s (:meth:`_delay`).
@@ -323,7 +339,8 @@ class HInfNode:
         if self._tg is None:
             self._tg = now
             return now
-        n = max(1, int(round((now - self._tg) / self.dt)))
+        # the nearest grid point; a tick half-way between two takes the later one
+        n = max(1, int(np.floor((now - self._tg) / self.dt + 0.5 + 1e-6)))
         for _ in range(n - 1):
             self.estimator.predict(self._held)
         if not self._fresh:  # the first tick after a (re)start catches up from the pose
