@@ -6,7 +6,8 @@
   simulated_loop`: deterministic; the control design and the 10 ms latency only),
 * the node and the robot as two processes over Cyclone DDS on loopback, each output
   mode, 100 Hz, 10 ms odometry latency, 20 s of path1: position RMSE of the odometry
-  against the reference and the odometry's age at the node (p50/p99),
+  against the reference and the odometry's age at the node (p50/p99), the node's
+  missed periods and odometry timeouts (the effort loop :data:`REPEATS` times more),
 * the delay from the publication of the last odometry to the first zero effort command
   received by a third participant (three runs whose robot stops its odometry after 3 s).
 
@@ -16,7 +17,7 @@ exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
 ``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
 ``--zero`` only the delay of the zero command.
 
-    python benchmarks/ros_docs.py --run      # about 3 minutes
+    python benchmarks/ros_docs.py --run      # about 4 minutes
     python benchmarks/ros_docs.py            # the page from the stored file
 """
 
@@ -38,6 +39,8 @@ DOC = ROOT / "docs" / "ros2.md"
 MARK = re.compile(r"(<!-- ros-loop -->\n)(.*?)(<!-- /ros-loop -->)", re.S)
 MODES = ("effort", "wheel-velocity", "twist")
 DURATION = 20.0
+#: Further runs of the effort loop over DDS (the spread under the machine's load).
+REPEATS = 3
 #: The ``omnihinf simulate`` run the simulated clock is compared with.
 SIMULATE = (
     "omnihinf simulate --path path1 --dt 0.01 --duration 20 --design discrete "
@@ -156,6 +159,17 @@ def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
     return s
 
 
+def _brief(s: dict) -> dict:
+    """The figures of a repeated run: RMSE, ages, missed periods, timeouts."""
+    return {
+        "rmse_position": s["tracking"]["rmse_position"],
+        "odom_age_p50": s["odom_age_s"]["p50"],
+        "odom_age_p99": s["odom_age_s"]["p99"],
+        "missed_periods": s.get("missed_periods"),
+        "timeouts": s["timeouts"],
+    }
+
+
 def zero_delay(domain: int, tmp: Path) -> float:
     """Seconds from the publication of the last odometry to the first zero effort command seen.
 
@@ -226,6 +240,10 @@ def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
         load0 = os.getloadavg()
         with tempfile.TemporaryDirectory() as tmp:
             res["dds"] = {m: dds_loop(m, 200 + i, Path(tmp)) for i, m in enumerate(MODES)}
+            # the effort loop again: how much the load moves it
+            res["dds_effort_repeats"] = [
+                _brief(dds_loop("effort", 204 + i, Path(tmp))) for i in range(REPEATS)
+            ]
             res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
         res["meta"] = {
             "commit": commit,
@@ -272,6 +290,15 @@ def render(res: dict) -> str:
         if mode in res.get("dds", {}):
             lines.append(_row("two processes, DDS", mode, res["dds"][mode]))
     lines.append("")
+    reps = res.get("dds_effort_repeats")
+    if reps:
+        runs = "; ".join(
+            f"{r['rmse_position']:.2e} m ({r['timeouts']} timeouts, {r['missed_periods']} "
+            f"missed periods)"
+            for r in reps
+        )
+        lines.append(f"The effort loop over DDS {len(reps)} times more, position RMSE: {runs}.")
+        lines.append("")
     if "zero_delay_s" in res:
         z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])
         zc = res.get("meta", {}).get("zero_delay_commit")

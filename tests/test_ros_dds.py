@@ -112,12 +112,19 @@ def test_each_output_mode_closes_the_loop_over_dds(tmp_path, mode):
     assert rc == 0, (tmp_path / "node.log").read_text()
     s = _node_summary(tmp_path)
     assert s["accepted"] > 100 and s["output"] == mode
-    # path1 moves 0.26 m RMS from its start in these 3 s: an idle robot's error. The
-    # closed loop tracks it to 1.5e-2 .. 3.6e-2 m over 20 s (docs/ros2.md, measured at a
-    # load average of about 9 on 2 cores); 5e-2 m fails an open loop. A node that was
-    # starved of the CPU for more than its odometry timeout (it reports the timeouts)
-    # holds zero or stale commands meanwhile; then only the loop closing is checked.
-    limit = 5e-2 if s["timeouts"] == 0 else 0.2
+    # path1 moves 0.26 m RMS from its start in these 3 s: an idle robot's error. Runs
+    # without an odometry timeout measured 2.3e-4 m (effort) and 6.5e-4 m (twist) over
+    # these 3 s on 2 loaded cores (load average about 7, the node missing 10-40 of its
+    # periods), as on the simulated clock (2.3e-4 and 4.6e-4 m); the bounds leave a
+    # factor of 9 (effort: the 2e-3 m) and 15 (a velocity drive, whose held
+    # speed the node's torque model predicts less well when it misses periods). A run
+    # whose node or robot was starved of the CPU for more than the odometry timeout (it
+    # reports the timeouts) holds zero commands meanwhile (measured up to 1.4e-2 m with
+    # two timeouts); then only the loop closing is checked, against the idle 0.26 m.
+    if s["timeouts"]:
+        limit = 0.2
+    else:
+        limit = 2e-3 if mode == "effort" else 1e-2
     assert s["tracking"]["rmse_position"] < limit, s
     assert s["odom_age_s"]["p50"] >= 0.01  # the robot's 10 ms latency is in every age
     counts = json.loads((tmp_path / "robot" / "robot.json").read_text())
