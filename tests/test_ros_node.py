@@ -34,10 +34,12 @@ def test_each_output_mode_closes_the_loop(mode):
         "out_of_order": 0,
         "stale": 0,
     }
-    # the same 100 Hz loop simulated by omnihinf simulate --dt 0.01 tracks path1 to
-    # about 1.25e-2 m position RMSE over 20 s; 2e-2 m is well under a tenth of the
+    # omnihinf simulate with the same information (discrete design, the filter on a pose
+    # 10 ms old, the command effective 10 ms later) tracks path1 to 2.0e-4 m position
+    # RMSE over 20 s; this loop gives 2.3e-4 (effort) and 4.3e-4 m (a velocity drive's
+    # lag) over these 4 s. 2e-3 m is the target and under a hundredth of the
     # path's own spread from its start over these 4 s (0.45 m RMS)
-    assert s["tracking"]["rmse_position"] < 2e-2 < 0.1 * _ref_spread(4.0)
+    assert s["tracking"]["rmse_position"] < 2e-3 < 0.01 * _ref_spread(4.0)
     assert rob.counts["dropped_commands"] == 0
 
 

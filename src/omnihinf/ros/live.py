@@ -28,6 +28,10 @@ from omnihinf.ros import dds
 from omnihinf.ros.node import HInfNode, OdomSample
 from omnihinf.ros.robot import SimRobot
 
+#: After a tick of a starved node that found no odometry, wait this long (s) for DDS
+#: to deliver what arrived meanwhile before the odometry counts as missing.
+LATE_GRACE = 2e-3
+
 
 def _msgs() -> Any:
     """:mod:`omnihinf.ros.msgs` (imported on use: it needs cyclonedds)."""
@@ -128,12 +132,28 @@ def run_node(
     say = report or (lambda s: None)
     start, state = time.time(), ""
     deadline = time.monotonic()
+    prev = start
+
+    def take(now: float) -> int:
+        got = 0
+        for s in reader.take(N=100):
+            if isinstance(s, m.Odometry):
+                got += node.on_odometry(odom_sample(s), now)
+        return got
+
     try:
         while True:
             now = time.time()
-            for s in reader.take(N=100):
-                if isinstance(s, m.Odometry):
-                    node.on_odometry(odom_sample(s), now)
+            got = take(now)
+            late = now - prev > 2 * node.dt
+            if late and not got and node.last_rx is not None:
+                # this process was starved: let DDS deliver what arrived meanwhile before
+                # a missing odometry counts as a timeout
+                time.sleep(LATE_GRACE)
+                now = time.time()
+                take(now)
+                node.stats.late_takes += 1
+            prev = now
             cmd, new = node.tick(now)
             writer.write(command_msg(node.output, cmd))
             if new == "running" and node.x_hat is not None:

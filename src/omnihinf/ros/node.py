@@ -78,6 +78,7 @@ class NodeStats:
     zero_ticks: int = 0
     timeouts: int = 0
     missed: int = 0
+    late_takes: int = 0
     ages: list = field(default_factory=list)
     errors: list = field(default_factory=list)
 
@@ -405,6 +406,7 @@ class HInfNode:
             "zero_ticks": st.zero_ticks,
             "timeouts": st.timeouts,
             "missed_periods": st.missed,
+            "late_takes": st.late_takes,
             "controller": getattr(self.controller, "name", "?"),
         }
         if ages.size:
