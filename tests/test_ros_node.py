@@ -159,7 +159,8 @@ def test_bad_options_exit_2(args, match):
 def test_use_twist_measures_the_velocities_too():
     node, _, _ = simulated_loop(get_reference("path1"), "effort", P, duration=3.0, use_twist=True)
     s = node.summary()
-    assert s["tracking"]["rmse_position"] < 2e-2 and s["accepted"] > 250
+    # 2.4e-4 m over these 3 s (2.3e-4 m with the pose only)
+    assert s["tracking"]["rmse_position"] < 2e-3 and s["accepted"] > 250
     assert node.estimator.C.shape == (6, 6)
 
 
