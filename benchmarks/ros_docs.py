@@ -6,7 +6,8 @@
   simulated_loop`: deterministic; the control design and the 10 ms latency only),
 * the node and the robot as two processes over Cyclone DDS on loopback, each output
   mode, 100 Hz, 10 ms odometry latency, 20 s of path1: position RMSE of the odometry
-  against the reference and the odometry's age at the node (p50/p99),
+  against the reference and the odometry's age at the node (p50/p99), the node's
+  missed periods and odometry timeouts (the effort loop :data:`REPEATS` times more),
 * the delay from the publication of the last odometry to the first zero effort command
   received by a third participant (three runs whose robot stops its odometry after 3 s).
 
@@ -16,7 +17,7 @@ exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
 ``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
 ``--zero`` only the delay of the zero command.
 
-    python benchmarks/ros_docs.py --run      # about 2 minutes
+    python benchmarks/ros_docs.py --run      # about 4 minutes
     python benchmarks/ros_docs.py            # the page from the stored file
 """
 
@@ -38,6 +39,13 @@ DOC = ROOT / "docs" / "ros2.md"
 MARK = re.compile(r"(<!-- ros-loop -->\n)(.*?)(<!-- /ros-loop -->)", re.S)
 MODES = ("effort", "wheel-velocity", "twist")
 DURATION = 20.0
+#: Further runs of the effort loop over DDS (the spread under the machine's load).
+REPEATS = 3
+#: The ``omnihinf simulate`` run the simulated clock is compared with.
+SIMULATE = (
+    "omnihinf simulate --path path1 --dt 0.01 --duration 20 --design discrete "
+    "--estimator hinf --noise 0,0 --measurement-delay 0.01 --actuator-delay 0.01"
+)
 
 
 def simulated() -> dict:
@@ -50,8 +58,26 @@ def simulated() -> dict:
     for mode in MODES:
         node, _, _ = simulated_loop(get_reference("path1"), mode, duration=DURATION)
         out[mode] = node.summary()
-    m = compute_metrics(run(RunConfig(path="path1", dt=0.01, duration=DURATION)))
-    out["simulate"] = {"rmse_position": m["rmse_pos"], "rmse_theta": m["rmse_heading"]}
+    from omnihinf.sim.latency import LatencyConfig
+
+    # the same information as the node's: odometry of the state 10 ms old, the command
+    # taking effect at the robot's next step (10 ms after the tick's grid time)
+    lat = LatencyConfig(measurement_delay=0.01, actuator_delay=0.01)
+    cfg = RunConfig(
+        path="path1",
+        dt=0.01,
+        duration=DURATION,
+        design="discrete",
+        estimator="hinf",
+        noise=(0.0, 0.0),
+        latency=lat,
+    )
+    m = compute_metrics(run(cfg))
+    out["simulate"] = {
+        "rmse_position": m["rmse_pos"],
+        "rmse_theta": m["rmse_heading"],
+        "command": SIMULATE,
+    }
     return out
 
 
@@ -133,6 +159,17 @@ def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
     return s
 
 
+def _brief(s: dict) -> dict:
+    """The figures of a repeated run: RMSE, ages, missed periods, timeouts."""
+    return {
+        "rmse_position": s["tracking"]["rmse_position"],
+        "odom_age_p50": s["odom_age_s"]["p50"],
+        "odom_age_p99": s["odom_age_s"]["p99"],
+        "missed_periods": s.get("missed_periods"),
+        "timeouts": s["timeouts"],
+    }
+
+
 def zero_delay(domain: int, tmp: Path) -> float:
     """Seconds from the publication of the last odometry to the first zero effort command seen.
 
@@ -203,6 +240,10 @@ def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
         load0 = os.getloadavg()
         with tempfile.TemporaryDirectory() as tmp:
             res["dds"] = {m: dds_loop(m, 200 + i, Path(tmp)) for i, m in enumerate(MODES)}
+            # the effort loop again: how much the load moves it
+            res["dds_effort_repeats"] = [
+                _brief(dds_loop("effort", 204 + i, Path(tmp))) for i in range(REPEATS)
+            ]
             res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
         res["meta"] = {
             "commit": commit,
@@ -223,23 +264,25 @@ def _row(kind: str, mode: str, s: dict) -> str:
     age = s.get("odom_age_s")
     age_s = f"{1e3 * age['p50']:.1f} / {1e3 * age['p99']:.1f}" if age else "-"
     drop = sum(s["dropped"].values())
+    missed = s.get("missed_periods", "-")
     return (
         f"| {kind} | {mode} | {tr['rmse_position']:.2e} | {tr['rmse_theta']:.2e} | "
-        f"{age_s} | {s['accepted']} | {drop} |"
+        f"{age_s} | {s['accepted']} | {drop} | {missed} | {s['timeouts']} |"
     )
 
 
 def render(res: dict) -> str:
     lines = [
         "| loop | output | position RMSE (m) | heading RMSE (rad) | odometry age p50 / p99 (ms)"
-        " | odometry used | dropped |",
-        "|---|---|---|---|---|---|---|",
+        " | odometry used | dropped | missed periods | timeouts |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     sim = res["simulated"].get("simulate")
     if sim:
+        label = f"`{sim['command']}`" if "command" in sim else "`omnihinf simulate --dt 0.01`"
         lines.append(
-            f"| `omnihinf simulate --dt 0.01` (true state, no latency) | effort | "
-            f"{sim['rmse_position']:.2e} | {sim['rmse_theta']:.2e} | - | - | - |"
+            f"| {label} | effort | "
+            f"{sim['rmse_position']:.2e} | {sim['rmse_theta']:.2e} | - | - | - | - | - |"
         )
     for mode in MODES:
         lines.append(_row("simulated clock", mode, res["simulated"][mode]))
@@ -247,6 +290,15 @@ def render(res: dict) -> str:
         if mode in res.get("dds", {}):
             lines.append(_row("two processes, DDS", mode, res["dds"][mode]))
     lines.append("")
+    reps = res.get("dds_effort_repeats")
+    if reps:
+        runs = "; ".join(
+            f"{r['rmse_position']:.2e} m ({r['timeouts']} timeouts, {r['missed_periods']} "
+            f"missed periods)"
+            for r in reps
+        )
+        lines.append(f"The effort loop over DDS {len(reps)} times more, position RMSE: {runs}.")
+        lines.append("")
     if "zero_delay_s" in res:
         z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])
         zc = res.get("meta", {}).get("zero_delay_commit")

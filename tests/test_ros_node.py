@@ -34,10 +34,12 @@ def test_each_output_mode_closes_the_loop(mode):
         "out_of_order": 0,
         "stale": 0,
     }
-    # the same 100 Hz loop simulated by omnihinf simulate --dt 0.01 tracks path1 to
-    # about 1.25e-2 m position RMSE over 20 s; 2e-2 m is well under a tenth of the
+    # omnihinf simulate with the same information (discrete design, the filter on a pose
+    # 10 ms old, the command effective 10 ms later) tracks path1 to 2.0e-4 m position
+    # RMSE over 20 s; this loop gives 2.3e-4 (effort) and 4.3e-4 m (a velocity drive's
+    # lag) over these 4 s. 2e-3 m is the issue's target and under a hundredth of the
     # path's own spread from its start over these 4 s (0.45 m RMS)
-    assert s["tracking"]["rmse_position"] < 2e-2 < 0.1 * _ref_spread(4.0)
+    assert s["tracking"]["rmse_position"] < 2e-3 < 0.01 * _ref_spread(4.0)
     assert rob.counts["dropped_commands"] == 0
 
 
@@ -157,7 +159,8 @@ def test_bad_options_exit_2(args, match):
 def test_use_twist_measures_the_velocities_too():
     node, _, _ = simulated_loop(get_reference("path1"), "effort", P, duration=3.0, use_twist=True)
     s = node.summary()
-    assert s["tracking"]["rmse_position"] < 2e-2 and s["accepted"] > 250
+    # 2.4e-4 m over these 3 s (2.3e-4 m with the pose only)
+    assert s["tracking"]["rmse_position"] < 2e-3 and s["accepted"] > 250
     assert node.estimator.C.shape == (6, 6)
 
 
@@ -170,3 +173,33 @@ def test_node_resumes_after_a_timeout():
     cmd, state = node.tick(0.305)
     assert state == "running" and np.all(np.isfinite(cmd))
     assert np.allclose(node.log[-1][13:19][[0, 2, 4]], [0.5, 0.1, 0.2], atol=1e-3)
+
+
+def test_the_node_uses_the_discrete_design_and_the_odometrys_age():
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    assert node.controller.design == "discrete" and node.aged_update
+
+
+def test_a_late_tick_predicts_the_missed_periods_with_the_held_torque():
+    """The filter's clock stays the wall clock's when the timer misses periods."""
+    node = HInfNode(P, get_reference("path1"), dt=0.01, command_delay=0.0)
+    for k in range(3):  # odometry at 0, 10, 20 ms, each received 10 ms late
+        node.on_odometry(OdomSample(0.01 * k, np.zeros(3), np.zeros(3)), 0.01 * k + 0.01)
+        node.tick(0.01 * k + 0.011)
+    n = node.estimator.stats.predicts
+    assert node.stats.missed == 0
+    node.on_odometry(OdomSample(0.05, np.zeros(3), np.zeros(3)), 0.061)
+    node.tick(0.061)  # three periods after the last tick's grid time
+    assert node.stats.missed == 2 and node.estimator.stats.predicts == n + 3
+    assert node.estimator.stats.dropped_old == 0 and node.estimator.stats.dropped_order == 0
+
+
+def test_the_command_delay_is_the_time_to_the_robots_next_sample():
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    for k in range(4):  # robot samples at 3 ms + k 10 ms
+        node.on_odometry(OdomSample(0.003 + 0.01 * k, np.zeros(3), np.zeros(3)), 0.013 + 0.01 * k)
+    # the next sample after the tick and the command's 1 ms transport: 43 or 53 ms
+    assert node._delay(0.0415, 0.043) == pytest.approx(0.0)
+    assert node._delay(0.0435, 0.043) == pytest.approx(0.01)
+    assert node._delay(0.0435, 0.045) == pytest.approx(0.008)
+    assert HInfNode(P, get_reference("path1"), command_delay=0.004)._delay(0.0, 0.0) == 0.004
