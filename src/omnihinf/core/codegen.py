@@ -321,19 +321,20 @@ def generate(
         with resources.as_file(src.joinpath(name)) as f:
             shutil.copyfile(f, out / name)
         written.append(out / name)
-    if float32:  # every translation unit must see the same oh_real
+    # what every translation unit must see alike: the real type, and whether the
+    # sampled-data design is compiled in (a continuous-design build leaves it out)
+    defines = [("OMNIHINF_FLOAT32", "--float32")] if float32 else []
+    if w.design != "discrete":
+        defines.append(("OMNIHINF_NO_DISCRETE", "--design continuous"))
+    if defines:
         hdr = out / "oh_core.h"
         text = hdr.read_text()
         guard = "#define OMNIHINF_OH_CORE_H\n"
-        hdr.write_text(
-            text.replace(
-                guard,
-                guard + "\n/* generated with --float32 */\n"
-                "#ifndef OMNIHINF_FLOAT32\n#define OMNIHINF_FLOAT32\n"
-                "#endif\n",
-                1,
-            )
+        block = "".join(
+            f"\n/* generated with {flag} */\n#ifndef {name}\n#define {name}\n#endif\n"
+            for name, flag in defines
         )
+        hdr.write_text(text.replace(guard, guard + block, 1))
     if float32:
         scale = solve_scaling(model, w)
         check_float32(model, w, scale)

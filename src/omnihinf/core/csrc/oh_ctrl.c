@@ -508,8 +508,10 @@ int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6])
             for (i = 0; i < 6; i++)
                 w->B[i * 4 + j] *= cfg->mask[j];
     riccati_S(w->B, cfg->r, cfg->rho, w->S);
+#ifndef OMNIHINF_NO_DISCRETE
     if (cfg->design == 1)
         return oh_dare_gain(c);
+#endif
     st = oh_ctrl_solve(c);
     if (st == OH_ERR_NO_GAIN)
         return st;

@@ -27,6 +27,8 @@
 
 #include "oh_core.h"
 
+#ifndef OMNIHINF_NO_DISCRETE /* an export generated with the continuous design omits it */
+
 static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
                              2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
                              4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
@@ -844,3 +846,8 @@ int oh_dare_gain(oh_ctrl *c)
     dare_gain_rows(c);
     return OH_OK;
 }
+
+#else
+/* ISO C wants a declaration in every translation unit */
+typedef int oh_dare_omitted;
+#endif
