@@ -27,6 +27,7 @@ takes the same compiled loop, :func:`compiled_loop`; ``tests/test_batch.py``).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -35,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from omnihinf import core as _c
+from omnihinf.control.sampled import DEFAULT_DESIGN, check_design
 from omnihinf.control.tuning import HInfWeights, tune
 from omnihinf.errors import ConfigError, SimulationError
 from omnihinf.model.equations import OmniModel
@@ -168,6 +170,7 @@ def simulate_batch(
     theta: float | None = None,
     on_diverge: str = "raise",
     latency=None,
+    design: str | None = None,
 ) -> BatchResult:
     """Run ``N`` closed loops together; robot ``n`` equals ``simulate`` of its set-up.
 
@@ -195,7 +198,8 @@ def simulate_batch(
         Disturbance generator seeds (default ``0, 1, ..., N-1``).
     weights : HInfWeights or sequence, optional
         Controller weights (default: :func:`omnihinf.control.tuning.tune` of each controller
-        model, computed once per distinct model).
+        model for ``design``, computed once per distinct model). Each robot's controller
+        runs the design of its weights (``HInfWeights.design``).
     store : bool
         Keep the ``(N, K, .)`` state and torque histories (memory ``N K 80`` bytes,
         ``N K 128`` with an estimator).
@@ -220,6 +224,9 @@ def simulate_batch(
     latency : omnihinf.sim.latency.LatencyConfig, optional
         The same latency for every robot (:mod:`omnihinf.sim.latency`), in the compiled
         loop; robot ``n``'s jitter is drawn from its seed ``seeds[n]`` as in ``simulate``.
+    design : {"discrete", "continuous"}, optional
+        The design the default tuning is for when ``weights`` is not given (default:
+        :data:`omnihinf.control.sampled.DEFAULT_DESIGN`); given weights carry their own.
 
     Returns
     -------
@@ -253,6 +260,14 @@ def simulate_batch(
     su = _Setup.of(
         n, x0, actuator_limit, disturbance_std, seeds, weights, noise, sensor_seeds, theta
     )
+    if su.weights is None:  # the default tuning of the design, once per distinct model
+        design = check_design(DEFAULT_DESIGN if design is None else design)
+        cache: dict = {}
+        for m in ctrls:
+            key = (m.params, m.form)
+            if key not in cache:
+                cache[key] = tune(m.params, dt, m.form, design=design)
+        su = dataclasses.replace(su, weights=[cache[(m.params, m.form)] for m in ctrls])
     if not _c.HAVE_CORE:
         return _batch_numpy(
             reference,
@@ -283,22 +298,13 @@ def simulate_batch(
         dt=dt,
     )
     # ---------------------------------------------------------------- controller set-up
-    if su.weights is None:
-        cache: dict = {}
-        ws = []
-        for m in ctrls:
-            key = (m.params, m.form)
-            if key not in cache:
-                cache[key] = tune(m.params, dt, m.form)
-            ws.append(cache[key])
-    else:
-        ws = su.weights
+    ws = su.weights
     cbufs: dict = {}
     for i, (m, w) in enumerate(zip(ctrls, ws, strict=True)):
         key = (id(m), id(w))
         if key not in cbufs:
             cb = _c.CtrlBuffer()
-            cb.configure(m, w.Q, w.r, w.rho)
+            cb.configure(m, w.Q, w.r, w.rho, dt=dt, design=w.design)
             cbufs[key] = cb.buf
         lp.set_ctrl(i, cbufs[key])
     # ---------------------------------------------------------------- plant set-up
