@@ -83,3 +83,74 @@ def test_batch_runs_the_design_of_its_weights(design):
             loop="python",
         )
         assert np.abs(r.x - b.x[i]).max() < 1e-9
+
+
+CC = __import__("shutil").which("gcc") or __import__("shutil").which("cc")
+
+
+@pytest.mark.core
+@needs_core
+@pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH")
+def test_exported_discrete_design_with_late_measurements_equals_simulate(tmp_path):
+    """The generated folder (dt 0.01, discrete design) run as its README says, fed the
+    measurements of a simulated late robot, commands the torques of ``simulate``."""
+    import ctypes
+    import subprocess
+
+    from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+
+    lat = LatencyConfig(measurement_delay=0.0137, actuator_lag=0.005, actuator_delay=0.003)
+    res, _ = _run(lat, "discrete", loop="python", duration=1.5)
+    generate(tmp_path, dt=DT, design="discrete")
+    lib = tmp_path / "libdd.so"
+    subprocess.run(
+        [CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC", "-shared"]
+        + ["-o", str(lib), *LIBRARY_SOURCES, "-lm"],
+        cwd=tmp_path,
+        check=True,
+        capture_output=True,
+    )
+    dll = ctypes.CDLL(str(lib))
+    vp, real = ctypes.c_void_p, ctypes.c_double
+    for name in ("ctrl", "filter", "late"):
+        getattr(dll, f"omnihinf_{name}_size").restype = ctypes.c_size_t
+    dll.omnihinf_actuator_init.argtypes = [vp, real, real]
+    dll.omnihinf_actuator_command.argtypes = [vp, real, vp, vp]
+    dll.omnihinf_late_update.argtypes = [vp, vp, vp, real]
+    dll.omnihinf_predict_ahead.argtypes = [vp, vp, vp, vp, real, real, vp]
+    dll.omnihinf_ctrl_init.argtypes = [vp]
+    for name in ("filter_init", "filter_state", "late_init"):
+        getattr(dll, f"omnihinf_{name}").argtypes = [vp, vp]
+    dll.omnihinf_late_predict.argtypes = [vp, vp, vp]
+    dll.omnihinf_ctrl_step.argtypes = [vp, vp, vp, vp]
+    buf = {
+        n: ctypes.create_string_buffer(getattr(dll, f"omnihinf_{n}_size")())
+        for n in ("ctrl", "filter", "late")
+    }
+    drive, work = ctypes.create_string_buffer(1 << 16), ctypes.create_string_buffer(1 << 16)
+    ctrl, filt, hist = buf["ctrl"], buf["filter"], buf["late"]
+    x0 = np.ascontiguousarray(res.x[0])
+    assert dll.omnihinf_ctrl_init(ctrl) == 0
+    assert dll.omnihinf_filter_init(filt, x0.ctypes.data) == 0
+    assert dll.omnihinf_late_init(hist, filt) == 0
+    assert dll.omnihinf_actuator_init(drive, lat.assumed_delay, lat.assumed_lag) == 0
+    from omnihinf.sim.references import get_reference
+
+    x_ref_c, _ = get_reference("path3").sample(res.t + lat.horizon)
+    x_hat, x_ahead, u, mean = (np.zeros(n) for n in (6, 6, 4, 4))
+    for k, t in enumerate(res.t):
+        y = np.ascontiguousarray(res.y[k])
+        dll.omnihinf_late_update(hist, filt, y.ctypes.data, lat.age)
+        dll.omnihinf_filter_state(filt, x_hat.ctypes.data)
+        assert x_hat == pytest.approx(res.x_hat[k], abs=1e-9)
+        assert (
+            dll.omnihinf_predict_ahead(
+                ctrl, drive, work, x_hat.ctypes.data, t, lat.horizon, x_ahead.ctypes.data
+            )
+            == 0
+        )
+        xr = np.ascontiguousarray(x_ref_c[k])
+        assert dll.omnihinf_ctrl_step(ctrl, x_ahead.ctypes.data, xr.ctypes.data, u.ctypes.data) >= 0
+        assert u == pytest.approx(res.u_cmd[k], abs=1e-9)
+        assert dll.omnihinf_actuator_command(drive, t, u.ctypes.data, mean.ctypes.data) == 0
+        assert dll.omnihinf_late_predict(hist, filt, mean.ctypes.data) == 0
