@@ -154,3 +154,76 @@ def test_exported_discrete_design_with_late_measurements_equals_simulate(tmp_pat
         assert u == pytest.approx(res.u_cmd[k], abs=1e-9)
         assert dll.omnihinf_actuator_command(drive, t, u.ctypes.data, mean.ctypes.data) == 0
         assert dll.omnihinf_late_predict(hist, filt, mean.ctypes.data) == 0
+
+
+# ------------------------------------------------------------------ sweeps
+def test_sweep_weights_carry_the_design_and_its_rho_min():
+    from omnihinf.model.params import RobotParams
+    from omnihinf.studies.points import Point, weights_for
+
+    p, q = RobotParams(), Point(rate=100, q_scale=2.0)
+    for design in ("continuous", "discrete"):
+        base = tune(p, DT, design=design)
+        w = weights_for(Point(rate=100), p, DT, design)
+        assert w.design == design and w.rho_min == base.rho_min and w.rho == 2 * base.rho_min
+        w2 = weights_for(q, p, DT, design)
+        assert w2.design == design and np.allclose(w2.Q, 2 * base.Q)
+    assert weights_for(Point(), p, 1e-3).design == "continuous"  # the default is unchanged
+    a, b = weights_for(q, p, DT, "continuous"), weights_for(q, p, DT, "discrete")
+    assert a.rho_min != b.rho_min
+
+
+@pytest.mark.core
+@needs_core
+def test_sweep_chunk_runs_the_discrete_design_in_the_batch():
+    from omnihinf.studies.points import Chunk, Point, run_chunk
+
+    p = Point(rate=100, measurement_delay=0.0123, actuator_lag=0.005, spread=0.1)
+    dis = Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0, design="discrete")
+    fast, slow = run_chunk(dis), run_chunk(dis, engine="loop")
+    assert fast["rmse_pos"] == pytest.approx(slow["rmse_pos"], rel=1e-9)
+    cont = run_chunk(Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0))
+    assert cont["rmse_pos"] != pytest.approx(fast["rmse_pos"], rel=1e-3)
+    assert fast["rho"][0] != cont["rho"][0]
+
+
+@pytest.mark.core
+@needs_core
+def test_sweep_plant_params_move_the_plants_not_the_controller():
+    from omnihinf.model.params import PRESETS, RobotParams
+    from omnihinf.studies.points import Chunk, Point, run_chunk
+
+    p = Point(rate=100, spread=0.0)
+    a = run_chunk(Chunk(0, p, 0, 1, 0, DT, 1.0))
+    b = run_chunk(Chunk(0, p, 0, 1, 0, DT, 1.0, plant_params=PRESETS["heavy"]))
+    assert b["M"][0] == pytest.approx(PRESETS["heavy"].M) and a["M"][0] == RobotParams().M
+    assert b["rho"] == a["rho"]  # the controller keeps the nominal robot's tuning
+    assert b["rmse_x1"] != a["rmse_x1"]
+
+
+@pytest.mark.dist
+def test_sweep_cli_design_and_plant_params_are_settings_and_resume_keys(tmp_path):
+    from click.testing import CliRunner
+
+    from omnihinf.cli import main
+
+    plant = tmp_path / "plant.toml"
+    plant.write_text("M = 12.0\n")
+    out = tmp_path / "s"
+    base = ["sweep", "--grid", "rate=100", "--robots", "1", "--chunk", "1", "--spread", "0"]
+    base += ["--duration", "0.5", "--out", str(out), "--no-plots"]
+    r = CliRunner().invoke(main, [*base, "--design", "discrete", "--plant-params", str(plant)])
+    assert r.exit_code == 0, r.output
+    s = __import__("json").loads((out / "settings.json").read_text())
+    assert s["design"] == "discrete" and s["plant_params"]["M"] == 12.0
+    import pandas as pd
+
+    (part,) = sorted((out / "dataset").glob("part-*.parquet"))
+    assert pd.read_parquet(part)["M"].iloc[0] == 12.0
+    r = CliRunner().invoke(main, base)  # the same folder with the continuous law: refused
+    assert r.exit_code == 2 and "other settings" in r.output
+    plain = tmp_path / "p"
+    r = CliRunner().invoke(main, [*base[:-3], "--out", str(plain), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    s = __import__("json").loads((plain / "settings.json").read_text())
+    assert "design" not in s and "plant_params" not in s  # a default study's keys as before

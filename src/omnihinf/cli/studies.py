@@ -468,6 +468,8 @@ def montecarlo(
 @click.option("--no-plots", is_flag=True, help="Skip the figures.")
 @engine_options
 @latency_options
+@design_option()
+@plant_params_option()
 @stoppable
 @friendly_errors
 def sweep(
@@ -487,6 +489,8 @@ def sweep(
     no_plots,
     workers=None,
     scheduler=None,
+    design="continuous",
+    plant_params_file=None,
     **latency_kw,
 ) -> None:
     """Tuning / robustness sweep (grid or Latin hypercube) into a Parquet dataset.
@@ -509,7 +513,21 @@ def sweep(
                 )
         base = {"spread": spread, **_sweep_latency(latency_kw)}
         pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, base)
-        check_sweep(pts, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers)
+        plant_params = load_params(plant_params_file) if plant_params_file else None
+        check_sweep(
+            pts,
+            out,
+            robots,
+            chunk,
+            seed,
+            dt,
+            duration,
+            estimator,
+            scheduler,
+            workers,
+            design,
+            plant_params,
+        )
         if scheduler is not None:
             probe_scheduler(scheduler)
     except Exception as exc:
@@ -558,6 +576,8 @@ def sweep(
                 progress=cb,
                 on_client=on_client,
                 report=True,
+                design=design,
+                plant_params=plant_params,
             )
         except Exception as exc:
             raise _flags(exc) from None

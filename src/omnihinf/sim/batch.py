@@ -299,6 +299,7 @@ def simulate_batch(
     )
     # ---------------------------------------------------------------- controller set-up
     ws = su.weights
+    assert ws is not None  # the default tuning filled in above
     cbufs: dict = {}
     for i, (m, w) in enumerate(zip(ctrls, ws, strict=True)):
         key = (id(m), id(w))

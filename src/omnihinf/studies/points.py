@@ -184,7 +184,12 @@ class Point:
 
 @dataclass(frozen=True)
 class Chunk:
-    """Robots ``lo..hi-1`` of point number ``index`` (``seed``: the study's seed)."""
+    """Robots ``lo..hi-1`` of point number ``index`` (``seed``: the study's seed).
+
+    ``design``: the H-infinity controller's design (:mod:`omnihinf.control.sampled`);
+    ``plant_params``: the robot the plants are drawn around (``None``: the point's
+    nominal robot, the one the controller and filter keep).
+    """
 
     index: int
     point: Point
@@ -194,6 +199,8 @@ class Chunk:
     dt: float
     duration: float | None
     estimator: str = "hinf"
+    design: str = "continuous"
+    plant_params: RobotParams | None = None
 
     @property
     def robots(self) -> int:
@@ -206,24 +213,32 @@ def nominal_params(point: Point) -> RobotParams:
     return RobotParams.from_toml(point.robot) if point.robot else RobotParams()
 
 
-def weights_for(point: Point, params: RobotParams, dt: float):
-    """The controller's :class:`~omnihinf.control.tuning.HInfWeights` of a point."""
-    from omnihinf.control.tuning import HInfWeights, tune
+def weights_for(point: Point, params: RobotParams, dt: float, design: str = "continuous"):
+    """The controller's :class:`~omnihinf.control.tuning.HInfWeights` of a point.
+
+    ``Q = q_scale Q_0``, ``rho = rho_ratio rho_min(Q, r)`` with ``Q_0`` the default
+    tuning of ``design`` at ``dt`` and ``rho_min`` that design's
+    (:func:`omnihinf.control.tuning.design_rho_min`); the weights carry the design.
+    """
+    from omnihinf.control.sampled import check_design
+    from omnihinf.control.tuning import HInfWeights, design_rho_min, tune
     from omnihinf.model.equations import OmniModel
     from omnihinf.model.linearisation import linearise
-    from omnihinf.riccati import rho_min
 
-    base = tune(params, dt)
+    design = check_design(design)
+    base = tune(params, dt, design=design)
     Q = point.q_scale * base.Q
     if point.q_scale == 1.0 and point.r == base.r:
         rmin = base.rho_min
     else:
         A, B = linearise(OmniModel(params, "rigid", "sign"), np.zeros(6), np.zeros(4))
         try:
-            rmin = rho_min(A, B, Q, point.r)
+            rmin = float(design_rho_min(A, B, Q, point.r, design, dt))
         except OmniHinfError as exc:
             raise ConfigError(f"q_scale, r: no feasible rho ({exc})") from None
-    return HInfWeights(Q, point.r, point.rho_ratio * rmin, rho_min=rmin, source="user")
+    return HInfWeights(
+        Q, point.r, point.rho_ratio * rmin, rho_min=rmin, source="user", design=design
+    )
 
 
 def _effort(u: np.ndarray, u_max: float, dt: float) -> tuple[float, float, float]:
@@ -259,8 +274,9 @@ def run_chunk(chunk: Chunk, engine: str = "auto") -> dict[str, list]:
     p = chunk.point
     nominal = nominal_params(p)
     ref = get_reference(p.path)
-    w = weights_for(p, nominal, chunk.dt)
-    draws = [robot_draws(nominal, p.spread, chunk.seed, i) for i in range(chunk.lo, chunk.hi)]
+    w = weights_for(p, nominal, chunk.dt, chunk.design)
+    plant = nominal if chunk.plant_params is None else chunk.plant_params
+    draws = [robot_draws(plant, p.spread, chunk.seed, i) for i in range(chunk.lo, chunk.hi)]
     noise = (p.noise, p.noise)
     hinf = chunk.estimator == "hinf"
     results = []  # (rmse(6), energy, peak, sat, diverged_at)
@@ -378,10 +394,23 @@ def chunks_of(
     dt: float,
     duration: float | None,
     estimator: str = "hinf",
+    design: str = "continuous",
+    plant_params: RobotParams | None = None,
 ) -> list[Chunk]:
     """Every chunk of a study, point by point (robots ``0..robots-1`` at each point)."""
     return [
-        Chunk(k, pt, lo, min(robots, lo + chunk), seed, pt.dt(dt), duration, estimator)
+        Chunk(
+            k,
+            pt,
+            lo,
+            min(robots, lo + chunk),
+            seed,
+            pt.dt(dt),
+            duration,
+            estimator,
+            design,
+            plant_params,
+        )
         for k, pt in enumerate(points)
         for lo in range(0, robots, chunk)
     ]

@@ -158,8 +158,16 @@ def make_points(
     return points
 
 
-def _settings(points, robots, chunk, seed, dt, duration, estimator) -> dict:
+def _settings(
+    points, robots, chunk, seed, dt, duration, estimator, design="continuous", plant_params=None
+) -> dict:
+    extra: dict = {}  # only when not the defaults: a study run before keeps its settings
+    if design != "continuous":
+        extra["design"] = design
+    if plant_params is not None:
+        extra["plant_params"] = plant_params.as_dict()
     return {
+        **extra,
         "format": FORMAT,
         "robots": int(robots),
         "chunk": int(chunk),
@@ -211,6 +219,22 @@ def _check_inputs(robots, chunk, dt, duration, estimator, points) -> None:
         RobotParams.from_toml(robot)
 
 
+def _check_design(points, dt: float, design: str, plant_params) -> None:
+    """The design's name and every point's weights (its ``rho_min`` at the point's period)."""
+    from omnihinf.control.sampled import check_design
+    from omnihinf.model.params import RobotParams
+    from omnihinf.studies.points import nominal_params, weights_for
+
+    check_design(design)
+    if plant_params is not None and not isinstance(plant_params, RobotParams):
+        raise ConfigError(f"plant_params: expected RobotParams, got {type(plant_params).__name__}")
+    if design == "continuous":
+        return
+    for key in sorted({(p.robot, p.dt(dt), p.q_scale, p.r) for p in points}, key=str):
+        p = next(q for q in points if (q.robot, q.dt(dt), q.q_scale, q.r) == key)
+        weights_for(p, nominal_params(p), p.dt(dt), design)
+
+
 def part_name(c: Chunk) -> str:
     """The dataset file of chunk ``c``."""
     return f"part-{c.index:05d}-{c.lo:07d}.parquet"
@@ -259,6 +283,8 @@ def check_sweep(
     estimator: str,
     scheduler: str | None = None,
     workers: int | None = None,
+    design: str = "continuous",
+    plant_params=None,
 ) -> dict:
     """Raise :class:`ConfigError` for a sweep that cannot run; returns the settings.
 
@@ -271,8 +297,9 @@ def check_sweep(
     if not points:
         raise ConfigError("grid: no points to run; give values to sweep")
     _check_inputs(robots, chunk, dt, duration, estimator, points)
+    _check_design(points, dt, design, plant_params)
     check_engine(scheduler, workers)
-    settings = _settings(points, robots, chunk, seed, dt, duration, estimator)
+    settings = _settings(points, robots, chunk, seed, dt, duration, estimator, design, plant_params)
     sfile = Path(out) / "settings.json"
     if sfile.exists() and any((Path(out) / "dataset").glob("part-*.parquet")):
         old = json.loads(sfile.read_text())
@@ -299,6 +326,8 @@ def run_sweep(
     progress: Callable[[dict], None] | None = None,
     on_client: Callable[[object], None] | None = None,
     report: bool = True,
+    design: str = "continuous",
+    plant_params=None,
 ):
     """Run (or resume) a sweep into ``out``; returns the per-point summary (pandas).
 
@@ -325,13 +354,30 @@ def run_sweep(
         ``on_client(client)`` once the engine is up (``None`` in this process).
     report : bool
         Write ``summary.csv``, ``summary.md`` and the figures at the end.
+    design : {"continuous", "discrete"}
+        The H-infinity controller's design (:mod:`omnihinf.control.sampled`): its
+        default tuning and ``rho_min`` at each point's period.
+    plant_params : RobotParams, optional
+        The robot the plants are drawn around (``spread``), the controller and filter
+        keeping each point's nominal robot (default: the nominal robot itself).
     """
     from omnihinf.sim.references import get_reference
     from omnihinf.studies.dist import open_client, run_chunks
 
     points = list(points)
     settings = check_sweep(
-        points, out, robots, chunk, seed, dt, duration, estimator, scheduler, workers
+        points,
+        out,
+        robots,
+        chunk,
+        seed,
+        dt,
+        duration,
+        estimator,
+        scheduler,
+        workers,
+        design,
+        plant_params,
     )
     out = Path(out)
     ddir = out / "dataset"
@@ -341,7 +387,7 @@ def run_sweep(
     from omnihinf.studies.workers import remove_partial
 
     remove_partial(ddir)  # left by a killed run
-    chunks = chunks_of(points, robots, chunk, seed, dt, duration, estimator)
+    chunks = chunks_of(points, robots, chunk, seed, dt, duration, estimator, design, plant_params)
     steps = {}
     for pt in {p.path for p in points}:
         d = get_reference(pt).duration if duration is None else duration
