@@ -6,8 +6,10 @@
 between ``<!-- fig:NAME -->`` and ``<!-- /fig:NAME -->`` from that file; ``--check``
 exits 1 when the page differs (``tests/test_latency_docs.py``).
 
-The study, all with the H-infinity KF in the loop (default sensor noise, seed 0), the
-continuous-time law of the paper and the default tuning:
+The study, all with the H-infinity KF in the loop (default sensor noise, seed 0) and the
+default tuning of the design: the continuous-time law of the paper (the file's top
+level) and, with ``--design discrete``, the sampled-data design (its ``"discrete"``
+entry, rendered in the sections ``latency-discrete-*``):
 
 * ``targets``: the six built-in paths on the default, heavy and light robots at 100 Hz,
   20 s: no latency; 10 ms measurement delay + 5 ms drive lag + 1 ms jitter with
@@ -39,7 +41,7 @@ DELAYS_MS = (0, 5, 10, 20)
 TARGET = (0.010, 0.005, 0.001)
 
 
-def one(path, preset, dt, latency, feedforward) -> dict:
+def one(path, preset, dt, latency, feedforward, design="continuous") -> dict:
     """One run's position and heading RMSE (``RunConfig`` of the study)."""
     from omnihinf.model.params import PRESETS
     from omnihinf.sim.experiment import RunConfig, run
@@ -52,13 +54,14 @@ def one(path, preset, dt, latency, feedforward) -> dict:
         estimator="hinf",
         feedforward=feedforward,
         latency=latency,
+        design=design,
     )
     m = compute_metrics(run(cfg))
     return {"rmse_pos": m["rmse_pos"], "rmse_heading": m["rmse_heading"]}
 
 
-def study() -> dict:
-    """Every run of the study (module docstring)."""
+def study(design: str = "continuous") -> dict:
+    """Every run of the study (module docstring) with the controller ``design``."""
     from omnihinf.sim.latency import LatencyConfig
 
     md, lag, jit = TARGET
@@ -73,7 +76,7 @@ def study() -> dict:
             for ff in (False, True):
                 for name, lat in lats.items():
                     key = f"{preset}/path{k}/{'ff' if ff else 'fb'}/{name}"
-                    targets[key] = one(f"path{k}", preset, 0.01, lat, ff)
+                    targets[key] = one(f"path{k}", preset, 0.01, lat, ff, design)
                     print(key, targets[key], flush=True)
     grid = {}
     for rate in RATES:
@@ -82,7 +85,7 @@ def study() -> dict:
                 lat = LatencyConfig(d * 1e-3, 0.005, 0.0, 0.0, compensate=comp) if d > 0 else None
                 for ff in (False, True):
                     key = f"{rate}/{d}/{'on' if comp else 'off'}/{'ff' if ff else 'fb'}"
-                    grid[key] = one("path3", "default", 1.0 / rate, lat, ff)
+                    grid[key] = one("path3", "default", 1.0 / rate, lat, ff, design)
                     print(key, grid[key], flush=True)
     return {"targets": targets, "map": grid}
 
@@ -100,22 +103,139 @@ def _compare_cases(folder: Path) -> dict:
     }
 
 
-def store(compare: list[str] | None) -> None:
-    """Run the study and write :data:`STORE` (keeps a stored comparison unless given)."""
-    old = json.loads(STORE.read_text()) if STORE.exists() else {}
-    out = study()
+def lag_split(design: str, compensate: bool | None) -> dict:
+    """Path3, default robot, 100 Hz, feedback only: the error along and across the path.
+
+    ``compensate``: ``None`` no latency, else the target latency with the compensation on
+    or off (the plain law). ``lag_ms``: the mean along-track error over the mean
+    reference speed (positive: behind the reference); ``cross_rms``: the RMS error
+    normal to the reference velocity (m).
+    """
+    import numpy as np
+
+    from omnihinf.sim.experiment import RunConfig, run
+    from omnihinf.sim.latency import LatencyConfig
+    from omnihinf.sim.metrics import compute_metrics
+
+    md, lag, jit = TARGET
+    lat = None if compensate is None else LatencyConfig(md, lag, 0.0, jit, compensate=compensate)
+    res = run(RunConfig(path="path3", dt=0.01, estimator="hinf", latency=lat, design=design))
+    e = res.x_ref[:, [0, 2]] - res.x[:, [0, 2]]
+    v = res.x_ref[:, [1, 3]]
+    speed = np.linalg.norm(v, axis=1)
+    ok = speed > 1e-6
+    tang = v[ok] / speed[ok, None]
+    along = np.sum(e[ok] * tang, axis=1)
+    cross = e[ok, 1] * tang[:, 0] - e[ok, 0] * tang[:, 1]
+    return {
+        "rmse_pos": compute_metrics(res)["rmse_pos"],
+        "lag_ms": float(1e3 * along.mean() / speed[ok].mean()),
+        "along_rms": float(np.sqrt(np.mean(along**2))),
+        "cross_rms": float(np.sqrt(np.mean(cross**2))),
+    }
+
+
+LAG_CASES = {"none": None, "compensated": True, "plain": False}
+#: The sensor noise of :func:`low_noise`: a tenth of the default (m, rad).
+LOW_NOISE = (2e-4, 2e-4)
+
+
+def low_noise(design: str, latency: bool) -> float:
+    """Path3, default robot, 100 Hz, feed-forward, :data:`LOW_NOISE`: position RMSE (m)."""
+    from omnihinf.sim.experiment import RunConfig, run
+    from omnihinf.sim.latency import LatencyConfig
+    from omnihinf.sim.metrics import compute_metrics
+
+    md, lag, jit = TARGET
+    cfg = RunConfig(
+        path="path3",
+        dt=0.01,
+        estimator="hinf",
+        feedforward=True,
+        noise=LOW_NOISE,
+        design=design,
+        latency=LatencyConfig(md, lag, 0.0, jit) if latency else None,
+    )
+    return float(compute_metrics(run(cfg))["rmse_pos"])
+
+
+def _noise(d: dict) -> str:
+    g = (d.get("lag") or {}).get("low_noise")
+    if not g:
+        return "No stored runs yet (`--store-lag`).\n"
+    return (
+        f"With feed-forward on path3 and a tenth of the sensor noise ({LOW_NOISE[0]:g} m, "
+        f"{LOW_NOISE[1]:g} rad), the position RMSE without / with the latency is "
+        f"{g['discrete/none']:.2e} / {g['discrete/compensated']:.2e} m for the discrete "
+        f"design and {g['continuous/none']:.2e} / {g['continuous/compensated']:.2e} m for "
+        "the continuous law.\n"
+    )
+
+
+def store_lag() -> None:
+    """Run :func:`lag_split` for both designs into :data:`STORE` (entry ``"lag"``)."""
+    data = json.loads(STORE.read_text())
+    data["lag"] = {
+        design: {name: lag_split(design, c) for name, c in LAG_CASES.items()}
+        for design in ("continuous", "discrete")
+    }
+    data["lag"]["command"] = "python benchmarks/latency_docs.py --store-lag"
+    data["lag"]["low_noise"] = {
+        f"{design}/{name}": low_noise(design, name == "compensated")
+        for design in ("continuous", "discrete")
+        for name in ("none", "compensated")
+    }
+    STORE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+
+def _lag(d: dict) -> str:
+    g = d.get("lag")
+    if not g:
+        return "No stored split yet (`--store-lag`).\n"
+    lines = [
+        "| design | latency | position RMSE (m) | mean lag behind the reference (ms) "
+        "| along-track RMS (m) | cross-track RMS (m) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for design in ("continuous", "discrete"):
+        for name in LAG_CASES:
+            r = g[design][name]
+            lines.append(
+                f"| {design} | {name} | {r['rmse_pos']:.2e} | {r['lag_ms']:+.1f} | "
+                f"{r['along_rms']:.2e} | {r['cross_rms']:.2e} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _block(data: dict, design: str) -> dict:
+    """The stored results of ``design`` (the continuous law's at the top level)."""
+    return data if design == "continuous" else data.setdefault(design, {})
+
+
+def store(compare: list[str] | None, design: str = "continuous") -> None:
+    """Run the study of ``design`` into :data:`STORE` (keeps a stored comparison unless given).
+
+    The continuous law's results are the file's top level, the discrete design's its
+    ``"discrete"`` entry; the other design's results are kept.
+    """
+    data = json.loads(STORE.read_text()) if STORE.exists() else {}
+    old = _block(data, design)
+    out = study(design)
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
     ).stdout.strip()
     out["commit"] = commit
-    out["command"] = "python benchmarks/latency_docs.py --store"
+    out["command"] = "python benchmarks/latency_docs.py --store" + (
+        "" if design == "continuous" else f" --design {design}"
+    )
     out["compare"] = old.get("compare")
     if compare:
         out["compare"] = {
             "latency": _compare_cases(Path(compare[0])),
             "nominal": _compare_cases(Path(compare[1])),
         }
-    STORE.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    old.update(out)
+    STORE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
 # ------------------------------------------------------------------ rendering
@@ -160,11 +280,17 @@ def _summary(d: dict) -> str:
         f"drive lag and 1 ms jitter, the compensated loop's position RMSE is "
         f"{min(ratios):.2f}x to {max(ratios):.2f}x that of the same run without latency "
         f"(feedback only), and {min(ff_ratios):.2f}x to {max(ff_ratios):.2f}x with "
-        f"feed-forward, whose worst position RMSE is {max(ff_comp):.2e} m "
-        f"({'below' if max(ff_comp) <= 1e-3 else 'above'} 1e-3 m on every path). The "
+        f"feed-forward, whose worst position RMSE is {max(ff_comp):.2e} m ({_bar(ff_comp)}). The "
         f"plain law on the same plant reaches {min(ff_plain):.2e} to {max(ff_plain):.2e} m "
         "with feed-forward.\n"
     )
+
+
+def _bar(values: list) -> str:
+    over = sum(v > 1e-3 for v in values)
+    if not over:
+        return "at or below 1e-3 m on every run"
+    return f"above 1e-3 m on {over} of {len(values)} runs"
 
 
 def _map(d: dict, ff: str) -> str:
@@ -214,6 +340,48 @@ def _compare(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _verdict(d: dict) -> str:
+    """Where the comparison's H-infinity laws stand against the baselines, per table."""
+    c = d.get("compare")
+    if not c:
+        return "No stored comparison yet.\n"
+    out = []
+    for name in ("nominal", "latency"):
+        cases = c[name]["cases"]
+        paths = sorted({k.split("/")[1] for k in cases})
+        fb, ff = [], []
+        for p in paths:
+            row = {k.split("/")[0]: v for k, v in cases.items() if k.endswith(f"/{p}")}
+            base = [row[b] for b in ("pid", "smc") if b in row]
+            if "hinf" in row and base and row["hinf"] <= min(base):
+                fb.append(p)
+            if "hinf-ff" in row and row["hinf-ff"] <= min(row.values()):
+                ff.append(p)
+        out.append(
+            f"{'Without' if name == 'nominal' else 'With'} the latency: hinf (no "
+            f"feed-forward) at least as accurate as PID and SMC on {len(fb)} of "
+            f"{len(paths)} paths{_which(fb, paths)}; hinf-ff the most accurate controller "
+            f"on {len(ff)} of {len(paths)}{_which(ff, paths)}."
+        )
+    return " ".join(out) + "\n"
+
+
+def _which(good: list, paths: list) -> str:
+    bad = [p for p in paths if p not in good]
+    return f" (not on {', '.join(bad)})" if bad and good else ""
+
+
+def _discrete(fn):
+    """A renderer of the discrete design's stored results (the ``"discrete"`` entry)."""
+
+    def render(d: dict) -> str:
+        if "discrete" not in d:
+            return "No stored results (`--store --design discrete`).\n"
+        return fn(d["discrete"])
+
+    return render
+
+
 SWEEP = ROOT / "benchmarks" / "runs" / "latency_sweep.csv"
 #: The command that wrote :data:`SWEEP` (``summary.csv`` of its output folder).
 SWEEP_COMMAND = (
@@ -258,6 +426,16 @@ SECTIONS = {
     "latency-map-ff": lambda d: _map(d, "ff"),
     "latency-needs": _needs,
     "latency-compare": _compare,
+    "latency-verdict": _verdict,
+    "latency-lag": _lag,
+    "latency-noise": _noise,
+    "latency-discrete-summary": _discrete(_summary),
+    "latency-discrete-targets": _discrete(_targets),
+    "latency-discrete-map-fb": _discrete(lambda d: _map(d, "fb")),
+    "latency-discrete-map-ff": _discrete(lambda d: _map(d, "ff")),
+    "latency-discrete-needs": _discrete(_needs),
+    "latency-discrete-compare": _discrete(_compare),
+    "latency-discrete-verdict": _discrete(_verdict),
 }
 
 
@@ -278,12 +456,21 @@ def main() -> int:
     ap.add_argument("--store", action="store_true", help="run the study and store it")
     ap.add_argument("--compare", nargs=2, metavar=("OUT_LATENCY", "OUT_NOMINAL"))
     ap.add_argument("--check", action="store_true", help="exit 1 if the page differs")
+    ap.add_argument(
+        "--design",
+        choices=("continuous", "discrete"),
+        default="continuous",
+        help="controller design whose runs --store / --compare write",
+    )
+    ap.add_argument("--store-lag", action="store_true", help="store the along/cross split")
     a = ap.parse_args()
+    if a.store_lag:
+        store_lag()
     if a.store:
-        store(a.compare)
+        store(a.compare, a.design)
     elif a.compare:
         data = json.loads(STORE.read_text())
-        data["compare"] = {
+        _block(data, a.design)["compare"] = {
             "latency": _compare_cases(Path(a.compare[0])),
             "nominal": _compare_cases(Path(a.compare[1])),
         }

@@ -27,11 +27,44 @@ def test_latency_page_matches_stored_results():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def test_stored_study_is_complete():
+@pytest.mark.parametrize("design", ["continuous", "discrete"])
+def test_stored_study_is_complete(design):
     d = json.loads(STORE.read_text())
-    assert len(d["targets"]) == 3 * 6 * 2 * 3
-    assert len(d["map"]) == 4 * 4 * 2 * 2
-    assert d["commit"] and d["command"]
+    b = d if design == "continuous" else d[design]
+    assert len(b["targets"]) == 3 * 6 * 2 * 3
+    assert len(b["map"]) == 4 * 4 * 2 * 2
+    assert b["commit"] and b["command"]
+    assert len(b["compare"]["nominal"]["cases"]) == len(b["compare"]["latency"]["cases"]) == 30
+    assert design in d["lag"] and len(d["lag"]["low_noise"]) == 4
+
+
+def test_the_page_says_which_design_each_table_uses():
+    text = (ROOT / "docs" / "latency.md").read_text()
+    assert "<!-- fig:latency-discrete-targets -->" in text and "--design discrete" in text
+    assert "not explained" not in text
+
+
+@pytest.mark.parametrize(
+    ("key", "ff", "compensate"),
+    [("light/path2/ff/compensated", True, True), ("heavy/path4/fb/plain", False, False)],
+)
+def test_a_stored_discrete_run_is_what_the_code_computes(key, ff, compensate):
+    from omnihinf.sim.latency import LatencyConfig
+
+    mod = _module()
+    md, lag, jit = mod.TARGET
+    preset, path = key.split("/")[:2]
+    lat = LatencyConfig(md, lag, 0.0, jit, compensate=compensate)
+    got = mod.one(path, preset, 0.01, lat, ff, "discrete")
+    stored = json.loads(STORE.read_text())["discrete"]["targets"][key]
+    assert got["rmse_pos"] == pytest.approx(stored["rmse_pos"], rel=1e-9)
+
+
+def test_a_stored_lag_split_is_what_the_code_computes():
+    mod = _module()
+    got = mod.lag_split("discrete", False)
+    stored = json.loads(STORE.read_text())["lag"]["discrete"]["plain"]
+    assert got == pytest.approx(stored, rel=1e-9)
 
 
 @pytest.mark.parametrize(
