@@ -227,3 +227,29 @@ def test_sweep_cli_design_and_plant_params_are_settings_and_resume_keys(tmp_path
     assert r.exit_code == 0, r.output
     s = __import__("json").loads((plain / "settings.json").read_text())
     assert "design" not in s and "plant_params" not in s  # a default study's keys as before
+
+
+@pytest.mark.gym
+def test_gym_policy_with_the_discrete_design_and_latency_reproduces_simulate():
+    """The env's late plant under HInfPolicy(design="discrete") is simulate's (a late
+    measurement only: the env predicts no state ahead for its agent)."""
+    gymnasium = pytest.importorskip("gymnasium")
+    import omnihinf.gym as og
+    from omnihinf.sim.experiment import run
+
+    lat = LatencyConfig(measurement_delay=0.0137, jitter=0.001)
+
+    env = gymnasium.make(
+        og.ENV_ID, path="path2", dt=DT, duration=2.0, estimator="hinf", latency=lat
+    )
+    policy = og.HInfPolicy(env, design="discrete")
+    obs, _ = env.reset(seed=5)
+    xs, trunc = [env.unwrapped.x.copy()], False
+    while not trunc:
+        obs, _, term, trunc, _ = env.step(policy(obs))
+        assert not term
+        xs.append(env.unwrapped.x.copy())
+    cfg = RunConfig(
+        path="path2", dt=DT, duration=2.0, estimator="hinf", seed=5, latency=lat, design="discrete"
+    )
+    assert np.abs(np.array(xs[:-1]) - run(cfg).x).max() < 1e-9
