@@ -39,6 +39,7 @@ is solved by :func:`solve_hinf_dare` (warm Newton-Hewer on the Stein equation
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +62,30 @@ def residual(A: np.ndarray, S: np.ndarray, Q: np.ndarray, P: np.ndarray) -> np.n
     return A.T @ P + P @ A + Q - P @ S @ P
 
 
+def _check_symmetric_pd(P: np.ndarray, what: str) -> tuple[np.ndarray, float]:
+    """Check ``P`` is finite, symmetric and positive definite; return it symmetrised.
+
+    Also returns ``scale = max |P_ij|`` (at least 1e-300); ``what`` names ``P`` in the
+    :class:`RiccatiError` messages.
+    """
+    if not np.all(np.isfinite(P)):
+        raise RiccatiError(f"{what} is not finite")
+    asym = np.abs(P - P.T).max()
+    scale = max(np.abs(P).max(), 1e-300)
+    if asym > 1e-6 * scale:
+        raise RiccatiError(f"{what} is not symmetric (asymmetry {asym:.2e})")
+    P = 0.5 * (P + P.T)
+    try:
+        np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        lam = np.linalg.eigvalsh(P).min()
+        raise RiccatiError(
+            f"{what} is not positive definite (smallest eigenvalue {lam:.3g}); "
+            "increase rho or the weights Q"
+        ) from None
+    return P, scale
+
+
 def check_solution(
     A: np.ndarray, S: np.ndarray, Q: np.ndarray, P: np.ndarray, rtol: float = 1e-8
 ) -> np.ndarray:
@@ -68,21 +93,7 @@ def check_solution(
 
     Returns the symmetrised ``P``; raises :class:`RiccatiError` with the reason.
     """
-    if not np.all(np.isfinite(P)):
-        raise RiccatiError("Riccati solution is not finite")
-    asym = np.abs(P - P.T).max()
-    scale = max(np.abs(P).max(), 1e-300)
-    if asym > 1e-6 * scale:
-        raise RiccatiError(f"Riccati solution is not symmetric (asymmetry {asym:.2e})")
-    P = 0.5 * (P + P.T)
-    try:
-        np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        lam = np.linalg.eigvalsh(P).min()
-        raise RiccatiError(
-            f"Riccati solution is not positive definite (smallest eigenvalue {lam:.3g}); "
-            "increase rho or the weights Q"
-        ) from None
+    P, scale = _check_symmetric_pd(P, "Riccati solution")
     res = np.abs(residual(A, S, Q, P)).max()
     ref = np.abs(Q).max() + 2 * np.abs(A).max() * scale + np.abs(S).max() * scale * scale
     if res > rtol * max(ref, 1e-300) * P.shape[0]:
@@ -266,20 +277,34 @@ def rho_min(A, B, Q, r: float, L=None, rtol: float = 1e-3) -> float:
         Q leaves an unstable mode unobserved).
     """
     A = np.asarray(A, dtype=float)
+    return bisect_rho_min(lambda rho: is_feasible(A, B, Q, r, rho, L), rtol)
+
+
+def bisect_rho_min(feasible: Callable[[float], bool], rtol: float = 1e-3) -> float:
+    """Smallest ``rho`` with ``feasible(rho)`` true, to relative accuracy ``rtol``.
+
+    Brackets by factors of 4 from ``rho = 1`` (up to 1e8, down to 1e-12), then bisects
+    in ``log(rho)``; ``feasible`` is assumed monotone in ``rho``.
+
+    Raises
+    ------
+    RiccatiError
+        When no ``rho`` up to 1e8 is feasible.
+    """
     hi = 1.0
-    while not is_feasible(A, B, Q, r, hi, L):
+    while not feasible(hi):
         hi *= 4.0
         if hi > 1e8:
             raise RiccatiError("no feasible rho up to 1e8: check (A, B) and Q")
     lo = hi / 4.0
-    while is_feasible(A, B, Q, r, lo, L):
+    while feasible(lo):
         hi = lo
         lo /= 4.0
         if lo < 1e-12:
             return hi
     while hi / lo > 1.0 + rtol:
         mid = np.sqrt(lo * hi)
-        if is_feasible(A, B, Q, r, mid, L):
+        if feasible(mid):
             hi = mid
         else:
             lo = mid
@@ -324,21 +349,7 @@ def check_dare_solution(
     the Schur stability of ``F_c`` (spectral radius < 1) and, with ``rho`` and ``Ld``,
     the disturbance concavity ``rho^2 I - Ld' P Ld > 0``. Raises :class:`RiccatiError`.
     """
-    if not np.all(np.isfinite(P)):
-        raise RiccatiError("discrete Riccati solution is not finite")
-    scale = max(np.abs(P).max(), 1e-300)
-    asym = np.abs(P - P.T).max()
-    if asym > 1e-6 * scale:
-        raise RiccatiError(f"discrete Riccati solution is not symmetric (asymmetry {asym:.2e})")
-    P = 0.5 * (P + P.T)
-    try:
-        np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        lam = np.linalg.eigvalsh(P).min()
-        raise RiccatiError(
-            f"discrete Riccati solution is not positive definite (smallest eigenvalue "
-            f"{lam:.3g}); increase rho or the weights Q"
-        ) from None
+    P, scale = _check_symmetric_pd(P, "discrete Riccati solution")
     res = np.abs(dare_residual(F, Sd, Qd, P)).max()
     ref = np.abs(Qd).max() + scale
     if not res <= rtol * ref * P.shape[0]:

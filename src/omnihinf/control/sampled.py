@@ -47,6 +47,7 @@ from omnihinf.errors import ConfigError, RiccatiError
 from omnihinf.estimation.discretise import expm_small
 from omnihinf.riccati import (
     NewtonStats,
+    bisect_rho_min,
     dare_closed_loop,
     riccati_S,
     solve_hinf_dare,
@@ -136,21 +137,4 @@ def rho_min_sampled(A, B, Q, r: float, dt: float, rtol: float = 1e-3) -> float:
     RiccatiError
         When no ``rho`` up to 1e8 is feasible.
     """
-    hi = 1.0
-    while not sampled_feasible(A, B, Q, r, hi, dt):
-        hi *= 4.0
-        if hi > 1e8:
-            raise RiccatiError("no feasible rho up to 1e8: check (A, B) and Q")
-    lo = hi / 4.0
-    while sampled_feasible(A, B, Q, r, lo, dt):
-        hi = lo
-        lo /= 4.0
-        if lo < 1e-12:
-            return hi
-    while hi / lo > 1.0 + rtol:
-        mid = np.sqrt(lo * hi)
-        if sampled_feasible(A, B, Q, r, mid, dt):
-            hi = mid
-        else:
-            lo = mid
-    return hi
+    return bisect_rho_min(lambda rho: sampled_feasible(A, B, Q, r, rho, dt), rtol)
