@@ -25,6 +25,32 @@ static double now_s(void)
 }
 #endif
 
+/* After a controller step: count its iterations, clip u to the actuator limit (the
+ * command before the clip and the clipped torque stored where asked), tell the controller
+ * the torque applied, store the estimate it acted on. Shared by both loop steps. */
+static void applied_step(oh_robot *rb, oh_real u[4], long n, long k, long K, int store_all,
+                         int store_x, oh_real *Us, oh_real *Xhs, oh_real *Ucs)
+{
+    int a, i;
+    rb->iters += rb->ctrl.ws.last_iters;
+    for (a = 0; a < 4; a++) {
+        oh_real ua = u[a];
+        if (store_all)
+            Ucs[(n * K + k) * 4 + a] = ua;
+        if (ua > rb->lim)
+            ua = rb->lim;
+        else if (ua < -rb->lim)
+            ua = -rb->lim;
+        u[a] = ua;
+        if (store_x)
+            Us[(n * K + k) * 4 + a] = ua;
+    }
+    oh_ctrl_applied(&rb->ctrl, u);
+    if (store_all)
+        for (i = 0; i < 6; i++)
+            Xhs[(n * K + k) * 6 + i] = rb->xh[i];
+}
+
 static void robot_steps(oh_robot *rb, long n, long k_end, long k_noise, long m_noise,
                         const long long *opts, oh_real dt, const oh_real *xref, long K,
                         const oh_real *dnoise, const oh_real *snoise, oh_real *Xs,
@@ -81,23 +107,7 @@ static void robot_steps(oh_robot *rb, long n, long k_end, long k_noise, long m_n
             rb->kpos = (oh_real)k;
             return;
         }
-        rb->iters += rb->ctrl.ws.last_iters;
-        for (a = 0; a < 4; a++) {
-            oh_real ua = u[a];
-            if (store_all)
-                Ucs[(n * K + k) * 4 + a] = ua;
-            if (ua > rb->lim)
-                ua = rb->lim;
-            else if (ua < -rb->lim)
-                ua = -rb->lim;
-            u[a] = ua;
-            if (store_x)
-                Us[(n * K + k) * 4 + a] = ua;
-        }
-        oh_ctrl_applied(&rb->ctrl, u);
-        if (store_all)
-            for (i = 0; i < 6; i++)
-                Xhs[(n * K + k) * 6 + i] = rb->xh[i];
+        applied_step(rb, u, n, k, K, store_all, store_x, Us, Xhs, Ucs);
         if (has_filter)
             oh_filter_predict(&rb->filt, u);
         if (has_dist) {
@@ -233,23 +243,7 @@ static int latency_step(oh_robot *rb, long n, long k, long j, long m_noise,
     }
     if (st == OH_ERR_NO_GAIN)
         return OH_LOOP_NO_GAIN;
-    rb->iters += rb->ctrl.ws.last_iters;
-    for (a = 0; a < 4; a++) {
-        oh_real ua = u[a];
-        if (store_all)
-            Ucs[(n * K + k) * 4 + a] = ua;
-        if (ua > rb->lim)
-            ua = rb->lim;
-        else if (ua < -rb->lim)
-            ua = -rb->lim;
-        u[a] = ua;
-        if (store_x)
-            Us[(n * K + k) * 4 + a] = ua;
-    }
-    oh_ctrl_applied(&rb->ctrl, u);
-    if (store_all)
-        for (i = 0; i < 6; i++)
-            Xhs[(n * K + k) * 6 + i] = rb->xh[i];
+    applied_step(rb, u, n, k, K, store_all, store_x, Us, Xhs, Ucs);
     oh_act_command(&rb->act, T, u);
     oh_act_command(&rb->actm, tk, u);
     oh_act_advance(&rb->actm, tk, dt, 0, 0, 0, 1, rb->rk2, rb->um);
