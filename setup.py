@@ -4,18 +4,12 @@ The extension is optional at build time: where no C compiler is available the pa
 installs without it and runs on the NumPy reference path (with one warning at import).
 """
 
+import runpy
+
 from setuptools import Extension, setup
 
-CORE = [
-    "oh_model.c",
-    "oh_linalg.c",
-    "oh_ctrl.c",
-    "oh_dare.c",
-    "oh_filter.c",
-    "oh_latency.c",
-    "oh_loop.c",
-    "_coremodule.c",
-]
+SOURCES = runpy.run_path("src/omnihinf/core/sources.py")
+CORE = [*SOURCES["LIBRARY"], *SOURCES["BINDING"]]
 
 setup(
     ext_modules=[

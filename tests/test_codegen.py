@@ -55,7 +55,8 @@ def test_generated_folder_builds_strict_c99_and_runs(tmp_path):
         out = tmp_path / ("f32" if f32 else "f64")
         files = generate(out, float32=f32)
         names = sorted(str(p.relative_to(out)) for p in files)
-        assert names == sorted(CORE_FILES + GENERATED + tuple(f"targets/{f}" for f in TARGET_FILES))
+        expected = CORE_FILES + ("oh_config.h",) + GENERATED
+        assert names == sorted(expected + tuple(f"targets/{f}" for f in TARGET_FILES))
         r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr + r.stdout
         assert "warning" not in (r.stderr + r.stdout).lower()

@@ -45,33 +45,18 @@ import numpy as np
 
 from omnihinf.control.sampled import DEFAULT_DESIGN, check_design
 from omnihinf.control.tuning import HInfWeights, tune, user_weights
+from omnihinf.core import sources
 from omnihinf.errors import ConfigError
 from omnihinf.estimation.filters import DEFAULT_NOISE, DEFAULT_THETA, make_estimator
 from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
 
-#: Core sources copied into the folder (the binding's loop and module stay behind).
-CORE_FILES = (
-    "oh_core.h",
-    "oh_model.c",
-    "oh_linalg.c",
-    "oh_ctrl.c",
-    "oh_dare.c",
-    "oh_filter.c",
-    "oh_latency.h",
-    "oh_latency.c",
-)
+#: Core sources copied into the folder (the binding's loop and module stay behind;
+#: ``oh_config.h`` is generated, not copied).
+CORE_FILES = tuple(h for h in sources.HEADERS if h != "oh_config.h") + sources.LIBRARY
 #: The C files of the library in the generated folder (the core's and the API's).
-LIBRARY_SOURCES = (
-    "oh_model.c",
-    "oh_linalg.c",
-    "oh_ctrl.c",
-    "oh_dare.c",
-    "oh_filter.c",
-    "oh_latency.c",
-    "omnihinf.c",
-)
-#: Files written by :func:`generate` besides :data:`CORE_FILES`.
+LIBRARY_SOURCES = sources.LIBRARY + sources.EXPORT
+#: Files written by :func:`generate` besides :data:`CORE_FILES` and ``oh_config.h``.
 GENERATED = (
     "omnihinf_config.h",
     "omnihinf.h",
@@ -326,15 +311,13 @@ def generate(
     defines = [("OMNIHINF_FLOAT32", "--float32")] if float32 else []
     if w.design != "discrete":
         defines.append(("OMNIHINF_NO_DISCRETE", "--design continuous"))
-    if defines:
-        hdr = out / "oh_core.h"
-        text = hdr.read_text()
-        guard = "#define OMNIHINF_OH_CORE_H\n"
-        block = "".join(
-            f"\n/* generated with {flag} */\n#ifndef {name}\n#define {name}\n#endif\n"
-            for name, flag in defines
-        )
-        hdr.write_text(text.replace(guard, guard + block, 1))
+    block = "".join(f"\n/* generated with {flag} */\n#define {name}\n" for name, flag in defines)
+    (out / "oh_config.h").write_text(
+        "/* omnihinf core: this export's build configuration (generated). */\n"
+        "#ifndef OMNIHINF_OH_CONFIG_H\n#define OMNIHINF_OH_CONFIG_H\n"
+        f"{block}#endif\n"
+    )
+    written.append(out / "oh_config.h")
     if float32:
         scale = solve_scaling(model, w)
         check_float32(model, w, scale)

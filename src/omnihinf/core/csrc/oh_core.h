@@ -32,6 +32,8 @@
 #ifndef OMNIHINF_OH_CORE_H
 #define OMNIHINF_OH_CORE_H
 
+#include "oh_config.h"
+
 #include <stddef.h>
 
 #ifdef OMNIHINF_FLOAT32
