@@ -22,7 +22,7 @@ import json
 import sys
 from pathlib import Path
 
-from omnihinf.core.codegen import FLOAT32_COND_MAX
+from omnihinf.codegen import FLOAT32_COND_MAX
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "runs"

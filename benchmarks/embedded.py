@@ -9,7 +9,7 @@
   call graph with each function's frame: the largest sum of frames along a call chain
   from the entry point).
 
-- processor-in-the-loop (``--pil``, :func:`omnihinf.core.pil.run_pil`): the presets on
+- processor-in-the-loop (``--pil``, :func:`omnihinf.codegen.pil.run_pil`): the presets on
   two paths each, on the emulated Cortex-M4F (float32) and Cortex-M7 (double); the
   instructions per step counted by QEMU (``-icount``), the measured stack, the flash of
   the library, the torques against the host build of the same precision, the tracking
@@ -30,7 +30,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+from omnihinf.codegen import LIBRARY_SOURCES, generate
 
 LIB_SRC = list(LIBRARY_SOURCES)
 ARM_FLAGS = [
@@ -178,8 +178,8 @@ PIL_KEYS = (
 
 def pil_report(duration: float, out: Path = PIL_OUT, fresh: bool = False) -> dict:
     """Both emulated cores on the presets and :data:`PIL_PATHS` (``duration`` s each)."""
-    from omnihinf.core.hostlib import ToolMissing
-    from omnihinf.core.pil import run_pil
+    from omnihinf.codegen.hostlib import ToolMissing
+    from omnihinf.codegen.pil import run_pil
     from omnihinf.model.params import PRESETS
 
     doc = json.loads(out.read_text()) if out.exists() and not fresh else {}

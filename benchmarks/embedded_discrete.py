@@ -14,7 +14,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from omnihinf.core import codegen
+from omnihinf import codegen
 
 HERE = Path(__file__).resolve().parent
 

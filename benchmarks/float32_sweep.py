@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from omnihinf.codegen import DOUBLE_COND_MAX, conditioning, generate, solve_scaling
+from omnihinf.codegen.hostlib import HostLib, build_host
 from omnihinf.control.hinf import check_rho
 from omnihinf.control.tuning import tune, user_weights
-from omnihinf.core.codegen import DOUBLE_COND_MAX, conditioning, generate, solve_scaling
-from omnihinf.core.hostlib import HostLib, build_host
 from omnihinf.errors import ConfigError
 from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import PRESETS, RobotParams

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+from omnihinf.codegen import LIBRARY_SOURCES, generate
 
 HERE = Path(__file__).parent
 LIB_SRC = list(LIBRARY_SOURCES)

@@ -9,10 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from omnihinf.control.hinf import HInfController, check_rho
-from omnihinf.control.tuning import tune
-from omnihinf.core.codegen import (
+from omnihinf.codegen import (
     CORE_FILES,
+    DESCRIPTION_FILE,
     FLOAT32_COND_MAX,
     GENERATED,
     LIBRARY_SOURCES,
@@ -21,7 +20,9 @@ from omnihinf.core.codegen import (
     generate,
     solve_scaling,
 )
-from omnihinf.core.hostlib import build_host
+from omnihinf.codegen.hostlib import build_host
+from omnihinf.control.hinf import HInfController, check_rho
+from omnihinf.control.tuning import tune
 from omnihinf.errors import ConfigError
 from omnihinf.estimation.filters import (
     DEFAULT_NOISE,
@@ -55,7 +56,7 @@ def test_generated_folder_builds_strict_c99_and_runs(tmp_path):
         out = tmp_path / ("f32" if f32 else "f64")
         files = generate(out, float32=f32)
         names = sorted(str(p.relative_to(out)) for p in files)
-        expected = CORE_FILES + ("oh_config.h",) + GENERATED
+        expected = CORE_FILES + GENERATED + (DESCRIPTION_FILE,)
         assert names == sorted(expected + tuple(f"targets/{f}" for f in TARGET_FILES))
         r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr + r.stdout

@@ -307,7 +307,7 @@ def test_exported_late_update_equals_python(tmp_path):
     import ctypes
     import subprocess
 
-    from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+    from omnihinf.codegen import LIBRARY_SOURCES, generate
 
     dt = 0.005  # codegen bakes the period in
     generate(tmp_path, dt=dt)

@@ -97,7 +97,7 @@ def test_exported_discrete_design_with_late_measurements_equals_simulate(tmp_pat
     import ctypes
     import subprocess
 
-    from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+    from omnihinf.codegen import LIBRARY_SOURCES, generate
 
     lat = LatencyConfig(measurement_delay=0.0137, actuator_lag=0.005, actuator_delay=0.003)
     res, _ = _run(lat, "discrete", loop="python", duration=1.5)

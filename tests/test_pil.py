@@ -10,9 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from omnihinf.core import pil
-from omnihinf.core.codegen import generate
-from omnihinf.core.hostlib import ToolMissing
+from omnihinf.codegen import generate, pil
+from omnihinf.codegen.hostlib import ToolMissing
 from omnihinf.errors import ConfigError
 from omnihinf.model.params import PRESETS
 

@@ -245,7 +245,7 @@ def test_generated_discrete_controller_equals_python(tmp_path):
     controller's torques (ctypes, 100 Hz, closed around the NumPy plant)."""
     import ctypes
 
-    from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+    from omnihinf.codegen import LIBRARY_SOURCES, generate
     from omnihinf.sim.plants import AnalyticPlant
     from omnihinf.sim.references import get_reference
 
@@ -339,7 +339,7 @@ def test_generated_float32_discrete_example_runs_clean(tmp_path, dt):
     """The exported example with --float32 --design discrete at 100 Hz and 1 kHz: no error
     status (no fallback to the last good P) on any step and the double build's tracking
     (to 1e-4 relative at 100 Hz, 1e-3 at 1 kHz)."""
-    from omnihinf.core.codegen import generate
+    from omnihinf.codegen import generate
 
     vals = {}
     for f32 in (False, True):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from omnihinf.core.codegen import LIBRARY_SOURCES, generate
+from omnihinf.codegen import LIBRARY_SOURCES, generate
 
 CC = shutil.which("gcc") or shutil.which("cc")
 pytestmark = [

@@ -39,7 +39,7 @@ def pil(params_file, path, duration, target, dt, precision, seed, out) -> None:
 
     Needs qemu-system-arm, gcc-arm-none-eabi and libnewlib-arm-none-eabi (Debian).
     """
-    from omnihinf.core.pil import run_pil
+    from omnihinf.codegen.pil import run_pil
 
     params = load_params(params_file)
     f32 = None if precision == "auto" else precision == "float32"

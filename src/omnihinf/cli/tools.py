@@ -147,14 +147,30 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     help="Folder to write the C sources into.",
 )
 @design_option()
+@click.option(
+    "--prefix",
+    default="omnihinf",
+    show_default=True,
+    help="Start of every C name of the library (several robots in one firmware).",
+)
 @friendly_errors
-def codegen(params_file, dt, form, rho, r_weight, float32, out, design="continuous") -> None:
+def codegen(
+    params_file, dt, form, rho, r_weight, float32, out, design="continuous", prefix="omnihinf"
+) -> None:
     """Write the C controller and filter for one robot (C99, Makefile, CMake, example)."""
-    from omnihinf.core.codegen import generate
+    from omnihinf.codegen import generate
 
     params = load_params(params_file)
     files = generate(
-        out, params, dt=dt, form=form, rho=rho, r=r_weight, float32=float32, design=design
+        out,
+        params,
+        dt=dt,
+        form=form,
+        rho=rho,
+        r=r_weight,
+        float32=float32,
+        design=design,
+        prefix=prefix,
     )
     console.print(
         f"wrote {len(files)} files to {out}/ (build: make -C {out})", markup=False, highlight=False

@@ -1,6 +1,6 @@
 """The one list of the C core's files.
 
-``setup.py`` (the binding), :mod:`omnihinf.core.codegen` (the exported folder, its
+``setup.py`` (the binding), :mod:`omnihinf.codegen.export` (the exported folder, its
 Makefile and CMakeLists) and the processor-in-the-loop build all read their file lists
 from here. The module imports nothing, so ``setup.py`` can load it by path before the
 package is installed.

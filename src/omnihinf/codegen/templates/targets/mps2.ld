@@ -1,3 +1,4 @@
+/* @STAMP@ */
 /* Memory map of the QEMU MPS2 boards (mps2-an386: Cortex-M4F, mps2-an500: Cortex-M7):
  * 4 MiB of SSRAM at 0x00000000 holds the code and constants ("FLASH": a real board's
  * flash), 4 MiB at 0x20000000 the data, the bss and the stack. */

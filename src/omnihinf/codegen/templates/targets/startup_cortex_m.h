@@ -1,3 +1,4 @@
+/* @STAMP@ */
 /* The startup code's stack measurement (startup_cortex_m.c). */
 #ifndef OMNIHINF_STARTUP_CORTEX_M_H
 #define OMNIHINF_STARTUP_CORTEX_M_H

@@ -1,3 +1,4 @@
+/* @STAMP@ */
 /* Skeleton: the controller and the filter at 1 kHz on an STM32F4 (Cortex-M4F, 168 MHz).
  * Generate the folder with `omnihinf codegen --float32 --dt 0.001`.
  *
@@ -41,40 +42,40 @@ typedef struct {
 
 #define CORE_CLOCK_HZ 168000000u
 
-static omnihinf_ctrl ctrl;
-static omnihinf_filter filt;
+static @prefix@_ctrl ctrl;
+static @prefix@_filter filt;
 volatile uint32_t omnihinf_cycles_last, omnihinf_cycles_max, omnihinf_errors;
 
 /* Board hooks: replace with the encoders / motion capture and the motor drivers. */
-__attribute__((weak)) void board_read_pose(omnihinf_real y[3])
+__attribute__((weak)) void board_read_pose(@prefix@_real y[3])
 {
     y[0] = y[1] = y[2] = 0; /* x (m), y (m), theta (rad) */
 }
 
-__attribute__((weak)) void board_reference(omnihinf_real x_ref[6])
+__attribute__((weak)) void board_reference(@prefix@_real x_ref[6])
 {
     int i;
     for (i = 0; i < 6; i++)
         x_ref[i] = 0; /* [x, xdot, y, ydot, theta, thetadot] */
 }
 
-__attribute__((weak)) void board_write_torques(const omnihinf_real u[4])
+__attribute__((weak)) void board_write_torques(const @prefix@_real u[4])
 {
     (void)u; /* N m at the motor shaft, already clipped at u_max */
 }
 
 void SysTick_Handler(void)
 {
-    omnihinf_real y[3], xh[6], xr[6], u[4];
+    @prefix@_real y[3], xh[6], xr[6], u[4];
     uint32_t c0 = DWT->CYCCNT, c;
     int st;
     board_read_pose(y);
     board_reference(xr);
-    st = omnihinf_filter_update(&filt, y);
-    omnihinf_filter_state(&filt, xh);
-    st |= omnihinf_ctrl_step(&ctrl, xh, xr, u); /* u is finite whatever the status */
+    st = @prefix@_filter_update(&filt, y);
+    @prefix@_filter_state(&filt, xh);
+    st |= @prefix@_ctrl_step(&ctrl, xh, xr, u); /* u is finite whatever the status */
     board_write_torques(u);
-    st |= omnihinf_filter_predict(&filt, u);
+    st |= @prefix@_filter_predict(&filt, u);
     c = DWT->CYCCNT - c0;
     omnihinf_cycles_last = c;
     if (c > omnihinf_cycles_max)
@@ -85,12 +86,12 @@ void SysTick_Handler(void)
 
 int main(void)
 {
-    const omnihinf_real x0[6] = {0, 0, 0, 0, 0, 0};
+    const @prefix@_real x0[6] = {0, 0, 0, 0, 0, 0};
     /* (clock tree, GPIO and the motor drivers: CubeMX's init code goes here) */
     CoreDebug->DEMCR |= CoreDebug_DEMCR_TRCENA_Msk;
     DWT->CYCCNT = 0;
     DWT->CTRL |= DWT_CTRL_CYCCNTENA_Msk;
-    if (omnihinf_ctrl_init(&ctrl) != 0 || omnihinf_filter_init(&filt, x0) != 0)
+    if (@prefix@_ctrl_init(&ctrl) != 0 || @prefix@_filter_init(&filt, x0) != 0)
         for (;;) {
         }
     SysTick->LOAD = CORE_CLOCK_HZ / 1000u - 1u; /* 1 kHz: the dt baked in */

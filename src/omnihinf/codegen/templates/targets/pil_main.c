@@ -1,10 +1,11 @@
+/* @STAMP@ */
 /* Processor-in-the-loop main for the QEMU MPS2 boards (what `omnihinf pil` runs):
  * the controller and the filter on the target, the plant on the host, one exchange
  * per control period over the semihosting console.
  *
  * Protocol (one text line each way per message; reals as the hexadecimal of their
  * IEEE-754 bits, 8 digits for float, 16 for double):
- *   target -> host at start:  "ready <sizeof(omnihinf_real)> <n> <ticks>": a loop of n
+ *   target -> host at start:  "ready <sizeof(@prefix@_real)> <n> <ticks>": a loop of n
  *                             instructions took ticks SysTick counts
  *   host -> target:           "i x0[6]"       init the controller, the filter at x0
  *   target -> host:           "ok"
@@ -14,7 +15,7 @@
  *                              ticks_filter" (x_hat: the estimate the step used)
  *   host -> target:           "q"             report and exit
  *   target -> host:           "end <stack high-water, bytes> <stack below the API call>"
- * ticks: SysTick counts (the core clock) around omnihinf_ctrl_step and around the
+ * ticks: SysTick counts (the core clock) around @prefix@_ctrl_step and around the
  * filter's update + state + predict; under `qemu -icount shift=0` the emulated clock
  * advances one nanosecond per instruction, so instructions = ticks x the calibration
  * sent in "ready" (n / ticks, measured on a loop of known length). */
@@ -28,8 +29,8 @@
 #define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
 #define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
 
-static omnihinf_ctrl ctrl;
-static omnihinf_filter filt;
+static @prefix@_ctrl ctrl;
+static @prefix@_filter filt;
 static int fd_in, fd_out;
 static char inbuf[512];
 static unsigned in_len, in_pos;
@@ -72,7 +73,7 @@ static int get_line(void)
     }
 }
 
-static const char *parse_real(const char *p, omnihinf_real *v)
+static const char *parse_real(const char *p, @prefix@_real *v)
 {
     uint64_t bits = 0;
     while (*p == ' ')
@@ -82,20 +83,20 @@ static const char *parse_real(const char *p, omnihinf_real *v)
         unsigned d = ch <= '9' ? (unsigned)(ch - '0') : (unsigned)((ch | 32) - 'a' + 10);
         bits = (bits << 4) | d;
     }
-    if (sizeof(omnihinf_real) == 4) {
+    if (sizeof(@prefix@_real) == 4) {
         union {
             uint32_t u;
             float f;
         } c;
         c.u = (uint32_t)bits;
-        *v = (omnihinf_real)c.f;
+        *v = (@prefix@_real)c.f;
     } else {
         union {
             uint64_t u;
             double d;
         } c;
         c.u = bits;
-        *v = (omnihinf_real)c.d;
+        *v = (@prefix@_real)c.d;
     }
     return p;
 }
@@ -109,9 +110,9 @@ static char *put_hex(char *o, uint64_t bits, int digits)
     return o;
 }
 
-static char *put_real(char *o, omnihinf_real v)
+static char *put_real(char *o, @prefix@_real v)
 {
-    if (sizeof(omnihinf_real) == 4) {
+    if (sizeof(@prefix@_real) == 4) {
         union {
             uint32_t u;
             float f;
@@ -163,7 +164,7 @@ static uint32_t calibrate(void)
 int main(void)
 {
     char out[256], *o;
-    omnihinf_real v[9], u[4], xh[6];
+    @prefix@_real v[9], u[4], xh[6];
     uintptr_t sp_call;
     int i;
     fd_in = sh_open_console(0);
@@ -174,7 +175,7 @@ int main(void)
     __asm__ volatile("mov %0, sp" : "=r"(sp_call));
     o = out;
     *o++ = 'r', *o++ = 'e', *o++ = 'a', *o++ = 'd', *o++ = 'y';
-    o = put_int(o, (long)sizeof(omnihinf_real));
+    o = put_int(o, (long)sizeof(@prefix@_real));
     o = put_int(o, 2L * 1048576L);
     o = put_int(o, (long)calibrate());
     *o++ = '\n', *o = 0;
@@ -184,9 +185,9 @@ int main(void)
         if (line[0] == 'i') {
             for (i = 0; i < 6; i++)
                 p = parse_real(p, &v[i]);
-            i = omnihinf_ctrl_init(&ctrl);
+            i = @prefix@_ctrl_init(&ctrl);
             if (i == 0)
-                i = omnihinf_filter_init(&filt, v);
+                i = @prefix@_filter_init(&filt, v);
             put(i == 0 ? "ok\n" : "fail\n");
         } else if (line[0] == 's') {
             uint32_t t0, t1, t2, t3;
@@ -194,12 +195,12 @@ int main(void)
             for (i = 0; i < 9; i++)
                 p = parse_real(p, &v[i]);
             t0 = ticks();
-            st_u = omnihinf_filter_update(&filt, v);
-            omnihinf_filter_state(&filt, xh);
+            st_u = @prefix@_filter_update(&filt, v);
+            @prefix@_filter_state(&filt, xh);
             t1 = ticks();
-            st_c = omnihinf_ctrl_step(&ctrl, xh, v + 3, u);
+            st_c = @prefix@_ctrl_step(&ctrl, xh, v + 3, u);
             t2 = ticks();
-            st_p = omnihinf_filter_predict(&filt, u);
+            st_p = @prefix@_filter_predict(&filt, u);
             t3 = ticks();
             o = out;
             *o++ = 'u';

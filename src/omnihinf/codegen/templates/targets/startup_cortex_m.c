@@ -1,3 +1,4 @@
+/* @STAMP@ */
 /* Reset handler and vector table of a bare-metal Cortex-M image (the QEMU boards and
  * the skeletons): enables the FPU, copies .data from flash, zeroes .bss, fills the
  * stack with a pattern (the high-water mark is where the pattern ends), calls main.

@@ -1,3 +1,4 @@
+/* @STAMP@ */
 /* ARM semihosting (the debugger's or the emulator's host I/O) for the bare-metal
  * mains: open, read and write the host's console (":tt") and exit with a status.
  * Every call is a `bkpt 0xAB` trap: it halts a board that has no debugger attached,

@@ -1,3 +1,4 @@
+# @STAMP@
 # Bare-metal builds of the generated library (arm-none-eabi-gcc and newlib).
 #   make m4f       pil_m4f.elf: the QEMU mps2-an386 (Cortex-M4F) PIL image
 #   make m7        pil_m7.elf:  the QEMU mps2-an500 (Cortex-M7) PIL image

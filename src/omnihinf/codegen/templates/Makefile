@@ -1,18 +1,19 @@
+# @STAMP@
 CC ?= cc
 CFLAGS ?= -std=c99 -O2 -Wall -Wextra -Werror -pedantic
 LDLIBS ?= -lm
-SRC = oh_model.c oh_linalg.c oh_ctrl.c oh_dare.c oh_filter.c oh_latency.c omnihinf.c
+SRC = @SOURCES@
 OBJ = $(SRC:.c=.o)
 
-all: libomnihinf.a example
+all: lib@prefix@.a example
 
-libomnihinf.a: $(OBJ)
+lib@prefix@.a: $(OBJ)
 	$(AR) rcs $@ $(OBJ)
 
-example: example_main.o libomnihinf.a
-	$(CC) $(CFLAGS) -o $@ example_main.o libomnihinf.a $(LDLIBS)
+example: example_main.o lib@prefix@.a
+	$(CC) $(CFLAGS) -o $@ example_main.o lib@prefix@.a $(LDLIBS)
 
-libomnihinf.so: $(SRC) *.h
+lib@prefix@.so: $(SRC) *.h
 	$(CC) $(CFLAGS) -fPIC -shared -o $@ $(SRC) $(LDLIBS)
 
 %.o: %.c *.h

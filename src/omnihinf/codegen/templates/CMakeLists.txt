@@ -1,0 +1,13 @@
+# @STAMP@
+cmake_minimum_required(VERSION 3.10)
+project(@prefix@ C)
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+add_library(@prefix@ STATIC @SOURCES@)
+target_include_directories(@prefix@ PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+find_library(OMNIHINF_LIBM m)
+if(OMNIHINF_LIBM)
+  target_link_libraries(@prefix@ PUBLIC ${OMNIHINF_LIBM})
+endif()
+add_executable(@prefix@_example example_main.c)
+target_link_libraries(@prefix@_example PRIVATE @prefix@)
