@@ -43,6 +43,7 @@ nav:
       - Estimation: api/estimation.md
       - Simulation: api/sim.md
       - The C core: api/core.md
+      - Code generation: api/codegen.md
       - ROS 2: api/ros.md
       - Protocols: api/protocols.md
       - Errors: api/errors.md

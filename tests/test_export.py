@@ -219,3 +219,17 @@ def test_core_symbols_cover_the_core_headers():
     names = core_symbols()
     assert {"oh_ctrl_step", "oh_filter_update", "oh_model_derive", "oh_late_update"} <= set(names)
     assert all(n.startswith("oh_") and n == n.lower() for n in names)
+
+
+@needs_cc
+def test_mixed_precision_headers_in_one_unit_are_refused(tmp_path):
+    """oh_core.h is read once per translation unit: a float32 export's header after a
+    double one's would silently get the wrong struct sizes, so it stops the build."""
+    generate(tmp_path / "a", prefix="dbl")
+    generate(tmp_path / "b", prefix="flt", float32=True)
+    (tmp_path / "m.c").write_text('#include "a/omnihinf.h"\n#include "b/omnihinf.h"\n')
+    r = subprocess.run([CC, *STRICT, "-c", "m.c"], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode != 0 and "separate translation units" in r.stderr
+    (tmp_path / "n.c").write_text('#include "b/omnihinf.h"\nint n(void) { return 0; }\n')
+    r = subprocess.run([CC, *STRICT, "-c", "n.c"], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

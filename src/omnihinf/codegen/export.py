@@ -128,6 +128,7 @@ def context(desc: dict) -> dict:
         "PREFIX": desc["prefix"].upper(),
         "SOURCES": " ".join(LIBRARY_SOURCES),
         "float32": f32,
+        "float32_flag": int(f32),
         "no_discrete": desc["design"] != "discrete",
         "core_symbols": core_symbols(),
         "form": model["form"],

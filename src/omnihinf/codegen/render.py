@@ -55,6 +55,23 @@ def _block_end(lines: list[str], start: int, where: str) -> int:
     raise TemplateError(f"{where}: the block at line {start + 1} has no @end@")
 
 
+def _block(lines: list[str], i: int, m_if, m_for, ctx: Mapping, where: str):
+    """The rendered lines of the block opened at ``lines[i]`` and the index after it."""
+    end = _block_end(lines, i, where)
+    body = lines[i + 1 : end]
+    key = m_if.group(1) if m_if else m_for.group(2)
+    if key not in ctx:
+        raise TemplateError(f"{where}: no value for the block's {key!r}")
+    out: list[str] = []
+    if m_if:
+        if ctx[key]:
+            out = _render_lines(body, ctx, where)
+    else:
+        for item in ctx[key]:
+            out += _render_lines(body, {**ctx, m_for.group(1): item}, where)
+    return out, end + 1
+
+
 def _render_lines(lines: list[str], ctx: Mapping, where: str) -> list[str]:
     out: list[str] = []
     i = 0
@@ -62,18 +79,8 @@ def _render_lines(lines: list[str], ctx: Mapping, where: str) -> list[str]:
         line = lines[i]
         m_if, m_for = _IF.match(line), _FOR.match(line)
         if m_if or m_for:
-            end = _block_end(lines, i, where)
-            body = lines[i + 1 : end]
-            key = (m_if or m_for).group(1 if m_if else 2)  # type: ignore[union-attr]
-            if key not in ctx:
-                raise TemplateError(f"{where}: no value for the block's {key!r}")
-            if m_if:
-                if ctx[key]:
-                    out += _render_lines(body, ctx, where)
-            else:
-                for item in ctx[key]:
-                    out += _render_lines(body, {**ctx, m_for.group(1): item}, where)  # type: ignore[union-attr]
-            i = end + 1
+            block, i = _block(lines, i, m_if, m_for, ctx, where)
+            out += block
             continue
         if _END.match(line):
             raise TemplateError(f"{where}: @end@ at line {i + 1} closes no block")

@@ -6,6 +6,12 @@
 
 #include "oh_core.h"
 
+/* the precision this export was generated for (a translation unit that includes the
+ * headers of two exports needs them alike: oh_core.h is read once) */
+#if defined(OMNIHINF_FLOAT32) != @float32_flag@
+#error "@prefix@: omnihinf_config.h included with another export's oh_real; include the headers of a float32 and a double export in separate translation units"
+#endif
+
 /* model form: @form@; controller friction law: @friction@ */
 #define @PREFIX@_M @M@
 #define @PREFIX@_J @J@
