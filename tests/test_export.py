@@ -233,3 +233,22 @@ def test_mixed_precision_headers_in_one_unit_are_refused(tmp_path):
     (tmp_path / "n.c").write_text('#include "b/omnihinf.h"\nint n(void) { return 0; }\n')
     r = subprocess.run([CC, *STRICT, "-c", "n.c"], cwd=tmp_path, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "name"),
+    [
+        ("omnihinf.core.codegen", "omnihinf.codegen.export", "generate"),
+        ("omnihinf.core.codegen", "omnihinf.codegen.scaling", "solve_scaling"),
+        ("omnihinf.core.hostlib", "omnihinf.codegen.hostlib", "build_host"),
+        ("omnihinf.core.pil", "omnihinf.codegen.pil", "run_pil"),
+    ],
+)
+def test_old_import_paths_warn_and_alias(old, new, name):
+    """The modules moved out of the core keep their old paths for one release."""
+    import importlib
+
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=f"{old} is deprecated"):
+        mod = importlib.import_module(old)
+    assert getattr(mod, name) is getattr(importlib.import_module(new), name)

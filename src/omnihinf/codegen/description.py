@@ -184,9 +184,14 @@ def describe(
     }
 
 
+_ROW = re.compile(r"\[\s+([^\[\]{}\"]*?)\s+\]")
+
+
 def dumps(description: dict) -> str:
-    """The description as the JSON text of :data:`DESCRIPTION_FILE`."""
-    return json.dumps(description, indent=2) + "\n"
+    """The description as the JSON text of :data:`DESCRIPTION_FILE` (a row per line)."""
+    text = json.dumps(description, indent=2)
+    text = _ROW.sub(lambda m: "[" + ", ".join(v.strip() for v in m.group(1).split(",")) + "]", text)
+    return text + "\n"
 
 
 def load_description(path) -> dict:

@@ -383,6 +383,50 @@ def _instructions(ticks, per_tick: float) -> dict:
     }
 
 
+def _pil_metrics(
+    tgt: Target, run: dict, setup: dict, size: dict, U_same, host: dict, m: dict, hm: dict
+) -> dict:
+    """The target-specific entries of ``metrics.json`` (beside the tracking metrics)."""
+    tr, U, status, u_max = run, run["u"], run["status"], setup["u_max"]
+    names = {0: "ctrl", 1: "filter_update", 2: "filter_predict"}
+    return {
+        "target": tgt.name,
+        "machine": f"qemu-system-arm -M {tgt.machine}",
+        "precision": "float32" if setup["float32"] else "float64",
+        "path": setup["path"],
+        "dt": setup["dt"],
+        "steps": setup["steps"],
+        "seed": setup["seed"],
+        "noise": list(setup["noise"]),
+        "error_steps": {names[j]: int(np.count_nonzero(status[:, j])) for j in range(3)},
+        "status_counts": {
+            names[j]: {str(int(s)): int(np.sum(status[:, j] == s)) for s in np.unique(status[:, j])}
+            for j in range(3)
+        },
+        "instruction_counting": (
+            "qemu -icount shift=0 (one emulated nanosecond per instruction); SysTick "
+            f"counts around each call x {tr['per_tick']:.4g} instructions "
+            "per count (calibrated on a loop of known length in the image); resolution "
+            "one count"
+        ),
+        "instructions_per_tick": tr["per_tick"],
+        "instructions_ctrl_step": _instructions(tr["ticks_ctrl"], tr["per_tick"]),
+        "instructions_filter_step": _instructions(tr["ticks_filter"], tr["per_tick"]),
+        **tr["stack"],
+        **size,
+        "torques_vs_host_same_precision": _torque_agreement(U, U_same, u_max),
+        "host_same_precision": "the target's y and x_ref replayed through the host build "
+        "of the same folder",
+        "host_double": {
+            "rmse_pos": hm["rmse_pos"],
+            "rmse_heading": hm["rmse_heading"],
+            "errors": int(host["errors"]),
+        },
+        "rmse_pos_ratio_to_host_double": m["rmse_pos"] / hm["rmse_pos"],
+        "torques_vs_host_double_run": _torque_agreement(U, host["u"], u_max),
+    }
+
+
 def run_pil(
     params,
     path: str,
@@ -461,52 +505,20 @@ def run_pil(
     generate(hd, params, dt=dt, float32=False, noise=noise)
     host = host_loop(build_host(hd), AnalyticPlant(model), sensor, ref, t, xr)
     res, hres = (_result(t, xr, d, dt, params.u_max) for d in (tr, host))
-    U, status = tr["u"], tr["status"]
     m = compute_metrics(res)
     hm = compute_metrics(hres)
     for d in (m, hm):
         d.pop("step_time_us", None)
-    names = {0: "ctrl", 1: "filter_update", 2: "filter_predict"}
-    m.update(
-        {
-            "target": tgt.name,
-            "machine": f"qemu-system-arm -M {tgt.machine}",
-            "precision": "float32" if f32 else "float64",
-            "path": path,
-            "dt": dt,
-            "steps": K,
-            "seed": seed,
-            "noise": list(noise),
-            "error_steps": {names[j]: int(np.count_nonzero(status[:, j])) for j in range(3)},
-            "status_counts": {
-                names[j]: {
-                    str(int(s)): int(np.sum(status[:, j] == s)) for s in np.unique(status[:, j])
-                }
-                for j in range(3)
-            },
-            "instruction_counting": (
-                "qemu -icount shift=0 (one emulated nanosecond per instruction); SysTick "
-                f"counts around each call x {tr['per_tick']:.4g} instructions "
-                "per count (calibrated on a loop of known length in the image); resolution "
-                "one count"
-            ),
-            "instructions_per_tick": tr["per_tick"],
-            "instructions_ctrl_step": _instructions(tr["ticks_ctrl"], tr["per_tick"]),
-            "instructions_filter_step": _instructions(tr["ticks_filter"], tr["per_tick"]),
-            **tr["stack"],
-            **size,
-            "torques_vs_host_same_precision": _torque_agreement(U, U_same, params.u_max),
-            "host_same_precision": "the target's y and x_ref replayed through the host build "
-            "of the same folder",
-            "host_double": {
-                "rmse_pos": hm["rmse_pos"],
-                "rmse_heading": hm["rmse_heading"],
-                "errors": int(host["errors"]),
-            },
-            "rmse_pos_ratio_to_host_double": m["rmse_pos"] / hm["rmse_pos"],
-            "torques_vs_host_double_run": _torque_agreement(U, host["u"], params.u_max),
-        }
-    )
+    setup = {
+        "path": path,
+        "dt": dt,
+        "steps": K,
+        "seed": seed,
+        "noise": noise,
+        "float32": f32,
+        "u_max": params.u_max,
+    }
+    m.update(_pil_metrics(tgt, tr, setup, size, U_same, host, m, hm))
     write_trajectory(res, out / "trajectory.csv")
     atomic_write_text(out / "metrics.json", json.dumps(m, indent=2) + "\n")
     return m
