@@ -2,6 +2,7 @@
 version stamp, and ``prefix`` (two controllers linked into one program)."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -252,3 +253,40 @@ def test_old_import_paths_warn_and_alias(old, new, name):
     with pytest.warns(DeprecationWarning, match=f"{old} is deprecated"):
         mod = importlib.import_module(old)
     assert getattr(mod, name) is getattr(importlib.import_module(new), name)
+
+
+CMAKE = shutil.which("cmake")
+
+
+@needs_cc
+@pytest.mark.parametrize("tool", ["make", "cmake"])
+def test_prefixed_export_builds_and_runs(tmp_path, tool):
+    """The rendered Makefile and CMakeLists (source lists from core/sources.py) build a
+    prefixed export warning-free; its example closes the loop without an error status."""
+    if tool == "cmake" and CMAKE is None:
+        pytest.skip("cmake not installed")
+    out = tmp_path / "c"
+    generate(out, prefix="robot_x")
+    listed = f"SRC = {' '.join(LIBRARY_SOURCES)}\n"
+    assert listed in (out / "Makefile").read_text()
+    assert (
+        f"add_library(robot_x STATIC {' '.join(LIBRARY_SOURCES)})"
+        in (out / "CMakeLists.txt").read_text()
+    )
+    if tool == "make":
+        r = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
+        exe, lib = out / "example", out / "librobot_x.a"
+    else:
+        env = {**os.environ, "CC": CC, "CFLAGS": " ".join(STRICT)}
+        b = out / "build"
+        r = subprocess.run(
+            [CMAKE, "-S", str(out), "-B", str(b)], capture_output=True, text=True, env=env
+        )
+        assert r.returncode == 0, r.stderr
+        r = subprocess.run([CMAKE, "--build", str(b)], capture_output=True, text=True, env=env)
+        exe, lib = b / "robot_x_example", b / "librobot_x.a"
+    assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stdout
+    assert lib.exists()
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert dict(line.split() for line in run.stdout.splitlines()[1:])["errors"] == "0"
