@@ -92,15 +92,22 @@ TARGET_FILES = (
     "teensy4_main.c",
 )
 _FUNCTION = re.compile(r"\b(oh_[a-z0-9_]+)\s*\(")
+_MACRO = re.compile(r"^\s*#\s*define\s+(oh_[a-z0-9_]+)", re.M)
 
 
 def core_symbols() -> tuple[str, ...]:
-    """The core's function names (every ``oh_*`` name called in its headers), sorted."""
+    """The core's function names, sorted: every ``oh_*`` name called in its headers.
+
+    Lower-case macros of the headers are left out (they are no symbols).
+    """
     src = resources.files("omnihinf.core").joinpath("csrc")
     names: set[str] = set()
+    macros: set[str] = set()
     for h in sources.HEADERS:
-        names.update(_FUNCTION.findall(src.joinpath(h).read_text()))
-    return tuple(sorted(names))
+        text = src.joinpath(h).read_text()
+        names.update(_FUNCTION.findall(text))
+        macros.update(_MACRO.findall(text))
+    return tuple(sorted(names - macros))
 
 
 def _num(v: float, float32: bool) -> str:
