@@ -6,7 +6,7 @@ import sys
 for _k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_k, "1")
 
-from omnihinf.studies.bench import bench_batch  # noqa: E402
+from omnihinf.bench import bench_batch  # noqa: E402
 
 if __name__ == "__main__":
     sizes = tuple(int(a) for a in sys.argv[1:]) or (1, 10, 100, 1000, 10000)

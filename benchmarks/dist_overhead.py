@@ -6,7 +6,7 @@
 Rows (robot-steps per second = robots x steps / wall time of the chunks, the
 cluster's start-up reported separately):
 
-* ``in-process, one batch``: :func:`omnihinf.studies.montecarlo.monte_carlo` with one chunk of
+* ``in-process, one batch``: :func:`omnihinf.experiments.montecarlo.monte_carlo` with one chunk of
   every robot (a single :func:`omnihinf.sim.batch.simulate_batch` call);
 * ``in-process, chunks``: the same robots in chunks of ``--chunk``, one after the other;
 * ``LocalCluster``: the same chunks on a ``LocalCluster`` of ``--workers`` single-threaded
@@ -33,7 +33,7 @@ for _k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 
 def _run(out: Path, robots: int, duration: float, chunk: int, scheduler=None) -> float:
-    from omnihinf.studies.montecarlo import monte_carlo
+    from omnihinf.experiments.montecarlo import monte_carlo
 
     t0 = time.perf_counter()
     monte_carlo(
@@ -60,7 +60,7 @@ def main(argv=None) -> dict:
     a = ap.parse_args(argv)
     from distributed import Client, LocalCluster
 
-    from omnihinf.studies.dist import WORKER_ENV
+    from omnihinf.runtime.dist import WORKER_ENV
 
     steps = int(round(a.duration / 1e-3))
     rs = a.robots * steps

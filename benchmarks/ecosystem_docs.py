@@ -26,8 +26,8 @@ PATHS = [f"path{i}" for i in range(1, 7)]
 
 
 def run_certificates(every: int) -> None:
+    from omnihinf.experiments.certify import certify, report_lines, write
     from omnihinf.sim.experiment import RunConfig
-    from omnihinf.studies.certify import certify, report_lines, write
 
     for p in PATHS:
         cert = certify(RunConfig(path=p), every=every)

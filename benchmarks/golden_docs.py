@@ -57,14 +57,14 @@ def _rows(cases: dict, names, key: str = "rmse") -> dict[str, list[float]]:
 
 
 def _table1() -> str:
-    from omnihinf.studies.reproduce import PAPER_TABLE1, table_markdown
+    from omnihinf.experiments.reproduce import PAPER_TABLE1, table_markdown
 
     cases = _load("reproduce.json")["cases"]
     return table_markdown(_rows(cases, [f"path{k}" for k in range(1, 7)]), PAPER_TABLE1)
 
 
 def _table2() -> str:
-    from omnihinf.studies.reproduce import BW_CHANGES, PAPER_TABLE2, TABLE2_PATH, table_markdown
+    from omnihinf.experiments.reproduce import BW_CHANGES, PAPER_TABLE2, TABLE2_PATH, table_markdown
 
     cases = _load("reproduce.json")["cases"]
     rows = {
@@ -75,7 +75,7 @@ def _table2() -> str:
 
 
 def _table3() -> str:
-    from omnihinf.studies.reproduce import PAPER_TABLE3, table_markdown
+    from omnihinf.experiments.reproduce import PAPER_TABLE3, table_markdown
 
     cases = _load("reproduce.json")["cases"]
     rows: dict[str, list[float]] = {}

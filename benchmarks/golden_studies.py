@@ -114,7 +114,7 @@ def _full() -> tuple[dict, list[str], list[str], list[str]]:
     split = [k.split("/") for k in c["cases"]]
     order = lambda i: list(dict.fromkeys(s[i] for s in split))  # noqa: E731
     from omnihinf.control import CONTROLLERS
-    from omnihinf.studies.compare_catalogue import SCENARIOS
+    from omnihinf.experiments.compare_catalogue import SCENARIOS
 
     ctrls = [n for n in CONTROLLERS if n in order(0)]
     scens = [n for n in SCENARIOS if n in order(1)]
@@ -227,7 +227,7 @@ def _require(cond: bool, what: str) -> None:
 
 
 def _compare_full_reading() -> str:  # noqa: PLR0915  (one paragraph per finding)
-    from omnihinf.studies.compare_catalogue import TRACK_TOL
+    from omnihinf.experiments.compare_catalogue import TRACK_TOL
 
     c, ctrls, scens, paths = _full()
     cs, st = c["cases"], c["settings"]

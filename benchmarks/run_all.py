@@ -9,7 +9,7 @@ import sys
 for _k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_k, "1")
 
-from omnihinf.studies.bench import main  # noqa: E402
+from omnihinf.bench import main  # noqa: E402
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -32,7 +32,7 @@ STUDIES = {
 
 
 def run(work: Path, workers: int | None) -> None:
-    from omnihinf.studies.sweep import make_points, parse_grid, run_sweep
+    from omnihinf.experiments.sweep import make_points, parse_grid, run_sweep
 
     DATA.mkdir(parents=True, exist_ok=True)
     for name, s in STUDIES.items():
@@ -62,7 +62,7 @@ def answer() -> dict:
     """The study's answer from the stored summaries (also checked by the tests)."""
     import pandas as pd
 
-    from omnihinf.studies.sweep_report import feasible_frontier, worst_case
+    from omnihinf.presentation.sweep_report import feasible_frontier, worst_case
 
     sp = pd.read_csv(DATA / "spread.csv")
     de = pd.read_csv(DATA / "delay.csv")
@@ -82,7 +82,7 @@ def answer() -> dict:
 def figures() -> list[Path]:
     import pandas as pd
 
-    from omnihinf.studies.sweep_report import plot_map
+    from omnihinf.presentation.sweep_report import plot_map
 
     FIGS.mkdir(parents=True, exist_ok=True)
     sp = pd.read_csv(DATA / "spread.csv")

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from omnihinf.studies import bench
+from omnihinf import bench
 
 pytestmark = pytest.mark.core
 

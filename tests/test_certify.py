@@ -13,9 +13,9 @@ pytest.importorskip("control")
 
 from omnihinf.control.tuning import tune  # noqa: E402
 from omnihinf.errors import ConfigError  # noqa: E402
+from omnihinf.experiments.certify import certify, read_rows, report_lines, summarise, write  # noqa: E402
 from omnihinf.model.params import RobotParams  # noqa: E402
 from omnihinf.sim.experiment import RunConfig  # noqa: E402
-from omnihinf.studies.certify import certify, read_rows, report_lines, summarise, write  # noqa: E402
 
 pytestmark = pytest.mark.control
 STORED = Path(__file__).resolve().parents[1] / "docs" / "ecosystem_data" / "certify"

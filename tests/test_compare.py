@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 from omnihinf import PATHS
 from omnihinf.cli import main
-from omnihinf.studies import compare as cmp
+from omnihinf.experiments import compare as cmp
 
 REQUIRED = [
     "controller",
@@ -93,8 +93,8 @@ def test_cli_compare_bad_controller(tmp_path):
 def test_cli_compare_with_wheel_fault_changes_the_case_key(tmp_path):
     """Faults are selectable in compare too; they enter the case key, so faulty and
     nominal results never mix in one output folder."""
+    from omnihinf.experiments.compare import CompareSettings
     from omnihinf.sim.faults import FaultConfig, WheelFault
-    from omnihinf.studies.compare import CompareSettings
 
     plain = CompareSettings()
     faulty = CompareSettings(

@@ -466,7 +466,7 @@ def test_require_names_the_extra_and_the_command(monkeypatch):
 def test_missing_extras_raise_dependency_not_installed(monkeypatch):
     from omnihinf.control.baselines.nmpc import _casadi
     from omnihinf.planning.plan import _toppra
-    from omnihinf.studies.report import _plotly
+    from omnihinf.presentation.report import _plotly
 
     for mod, fn, extra in (
         ("casadi", _casadi, "nmpc"),

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from omnihinf import ConfigError
-from omnihinf.studies.points import Chunk
+from omnihinf.experiments.points import Chunk
 
 pytestmark = pytest.mark.dist
 
@@ -32,14 +32,14 @@ def _env() -> dict:
 
 @pytest.fixture(scope="module")
 def client():
-    from omnihinf.studies.dist import open_client
+    from omnihinf.runtime.dist import open_client
 
     with open_client(workers=2) as c:
         yield c
 
 
 def _points():
-    from omnihinf.studies.sweep import make_points, parse_grid
+    from omnihinf.experiments.sweep import make_points, parse_grid
 
     return make_points(parse_grid(["rho_ratio=1.5,3", "spread=0.1,0.4"]))
 
@@ -47,9 +47,9 @@ def _points():
 def test_cluster_equals_in_process_in_any_order(tmp_path, client):
     import pandas as pd
 
-    from omnihinf.studies.dist import run_chunks
-    from omnihinf.studies.points import run_chunk
-    from omnihinf.studies.sweep import read_dataset, run_sweep
+    from omnihinf.experiments.points import run_chunk
+    from omnihinf.experiments.sweep import read_dataset, run_sweep
+    from omnihinf.runtime.dist import run_chunks
 
     pts = _points()
     run_sweep(pts, tmp_path / "here", robots=4, chunk=2, duration=DUR, report=False)
@@ -65,7 +65,7 @@ def test_cluster_equals_in_process_in_any_order(tmp_path, client):
 def test_worker_killed_by_pid_costs_only_its_chunk(tmp_path, client):
     import pandas as pd
 
-    from omnihinf.studies.sweep import read_dataset, run_sweep
+    from omnihinf.experiments.sweep import read_dataset, run_sweep
 
     pts = _points()
     kw = dict(robots=6, chunk=2, duration=1.5, report=False)
@@ -99,7 +99,7 @@ def test_worker_killed_by_pid_costs_only_its_chunk(tmp_path, client):
 
 
 def test_montecarlo_on_cluster_equals_in_process(tmp_path, client):
-    from omnihinf.studies.montecarlo import monte_carlo
+    from omnihinf.experiments.montecarlo import monte_carlo
 
     kw = dict(path="path1", robots=6, spread=0.3, seed=2, chunk=2, duration=DUR)
     monte_carlo(out=tmp_path / "a", **kw)
@@ -110,7 +110,7 @@ def test_montecarlo_on_cluster_equals_in_process(tmp_path, client):
 
 
 def test_engine_input_checked():
-    from omnihinf.studies.dist import check_engine, open_client
+    from omnihinf.runtime.dist import check_engine, open_client
 
     with pytest.raises(ConfigError, match="not both"):
         check_engine("tcp://127.0.0.1:1", 2)

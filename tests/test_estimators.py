@@ -289,7 +289,7 @@ def test_ekf_on_the_core_is_the_joseph_form_to_rounding():
     """The EKF's core update (the H-inf update at theta = 0) and the NumPy Joseph form
     give the same posteriors over a closed-loop run's data, NaN samples skipped alike;
     a closed loop with the EKF runs in the compiled loop."""
-    from omnihinf.studies.reproduce import replay_ekf
+    from omnihinf.experiments.reproduce import replay_ekf
 
     cfg = RunConfig(path="path5", duration=1.0, estimator="ekf", seed=4)
     res = run(cfg)

@@ -67,7 +67,7 @@ def test_code_hash_is_stable_and_keys_depend_on_settings_and_code(other_code):
 
 
 def test_reproduce_reuses_only_cases_of_the_same_code(tmp_path, other_code):
-    from omnihinf.studies.reproduce import reproduce
+    from omnihinf.experiments.reproduce import reproduce
 
     seen = []
     kw = dict(
@@ -104,7 +104,7 @@ def test_reproduce_cli_says_what_it_reused(runner, tmp_path):
 
 
 def test_compare_reuse_and_fresh(tmp_path, other_code):
-    from omnihinf.studies.compare import CompareSettings, run_compare
+    from omnihinf.experiments.compare import CompareSettings, run_compare
 
     seen = []
     s = CompareSettings(duration=0.1)
@@ -131,7 +131,7 @@ def test_compare_reuse_and_fresh(tmp_path, other_code):
 
 
 def test_montecarlo_reuse_and_stale_chunks(tmp_path, other_code):
-    from omnihinf.studies.montecarlo import monte_carlo
+    from omnihinf.experiments.montecarlo import monte_carlo
 
     seen = []
     kw = dict(
@@ -499,8 +499,8 @@ def test_parquet_round_trip(short_run, tmp_path):
 # ----------------------------------------------------------------- MuJoCo in the studies
 @pytest.mark.mujoco
 def test_reproduce_and_compare_on_mujoco(tmp_path):
-    from omnihinf.studies.compare import CompareSettings, run_compare
-    from omnihinf.studies.reproduce import plant_label, reproduce
+    from omnihinf.experiments.compare import CompareSettings, run_compare
+    from omnihinf.experiments.reproduce import plant_label, reproduce
 
     s = reproduce(
         tmp_path / "r", duration=0.02, plots=False, jobs=1, only=["path1"], plant="mujoco"
@@ -524,7 +524,7 @@ def test_reproduce_and_compare_on_mujoco(tmp_path):
 
 
 def test_reproduce_tables_name_the_plant():
-    from omnihinf.studies.reproduce import plant_label
+    from omnihinf.experiments.reproduce import plant_label
 
     assert plant_label({"a": {"plant": "rigid"}, "b": {}}) == "rigid"
     assert plant_label({"a": {"plant": "mujoco"}}) == "mujoco"

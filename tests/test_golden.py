@@ -113,7 +113,7 @@ def _csv_rows(path: Path) -> dict[tuple[str, str], list[float]]:
 def test_tables_1_to_3_are_built_from_the_cases(tmp_path):
     """``write_tables`` puts each stored case in its row (Table 2's Bw steps, Table 3's
     two filters) and the acceptance checks pass on the stored full run."""
-    from omnihinf.studies.reproduce import BW_CHANGES, TABLE2_PATH, write_tables
+    from omnihinf.experiments.reproduce import BW_CHANGES, TABLE2_PATH, write_tables
 
     cases = golden.load("reproduce")["cases"]
     checks = write_tables(tmp_path, _golden_summary())

@@ -381,7 +381,7 @@ def test_gym_env_with_latency_reproduces_simulate(lat):
 
 # ------------------------------------------------------------------ sweep keys
 def test_sweep_points_take_rate_and_latency():
-    from omnihinf.studies.points import Point, chunks_of
+    from omnihinf.experiments.points import Point, chunks_of
 
     p = Point(rate=100, measurement_delay=0.01, actuator_lag=0.005)
     assert p.dt(1e-3) == pytest.approx(0.01)
@@ -400,7 +400,7 @@ def test_sweep_points_take_rate_and_latency():
 @pytest.mark.core
 @needs_core
 def test_sweep_chunk_with_latency_runs_in_the_batch():
-    from omnihinf.studies.points import Chunk, Point, run_chunk
+    from omnihinf.experiments.points import Chunk, Point, run_chunk
 
     p = Point(rate=200, measurement_delay=0.0123, actuator_lag=0.005, spread=0.1)
     fast = run_chunk(Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0))

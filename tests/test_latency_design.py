@@ -158,8 +158,8 @@ def test_exported_discrete_design_with_late_measurements_equals_simulate(tmp_pat
 
 # ------------------------------------------------------------------ sweeps
 def test_sweep_weights_carry_the_design_and_its_rho_min():
+    from omnihinf.experiments.points import Point, weights_for
     from omnihinf.model.params import RobotParams
-    from omnihinf.studies.points import Point, weights_for
 
     p, q = RobotParams(), Point(rate=100, q_scale=2.0)
     for design in ("continuous", "discrete"):
@@ -176,7 +176,7 @@ def test_sweep_weights_carry_the_design_and_its_rho_min():
 @pytest.mark.core
 @needs_core
 def test_sweep_chunk_runs_the_discrete_design_in_the_batch():
-    from omnihinf.studies.points import Chunk, Point, run_chunk
+    from omnihinf.experiments.points import Chunk, Point, run_chunk
 
     p = Point(rate=100, measurement_delay=0.0123, actuator_lag=0.005, spread=0.1)
     dis = Chunk(0, p, 0, 2, 0, p.dt(1e-3), 2.0, design="discrete")
@@ -190,8 +190,8 @@ def test_sweep_chunk_runs_the_discrete_design_in_the_batch():
 @pytest.mark.core
 @needs_core
 def test_sweep_plant_params_move_the_plants_not_the_controller():
+    from omnihinf.experiments.points import Chunk, Point, run_chunk
     from omnihinf.model.params import PRESETS, RobotParams
-    from omnihinf.studies.points import Chunk, Point, run_chunk
 
     p = Point(rate=100, spread=0.0)
     a = run_chunk(Chunk(0, p, 0, 1, 0, DT, 1.0))

@@ -89,7 +89,7 @@ def test_a_stored_sweep_cell_is_what_the_code_computes():
 
     import numpy as np
 
-    from omnihinf.studies.points import Chunk, Point, run_chunk
+    from omnihinf.experiments.points import Chunk, Point, run_chunk
 
     rows = list(csv.DictReader((ROOT / "benchmarks" / "runs" / "latency_sweep.csv").open()))
     (row,) = [

@@ -17,9 +17,9 @@ from omnihinf.sim.references import get_reference
 
 pytestmark = pytest.mark.core
 
+from omnihinf.experiments.montecarlo import monte_carlo  # noqa: E402
 from omnihinf.sim.batch import simulate_batch  # noqa: E402
 from omnihinf.sim.randomize import VARIED, draw_params  # noqa: E402
-from omnihinf.studies.montecarlo import monte_carlo  # noqa: E402
 
 KW = {"path": "path1", "robots": 5, "spread": 0.3, "duration": 0.2, "seed": 3}
 

@@ -11,10 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
 from omnihinf.errors import ConfigError  # noqa: E402
-from omnihinf.sim.simulate import SimResult  # noqa: E402
-from omnihinf.sim.trajlog import read_trajectory  # noqa: E402
-from omnihinf.studies.animate import _frames, animate, check_output  # noqa: E402
-from omnihinf.studies.plotting import (  # noqa: E402
+from omnihinf.plotting import (  # noqa: E402
     DPI,
     arrow_indices,
     envelope_indices,
@@ -25,6 +22,9 @@ from omnihinf.studies.plotting import (  # noqa: E402
     states_figure,
     xy_figure,
 )
+from omnihinf.presentation.animate import _frames, animate, check_output  # noqa: E402
+from omnihinf.sim.simulate import SimResult  # noqa: E402
+from omnihinf.sim.trajlog import read_trajectory  # noqa: E402
 
 UNIT = re.compile(r"\((m|m/s|rad|rad/s|mm|mm/s|mrad|mrad/s|s|N m)\)")
 
@@ -241,7 +241,7 @@ def test_plot_run_reuses_its_figures(tmp_path):
     a, b = fake_run(seed=5), fake_run(K=900, noisy=False, seed=6)
     plot_run(a, tmp_path / "a", stem="a")
     reused = plot_run(b, tmp_path / "b", stem="b")
-    from omnihinf.studies import plotting
+    from omnihinf import plotting
 
     plotting._KEPT.clear()
     fresh = plot_run(b, tmp_path / "c", stem="b")

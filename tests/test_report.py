@@ -19,7 +19,7 @@ plotly = pytest.importorskip(
     "plotly", reason="plotly not installed (pip install 'omnihinf[report]')"
 )
 
-from omnihinf.studies.report import detect_kind, report_or_reason, write_report  # noqa: E402
+from omnihinf.presentation.report import detect_kind, report_or_reason, write_report  # noqa: E402
 
 pytestmark = pytest.mark.report
 
@@ -143,7 +143,7 @@ def test_simulate_report_has_units_paper_and_linked_axes(folders):
 
 
 def test_reproduce_report_has_paper_values_and_checks(folders):
-    from omnihinf.studies.reproduce import PAPER_TABLE1
+    from omnihinf.experiments.reproduce import PAPER_TABLE1
 
     page = (folders["reproduce"] / "report.html").read_text()
     assert "RMSE x1 (m)" in page and "RMSE x6 (rad/s)" in page

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from omnihinf import ConfigError
-from omnihinf.sim.references import PATHS, SETPOINTS
-from omnihinf.studies.reproduce import (
+from omnihinf.experiments.reproduce import (
     BW_CHANGES,
     PAPER_TABLE1,
     PAPER_TABLE3,
@@ -16,6 +15,7 @@ from omnihinf.studies.reproduce import (
     reproduce,
     write_tables,
 )
+from omnihinf.sim.references import PATHS, SETPOINTS
 
 
 def test_case_list_covers_tables_and_figures():
@@ -78,7 +78,7 @@ def test_tables_have_paper_values_beside_ours(tmp_path):
 
 def _passes(summ):
     """The acceptance checks on ``summ``: ``{name: passed}``."""
-    from omnihinf.studies.reproduce import acceptance
+    from omnihinf.experiments.reproduce import acceptance
 
     return {k: v["pass"] for k, v in acceptance(summ).items()}
 
@@ -137,7 +137,7 @@ def test_progress_counts_cases_then_figures_and_missing_figures_are_redrawn(tmp_
     """Every case's numbers are reported before any figure (the bar moves from the
     start); ``total`` counts both; a reused case whose figures are gone is run again.
     (The figures themselves are drawn by the test above; here a stand-in writes them.)"""
-    from omnihinf.studies import reproduce as rp
+    from omnihinf.experiments import reproduce as rp
 
     drawn = []
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from omnihinf.experiments.reproduce import case_configs
 from omnihinf.io import atomic_write_text
-from omnihinf.studies.reproduce import case_configs
 
 TABLES = (
     "table1.md",

@@ -204,7 +204,7 @@ def test_a_robot_in_grams_is_blamed_before_the_reference(tmp_path):
 
 def test_sweep_workers_without_dask_exits_4(tmp_path):
     """A missing extra is exit 4 (DependencyNotInstalled) for sweep as for plan."""
-    with mock.patch("omnihinf.studies.dist.have_dask", lambda: False):
+    with mock.patch("omnihinf.runtime.dist.have_dask", lambda: False):
         r = CliRunner().invoke(
             main,
             ["sweep", "--grid", "theta=0.001", "--robots", "2", "--workers", "2"]
@@ -288,8 +288,8 @@ def test_cold_start_check_fails_beyond_twice_the_stored_figure():
 # ------------------------------------------------------------------- sweep report
 def _fake_summary():
     pd = pytest.importorskip("pandas")
-    from omnihinf.studies.points import DEFAULTS
-    from omnihinf.studies.sweep_report import SUMMARY
+    from omnihinf.experiments.points import DEFAULTS
+    from omnihinf.presentation.sweep_report import SUMMARY
 
     rng = np.random.default_rng(3)
     rows = []
@@ -310,7 +310,7 @@ def test_pareto_x_tick_labels_do_not_run_together():
     is in the axis label)."""
     import matplotlib.pyplot as plt
 
-    from omnihinf.studies.sweep_report import pareto_figure
+    from omnihinf.presentation.sweep_report import pareto_figure
 
     fig = pareto_figure(_fake_summary())
     fig.canvas.draw()

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from omnihinf import ConfigError
-from omnihinf.studies.points import Chunk, Point, chunks_of, run_chunk
-from omnihinf.studies.sweep import make_points, parse_grid, parse_ranges
+from omnihinf.experiments.points import Chunk, Point, chunks_of, run_chunk
+from omnihinf.experiments.sweep import make_points, parse_grid, parse_ranges
 
 pytestmark = pytest.mark.dist  # Parquet (pyarrow) and pandas come with the 'dist' extra
 
@@ -93,7 +93,7 @@ def test_delay_changes_the_result_and_is_recorded():
 
 def test_sweep_dataset_resume_and_settings(tmp_path):
     pd = pytest.importorskip("pandas")
-    from omnihinf.studies.sweep import part_name, read_dataset, run_sweep
+    from omnihinf.experiments.sweep import part_name, read_dataset, run_sweep
 
     pts = make_points(parse_grid(["q_scale=0.5,1", "path=path1,path4"]))
     out = tmp_path / "s"
@@ -125,7 +125,7 @@ def test_sweep_dataset_resume_and_settings(tmp_path):
 def test_report_front_and_frontier():
     import pandas as pd
 
-    from omnihinf.studies.sweep_report import feasible_frontier, pareto_front
+    from omnihinf.presentation.sweep_report import feasible_frontier, pareto_front
 
     e = np.array([1.0, 2.0, 3.0, 2.5, 1.5])
     p = np.array([5.0, 2.0, 1.0, 3.0, 6.0])
@@ -163,7 +163,7 @@ def test_robot_toml_axis_sets_the_nominal_robot(tmp_path):
     assert b["M"][0] == pytest.approx(1.5 * a["M"][0]) and b["robot"] == [str(heavy)]
     assert b["rmse_x1"] != a["rmse_x1"]
     pts = make_points(parse_grid([f"robot={heavy},{tmp_path / 'missing.toml'}"]))
-    from omnihinf.studies.sweep import check_sweep
+    from omnihinf.experiments.sweep import check_sweep
 
     with pytest.raises(ConfigError, match="missing.toml"):
         check_sweep(pts, tmp_path / "o", 1, 1, 0, 1e-3, DUR, "hinf")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from omnihinf.studies.workers import StudyInterrupted, exit_status, remove_partial
+from omnihinf.runtime.workers import StudyInterrupted, exit_status, remove_partial
 
 pytestmark = pytest.mark.skipif(
     not Path("/proc/self/stat").exists(), reason="process-table checks read /proc (Linux)"
@@ -169,7 +169,7 @@ def test_compare_sigterm_stops_with_status(tmp_path):
 
 _ORPHAN_SCRIPT = """
 import os, signal, sys, time
-from omnihinf.studies.workers import WorkerPool
+from omnihinf.runtime.workers import WorkerPool
 if __name__ == "__main__":
     pool = WorkerPool(2)
     futs = [pool.submit(time.sleep, 60) for _ in range(4)]

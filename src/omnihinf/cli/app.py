@@ -102,12 +102,12 @@ def stoppable(fn):
     """Ctrl-C (``SIGINT``) and ``SIGTERM`` stop a study command promptly.
 
     Its worker processes are stopped, the results already written are kept, one line on stderr and
-    exit status ``128 + signal number`` (:mod:`omnihinf.studies.workers`).
+    exit status ``128 + signal number`` (:mod:`omnihinf.runtime.workers`).
     """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from omnihinf.studies.workers import exit_status, remove_partial, stop_signals
+        from omnihinf.runtime.workers import exit_status, remove_partial, stop_signals
 
         try:
             with stop_signals():

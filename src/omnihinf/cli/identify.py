@@ -82,7 +82,7 @@ def fit_logs(
         atomic_write_json(side, summary)
         console.print(f"wrote {out_file} and {side}", markup=False, highlight=False)
     if report_dir:
-        from omnihinf.studies.identify_report import write_report
+        from omnihinf.presentation.identify_report import write_report
 
         paths = write_report(report_dir, res, validation or None)
         console.print(f"wrote {len(paths)} files to {report_dir}/", markup=False, highlight=False)

@@ -264,7 +264,7 @@ def simulate(
 
             write_bag(res, outp / "bag", params, epoch=bag_epoch, every=every, overwrite=True)
     if plot:
-        from omnihinf.studies.plotting import plot_run
+        from omnihinf.plotting import plot_run
 
         plot_run(res, Path(out) if out else Path("."), stem=ref.name)
         if planned is not None:
@@ -272,7 +272,7 @@ def simulate(
 
             plot_plan(planned, (Path(out) if out else Path(".")) / f"{ref.name}_plan.png")
     if animate_run:
-        from omnihinf.studies.animate import animate as _animate
+        from omnihinf.presentation.animate import animate as _animate
 
         gif = _animate(res, (Path(out) if out else Path(".")) / f"{ref.name}.gif")
         console.print(f"wrote {gif}", markup=False, highlight=False)

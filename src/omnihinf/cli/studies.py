@@ -86,8 +86,8 @@ def reproduce(
     """
     import time as _time
 
-    from omnihinf.studies.reproduce import case_configs, write_tables
-    from omnihinf.studies.reproduce import reproduce as _reproduce
+    from omnihinf.experiments.reproduce import case_configs, write_tables
+    from omnihinf.experiments.reproduce import reproduce as _reproduce
 
     t0 = _time.perf_counter()
     with make_progress() as prog:
@@ -207,7 +207,7 @@ def compare(
     **fault_kw,
 ) -> None:
     """Run every controller on the same plant, paths, limits and sensors."""
-    from omnihinf.studies.compare import SCENARIOS, CompareSettings, run_compare
+    from omnihinf.experiments.compare import SCENARIOS, CompareSettings, run_compare
 
     def split(v):
         return [p.strip() for p in v.split(",") if p.strip()] if v else None
@@ -337,8 +337,8 @@ def montecarlo(
     Nominal controller and filter, each plant with M, J and friction drawn within +-spread
     (resumable).
     """
+    from omnihinf.experiments.montecarlo import check_inputs, monte_carlo
     from omnihinf.sim.references import get_reference
-    from omnihinf.studies.montecarlo import check_inputs, monte_carlo
 
     check_inputs(robots, spread, chunk, duration, estimator)  # before the progress bar
     nominal = RobotParams.from_toml(params_file) if params_file else None
@@ -360,7 +360,7 @@ def montecarlo(
 
         import time as _time
 
-        from omnihinf.studies.dist import dashboard_link
+        from omnihinf.runtime.dist import dashboard_link
 
         steps = round((duration or get_reference(path).duration) / 1e-3)
         clock = [_time.perf_counter(), 0]
@@ -498,8 +498,14 @@ def sweep(
 
     With a summary table, the accuracy-energy Pareto front and robustness maps (resumable).
     """
-    from omnihinf.studies.dist import eta_s, probe_scheduler
-    from omnihinf.studies.sweep import check_sweep, make_points, parse_grid, parse_ranges, run_sweep
+    from omnihinf.experiments.sweep import (
+        check_sweep,
+        make_points,
+        parse_grid,
+        parse_ranges,
+        run_sweep,
+    )
+    from omnihinf.runtime.dist import eta_s, probe_scheduler
 
     try:
         g = parse_grid(grid, "--grid")
@@ -553,7 +559,7 @@ def sweep(
             )
 
         def on_client(client):
-            from omnihinf.studies.dist import dashboard_link
+            from omnihinf.runtime.dist import dashboard_link
 
             say(
                 f"{len(pts)} points x {robots} robots on "
@@ -586,7 +592,7 @@ def sweep(
             raise
         except Exception as exc:
             raise _flags(exc) from None
-    from omnihinf.studies.sweep_report import swept
+    from omnihinf.presentation.sweep_report import swept
 
     cols = [
         "point",
@@ -611,7 +617,7 @@ def _report(out, no_report: bool) -> None:
     """Write ``<out>/report.html`` unless ``--no-report``; say so (or why it was skipped)."""
     if no_report:
         return
-    from omnihinf.studies.report import report_or_reason
+    from omnihinf.presentation.report import report_or_reason
 
     console.print(report_or_reason(out, hint="--no-report"), markup=False, highlight=False)
 

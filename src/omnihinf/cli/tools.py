@@ -44,8 +44,8 @@ def report(folder, out_file) -> None:
     One self-contained HTML report (opens with no network) of an output folder of simulate (--out),
     reproduce, compare, montecarlo or sweep, or of a ROS 2 bag (see 'omnihinf ros import').
     """
+    from omnihinf.presentation.report import write_report
     from omnihinf.ros.bag import is_bag
-    from omnihinf.studies.report import write_report
 
     if is_bag(folder):  # a ROS 2 bag: read it into a run folder first (omnihinf ros import)
         import tempfile
@@ -95,7 +95,7 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     The robot from above with its wheels, torque arrows, heading, the reference and the trail.
     """
     from omnihinf.errors import ConfigError
-    from omnihinf.studies.animate import animate as _animate
+    from omnihinf.presentation.animate import animate as _animate
 
     params = RobotParams.from_toml(params_file) if params_file else None
     from omnihinf.ros.bag import is_bag
@@ -176,13 +176,11 @@ def bench(json_file, quick) -> None:
     import os
     import subprocess
 
-    from omnihinf.studies.bench import THREAD_ENV
+    from omnihinf.bench import THREAD_ENV
 
     # a fresh process, so single-threaded BLAS/OpenMP pools take effect before numpy loads
     env = {**os.environ, **THREAD_ENV}
-    cmd = [sys.executable, "-m", "omnihinf.studies.bench"] + (
-        ["--json", json_file] if json_file else []
-    )
+    cmd = [sys.executable, "-m", "omnihinf.bench"] + (["--json", json_file] if json_file else [])
     cmd += ["--quick"] if quick else []
     rc = subprocess.call(cmd, env=env)
     if rc:
@@ -412,8 +410,8 @@ def certify(path, params_file, every, out, model, plant, estimator, duration, dt
     spectral radius) at sampled steps of a run; CSV, JSON and a figure.
     """
     from omnihinf.errors import ConfigError
-    from omnihinf.studies.certify import certify as _certify
-    from omnihinf.studies.certify import report_lines, write
+    from omnihinf.experiments.certify import certify as _certify
+    from omnihinf.experiments.certify import report_lines, write
 
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
