@@ -35,7 +35,31 @@ step failed, :class:`~omnihinf.errors.SimulationError`) or 4 (a missing optional
 dependency, :class:`~omnihinf.errors.DependencyNotInstalled`).
 """
 
-from omnihinf.cli import embedded, ros, run, studies, tools  # noqa: F401  (registers the commands)
+import click
+
+from omnihinf.cli import embedded, ros, run, studies, sweep, tools
 from omnihinf.cli.app import main
 
-__all__ = ["main"]
+#: Every command of the ``omnihinf`` group: name -> the click command (its module holds it).
+COMMANDS: dict[str, click.Command] = {
+    "simulate": run.simulate,
+    "plan": run.plan,
+    "reproduce": studies.reproduce,
+    "compare": studies.compare,
+    "montecarlo": sweep.montecarlo,
+    "sweep": sweep.sweep,
+    "report": tools.report,
+    "animate": tools.animate,
+    "codegen": tools.codegen,
+    "bench": tools.bench,
+    "identify": tools.identify,
+    "excite": tools.excite,
+    "certify": tools.certify,
+    "pil": embedded.pil,
+    "ros": ros.ros,
+}
+
+for _name, _command in COMMANDS.items():
+    main.add_command(_command, _name)
+
+__all__ = ["COMMANDS", "main"]

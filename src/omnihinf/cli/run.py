@@ -14,7 +14,6 @@ from omnihinf.cli.app import (
     fault_options,
     faults_from_options,
     friendly_errors,
-    main,
     make_progress,
     metrics_table,
 )
@@ -46,7 +45,7 @@ from omnihinf.sim.experiment import RunConfig, run
 from omnihinf.sim.metrics import compute_metrics
 
 
-@main.command()
+@click.command()
 @click.option(
     "--path",
     "path",
@@ -281,7 +280,7 @@ def simulate(
         console.print(f"wrote {Path(out) / traj} and metrics.json")
 
 
-@main.command()
+@click.command()
 @click.option(
     "--waypoints",
     required=True,

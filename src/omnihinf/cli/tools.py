@@ -34,7 +34,7 @@ from omnihinf.model.params import RobotParams
 from omnihinf.sim.experiment import RunConfig
 
 
-@main.command()
+@click.command()
 @click.argument("folder", type=click.Path())
 @out_file_option("HTML file to write (default FOLDER/report.html; for a bag BAG_report.html).")
 @friendly_errors
@@ -62,7 +62,7 @@ def report(folder, out_file) -> None:
     console.print(f"wrote {write_report(folder, out_file)}", markup=False, highlight=False)
 
 
-@main.command()
+@click.command()
 @click.argument("trajectory", type=click.Path())
 @click.option(
     "--out",
@@ -120,7 +120,7 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     console.print(f"wrote {path}", markup=False, highlight=False)
 
 
-@main.command()
+@click.command()
 @params_option("Robot TOML (default: the built-in robot).")
 @click.option("--dt", type=float, required=True, help="Control period baked in, s.")
 @click.option(
@@ -161,7 +161,7 @@ def codegen(params_file, dt, form, rho, r_weight, float32, out, design="continuo
     )
 
 
-@main.command()
+@click.command()
 @click.option(
     "--json",
     "json_file",
@@ -189,7 +189,7 @@ def bench(json_file, quick) -> None:
         console.print(f"wrote {json_file}")
 
 
-@main.command()
+@click.command()
 @click.argument("log", nargs=-1, required=True, type=click.Path())
 @click.option(
     "--known",
@@ -318,7 +318,7 @@ def _known(known_file, params_file, fit_inertia) -> dict:
     return {k: getattr(p, k) for k in keys}
 
 
-@main.command()
+@click.command()
 @params_option("Nominal robot TOML: torque limit and model (default: the built-in robot).")
 @click.option("--duration", type=float, default=40.0, show_default=True, help="Length, s.")
 @click.option("--dt", type=float, default=0.01, show_default=True, help="Sample period, s.")
@@ -380,7 +380,7 @@ def excite(
     )
 
 
-@main.command()
+@click.command()
 @click.option(
     "--path",
     "path",
