@@ -42,10 +42,16 @@ nav:
       - The H-infinity controller: api/control.md
       - Estimation: api/estimation.md
       - Simulation: api/sim.md
+      - Planning: api/planning.md
+      - Gymnasium: api/gym.md
+      - python-control: api/interop.md
       - The C core: api/core.md
       - ROS 2: api/ros.md
       - Protocols: api/protocols.md
       - Errors: api/errors.md
+      - Experiments: api/experiments.md
+      - Figures, pages and animations: api/presentation.md
+      - Where studies run: api/runtime.md
 
 extra_javascript:
   - javascripts/mathjax.js

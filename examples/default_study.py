@@ -62,7 +62,7 @@ def answer() -> dict:
     """The study's answer from the stored summaries (also checked by the tests)."""
     import pandas as pd
 
-    from omnihinf.presentation.sweep_report import feasible_frontier, worst_case
+    from omnihinf.experiments.sweep_summary import feasible_frontier, worst_case
 
     sp = pd.read_csv(DATA / "spread.csv")
     de = pd.read_csv(DATA / "delay.csv")
@@ -82,7 +82,7 @@ def answer() -> dict:
 def figures() -> list[Path]:
     import pandas as pd
 
-    from omnihinf.presentation.sweep_report import plot_map
+    from omnihinf.experiments.sweep_summary import plot_map
 
     FIGS.mkdir(parents=True, exist_ok=True)
     sp = pd.read_csv(DATA / "spread.csv")

@@ -241,3 +241,23 @@ def test_the_checker_sees_function_level_and_relative_imports(tmp_path):
     assert found == [("omnihinf.cli", 2)]
     assert rel == [("omnihinf.model.equations", 1)]
     assert LAYERS[unit_of("omnihinf.cli")] > LAYERS[unit_of("omnihinf.model.equations")]
+
+
+def test_old_studies_paths_are_deprecated_aliases_of_the_moved_modules():
+    """``omnihinf.studies.X`` warns once per import and is the module that moved."""
+    import importlib
+    import sys
+    import warnings
+
+    from omnihinf.studies import MOVED
+
+    assert {p.stem for p in (PKG / "studies").glob("*.py")} - {"__init__"} == set(MOVED)
+    for old, new in MOVED.items():
+        sys.modules.pop(f"omnihinf.studies.{old}", None)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            mod = importlib.import_module(f"omnihinf.studies.{old}")
+        assert mod is importlib.import_module(new), old
+        assert any(
+            issubclass(w.category, DeprecationWarning) and new in str(w.message) for w in caught
+        ), old

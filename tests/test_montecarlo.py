@@ -1,4 +1,4 @@
-"""Monte-Carlo study on the batch simulator (issue 5: batch API in use): determinism,
+"""Monte-Carlo study on the batch simulator (simulate_batch in use): determinism,
 independence of the chunking, resume, recorded divergence, bad input."""
 
 from __future__ import annotations

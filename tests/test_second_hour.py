@@ -289,7 +289,7 @@ def test_cold_start_check_fails_beyond_twice_the_stored_figure():
 def _fake_summary():
     pd = pytest.importorskip("pandas")
     from omnihinf.experiments.points import DEFAULTS
-    from omnihinf.presentation.sweep_report import SUMMARY
+    from omnihinf.experiments.sweep_summary import SUMMARY
 
     rng = np.random.default_rng(3)
     rows = []
@@ -310,7 +310,7 @@ def test_pareto_x_tick_labels_do_not_run_together():
     is in the axis label)."""
     import matplotlib.pyplot as plt
 
-    from omnihinf.presentation.sweep_report import pareto_figure
+    from omnihinf.experiments.sweep_summary import pareto_figure
 
     fig = pareto_figure(_fake_summary())
     fig.canvas.draw()

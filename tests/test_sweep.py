@@ -125,7 +125,7 @@ def test_sweep_dataset_resume_and_settings(tmp_path):
 def test_report_front_and_frontier():
     import pandas as pd
 
-    from omnihinf.presentation.sweep_report import feasible_frontier, pareto_front
+    from omnihinf.experiments.sweep_summary import feasible_frontier, pareto_front
 
     e = np.array([1.0, 2.0, 3.0, 2.5, 1.5])
     p = np.array([5.0, 2.0, 1.0, 3.0, 6.0])

@@ -180,23 +180,14 @@ def simulate(
     """Run one closed loop and report its metrics."""
     from omnihinf.errors import ConfigError
 
-    if bag and not out:
-        raise ConfigError("--bag: needs --out (the bag is written to OUT/bag)")
-    if bag:
-        from omnihinf.errors import require
-
-        require("rosbags", "ros", "simulate --bag")
-
+    _check_bag(bag, out)
     params = load_params(params_file)
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
     weights = file_weights(params, params_file, dt, model, r=r_weight, rho=rho, design=design)
     lat_kw = pop_latency(fault_kw)
     latency, faults = latency_from_options(lat_kw, faults_from_options(**fault_kw))
-    try:
-        noise_v = _parse_noise(noise)
-    except click.BadParameter as exc:
-        raise ConfigError(f"--noise: {exc.message}") from None
+    noise_v = _noise_or_fail(noise)
     if (path is None) == (waypoints is None):
         raise ConfigError(
             "--path / --waypoints: give exactly one (a reference, or a route to plan)"
@@ -220,25 +211,14 @@ def simulate(
         design=design,
         latency=latency,
     )
-    from omnihinf.sim.references import get_reference
-
     planned = None
     if waypoints is not None:  # plan first (omnihinf.planning.plan), then track the plan
         planned = plan_from_options(
             waypoints, params, vmax, amax, wmax, alphamax, torque_margin, heading
         )
-    ref = planned.reference if planned is not None else get_reference(path)
+    ref = planned.reference if planned is not None else _reference(path)
     dur = duration if duration is not None else ref.duration
-    if dt >= dur:
-        raise ConfigError(
-            f"--dt: {dt:g} s is not shorter than the run ({dur:g} s); "
-            "reduce --dt or lengthen --duration"
-        )
-    check_reference_option(ref, params, no_reference_check, reference_limits)
-    _precheck(cfg)
-    detuned = detuning_warning(params, dt, design, weights)
-    if detuned:
-        warn(detuned)
+    _check_run(cfg, ref, dur, no_reference_check, reference_limits)
     with make_progress() as prog:
         task = prog.add_task(f"simulate {ref.name}", total=int(round(dur / dt)))
         res = run(cfg, reference=ref, progress=lambda k, K: prog.update(task, completed=k, total=K))
@@ -250,34 +230,86 @@ def simulate(
         warn(start)
     traj = f"trajectory.{trajectory_format}"
     if out:
-        from omnihinf.cli.options import run_record
-        from omnihinf.sim.trajio import write_trajectory
-
-        outp = Path(out)
-        write_trajectory(res, outp / traj, every=every, fmt=trajectory_format)
-        m.update(run_record(cfg, res, INVOCATION or None))
-        m["trajectory_every"] = every
-        atomic_write_json(outp / "metrics.json", m)
+        _write_run(res, cfg, m, Path(out), traj, every, trajectory_format)
         if bag:
             from omnihinf.ros.bag import write_bag
 
-            write_bag(res, outp / "bag", params, epoch=bag_epoch, every=every, overwrite=True)
-    if plot:
-        from omnihinf.plotting import plot_run
-
-        plot_run(res, Path(out) if out else Path("."), stem=ref.name)
-        if planned is not None:
-            from omnihinf.planning.result import plot_plan
-
-            plot_plan(planned, (Path(out) if out else Path(".")) / f"{ref.name}_plan.png")
-    if animate_run:
-        from omnihinf.presentation.animate import animate as _animate
-
-        gif = _animate(res, (Path(out) if out else Path(".")) / f"{ref.name}.gif")
-        console.print(f"wrote {gif}", markup=False, highlight=False)
+            write_bag(res, Path(out) / "bag", params, epoch=bag_epoch, every=every, overwrite=True)
+    _figures(res, ref.name, planned, Path(out) if out else Path("."), plot, animate_run)
     console.print(metrics_table({ref.name: m}, "omnihinf simulate"))
     if out:
         console.print(f"wrote {Path(out) / traj} and metrics.json")
+
+
+def _check_run(cfg: RunConfig, ref, dur: float, no_reference_check, reference_limits) -> None:
+    """Refuse a period not shorter than the run; check the reference; warn of a detuning."""
+    from omnihinf.errors import ConfigError
+
+    if cfg.dt >= dur:
+        raise ConfigError(
+            f"--dt: {cfg.dt:g} s is not shorter than the run ({dur:g} s); "
+            "reduce --dt or lengthen --duration"
+        )
+    check_reference_option(ref, cfg.params, no_reference_check, reference_limits)
+    _precheck(cfg)
+    detuned = detuning_warning(cfg.params, cfg.dt, cfg.design, cfg.weights)
+    if detuned:
+        warn(detuned)
+
+
+def _check_bag(bag: bool, out) -> None:
+    """``--bag`` needs ``--out`` and the 'ros' extra."""
+    from omnihinf.errors import ConfigError, require
+
+    if bag and not out:
+        raise ConfigError("--bag: needs --out (the bag is written to OUT/bag)")
+    if bag:
+        require("rosbags", "ros", "simulate --bag")
+
+
+def _noise_or_fail(noise):
+    """``--noise POS_STD,HEADING_STD`` parsed (a bad value is a ConfigError naming it)."""
+    from omnihinf.errors import ConfigError
+
+    try:
+        return _parse_noise(noise)
+    except click.BadParameter as exc:
+        raise ConfigError(f"--noise: {exc.message}") from None
+
+
+def _reference(path: str):
+    """The built-in or CSV reference ``path``."""
+    from omnihinf.sim.references import get_reference
+
+    return get_reference(path)
+
+
+def _write_run(res, cfg, m: dict, outp: Path, traj: str, every: int, fmt: str) -> None:
+    """``trajectory.<fmt>`` (every ``every``-th sample) and ``metrics.json`` in ``outp``."""
+    from omnihinf.cli.options import run_record
+    from omnihinf.sim.trajio import write_trajectory
+
+    write_trajectory(res, outp / traj, every=every, fmt=fmt)
+    m.update(run_record(cfg, res, INVOCATION or None))
+    m["trajectory_every"] = every
+    atomic_write_json(outp / "metrics.json", m)
+
+
+def _figures(res, name: str, planned, where: Path, plot: bool, animate_run: bool) -> None:
+    """``--plot`` (the run's figures, and the plan's) and ``--animate`` (a GIF) in ``where``."""
+    if plot:
+        from omnihinf.plotting import plot_run
+
+        plot_run(res, where, stem=name)
+        if planned is not None:
+            from omnihinf.planning.result import plot_plan
+
+            plot_plan(planned, where / f"{name}_plan.png")
+    if animate_run:
+        from omnihinf.presentation.animate import animate as _animate
+
+        gif = _animate(res, where / f"{name}.gif")
+        console.print(f"wrote {gif}", markup=False, highlight=False)
 
 
 @click.command()

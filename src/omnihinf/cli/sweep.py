@@ -263,27 +263,14 @@ def sweep(
     """
     from omnihinf.experiments.sweep import (
         check_sweep,
-        make_points,
-        parse_grid,
-        parse_ranges,
         run_sweep,
     )
-    from omnihinf.runtime.dist import eta_s, probe_scheduler
+    from omnihinf.runtime.dist import probe_scheduler
 
+    pts, plant_params = _sweep_points(
+        grid, lhs, samples, paths, robot_files, spread, seed, latency_kw, plant_params_file
+    )
     try:
-        g = parse_grid(grid, "--grid")
-        for key, text in (("path", paths), ("robot", robot_files)):
-            if text is not None:
-                if key in g:
-                    raise click.BadParameter(
-                        f"{key} is also in --grid; give it once", param_hint=f"--{key}s"
-                    )
-                g.update(
-                    parse_grid([f"{key}={text}"], "--paths" if key == "path" else "--robot-files")
-                )
-        base = {"spread": spread, **_sweep_latency(latency_kw)}
-        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, base)
-        plant_params = load_params(plant_params_file) if plant_params_file else None
         check_sweep(
             pts,
             out,
@@ -306,33 +293,7 @@ def sweep(
         raise _flags(exc) from None
     with make_progress() as prog:
         task = prog.add_task("sweep (chunks)", total=None)
-        say = functools.partial(prog.console.print, markup=False, highlight=False, soft_wrap=True)
-
-        def cb(info):
-            el, sd, st = info["elapsed_s"], info["robot_steps_done"], info["robot_steps_total"]
-            rate = sd / el if el > 0 else 0.0
-            eta = eta_s(sd, st, el)
-            prog.update(
-                task,
-                completed=info["chunks_done"],
-                total=info["chunks_total"],
-                description=f"sweep: {info['chunks_done']}/{info['chunks_total']} "
-                f"chunks, {rate:,.0f} robot-steps/s, ETA "
-                f"{'-' if eta == float('inf') else f'{eta:.0f} s'}",
-            )
-
-        def on_client(client):
-            from omnihinf.runtime.dist import dashboard_link
-
-            say(
-                f"{len(pts)} points x {robots} robots on "
-                + (
-                    f"Dask (dashboard {dashboard_link(client)})"
-                    if client is not None
-                    else "this process"
-                )
-            )
-
+        cb, on_client = _sweep_callbacks(prog, task, len(pts), robots)
         try:
             summary = run_sweep(
                 pts,
@@ -355,7 +316,56 @@ def sweep(
             raise
         except Exception as exc:
             raise _flags(exc) from None
-    from omnihinf.presentation.sweep_report import swept
+    _print_summary(summary, out)
+
+
+def _sweep_latency(kw: dict) -> dict:
+    """The sweep's point defaults from its latency options (assumed values not offered)."""
+    from omnihinf.errors import ConfigError
+
+    if kw.get("assumed_actuator_lag") is not None or kw.get("assumed_actuator_delay") is not None:
+        raise ConfigError(
+            "assumed_actuator_lag: not offered by the sweep (it assumes the plant's); "
+            "use omnihinf simulate for a wrong assumption"
+        )
+    out = {
+        k: float(kw.get(k) or 0.0) for k in ("measurement_delay", "actuator_lag", "actuator_delay")
+    }
+    out["compensate"] = 0.0 if kw.get("no_delay_compensation") else 1.0
+    return out
+
+
+def _sweep_points(grid, lhs, samples, paths, robot_files, spread, seed, latency_kw, plant_file):
+    """The sweep's points from ``--grid``/``--paths``/``--robot-files``/``--lhs``, its plant robot.
+
+    A bad value is a ConfigError naming the flag.
+    """
+    from omnihinf.experiments.sweep import make_points, parse_grid, parse_ranges
+
+    try:
+        g = parse_grid(grid, "--grid")
+        for key, text in (("path", paths), ("robot", robot_files)):
+            if text is not None:
+                if key in g:
+                    raise click.BadParameter(
+                        f"{key} is also in --grid; give it once", param_hint=f"--{key}s"
+                    )
+                g.update(
+                    parse_grid([f"{key}={text}"], "--paths" if key == "path" else "--robot-files")
+                )
+        base = {"spread": spread, **_sweep_latency(latency_kw)}
+        pts = make_points(g, parse_ranges(lhs, "--lhs"), samples, seed, base)
+        plant_params = load_params(plant_file) if plant_file else None
+    except DependencyNotInstalled:
+        raise  # a missing extra keeps its type (exit 4)
+    except Exception as exc:
+        raise _flags(exc) from None
+    return pts, plant_params
+
+
+def _print_summary(summary, out) -> None:
+    """The first 40 points' summary as a table, and where the files are."""
+    from omnihinf.experiments.sweep_summary import swept
 
     cols = [
         "point",
@@ -376,17 +386,35 @@ def sweep(
     )
 
 
-def _sweep_latency(kw: dict) -> dict:
-    """The sweep's point defaults from its latency options (assumed values not offered)."""
-    from omnihinf.errors import ConfigError
+def _sweep_callbacks(prog, task, n_points: int, robots: int):
+    """``(progress, on_client)`` of ``run_sweep``: the bar's rate and ETA, the engine line."""
+    from omnihinf.runtime.dist import eta_s
 
-    if kw.get("assumed_actuator_lag") is not None or kw.get("assumed_actuator_delay") is not None:
-        raise ConfigError(
-            "assumed_actuator_lag: not offered by the sweep (it assumes the plant's); "
-            "use omnihinf simulate for a wrong assumption"
+    say = functools.partial(prog.console.print, markup=False, highlight=False, soft_wrap=True)
+
+    def cb(info):
+        el, sd, st = info["elapsed_s"], info["robot_steps_done"], info["robot_steps_total"]
+        rate = sd / el if el > 0 else 0.0
+        eta = eta_s(sd, st, el)
+        prog.update(
+            task,
+            completed=info["chunks_done"],
+            total=info["chunks_total"],
+            description=f"sweep: {info['chunks_done']}/{info['chunks_total']} "
+            f"chunks, {rate:,.0f} robot-steps/s, ETA "
+            f"{'-' if eta == float('inf') else f'{eta:.0f} s'}",
         )
-    out = {
-        k: float(kw.get(k) or 0.0) for k in ("measurement_delay", "actuator_lag", "actuator_delay")
-    }
-    out["compensate"] = 0.0 if kw.get("no_delay_compensation") else 1.0
-    return out
+
+    def on_client(client):
+        from omnihinf.runtime.dist import dashboard_link
+
+        say(
+            f"{n_points} points x {robots} robots on "
+            + (
+                f"Dask (dashboard {dashboard_link(client)})"
+                if client is not None
+                else "this process"
+            )
+        )
+
+    return cb, on_client

@@ -406,56 +406,61 @@ def run_compare(
     if on_start:
         on_start(0 if fresh else sum(_reusable(_case_file(out, *c), key) for c in cases), total)
 
-    # tuning (cached)
-    tuned_file = out / "tuning.json"
     searched = [c for c in ("pid", "smc") if c in controllers]
-    tuning = None
-    if tuned_file.exists() and not fresh:
-        data = json.loads(tuned_file.read_text())
-        if data.get("key") == key and all(c in data["result"] for c in searched):
-            tuning = data["result"]
-    if tuning is None:
-        tuning = tune_baselines(settings, searched) if searched else {}
-        atomic_write_json(
-            tuned_file,
-            {
-                "key": key,
-                "settings": asdict(settings),
-                "train_path": TRAIN_PATH.description,
-                "result": tuning,
-            },
-        )
+    tuning = _tuning(out / "tuning.json", settings, searched, key, fresh)
     tuned = {c: v["opts"] for c, v in tuning.items()}
     if progress:
         progress("tuning done", 0, total)
 
     rows = []
     for i, (c, sc, p) in enumerate(cases):
-        f = _case_file(out, c, sc, p)
-        row = None
-        if f.exists() and not fresh:
-            data = json.loads(f.read_text())
-            if data.get("key") == key:
-                row = data["row"]
-        if row is None:
-            scen = SCENARIOS[sc]
-            t0 = time.perf_counter()
-            try:
-                res, ctrl = simulate_case(c, scen, refs[p], settings, tuned)
-                row = case_metrics(c, scen, p, res, ctrl)
-                row["wall_s"] = time.perf_counter() - t0
-            except OmniHinfError as exc:
-                row = {
-                    "controller": c,
-                    "scenario": sc,
-                    "path": p,
-                    "status": "failed",
-                    "tracks": False,
-                    "note": str(exc),
-                }
-            atomic_write_json(f, {"key": key, "row": row})
+        row = _case_row(_case_file(out, c, sc, p), key, fresh, c, sc, p, refs[p], settings, tuned)
         rows.append(row)
         if progress:
             progress(f"{c} {sc} {p}", i + 1, total)
     write_outputs(out, rows, settings, tuned)
     return rows
+
+
+def _tuning(tuned_file: Path, settings: CompareSettings, searched: Sequence[str], key, fresh: bool):
+    """The PID/SMC gain search's result, from ``tuning.json`` when its key matches."""
+    if tuned_file.exists() and not fresh:
+        data = json.loads(tuned_file.read_text())
+        if data.get("key") == key and all(c in data["result"] for c in searched):
+            return data["result"]
+    tuning = tune_baselines(settings, searched) if searched else {}
+    atomic_write_json(
+        tuned_file,
+        {
+            "key": key,
+            "settings": asdict(settings),
+            "train_path": TRAIN_PATH.description,
+            "result": tuning,
+        },
+    )
+    return tuning
+
+
+def _case_row(f: Path, key, fresh: bool, c: str, sc: str, p: str, ref, settings, tuned) -> dict:
+    """One case's row: from its file when its key matches, else simulated and written."""
+    if f.exists() and not fresh:
+        data = json.loads(f.read_text())
+        if data.get("key") == key:
+            return data["row"]
+    scen = SCENARIOS[sc]
+    t0 = time.perf_counter()
+    try:
+        res, ctrl = simulate_case(c, scen, ref, settings, tuned)
+        row = case_metrics(c, scen, p, res, ctrl)
+        row["wall_s"] = time.perf_counter() - t0
+    except OmniHinfError as exc:
+        row = {
+            "controller": c,
+            "scenario": sc,
+            "path": p,
+            "status": "failed",
+            "tracks": False,
+            "note": str(exc),
+        }
+    atomic_write_json(f, {"key": key, "row": row})
+    return row

@@ -198,40 +198,13 @@ def monte_carlo(
     cdir = out / "chunks"
     cdir.mkdir(parents=True, exist_ok=True)
     settings = {
-        "path": path,
-        "robots": int(robots),
-        "spread": float(spread),
-        "seed": int(seed),
-        "chunk": int(chunk),
-        "dt": float(dt),
-        "duration": duration,
-        "estimator": estimator,
-        "varied": list(VARIED),
-        "nominal": nominal.as_dict(),
+        **{"path": path, "robots": int(robots), "spread": float(spread), "seed": int(seed)},
+        **{"chunk": int(chunk), "dt": float(dt), "duration": duration, "estimator": estimator},
+        **{"varied": list(VARIED), "nominal": nominal.as_dict()},
     }
-    sfile = out / "settings.json"
-    if sfile.exists() and any(cdir.glob("chunk_*.csv")):
-        old = json.loads(sfile.read_text())
-        old_code = old.pop("code", None)
-        if old != json.loads(json.dumps(settings)) and not fresh:
-            raise ConfigError(
-                f"out: {out} holds a study run with other settings "
-                f"({sfile}); use another out folder or delete {cdir}"
-            )
-        if fresh or old_code != code_stamp():  # stale: computed by other code
-            for f in cdir.glob("chunk_*.csv"):
-                f.unlink()
-    settings["code"] = code_stamp()
-    atomic_write_json(sfile, settings)
+    _prepare(out, settings, fresh)
     if on_start:
-        on_start(
-            sum(
-                min(robots, lo + chunk) - lo
-                for k, lo in enumerate(range(0, robots, chunk))
-                if (cdir / f"chunk_{k:05d}.csv").exists()
-            ),
-            robots,
-        )
+        on_start(_reused_robots(cdir, robots, chunk), robots)
     t0 = time.perf_counter()
     from omnihinf.runtime.dist import check_engine, open_client, run_chunks
 
@@ -257,7 +230,11 @@ def monte_carlo(
         if on_client:
             on_client(client)
         run_chunks(task, todo, client, write)
-    ran = sum(hi - lo for _, lo, hi in todo)
+    return _write_results(out, files, t0, sum(hi - lo for _, lo, hi in todo))
+
+
+def _write_results(out: Path, files: list[Path], t0: float, ran: int) -> dict:
+    """``robots.csv`` from the chunk files and ``summary.json``; returns the summary."""
     rows: list[list] = []
     for f in files:
         with open(f, newline="") as fh:
@@ -268,6 +245,38 @@ def monte_carlo(
     summary["robots_run_in_last_run"] = ran
     atomic_write_json(out / "summary.json", summary)
     return summary
+
+
+def _prepare(out: Path, settings: dict, fresh: bool) -> None:
+    """Check ``out`` against ``settings``, drop stale chunks, write ``settings.json``.
+
+    A folder holding chunks of other settings is refused (unless ``fresh``); chunks
+    computed by other code (:func:`omnihinf.provenance.code_stamp`) or with ``fresh``
+    are deleted.
+    """
+    cdir, sfile = out / "chunks", out / "settings.json"
+    if sfile.exists() and any(cdir.glob("chunk_*.csv")):
+        old = json.loads(sfile.read_text())
+        old_code = old.pop("code", None)
+        if old != json.loads(json.dumps(settings)) and not fresh:
+            raise ConfigError(
+                f"out: {out} holds a study run with other settings "
+                f"({sfile}); use another out folder or delete {cdir}"
+            )
+        if fresh or old_code != code_stamp():  # stale: computed by other code
+            for f in cdir.glob("chunk_*.csv"):
+                f.unlink()
+    settings["code"] = code_stamp()
+    atomic_write_json(sfile, settings)
+
+
+def _reused_robots(cdir: Path, robots: int, chunk: int) -> int:
+    """The robots whose chunk file is already in ``cdir``."""
+    return sum(
+        min(robots, lo + chunk) - lo
+        for k, lo in enumerate(range(0, robots, chunk))
+        if (cdir / f"chunk_{k:05d}.csv").exists()
+    )
 
 
 def summarise(rows: list[list]) -> dict:

@@ -377,36 +377,70 @@ def reproduce(
     settings = settings_dict(seed, dt, duration, _pair(noise), params, plant)
     settings["faults"] = faults.as_dict() if faults is not None else None
     sfile = out / "settings.json"
-    if sfile.exists():
-        old = json.loads(sfile.read_text())
-        old_core = {
-            k: old.get(k)
-            for k in (
-                "seed",
-                "dt",
-                "duration",
-                "noise_pos_std_m",
-                "noise_heading_std_rad",
-                "filter",
-                "params",
-                "faults",
-                "plant",
-            )
-        }
-        old_core["plant"] = old_core["plant"] or "rigid"
-        new_core = json.loads(json.dumps({k: settings[k] for k in old_core}))
-        if old_core != new_core and any(cases_dir.glob("*.json")) and not fresh:
-            raise ConfigError(
-                f"out: {out} holds cases run with other settings "
-                f"({sfile}); use another out folder or delete {cases_dir}"
-            )
+    _check_settings(out, settings, fresh)
     atomic_write_json(sfile, settings)
     configs = case_configs(seed, dt, duration, _pair(noise), params, faults, plant)
     if only is not None:
         configs = {n: c for n, c in configs.items() if n in only}
+    summary, todo = _plan_cases(configs, cases_dir, fig_dir, plots, fresh)
+    figs = str(fig_dir) if plots else None
+    n_figs = sum(1 for name, cfg, _, keep in todo if keep and _wants_figures(name, cfg))
+    tick = _Ticker(progress, len(configs) + n_figs)  # every case, then every case's figures
+    for name in summary:
+        tick(name)
+    jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
+    if on_start:
+        on_start(len(summary), len(configs), max(1, min(jobs, len(todo))))
+    t0 = time.perf_counter()
+    _run_cases(todo, figs, jobs, summary, tick)
+    wall = time.perf_counter() - t0
+    if only is not None:
+        return summary
+    write_tables(out, summary)
+    settings["last_run_wall_s"] = wall
+    settings["cases_run_in_last_run"] = len(todo)
+    atomic_write_json(sfile, settings)
+    return summary
+
+
+#: The settings a reproduction's cases depend on (a folder holding others is refused).
+_CORE_SETTINGS = (
+    "seed",
+    "dt",
+    "duration",
+    "noise_pos_std_m",
+    "noise_heading_std_rad",
+    "filter",
+    "params",
+    "faults",
+    "plant",
+)
+
+
+def _check_settings(out: Path, settings: dict, fresh: bool) -> None:
+    """Refuse an ``out`` whose cases were run with other settings (unless ``fresh``)."""
+    sfile, cases_dir = out / "settings.json", out / "cases"
+    if not sfile.exists():
+        return
+    old = json.loads(sfile.read_text())
+    old_core = {k: old.get(k) for k in _CORE_SETTINGS}
+    old_core["plant"] = old_core["plant"] or "rigid"
+    new_core = json.loads(json.dumps({k: settings[k] for k in old_core}))
+    if old_core != new_core and any(cases_dir.glob("*.json")) and not fresh:
+        raise ConfigError(
+            f"out: {out} holds cases run with other settings "
+            f"({sfile}); use another out folder or delete {cases_dir}"
+        )
+
+
+def _plan_cases(configs: dict, cases_dir: Path, fig_dir: Path, plots: bool, fresh: bool):
+    """``(summary, todo)``: the cases reused from disk and those to run.
+
+    A case is reused when its file's ``reuse_key`` matches and its figures (if it has
+    any and ``plots``) exist; ``todo`` holds ``(name, config, case file, keep run)``.
+    """
     summary: dict[str, dict] = {}
     todo = []
-    figs = str(fig_dir) if plots else None
     for name, cfg in configs.items():
         case_file = cases_dir / f"{name}.json"
         old = json.loads(case_file.read_text()) if case_file.exists() and not fresh else {}
@@ -418,59 +452,48 @@ def reproduce(
         if old.get("reuse_key") == result_key(cfg) and not stale_figs:
             summary[name] = old
         else:
-            todo.append((name, cfg, str(case_file), figs is not None))
-    n_figs = sum(1 for name, cfg, _, keep in todo if keep and _wants_figures(name, cfg))
-    total = len(configs) + n_figs  # progress: every case, then every case's figures
-    done = 0
-    for name in summary:
-        done += 1
-        if progress:
-            progress(name, done, total)
-    jobs = jobs if jobs is not None else min(2, os.cpu_count() or 1)
-    if on_start:
-        on_start(len(summary), len(configs), max(1, min(jobs, len(todo))))
-    t0 = time.perf_counter()
+            todo.append((name, cfg, str(case_file), bool(plots)))
+    return summary, todo
+
+
+class _Ticker:
+    """Counts finished steps and calls ``progress(name, done, total)`` after each."""
+
+    def __init__(self, progress: Callable[[str, int, int], None] | None, total: int):
+        self.progress, self.total, self.done = progress, total, 0
+
+    def __call__(self, name: str) -> None:
+        self.done += 1
+        if self.progress:
+            self.progress(name, self.done, self.total)
+
+
+def _run_cases(todo: list, figs: str | None, jobs: int, summary: dict, tick: _Ticker) -> None:
+    """Run the cases of ``todo`` into ``summary``, then draw their figures into ``figs``."""
     if jobs <= 1 or len(todo) <= 1:
         runs = []
         for item in todo:
             summary[item[0]], res = _sim_case(*item)
             runs.append((item[0], res))
-            done += 1
-            if progress:
-                progress(item[0], done, total)
+            tick(item[0])
         for name, res in runs:
             if res is not None and figs is not None:
                 _plot_case(res, figs, name)
-                done += 1
-                if progress:
-                    progress(f"{name} (figures)", done, total)
-    else:
-        with WorkerPool(jobs) as pool:  # workers exit with this process
-            # every simulation first (quick: the tables' numbers), then the figures
-            # (most of the time), each a task of its own: both workers busy throughout
-            futs = {pool.submit(_sim_case, *item): item[0] for item in todo}
-            plots_f = []
-            for fut in as_completed(futs):
-                name = futs[fut]
-                summary[name], res = fut.result()
-                done += 1
-                if progress:
-                    progress(name, done, total)
-                if res is not None and figs is not None:
-                    plots_f.append(pool.submit(_plot_case, res, figs, name))
-            for fut in as_completed(plots_f):
-                name = fut.result()
-                done += 1
-                if progress:
-                    progress(f"{name} (figures)", done, total)
-    wall = time.perf_counter() - t0
-    if only is not None:
-        return summary
-    write_tables(out, summary)
-    settings["last_run_wall_s"] = wall
-    settings["cases_run_in_last_run"] = len(todo)
-    atomic_write_json(sfile, settings)
-    return summary
+                tick(f"{name} (figures)")
+        return
+    with WorkerPool(jobs) as pool:  # workers exit with this process
+        # every simulation first (quick: the tables' numbers), then the figures
+        # (most of the time), each a task of its own: both workers busy throughout
+        futs = {pool.submit(_sim_case, *item): item[0] for item in todo}
+        plots_f = []
+        for fut in as_completed(futs):
+            name = futs[fut]
+            summary[name], res = fut.result()
+            tick(name)
+            if res is not None and figs is not None:
+                plots_f.append(pool.submit(_plot_case, res, figs, name))
+        for fut in as_completed(plots_f):
+            tick(f"{fut.result()} (figures)")
 
 
 def write_tables(out: Path, summary: dict) -> dict:

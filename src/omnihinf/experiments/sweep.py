@@ -304,6 +304,39 @@ def check_sweep(
     return settings
 
 
+def _steps(points: Sequence[Point], dt: float, duration: float | None) -> dict[str, int]:
+    """Control steps of one robot's run on each path of the study."""
+    from omnihinf.sim.references import get_reference
+
+    steps = {}
+    for pt in {p.path for p in points}:
+        d = get_reference(pt).duration if duration is None else duration
+        steps[pt] = int(round(d / dt))
+    return steps
+
+
+def _progress_state(chunks: list[Chunk], todo: list[Chunk], steps: dict[str, int]) -> dict:
+    """The progress counters before the first chunk runs (``run_sweep``'s ``progress``)."""
+    return {
+        "chunks_done": len(chunks) - len(todo),
+        "chunks_total": len(chunks),
+        "robot_steps_done": 0,
+        "robot_steps_total": sum(steps[c.point.path] * c.robots for c in todo),
+        "chunks_skipped": len(chunks) - len(todo),
+        "elapsed_s": 0.0,
+    }
+
+
+def _record_run(sfile: Path, settings: dict, chunks_run: int, state: dict) -> None:
+    """``settings.json`` with the last run's chunks, robot steps and wall time."""
+    settings["last_run"] = {
+        "chunks_run": chunks_run,
+        "robot_steps": state["robot_steps_done"],
+        "wall_s": state["elapsed_s"],
+    }
+    atomic_write_json(sfile, {**settings})
+
+
 def run_sweep(
     points: Sequence[Point],
     out: str | Path = "sweep",
@@ -354,7 +387,6 @@ def run_sweep(
         keeping each point's nominal robot (default: the nominal robot itself).
     """
     from omnihinf.runtime.dist import open_client, run_chunks
-    from omnihinf.sim.references import get_reference
 
     points = list(points)
     settings = check_sweep(
@@ -380,19 +412,9 @@ def run_sweep(
 
     remove_partial(ddir)  # left by a killed run
     chunks = chunks_of(points, robots, chunk, seed, dt, duration, estimator, design, plant_params)
-    steps = {}
-    for pt in {p.path for p in points}:
-        d = get_reference(pt).duration if duration is None else duration
-        steps[pt] = int(round(d / dt))
+    steps = _steps(points, dt, duration)
     todo = [c for c in chunks if not (ddir / part_name(c)).exists()]
-    state = {
-        "chunks_done": len(chunks) - len(todo),
-        "chunks_total": len(chunks),
-        "robot_steps_done": 0,
-        "robot_steps_total": sum(steps[c.point.path] * c.robots for c in todo),
-        "chunks_skipped": len(chunks) - len(todo),
-        "elapsed_s": 0.0,
-    }
+    state = _progress_state(chunks, todo, steps)
     tag = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:10]
     t0 = time.perf_counter()
 
@@ -413,12 +435,7 @@ def run_sweep(
             _run_one, todo, client, done, keys=[f"omnihinf-{tag}-{c.index}-{c.lo}" for c in todo]
         )
     state["elapsed_s"] = time.perf_counter() - t0
-    settings["last_run"] = {
-        "chunks_run": len(todo),
-        "robot_steps": state["robot_steps_done"],
-        "wall_s": state["elapsed_s"],
-    }
-    atomic_write_json(sfile, {**settings})
+    _record_run(sfile, settings, len(todo), state)
     if not report:
         return None
     return write_report(out)

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -245,7 +246,7 @@ def _line_bounds(x0, xm):
 
 def _constraint(ta, a, b, c, F, g, xbound, grid, ubound=None):
     """A toppra linear constraint from precomputed collocation coefficients."""
-    base = ta.constraint.LinearConstraint
+    base: Any = ta.constraint.LinearConstraint
 
     class _Pre(base):
         def __init__(self):
@@ -412,6 +413,30 @@ def plan(
     # re-linearised at the previous profile each time
     prob = _Problem(model, spline, grid, lim)
     _check_start(prob.coefs[2], ulim, grid, s_knots, params.u_max, lim.torque_margin)
+    grid, x, durations = _passes(ta, tpath, model, spline, grid, lim, prob, ulim, int(passes))
+    x[0] = x[-1] = 0.0
+    t_grid = _durations(grid, x)
+    kidx = np.searchsorted(grid, s_knots)
+    ref = PlannedReference(name, spline, grid, x, t_grid)
+    return Plan(
+        waypoints=q_knots,
+        s_waypoints=s_knots,
+        t_waypoints=t_grid[kidx],
+        reference=ref,
+        model=model,
+        limits=lim,
+        heading=heading,
+        passes=durations,
+    )
+
+
+def _passes(ta, tpath, model, spline, grid, lim, prob, ulim: float, passes: int):
+    """``(grid, x, durations)``: the first toppra pass, then ``passes - 1`` on the ramped grid.
+
+    The first pass runs on the regular grid, from the fastest tangent point of
+    :data:`_FIRST_TANGENTS` that solves; later passes re-linearise the viscous bound at the
+    previous profile ``x = sdot^2`` and stop early once the duration stops falling.
+    """
     x, durations = None, []
     for shrink in _FIRST_TANGENTS:  # tangent points from high to low speed
         x = _toppra_pass(ta, tpath, prob, ulim, prob.xmax * shrink)
@@ -428,7 +453,7 @@ def plan(
     fine, ub = _ramped_grid(grid, sdd[0], sdd[-1], _RAMP_TIME, _RAMP_STEPS)
     x = np.interp(fine, grid, x)
     grid, prob = fine, _Problem(model, spline, fine, lim)
-    for k in range(int(passes) - 1):
+    for k in range(passes - 1):
         xn = _toppra_pass(ta, tpath, prob, ulim, x, ub)
         if xn is None:
             if k == 0:
@@ -442,20 +467,7 @@ def plan(
             break
         x = xn
         durations.append(T)
-    x[0] = x[-1] = 0.0
-    t_grid = _durations(grid, x)
-    kidx = np.searchsorted(grid, s_knots)
-    ref = PlannedReference(name, spline, grid, x, t_grid)
-    return Plan(
-        waypoints=q_knots,
-        s_waypoints=s_knots,
-        t_waypoints=t_grid[kidx],
-        reference=ref,
-        model=model,
-        limits=lim,
-        heading=heading,
-        passes=durations,
-    )
+    return grid, x, durations
 
 
 class _Problem:
@@ -511,7 +523,7 @@ def _check_start(c, ulim, grid, s_knots, u_max, margin):
 
 
 def _geometric_path(ta, spline, s_knots):
-    base = ta.interpolator.AbstractGeometricPath
+    base: Any = ta.interpolator.AbstractGeometricPath
 
     class _Path(base):
         def __call__(self, path_positions, order=0):

@@ -113,6 +113,40 @@ def animate(
     peak = float(np.abs(u).max()) or 1.0
 
     fig, ax = plt.subplots(figsize=(size_in, size_in))
+    title = title or f"{res.info.get('reference', 'run')} (x{speed:g} speed)"
+    trail, target = _axes(ax, x, xr, d, title)
+    parts, local = _robot(ax, d, r)
+    arrows: list = []
+    label = _labels(ax, peak)
+    fig.tight_layout()
+
+    def draw(n):
+        k = int(idx[n])
+        px, py, th = x[k, 0], x[k, 2], x[k, 4]
+        pose = Affine2D().rotate(th).translate(px, py)
+        for pt, loc in zip(parts, local):
+            pt.set_transform(loc + pose + ax.transData)
+        for a_ in arrows:
+            a_.remove()
+        arrows[:] = _torque_arrows(ax, px, py, th, u[k], d, peak)
+        trail.set_data(x[: k + 1, 0], x[: k + 1, 2])
+        target.set_data([xr[k, 0]], [xr[k, 2]])
+        e = math.hypot(px - xr[k, 0], py - xr[k, 2])
+        eth = float(wrap(th - xr[k, 4]))
+        label.set_text(
+            f"t = {t[k]:6.2f} s\n|e_pos| = {e * 1e3:7.3f} mm\ne_theta = {eth * 1e3:7.3f} mrad"
+        )
+        return [*parts, *arrows, trail, target, label]
+
+    anim = animation.FuncAnimation(fig, draw, frames=len(idx), blit=False)
+    return _save(anim, fig, Path(out), writer, fps, dpi)
+
+
+def _axes(ax, x: np.ndarray, xr: np.ndarray, d: float, title: str):
+    """Square limits around the run and the reference, labels, the reference's path.
+
+    Returns the (empty) trail and reference-now lines the frames fill.
+    """
     pts = np.vstack([x[:, [0, 2]], xr[:, [0, 2]]])
     lo, hi = pts.min(axis=0) - 1.4 * d, pts.max(axis=0) + 1.4 * d
     c, half = (lo + hi) / 2, max(hi - lo) / 2
@@ -122,12 +156,19 @@ def animate(
     ax.grid(alpha=0.3)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title or f"{res.info.get('reference', 'run')} (x{speed:g} speed)", fontsize=10)
+    ax.set_title(title, fontsize=10)
     ax.plot(xr[:, 0], xr[:, 2], color="tab:red", lw=1.0, ls="--", alpha=0.6, label="reference")
     (trail,) = ax.plot([], [], color="tab:blue", lw=1.5, label="trail (real)", zorder=3)
     (target,) = ax.plot([], [], "x", color="tab:red", ms=8, mew=2, label="reference now", zorder=6)
+    return trail, target
 
-    # the robot in its body frame, moved by one transform per frame
+
+def _robot(ax, d: float, r: float) -> tuple[list[Patch], list[Affine2D]]:
+    """The robot in its body frame (chassis, four wheels 2r long, heading arrow).
+
+    Returns the patches and each one's body-frame transform; a frame moves them all by one
+    pose transform.
+    """
     s = 0.8 * d
     parts: list[Patch] = [
         Polygon(
@@ -159,7 +200,11 @@ def animate(
     local.append(Affine2D())
     for pt in parts:
         ax.add_patch(pt)
-    arrows: list = []
+    return parts, local
+
+
+def _labels(ax, peak: float):
+    """The time/error box (returned, filled per frame), the torque scale note, the legend."""
     label = ax.text(
         0.02,
         0.98,
@@ -179,56 +224,45 @@ def animate(
         ha="right",
     )
     ax.legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
+    return label
 
-    def draw(n):
-        k = int(idx[n])
-        px, py, th = x[k, 0], x[k, 2], x[k, 4]
-        pose = Affine2D().rotate(th).translate(px, py)
-        for pt, loc in zip(parts, local):
-            pt.set_transform(loc + pose + ax.transData)
-        for a_ in arrows:
-            a_.remove()
-        arrows.clear()
-        for i, a in enumerate(WHEEL_ANGLES):
-            L = 0.9 * d * u[k, i] / peak
-            if abs(L) < 1e-6 * d:
-                continue
-            cx, cy = d * math.cos(a), d * math.sin(a)
-            tx, ty = -math.sin(a), math.cos(a)
-            wx, wy = (
-                px + cx * math.cos(th) - cy * math.sin(th),
-                py + cx * math.sin(th) + cy * math.cos(th),
-            )
-            dx = L * (tx * math.cos(th) - ty * math.sin(th))
-            dy = L * (tx * math.sin(th) + ty * math.cos(th))
-            arrows.append(
-                ax.add_patch(
-                    FancyArrow(
-                        wx,
-                        wy,
-                        dx,
-                        dy,
-                        width=0.04 * d,
-                        head_width=0.14 * d,
-                        head_length=min(0.14 * d, abs(L)),
-                        length_includes_head=True,
-                        color=WHEEL_COLOURS[i],
-                        zorder=5,
-                    )
+
+def _torque_arrows(ax, px: float, py: float, th: float, u_k, d: float, peak: float) -> list:
+    """One arrow per wheel along its rolling direction, length ``0.9 d u_i / peak`` (m)."""
+    arrows = []
+    for i, a in enumerate(WHEEL_ANGLES):
+        L = 0.9 * d * u_k[i] / peak
+        if abs(L) < 1e-6 * d:
+            continue
+        cx, cy = d * math.cos(a), d * math.sin(a)
+        tx, ty = -math.sin(a), math.cos(a)
+        wx, wy = (
+            px + cx * math.cos(th) - cy * math.sin(th),
+            py + cx * math.sin(th) + cy * math.cos(th),
+        )
+        dx = L * (tx * math.cos(th) - ty * math.sin(th))
+        dy = L * (tx * math.sin(th) + ty * math.cos(th))
+        arrows.append(
+            ax.add_patch(
+                FancyArrow(
+                    wx,
+                    wy,
+                    dx,
+                    dy,
+                    width=0.04 * d,
+                    head_width=0.14 * d,
+                    head_length=min(0.14 * d, abs(L)),
+                    length_includes_head=True,
+                    color=WHEEL_COLOURS[i],
+                    zorder=5,
                 )
             )
-        trail.set_data(x[: k + 1, 0], x[: k + 1, 2])
-        target.set_data([xr[k, 0]], [xr[k, 2]])
-        e = math.hypot(px - xr[k, 0], py - xr[k, 2])
-        eth = float(wrap(th - xr[k, 4]))
-        label.set_text(
-            f"t = {t[k]:6.2f} s\n|e_pos| = {e * 1e3:7.3f} mm\ne_theta = {eth * 1e3:7.3f} mrad"
         )
-        return [*parts, *arrows, trail, target, label]
+    return arrows
 
-    anim = animation.FuncAnimation(fig, draw, frames=len(idx), blit=False)
-    outp = Path(out)
+
+def _save(anim, fig, outp: Path, writer: str, fps: float, dpi: int) -> Path:
+    """Write the animation to ``outp`` through a temporary file; close the figure."""
     outp.parent.mkdir(parents=True, exist_ok=True)
     tmp = outp.with_name(f".{outp.stem}.tmp{outp.suffix}")
     try:

@@ -131,6 +131,32 @@ def time_series(res) -> object:
             add(r + 1, e_est[::k, i] * sc, "estimate - real", "eest", line, showlegend=first)
         fig.update_yaxes(title_text=f"{name} ({STATE_UNITS[i]})", row=r, col=1)
         fig.update_yaxes(title_text=f"error ({unit})", row=r + 1, col=1)
+    peak, limit = _torque_rows(fig, add, res, k)
+    fig.update_xaxes(title_text="t (s)", row=10, col=1)
+    if np.isfinite(res.u_max) and not limit:
+        fig.add_annotation(
+            text=f"peak |u| {peak:.3g} N m = {100 * peak / res.u_max:.0f} % "
+            f"of u_max ({res.u_max:g} N m)",
+            xref="paper",
+            yref="paper",
+            x=1,
+            y=0.0,
+            xanchor="right",
+            yanchor="bottom",
+            showarrow=False,
+            font={"size": 11},
+        )
+    thin = f" (every {k}th sample of {K})" if k > 1 else ""
+    _layout(fig, f"{res.info.get('reference', 'run')}: states, errors and torques{thin}", 1900)
+    return fig
+
+
+def _torque_rows(fig, add, res, k: int) -> tuple[float, bool]:
+    """Rows 7-10 of :func:`time_series`: each wheel's torque (raw and low-passed when noisy).
+
+    ``add`` draws one trace; the actuator limit is drawn where it is within 3x the peak.
+    Returns ``(peak |u|, limit drawn)``.
+    """
     noisy = is_noisy(res)
     smooth = lowpass(res.t, res.u) if noisy else res.u
     peak = float(np.abs(res.u).max())
@@ -151,23 +177,7 @@ def time_series(res) -> object:
                     col=1,
                 )
         fig.update_yaxes(title_text=f"u{w + 1} (N m)", row=r, col=1)
-    fig.update_xaxes(title_text="t (s)", row=10, col=1)
-    if np.isfinite(res.u_max) and not limit:
-        fig.add_annotation(
-            text=f"peak |u| {peak:.3g} N m = {100 * peak / res.u_max:.0f} % "
-            f"of u_max ({res.u_max:g} N m)",
-            xref="paper",
-            yref="paper",
-            x=1,
-            y=0.0,
-            xanchor="right",
-            yanchor="bottom",
-            showarrow=False,
-            font={"size": 11},
-        )
-    thin = f" (every {k}th sample of {K})" if k > 1 else ""
-    _layout(fig, f"{res.info.get('reference', 'run')}: states, errors and torques{thin}", 1900)
-    return fig
+    return peak, bool(limit)
 
 
 def xy_figure(res) -> object:
