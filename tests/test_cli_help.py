@@ -37,7 +37,9 @@ def help_texts() -> str:
     runner = CliRunner()
     out = []
     for path in [(), *_commands(main)]:
-        res = runner.invoke(main, [*path, "--help"], env={"COLUMNS": "80"}, terminal_width=80)
+        res = runner.invoke(
+            main, [*path, "--help"], env={"COLUMNS": "80"}, prog_name="omnihinf", terminal_width=80
+        )
         assert res.exit_code == 0, (path, res.output)
         out.append(f"==== omnihinf {' '.join((*path, '--help'))}\n{res.output}")
     return "".join(out)
