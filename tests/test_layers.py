@@ -47,7 +47,9 @@ LAYERS: dict[str, int] = {
     "omnihinf.gym": 6,
     "omnihinf.ros": 6,
     "omnihinf.interop": 6,
-    "omnihinf.codegen": 6,
+    "omnihinf.codegen": 6,  # the export, once it has left core/; old core/codegen.py,
+    # core/pil.py, core/hostlib.py kept as aliases of it then belong here too (their own
+    # lines "omnihinf.core.codegen": 6, ...), and the core/ entries of ALLOWED go
     # the public names (``import omnihinf``)
     "omnihinf": 7,
     # above the library
