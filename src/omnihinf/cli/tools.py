@@ -34,7 +34,7 @@ from omnihinf.model.params import RobotParams
 from omnihinf.sim.experiment import RunConfig
 
 
-@main.command()
+@click.command()
 @click.argument("folder", type=click.Path())
 @out_file_option("HTML file to write (default FOLDER/report.html; for a bag BAG_report.html).")
 @friendly_errors
@@ -44,8 +44,8 @@ def report(folder, out_file) -> None:
     One self-contained HTML report (opens with no network) of an output folder of simulate (--out),
     reproduce, compare, montecarlo or sweep, or of a ROS 2 bag (see 'omnihinf ros import').
     """
+    from omnihinf.presentation.report import write_report
     from omnihinf.ros.bag import is_bag
-    from omnihinf.studies.report import write_report
 
     if is_bag(folder):  # a ROS 2 bag: read it into a run folder first (omnihinf ros import)
         import tempfile
@@ -62,7 +62,7 @@ def report(folder, out_file) -> None:
     console.print(f"wrote {write_report(folder, out_file)}", markup=False, highlight=False)
 
 
-@main.command()
+@click.command()
 @click.argument("trajectory", type=click.Path())
 @click.option(
     "--out",
@@ -95,7 +95,7 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     The robot from above with its wheels, torque arrows, heading, the reference and the trail.
     """
     from omnihinf.errors import ConfigError
-    from omnihinf.studies.animate import animate as _animate
+    from omnihinf.presentation.animate import animate as _animate
 
     params = RobotParams.from_toml(params_file) if params_file else None
     from omnihinf.ros.bag import is_bag
@@ -120,7 +120,7 @@ def animate(trajectory, out_file, speed, fps, dpi, params_file) -> None:
     console.print(f"wrote {path}", markup=False, highlight=False)
 
 
-@main.command()
+@click.command()
 @params_option("Robot TOML (default: the built-in robot).")
 @click.option("--dt", type=float, required=True, help="Control period baked in, s.")
 @click.option(
@@ -177,7 +177,7 @@ def codegen(
     )
 
 
-@main.command()
+@click.command()
 @click.option(
     "--json",
     "json_file",
@@ -192,13 +192,11 @@ def bench(json_file, quick) -> None:
     import os
     import subprocess
 
-    from omnihinf.studies.bench import THREAD_ENV
+    from omnihinf.bench import THREAD_ENV
 
     # a fresh process, so single-threaded BLAS/OpenMP pools take effect before numpy loads
     env = {**os.environ, **THREAD_ENV}
-    cmd = [sys.executable, "-m", "omnihinf.studies.bench"] + (
-        ["--json", json_file] if json_file else []
-    )
+    cmd = [sys.executable, "-m", "omnihinf.bench"] + (["--json", json_file] if json_file else [])
     cmd += ["--quick"] if quick else []
     rc = subprocess.call(cmd, env=env)
     if rc:
@@ -207,7 +205,7 @@ def bench(json_file, quick) -> None:
         console.print(f"wrote {json_file}")
 
 
-@main.command()
+@click.command()
 @click.argument("log", nargs=-1, required=True, type=click.Path())
 @click.option(
     "--known",
@@ -336,7 +334,7 @@ def _known(known_file, params_file, fit_inertia) -> dict:
     return {k: getattr(p, k) for k in keys}
 
 
-@main.command()
+@click.command()
 @params_option("Nominal robot TOML: torque limit and model (default: the built-in robot).")
 @click.option("--duration", type=float, default=40.0, show_default=True, help="Length, s.")
 @click.option("--dt", type=float, default=0.01, show_default=True, help="Sample period, s.")
@@ -398,7 +396,7 @@ def excite(
     )
 
 
-@main.command()
+@click.command()
 @click.option(
     "--path",
     "path",
@@ -428,8 +426,8 @@ def certify(path, params_file, every, out, model, plant, estimator, duration, dt
     spectral radius) at sampled steps of a run; CSV, JSON and a figure.
     """
     from omnihinf.errors import ConfigError
-    from omnihinf.studies.certify import certify as _certify
-    from omnihinf.studies.certify import report_lines, write
+    from omnihinf.experiments.certify import certify as _certify
+    from omnihinf.experiments.certify import report_lines, write
 
     if not dt > 0:
         raise ConfigError(f"--dt: must be > 0, got {dt:g}")
