@@ -47,9 +47,7 @@ LAYERS: dict[str, int] = {
     "omnihinf.gym": 6,
     "omnihinf.ros": 6,
     "omnihinf.interop": 6,
-    "omnihinf.codegen": 6,  # the export, once it has left core/; old core/codegen.py,
-    # core/pil.py, core/hostlib.py kept as aliases of it then belong here too (their own
-    # lines "omnihinf.core.codegen": 6, ...), and the core/ entries of ALLOWED go
+    "omnihinf.codegen": 6,  # the export (it reads core/, control/ and estimation/)
     # the public names (``import omnihinf``)
     "omnihinf": 7,
     # above the library
@@ -60,8 +58,11 @@ LAYERS: dict[str, int] = {
     "omnihinf.bench": 12,
     "omnihinf.cli": 13,
     "omnihinf.__main__": 13,
-    # the deprecated aliases of the old studies/ package
+    # the deprecated aliases of the old studies/ package and of the export's old home
     "omnihinf.studies": 14,
+    "omnihinf.core.codegen": 14,
+    "omnihinf.core.pil": 14,
+    "omnihinf.core.hostlib": 14,
 }
 
 #: The highest layer of the library proper.
@@ -73,12 +74,6 @@ ALLOWED: list[tuple[str, str, str]] = [
     # the filter integrates the model and reads the measurement matrix from sim/
     ("omnihinf.estimation.filters", "omnihinf.sim", "estimation -> sim (controller/filter work)"),
     ("omnihinf.estimation.core_path", "omnihinf.sim", "estimation -> sim (controller/filter work)"),
-    # the export imports the classes it exports (export work: it leaves core/)
-    ("omnihinf.core.codegen", "omnihinf.control", "core -> control: the export moves out of core/"),
-    ("omnihinf.core.codegen", "omnihinf.estimation", "core -> estimation: the export moves out"),
-    ("omnihinf.core.codegen", "omnihinf.riccati", "core -> riccati: the export moves out of core/"),
-    ("omnihinf.core.pil", "omnihinf.sim", "core -> sim: the PIL loop moves out of core/ (export)"),
-    ("omnihinf.core.pil", "omnihinf.estimation", "core -> estimation: PIL moves out of core/"),
     # RunConfig builds the MuJoCo plant, and mujoco/ uses sim's plant helpers (loop work)
     ("omnihinf.sim.experiment", "omnihinf.mujoco", "sim -> mujoco (loop work)"),
 ]
