@@ -26,23 +26,27 @@ Options beyond the paper (all off by default):
 When a Riccati solve fails, the last good ``P`` is reused and the event counted in
 ``stats.fallbacks``.
 
-Backends (``backend=``): ``"c"`` runs the whole step (linearisation, warm-started
-Newton-Kleinman, its LAPACK-free cold solve, gain, clip) in the compiled core
-(:mod:`omnihinf.core`, ``oh_ctrl_step``); ``"numpy"`` is the readable reference path;
-``"auto"`` (default) picks ``"c"`` when the core is built and ``method="newton"``.
-On both backends the public attributes (``weights``, ``P``, ``K``, ``u_last``,
-``wheel_mask``) are the controller's state: reading them reads the core's, setting
-them takes effect at the next step.
+Backends (``backend=``), one class each behind the same public names:
+:class:`NumpyHInfController` is the readable reference path, its state (``P``, ``K``,
+``u_last``, ``weights``, ``wheel_mask``) plain attributes; :class:`CoreHInfController`
+runs the whole step (linearisation, warm-started Newton-Kleinman, its LAPACK-free cold
+solve, gain, clip) in the compiled core (:mod:`omnihinf.core`, ``oh_ctrl_step``), its
+state the core's struct (reading an attribute copies it out, assigning it takes
+effect at the next step). ``HInfController(..., backend=...)`` returns the class the
+choice selects: ``"numpy"``, ``"c"`` (``method="newton"`` only), or ``"auto"``
+(default: ``"c"`` when the core is built and ``method="newton"``).
 """
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
 from omnihinf import core as _c
+from omnihinf._backends import arguments
 from omnihinf._validation import as_positive
 from omnihinf.control.sampled import DEFAULT_DESIGN, check_design, solve_sampled
 from omnihinf.control.tuning import HInfWeights, check_bandwidth, design_rho_min, tune
@@ -83,6 +87,10 @@ def feedforward_torque(model: OmniModel, x_ref, dx_ref, mask=None) -> np.ndarray
 class HInfController:
     """Nonlinear H-infinity tracking controller.
 
+    Calling ``HInfController(...)`` returns the class of the chosen backend
+    (:class:`NumpyHInfController` or :class:`CoreHInfController`, both subclasses). The
+    methods here are the NumPy path, which a user's subclass of this class runs.
+
     Parameters
     ----------
     model : OmniModel
@@ -111,9 +119,23 @@ class HInfController:
     """
 
     name = "hinf"
+    #: The backend this class implements (``"numpy"`` or ``"c"``).
+    backend = "numpy"
     #: ``None`` (all wheels work) or a (4,) 0/1 array of working wheels
     #: (:meth:`set_wheel_mask`).
     wheel_mask = None
+    weights: HInfWeights
+    P: np.ndarray | None
+    K: np.ndarray | None
+    u_last: np.ndarray
+
+    def __new__(cls, *args, **kwargs):
+        """Return an instance of the backend's class (module docstring)."""
+        if cls is HInfController:
+            a = arguments(HInfController.__init__, args, kwargs)
+            chosen = resolve_backend(a["backend"], a["method"])
+            cls = CoreHInfController if chosen == "c" else NumpyHInfController
+        return super().__new__(cls)
 
     def __init__(
         self,
@@ -138,8 +160,7 @@ class HInfController:
         self.saturate = saturate
         if feedforward:
             self.name = "hinf-ff"
-        self.backend = resolve_backend(backend, method, self.design)
-        self._cb = _c.CtrlBuffer() if self.backend == "c" else None
+        resolve_backend(backend, method)  # an unknown name or option is refused here
         self.weights = (
             weights
             if weights is not None
@@ -150,89 +171,12 @@ class HInfController:
             check_bandwidth(self.lin_model, self.weights, dt, self.design)
         self.reset()
 
-    # ---------------------------------------------------------------- state
-    @property
-    def weights(self) -> HInfWeights:
-        """``Q``, ``r``, ``rho`` in use.
-
-        Assigning new weights takes effect at the next step (on the C backend they are written into
-        the core's configuration).
-        """
-        return self._weights
-
-    @weights.setter
-    def weights(self, value: HInfWeights) -> None:
-        self._weights = value
-        if self._cb is not None:
-            self._cb.configure(
-                self.lin_model, value.Q, value.r, value.rho, self._ulim(), self.dt, self.design
-            )
-
-    def _ulim(self) -> float:
-        """The clip the core applies (``u_max`` or none).
-
-        The clip the core applies: ``u_max`` when saturating without feed-forward (with feed-forward
-        the clip comes after the feed-forward, in Python).
-        """
-        return self.model.params.u_max if (self.saturate and not self.feedforward) else np.inf
-
-    @property
-    def P(self):
-        """Last Riccati solution ``P`` (6, 6) (``None`` before the first step)."""
-        if self._cb is not None:
-            return None if int(self._cb.factored) < 0 else self._cb.P.copy()
-        return self._P
-
-    @P.setter
-    def P(self, value) -> None:
-        if self._cb is not None:
-            if value is None:
-                self._cb.factored[()] = -1
-            else:
-                self._cb.P[:] = np.asarray(value, dtype=float)
-                self._cb.factored[()] = 0
-            return
-        self._P = value
-
-    @property
-    def K(self):
-        """Last gain ``K = (1/r) B'P`` (4, 6) (``None`` before the first step)."""
-        if self._cb is not None:
-            return None if int(self._cb.factored) < 0 else self._cb.K.copy()
-        return self._K
-
-    @K.setter
-    def K(self, value) -> None:
-        if self._cb is not None:
-            if value is not None:
-                self._cb.K[:] = value
-            return
-        self._K = value
-
-    @property
-    def u_last(self) -> np.ndarray:
-        """The last applied input (the next linearisation point), N m."""
-        if self._cb is not None:
-            return self._cb.u_last.copy()
-        return self._u_last
-
-    @u_last.setter
-    def u_last(self, value) -> None:
-        if self._cb is not None:
-            self._cb.u_last[:] = value
-        else:
-            self._u_last = np.asarray(value, dtype=float)
-
     def reset(self) -> None:
         """Forget the last input and the warm start."""
-        if self._cb is not None:
-            _c._core.ctrl_reset(self._cb.buf)
-            self._cb.set_ulim(self._ulim())
         self.u_last = np.zeros(4)
         self.P = None
         self.K = None
         self.stats = ControllerStats()
-        self._cold_seen = 0
 
     def set_wheel_mask(self, mask) -> None:
         """Declare failed wheels.
@@ -250,16 +194,9 @@ class HInfController:
                     f"wheel_mask: expected four 0/1 entries with at least three ones, got {mask!r}"
                 )
         self.wheel_mask = None if m is None or m.min() == 1.0 else m
-        if self._cb is not None:
-            self._cb.mask[:] = 1.0 if self.wheel_mask is None else self.wheel_mask
 
     def gain(self, x_hat) -> np.ndarray:
         """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
-        cb = self._cb
-        if cb is not None:
-            x_hat = np.ascontiguousarray(x_hat, dtype=float)
-            self._check(cb, _c._core.ctrl_gain(cb.buf, x_hat), x_hat)
-            return cb.K.copy()
         w = self.weights
         A, B = linearise(self.lin_model, x_hat, self.u_last)
         if self.wheel_mask is not None:
@@ -278,16 +215,13 @@ class HInfController:
             if self.P is None:
                 raise RiccatiError(f"first Riccati solve failed: {exc}") from exc
             self.stats.fallbacks += 1
-            P, K = self.P, self.K
+            P, K = self.P, cast(np.ndarray, self.K)  # K is set whenever P is
         self.P = P
         self.K = K
-        return self.K
+        return K
 
     def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
         """One control step; returns the motor torques (N m), shape ``(4,)``."""
-        cb = self._cb
-        if cb is not None:
-            return self._c_step(cb, x_hat, x_ref, dx_ref)
         x_hat = np.asarray(x_hat, dtype=float)
         K = self.gain(x_hat)
         u = -K @ state_error(x_hat, x_ref)
@@ -313,7 +247,6 @@ class HInfController:
         """Tell the controller what the actuators applied (the next linearisation point)."""
         self.u_last = np.asarray(u, dtype=float)
 
-    # ------------------------------------------------------------ C backend
     @property
     def core_buffer(self):
         """The core's controller struct, or ``None``.
@@ -322,10 +255,132 @@ class HInfController:
         C (C backend, no feed-forward), else ``None``: the capability the compiled loop
         (:func:`omnihinf.sim.loop.compiled_loop`) uses.
         """
-        return self._cb if (self._cb is not None and not self.feedforward) else None
+        return None
 
-    def _check(self, cb: _c.CtrlBuffer, st: int, x_hat) -> None:
-        """Book-keeping of one core solve of ``cb`` (the counters of the NumPy path)."""
+
+class NumpyHInfController(HInfController):
+    """The H-infinity controller in NumPy (the reference path), as ``backend="numpy"`` builds it.
+
+    Parameters as :class:`HInfController`, whose NumPy step it is (a user's subclass of
+    :class:`HInfController` runs it too); ``P``, ``K``, ``u_last``, ``weights`` and
+    ``wheel_mask`` are plain attributes.
+    """
+
+    backend = "numpy"
+
+
+class CoreHInfController(HInfController):
+    """The H-infinity controller in the compiled core (``oh_ctrl_step``).
+
+    Parameters as :class:`HInfController` (``method="newton"`` only). ``P``, ``K``,
+    ``u_last``, ``weights`` and ``wheel_mask`` are the core's: reading one copies it out
+    of the struct, assigning one takes effect at the next step.
+    """
+
+    backend = "c"
+
+    def __init__(self, *args, **kwargs) -> None:
+        a = arguments(HInfController.__init__, args, kwargs)
+        resolve_backend("c", a["method"])  # the core is built and runs this method
+        self._cb = _c.CtrlBuffer()
+        self._cold_seen = 0
+        super().__init__(*args, **kwargs)
+
+    @property
+    def weights(self) -> HInfWeights:
+        """``Q``, ``r``, ``rho`` in use (assigning writes them into the core's configuration)."""
+        return self._weights
+
+    @weights.setter
+    def weights(self, value: HInfWeights) -> None:
+        self._weights = value
+        self._cb.configure(
+            self.lin_model, value.Q, value.r, value.rho, self._ulim(), self.dt, self.design
+        )
+
+    def _ulim(self) -> float:
+        """The clip the core applies.
+
+        ``u_max`` when saturating without feed-forward (with feed-forward the clip comes after
+        the feed-forward, in Python), else none.
+        """
+        return self.model.params.u_max if (self.saturate and not self.feedforward) else np.inf
+
+    @property
+    def P(self):
+        """Last Riccati solution ``P`` (6, 6) (``None`` before the first step)."""
+        return None if int(self._cb.factored) < 0 else self._cb.P.copy()
+
+    @P.setter
+    def P(self, value) -> None:
+        if value is None:
+            self._cb.factored[()] = -1
+        else:
+            self._cb.P[:] = np.asarray(value, dtype=float)
+            self._cb.factored[()] = 0
+
+    @property
+    def K(self):
+        """Last gain ``K = (1/r) B'P`` (4, 6) (``None`` before the first step)."""
+        return None if int(self._cb.factored) < 0 else self._cb.K.copy()
+
+    @K.setter
+    def K(self, value) -> None:
+        if value is not None:
+            self._cb.K[:] = value
+
+    @property
+    def u_last(self) -> np.ndarray:
+        """The last applied input (the next linearisation point), N m."""
+        return self._cb.u_last.copy()
+
+    @u_last.setter
+    def u_last(self, value) -> None:
+        self._cb.u_last[:] = value
+
+    def reset(self) -> None:
+        """Forget the last input and the warm start (and the core's counters)."""
+        _c._core.ctrl_reset(self._cb.buf)
+        self._cb.set_ulim(self._ulim())
+        super().reset()
+        self._cold_seen = 0
+
+    def set_wheel_mask(self, mask) -> None:
+        """Declare failed wheels (:meth:`HInfController.set_wheel_mask`), in the core's ``mask``."""
+        super().set_wheel_mask(mask)
+        self._cb.mask[:] = 1.0 if self.wheel_mask is None else self.wheel_mask
+
+    def gain(self, x_hat) -> np.ndarray:
+        """Linearise at ``(x_hat, u_last)``, solve (52), return ``K = (1/r) B' P``."""
+        x_hat = np.ascontiguousarray(x_hat, dtype=float)
+        self._check(_c._core.ctrl_gain(self._cb.buf, x_hat), x_hat)
+        return self._cb.K.copy()
+
+    def step(self, t: float, x_hat, x_ref, dx_ref=None) -> np.ndarray:
+        """One control step; returns the motor torques (N m), shape ``(4,)``."""
+        if not (type(x_hat) is np.ndarray and x_hat.dtype is _F64 and x_hat.flags.c_contiguous):
+            x_hat = np.ascontiguousarray(x_hat, dtype=float)
+        if not (type(x_ref) is np.ndarray and x_ref.dtype is _F64 and x_ref.flags.c_contiguous):
+            x_ref = np.ascontiguousarray(x_ref, dtype=float)
+        u = np.empty(4)
+        self._check(_c._core.ctrl_step(self._cb.buf, x_hat, x_ref, u), x_hat)
+        if not self.feedforward:
+            self.stats.steps += 1
+            return u
+        return self._finish(u, x_ref, dx_ref, clip=self.saturate)
+
+    @property
+    def core_buffer(self):
+        """The core's controller struct (:class:`omnihinf.core.CtrlBuffer`), or ``None``.
+
+        ``None`` with feed-forward (the step then ends in Python); the capability the compiled
+        loop (:func:`omnihinf.sim.loop.compiled_loop`) uses.
+        """
+        return None if self.feedforward else self._cb
+
+    def _check(self, st: int, x_hat) -> None:
+        """Book-keeping of one core solve (the counters of the NumPy path)."""
+        cb = self._cb
         ns = self.stats.newton
         ns.calls += 1
         if st == _c.ERR_NONFINITE:
@@ -343,20 +398,6 @@ class HInfController:
             )
         if st != _c.OK:
             self.stats.fallbacks += 1
-
-    _cold_seen = 0
-
-    def _c_step(self, cb: _c.CtrlBuffer, x_hat, x_ref, dx_ref) -> np.ndarray:
-        if not (type(x_hat) is np.ndarray and x_hat.dtype is _F64 and x_hat.flags.c_contiguous):
-            x_hat = np.ascontiguousarray(x_hat, dtype=float)
-        if not (type(x_ref) is np.ndarray and x_ref.dtype is _F64 and x_ref.flags.c_contiguous):
-            x_ref = np.ascontiguousarray(x_ref, dtype=float)
-        u = np.empty(4)
-        self._check(cb, _c._core.ctrl_step(cb.buf, x_hat, x_ref, u), x_hat)
-        if not self.feedforward:
-            self.stats.steps += 1
-            return u
-        return self._finish(u, x_ref, dx_ref, clip=self.saturate)
 
 
 def check_rho(
@@ -394,7 +435,10 @@ def resolve_backend(backend: str, method: str = "newton", design: str = DEFAULT_
                 "is not built here; use 'numpy'"
             )
         if method != "newton":
-            raise ConfigError(f"backend: 'c' runs method='newton' only, got {method!r}")
+            raise ConfigError(
+                f"backend: 'c' runs method='newton' only, got {method!r}; "
+                "use method='newton' or backend='numpy'"
+            )
         return "c"
     if backend == "numpy":
         return "numpy"

@@ -1,161 +1,152 @@
-"""The H-infinity KF's path through the compiled core.
+"""The filters' C backend: their state in the compiled core's filter struct.
 
-The core's functions are ``oh_filter_update`` and ``oh_filter_predict``.
-
-:class:`CorePath` is mixed into :class:`~omnihinf.estimation.filters.HInfKalmanFilter`:
-when :meth:`CorePath._lean` holds (C backend, an OmniModel, the default ``C`` with the
-heading wrapped, ``on_infeasible="reduce"``) ``update()`` and ``predict()`` run in C and
-the public state (``x``, ``P``, ``x_prior``, ``P_prior``, ``x_post``, ``P_post``, ``K``,
-``y``, ``F``, ``theta_used``, ``theta_max``) lives in the core's struct: reading an
-attribute copies it out, assigning ``x`` or ``P`` writes it in. Every other
-configuration runs the NumPy reference the core is tested equal to.
+:class:`CoreFilter` is the C half of
+:class:`~omnihinf.estimation.hinf_kf.CoreHInfKalmanFilter` and
+:class:`~omnihinf.estimation.ekf.CoreExtendedKalmanFilter`: the public state (``x``,
+``P``, ``x_prior``, ``P_prior``, ``x_post``, ``P_post``, ``K``, ``y``, ``F``,
+``theta_used``) lives in the core's struct (:class:`omnihinf.core.FilterBuffer`):
+reading an attribute copies it out, assigning one writes it in. ``predict()`` runs
+``oh_filter_predict`` (``oh_filter_predict_h`` for a part of a period) and ``update()``
+``oh_filter_update``; with ``on_infeasible="raise"``, which the core does not
+implement, the update runs the NumPy reference on the struct's state. The core
+measures x, y, theta (the default ``C``) with the heading wrapped, on an OmniModel.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from omnihinf import core as _c
 from omnihinf.errors import ConfigError, FilterError
-from omnihinf.model.equations import OmniModel
-from omnihinf.sim.sensors import C as C_MEAS
+from omnihinf.estimation.kalman import core_runs
 
 if TYPE_CHECKING:  # the filter class this is mixed into, for the type checker only
-    from omnihinf.estimation.filters import _KalmanBase as _Mixin
+    from omnihinf.estimation.kalman import _KalmanBase as _Mixin
 else:
     _Mixin = object
 
 _F64 = np.dtype(np.float64)
+_NAN3 = np.full(3, np.nan)
 
 
-class CorePath(_Mixin):
-    """The C path of the H-infinity KF (see the module docstring)."""
+class _Field:
+    """A public filter attribute kept in the core's struct (its field ``key``)."""
 
-    # update()/predict() in the compiled core (oh_filter_update / oh_filter_predict) when
-    # _lean() holds; the code above stays the reference they are tested equal to, and
-    # runs every other configuration. On the C path the public state (x, P, x_prior,
-    # P_prior, x_post, P_post, K, y, F, theta_used, theta_max) lives in the core's
-    # struct: reading an attribute copies it out, assigning x or P writes it in.
-    _where = "py"  # where the state lives: "py" (__dict__) or "c" (the core's struct)
-    _fb: _c.FilterBuffer | None = None
-    _lean_key: tuple | None = None
-    _lean_ok = False
-    _theta_stale = False
-    _theta_max_c = np.inf
-    # members of HInfKalmanFilter (the class this is mixed into) that the C path reads
+    def __init__(self, key: str) -> None:
+        self.key = key
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.__doc__ = f"``{name}``, in the core's struct (field ``{self.key}``)."
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        return obj._fb.v[self.key].copy()
+
+    def __set__(self, obj, value) -> None:
+        obj._fb.v[self.key][:] = value
+
+
+class _ThetaUsed:
+    """``theta_used`` of the last update, in the core's struct."""
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        return float(obj._fb.theta_used[0])
+
+    def __set__(self, obj, value) -> None:
+        obj._fb.theta_used[0] = value
+
+
+class CoreFilter(_Mixin):
+    """The C backend of a filter (module docstring); mixed in before the filter's class."""
+
+    backend = "c"
+    x = _Field("x")
+    P = _Field("P")
+    x_prior = _Field("x_prior")
+    P_prior = _Field("P_prior")
+    x_post = _Field("x_post")
+    P_post = _Field("P_post")
+    K = _Field("K")
+    y = _Field("nu")
+    F = _Field("F")
+    theta_used = _ThetaUsed()
+    # members of the filter class this is mixed into that the C path reads
     on_infeasible: str
     W: np.ndarray
-    CtRiC: np.ndarray
     theta: float
 
-    def _lean(self) -> bool:
-        """Whether the core implements this filter's options.
+    def __init__(self, *args, **kwargs) -> None:
+        self._fb = _c.FilterBuffer()
+        self._fb_key: tuple | None = None
+        self._theta_stale = False
+        self._theta_max = np.inf
+        super().__init__(*args, **kwargs)
 
-        Whether the core implements this filter's options (C backend, an OmniModel, the default
-        ``C`` with the heading wrapped, ``on_infeasible="reduce"``); (re)writes the core's
-        configuration when any of them changed.
-        """
+    def _configured(self) -> _c.FilterBuffer:
+        """The core's struct, its configuration rewritten when a setting changed."""
         key = (
             self._cfg_version,
-            self.on_infeasible,
-            self.wrap_index,
-            self.backend,
             self.discretisation,
             self.prediction,
             self.substeps,
+            self.wrap_index,
             id(self.C),
             id(self.model),
         )
-        if key != self._lean_key:
-            self._lean_key = key
-            ok = (
-                self.backend == "c"
-                and self.on_infeasible == "reduce"
-                and self.wrap_index == 2
-                and isinstance(self.model, OmniModel)
-                and self.C.shape == (3, 6)
-                and bool(np.array_equal(self.C, C_MEAS))
-            )
-            if ok:
-                if self._fb is None:
-                    self._fb = _c.FilterBuffer()
-                self._fb.configure(
-                    self.model,
-                    self.Q,
-                    self.W,
-                    self.CtRiC,
-                    self.R_inv,
-                    float(self.theta),
-                    self.dt,
-                    self.discretisation == "zoh",
-                    self.prediction == "extended",
-                    self.substeps,
+        fb = self._fb
+        if key != self._fb_key:
+            if not core_runs(self.model, self.C, self.wrap_index):
+                raise ConfigError(
+                    "C, wrap_index, model: the C backend needs an OmniModel and the default C "
+                    "(x, y, theta, wrap_index=2); build the filter with backend='numpy'"
                 )
-            self._move("c" if ok else "py")
-            self._lean_ok = ok
-        return self._lean_ok
-
-    def _move(self, where: str) -> None:
-        """Move the public state between ``__dict__`` and the core's struct."""
-        if where == self._where:
-            return
-        if where == "c":
-            d = self.__dict__
-            for name in _C_STATE:
-                if "_s_" + name in d:
-                    self._c_set(name, d["_s_" + name])
-            self._where = "c"
-        else:
-            vals = {name: self._c_get(name) for name in _C_STATE}
-            self._where = "py"
-            self.__dict__["_s_theta_max"] = self.theta_max
-            for name, val in vals.items():
-                self.__dict__["_s_" + name] = val
-
-    def _c_get(self, name: str):
-        fb = cast(_c.FilterBuffer, self._fb)  # the state is in the core: _lean() made it
-        if name == "theta_used":
-            return float(fb.theta_used[0])
-        return fb.v[_C_FIELD.get(name, name)].copy()
-
-    def _c_set(self, name: str, value) -> None:
-        fb = cast(_c.FilterBuffer, self._fb)  # the state is in the core: _lean() made it
-        if name == "theta_used":
-            fb.theta_used[0] = value
-        else:
-            fb.v[_C_FIELD.get(name, name)][:] = value
+            fb.configure(
+                self.model,
+                self.Q,
+                self.W,
+                self.CtRiC,
+                self.R_inv,
+                float(self.theta),
+                self.dt,
+                self.discretisation == "zoh",
+                self.prediction == "extended",
+                self.substeps,
+            )
+            self._fb_key = key
+        return fb
 
     @property
     def theta_max(self) -> float:
-        """Last update's ``theta_max`` (on the C path computed on first read)."""
-        if self._where == "c":
-            if self._theta_stale:
-                fb = cast(_c.FilterBuffer, self._fb)  # _where == "c": _lean() made it
-                b = _c._core.filter_theta_bound(fb.buf, fb.v["P_upd"].copy())
-                self._theta_max_c = np.inf if b >= 1e299 else (b if b > 0 else np.nan)
-                self._theta_stale = False
-            return self._theta_max_c
-        return self.__dict__.get("_s_theta_max", np.inf)
+        """Last update's ``theta_max`` (computed on first read)."""
+        if self._theta_stale:
+            fb = self._fb
+            b = _c._core.filter_theta_bound(fb.buf, fb.v["P_upd"].copy())
+            self._theta_max = np.inf if b >= 1e299 else (b if b > 0 else np.nan)
+            self._theta_stale = False
+        return self._theta_max
 
     @theta_max.setter
     def theta_max(self, value: float) -> None:
-        if self._where == "c":
-            self._theta_max_c = value
-            self._theta_stale = False
-        else:
-            self.__dict__["_s_theta_max"] = value
+        self._theta_max = value
+        self._theta_stale = False
+
+    def _lean(self) -> bool:
+        """Whether the update and the prediction both run in the core."""
+        return self.on_infeasible == "reduce"
 
     def _update_present(self, z) -> np.ndarray:
         """The update at the present time (``z`` checked, ``None``: none).
 
-        Runs ``oh_filter_update`` in the core when :meth:`_lean` holds, else the NumPy
-        reference of the base class.
+        ``oh_filter_update``; with ``on_infeasible="raise"`` the NumPy reference.
         """
+        fb = self._configured()
         if not self._lean():
             return super()._update_present(z)
-        fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
         st = _c._core.filter_update(fb.buf, _NAN3 if z is None else np.ascontiguousarray(z))
         if st == _c.ERR_NONFINITE:
             self.stats.skipped_updates += 1
@@ -172,76 +163,37 @@ class CorePath(_Mixin):
         return fb.v["x_post"].copy()
 
     def _predict_h(self, u, h: float) -> None:
-        """Predict over ``h`` s in the core (``oh_filter_predict_h``) when :meth:`_lean` holds."""
-        if not self._lean() or abs(h - self.dt) <= 1e-9 * self.dt:
+        """Predict over ``h`` s in the core (``oh_filter_predict_h`` for a part of a period)."""
+        if abs(h - self.dt) <= 1e-9 * self.dt:
             super()._predict_h(u, h)
             return
-        fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
+        fb = self._configured()
         if _c._core.filter_predict_h(fb.buf, np.ascontiguousarray(u, dtype=float), h) != 0:
             raise ConfigError("u: not finite; pass finite torques")
         self.stats.repredicts += 1
 
     def _predict_step(self, u) -> np.ndarray:
-        """Time update over one period with ``u`` held; returns ``x_prior``.
-
-        Runs ``oh_filter_predict`` in the core when :meth:`_lean` holds, else the NumPy
-        reference of the base class.
-        """
-        if not self._lean():
-            return super()._predict_step(u)
+        """One period with ``u`` held in the core (``oh_filter_predict``); returns ``x_prior``."""
         if not (type(u) is np.ndarray and u.dtype is _F64 and u.flags.c_contiguous):
             u = np.ascontiguousarray(u, dtype=float)
         if u.shape != (4,):
             raise ConfigError(f"u: expected shape (4,), got {u.shape}")
-        fb = cast(_c.FilterBuffer, self._fb)  # _lean() holds: it made the struct
+        fb = self._configured()
         if _c._core.filter_predict(fb.buf, u) != 0:
             raise ConfigError("u: not finite; pass finite torques")
         self.stats.predicts += 1
         return fb.v["x"].copy()
 
     def reset(self, x0) -> None:
-        """Start at ``x0`` with covariance ``P0``; clear the counters (and the core's struct)."""
+        """Start at ``x0`` with covariance ``P0``; clear the counters (in the core's struct)."""
         super().reset(x0)
-        if self._where == "c":
-            self._theta_stale = False
-            self._theta_max_c = np.inf
+        self._theta_stale = False
+        self._theta_max = np.inf
 
     def core_filter(self):
-        """The core's filter struct, or ``None``.
+        """The core's filter struct (:class:`omnihinf.core.FilterBuffer`), or ``None``.
 
-        The core's filter struct (:class:`omnihinf.core.FilterBuffer`) when the C path runs this
-        filter, else ``None`` (the capability the compiled loop uses).
+        ``None`` when a part of the step runs in NumPy (``on_infeasible="raise"``); the
+        capability the compiled loop uses.
         """
-        return self._fb if self._lean() else None
-
-
-#: Public state kept in the core's struct on the C path (``y`` is its ``nu``).
-_C_STATE = ("x", "P", "x_prior", "P_prior", "x_post", "P_post", "K", "y", "F", "theta_used")
-_C_FIELD = {"y": "nu"}
-_NAN3 = np.full(3, np.nan)
-
-
-def _state_property(name: str) -> property:
-    """A public filter attribute that lives in the core's struct on the C path."""
-    key = "_s_" + name
-
-    def fget(self):
-        if self._where == "c":
-            return self._c_get(name)
-        try:
-            return self.__dict__[key]
-        except KeyError:
-            raise AttributeError(name) from None
-
-    def fset(self, value) -> None:
-        if self._where == "c":
-            self._c_set(name, value)
-        else:
-            self.__dict__[key] = value
-
-    return property(fget, fset, doc=f"``{name}`` (see the class docstring).")
-
-
-for _name in _C_STATE:
-    setattr(CorePath, _name, _state_property(_name))
-del _name
+        return self._configured() if self._lean() else None

@@ -41,9 +41,8 @@ import numpy as np
 
 from omnihinf._validation import as_finite
 from omnihinf.errors import ConfigError
+from omnihinf.estimation.late import HISTORY
 
-#: Periods of history the compensation keeps (the C core's ``OH_LAT_N``).
-HISTORY = 64
 #: Spawn index of the jitter stream among :func:`omnihinf.sim.faults.fault_rngs`.
 _JITTER_STREAM = 2
 

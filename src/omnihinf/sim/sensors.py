@@ -7,10 +7,9 @@ import numpy as np
 from omnihinf._validation import as_positive
 from omnihinf.model.angles import wrap
 from omnihinf.model.equations import MEASURED
+from omnihinf.model.measurement import C
 
-#: Measurement matrix of eq. (29).
-C = np.zeros((3, 6))
-C[0, 0] = C[1, 2] = C[2, 4] = 1.0
+__all__ = ["C", "Sensor"]
 
 
 class Sensor:
