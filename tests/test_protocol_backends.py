@@ -190,6 +190,12 @@ def test_a_users_subclass_runs_the_numpy_path():
     ref = HInfController(OmniModel(), backend="numpy")
     x = np.full(6, 0.02)
     assert np.array_equal(c.step(0.0, x, np.zeros(6)), ref.step(0.0, x, np.zeros(6)))
+    # a NumPy subclass asked for the C backend says so instead of running NumPy silently
+    if _c.HAVE_CORE:
+        with pytest.raises(ConfigError, match="^backend: 'c' is CoreHInfController's; Mine"):
+            Mine(OmniModel(), backend="c")
+    with pytest.raises(ConfigError, match="^backend: 'c' is the C classes'; MyFilter"):
+        MyFilter(OmniModel(), backend="c")
 
 
 def test_no_core_build_refuses_the_c_classes(monkeypatch):

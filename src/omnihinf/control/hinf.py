@@ -160,7 +160,11 @@ class HInfController:
         self.saturate = saturate
         if feedforward:
             self.name = "hinf-ff"
-        resolve_backend(backend, method)  # an unknown name or option is refused here
+        if resolve_backend(backend, method) == "c" and backend == "c" and self.backend != "c":
+            raise ConfigError(
+                f"backend: 'c' is CoreHInfController's; {type(self).__name__} runs NumPy "
+                "(subclass CoreHInfController to run on the core, or use backend='auto')"
+            )
         self.weights = (
             weights
             if weights is not None

@@ -157,6 +157,11 @@ class _KalmanBase(LateMeasurements):
         self.wrap_index = wrap_index
         if backend not in BACKENDS:
             raise ConfigError(f"backend: unknown option {backend!r}; use auto, c or numpy")
+        if backend == "c" and self.backend != "c":
+            raise ConfigError(
+                f"backend: 'c' is the C classes'; {type(self).__name__} runs NumPy "
+                "(subclass the filter's Core class to run on the core, or use backend='auto')"
+            )
         self.Ct = np.ascontiguousarray(self.C.T)
         self._P_ss: np.ndarray | None = None
         self.reset(np.zeros(n))
