@@ -27,6 +27,7 @@ LAYERS: dict[str, int] = {
     "omnihinf.errors": 0,
     "omnihinf._suggest": 0,
     "omnihinf._validation": 0,
+    "omnihinf._backends": 0,  # the class-per-backend dispatch (imports nothing of omnihinf)
     "omnihinf.io": 0,
     "omnihinf.provenance": 0,
     "omnihinf.protocols": 0,
@@ -71,9 +72,6 @@ LIBRARY_TOP = 7
 #: (importing module, imported module or package, reason). The lead empties this list as
 #: the branches that own these modules land.
 ALLOWED: list[tuple[str, str, str]] = [
-    # the filter integrates the model and reads the measurement matrix from sim/
-    ("omnihinf.estimation.filters", "omnihinf.sim", "estimation -> sim (controller/filter work)"),
-    ("omnihinf.estimation.core_path", "omnihinf.sim", "estimation -> sim (controller/filter work)"),
     # RunConfig builds the MuJoCo plant, and mujoco/ uses sim's plant helpers (loop work)
     ("omnihinf.sim.experiment", "omnihinf.mujoco", "sim -> mujoco (loop work)"),
 ]
