@@ -56,6 +56,33 @@ class SimResult:
         + [f"u{i}" for i in range(1, 5)]
     )
 
+    def __iter__(self):
+        """``t, x, u = result``: time (K,) s, states (K, 6), applied torques (K, 4) N m."""
+        return iter((self.t, self.x, self.u))
+
+    def to_pandas(self):
+        """Every logged signal as a ``pandas.DataFrame``, one row per control step.
+
+        Columns: ``t`` (s), ``x1..x6`` (state), ``xd1..xd6`` (reference), ``xhat1..xhat6``
+        (the state the controller used), ``u1..u4`` (applied torques, N m), as in
+        ``trajectory.csv``, then ``dxd1..dxd6`` (reference derivative), ``ucmd1..ucmd4``
+        (commanded torques, N m), ``y1..y3`` (measurements, NaN where none) and
+        ``step_time`` (s). Needs pandas (the ``dist`` extra; else
+        :class:`~omnihinf.errors.DependencyNotInstalled`).
+        """
+        from omnihinf.errors import require
+
+        pd = require("pandas", "dist", "SimResult.to_pandas")
+        cols = (
+            self.HEADER
+            + [f"dxd{i}" for i in range(1, 7)]
+            + [f"ucmd{i}" for i in range(1, 5)]
+            + [f"y{i}" for i in range(1, 4)]
+            + ["step_time"]
+        )
+        data = np.column_stack([self.table(), self.dx_ref, self.u_cmd, self.y, self.step_time])
+        return pd.DataFrame(data, columns=cols)
+
     def table(self) -> np.ndarray:
         """Rows of ``trajectory.csv``."""
         return np.column_stack([self.t, self.x, self.x_ref, self.x_hat, self.u])
