@@ -15,6 +15,8 @@ import omnihinf.gym as og  # noqa: E402
 from omnihinf.errors import ConfigError  # noqa: E402
 from omnihinf.model.params import PRESETS, RobotParams  # noqa: E402
 from omnihinf.sim.experiment import RunConfig, run  # noqa: E402
+from omnihinf.sim.faults import FaultConfig  # noqa: E402
+from omnihinf.sim.latency import LatencyConfig  # noqa: E402
 from omnihinf.sim.metrics import rmse  # noqa: E402
 
 pytestmark = pytest.mark.gym
@@ -150,7 +152,23 @@ def make_pair(n, **kw):
     [
         dict(path="path1", duration=0.06),
         dict(path="path2", duration=0.04, randomize=0.2, estimator="hinf"),
+        dict(
+            path="path1",
+            duration=0.06,
+            estimator="hinf",
+            latency=LatencyConfig(measurement_delay=0.0025, actuator_lag=0.002, jitter=1e-4),
+        ),
+        dict(
+            path="path3",
+            duration=0.05,
+            estimator="hinf",
+            randomize=0.1,
+            faults=FaultConfig(
+                dropout=0.1, outliers=0.05, jitter=2e-4, wheel_faults=("wheel3-off@0.02",)
+            ),
+        ),
     ],
+    ids=["plain", "randomized-filter", "latency", "faults"],
 )
 def test_vector_env_matches_sync_vector_env(kw):
     n = 5
@@ -183,6 +201,21 @@ def test_vector_env_matches_sync_vector_env(kw):
     np.testing.assert_array_equal(o1, o3)
     ve.close()
     se.close()
+
+
+def test_vector_env_latency_and_faults_act():
+    """The stages change what the copies see (so the comparison above compares them)."""
+    kw = dict(path="path1", duration=0.03, estimator="hinf")
+    lat = LatencyConfig(measurement_delay=0.004, actuator_delay=0.003)
+    flt = FaultConfig(wheel_faults=("wheel1-off@0",))
+    runs = []
+    for extra in ({}, {"latency": lat}, {"faults": flt}):
+        ve = og.OmniRobotVectorEnv(num_envs=2, **kw, **extra)
+        ve.reset(seed=1)
+        for _ in range(20):
+            obs, *_ = ve.step(np.full((2, 4), 0.5, dtype=np.float32))
+        runs.append(obs)
+    assert not np.allclose(runs[0], runs[1]) and not np.allclose(runs[0], runs[2])
 
 
 def test_vector_env_bad_input():

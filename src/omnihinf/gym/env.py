@@ -56,6 +56,7 @@ from omnihinf.model.equations import OmniModel
 from omnihinf.model.params import RobotParams
 from omnihinf.sim.experiment import RunConfig, build_estimator
 from omnihinf.sim.references import Reference, get_reference
+from omnihinf.sim.stepper import Stepper
 
 #: Bound of every observation entry; a state beyond it is a divergence.
 OBS_BOUND = 1.0e4
@@ -237,14 +238,36 @@ class OmniRobotEnv(gym.Env):
     def _check_config(self) -> None:
         cfg = self.run_config(0)
         if cfg.latency is not None:
-            from omnihinf.sim.simulate import _latency
+            from omnihinf.sim.stepper import check_latency
 
             has_est = True if cfg.estimator != "none" else None
-            _latency(cfg.latency, self.dt, self.duration, has_est, cfg.faults)
+            check_latency(cfg.latency, self.dt, self.duration, has_est, cfg.faults)
         if cfg.faults is not None:
             from omnihinf.sim.faults import check_faults
 
             check_faults(cfg.faults, self.dt, cfg.estimator != "none")
+
+    def make_stepper(self, seed: int, plant_params: RobotParams) -> Stepper:
+        """The loop of an episode: :func:`~omnihinf.simulate`'s stages without a controller.
+
+        A :class:`~omnihinf.sim.stepper.Stepper` with the episode's plant, sensor,
+        estimator, faults and latency (the agent is the controller, so no state is
+        predicted ahead); not yet reset.
+        """
+        cfg = self.run_config(seed, plant_params)
+        sensor, estimator = build_estimator(cfg)
+        lat = cfg.latency
+        return Stepper(
+            self._make_plant(plant_params),
+            self.dt,
+            sensor=sensor,
+            estimator=estimator,
+            limit=None if cfg.faults is None else plant_params.u_max,
+            seed=seed,
+            faults=cfg.faults,
+            latency=lat if lat is not None and lat.active else None,
+            model=self.model,
+        )
 
     def _make_plant(self, pp: RobotParams):
         o = self._opts
@@ -277,31 +300,10 @@ class OmniRobotEnv(gym.Env):
             self.plant_params = draw_params(self.params, self.spread, ep_seed, 0)
         else:
             self.plant_params = self.params
-        cfg = self.run_config(ep_seed, self.plant_params)
-        self.sensor, self.estimator = build_estimator(cfg)
-        self.plant = self._make_plant(self.plant_params)
-        self._fr = None
-        if cfg.faults is not None:
-            from omnihinf.sim.faults import FaultRuntime, GuardedEstimator
-
-            self._fr = FaultRuntime(cfg.faults, ep_seed, self.dt)
-            if self.estimator is not None:
-                f = cfg.faults
-                self.estimator = GuardedEstimator(
-                    self.estimator, f.gate, f.gate_alpha, f.gate_reset
-                )
-                self._fr.estimator = self.estimator
-        self._rt = None
-        lat = cfg.latency
-        if lat is not None and lat.active:
-            from omnihinf.sim.latency import LatencyRuntime
-
-            self._rt = LatencyRuntime(lat, self.dt, self.model, ep_seed)
-        self.x = self.plant.reset(self.reference.initial_state())
-        if self.sensor is not None:
-            self.sensor.reset()
-        if self.estimator is not None:
-            self.estimator.reset(self.x.copy())
+        self.stepper = self.make_stepper(ep_seed, self.plant_params)
+        self.plant = self.stepper.plant
+        self.sensor, self.estimator = self.stepper.sensor, self.stepper.estimator
+        self.x = self.stepper.reset(self.reference.initial_state())
         self._k, self._t = 0, 0.0
         self._a_prev = np.zeros(4)
         self._trail = [self.x[[0, 2]].copy()]
@@ -320,21 +322,7 @@ class OmniRobotEnv(gym.Env):
         u = self.u_max * a
         e = state_error(self.x, self._xr[self._k])
         reward = -0.5 * (e @ self.Q @ e + self.r * (u @ u)) * self.dt
-        u_plant = u_ctrl = u
-        fr = self._fr
-        if fr is not None:  # the actuator stages of simulate(): limit, then wheel faults
-            u_ctrl = fr.act.limit(u, self.plant_params.u_max)
-            u_plant = fr.act.wheels(self._t, u_ctrl)
-        rt = self._rt
-        if rt is not None:
-            u_ctrl = rt.commanded(self._k, u_ctrl)
-        if self.estimator is not None:
-            self.estimator.predict(u_ctrl)
-        h = self.dt if fr is None else fr.period()
-        if rt is None:
-            self.x = self.plant.advance(u_plant, h)
-        else:
-            self.x = rt.advance(self.plant, h if rt.cfg.jitter == 0 else rt.period())
+        u_plant, self.x = self.stepper.actuate(self._k, u)
         self._k += 1
         self._t = self._k * self.dt
         self._a_prev = a
@@ -357,20 +345,7 @@ class OmniRobotEnv(gym.Env):
 
     # ------------------------------------------------------------ pieces
     def _observe(self) -> np.ndarray:
-        x = self.x
-        rt = self._rt
-        xs = x if rt is None else rt.sensed(int(self._k or 0), x)
-        if self.estimator is not None:
-            y = self.sensor.measure(xs)
-            if self._fr is not None:
-                y = self._fr.measure(y)
-            if rt is not None and rt.cfg.age > 0:
-                x_hat = self.estimator.update(y, age=rt.cfg.age)
-            else:
-                x_hat = self.estimator.update(y)
-        else:
-            x_hat = x
-        self.x_hat = np.array(x_hat, dtype=float)
+        self.x_hat, _ = self.stepper.observe(int(self._k or 0), self.x)
         k = self._k
         obs = np.concatenate([self.x_hat, self._xr[k], self._dxr[k], self._a_prev])
         return np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND)

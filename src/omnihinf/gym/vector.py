@@ -13,8 +13,10 @@ the same arithmetic as the single environment's plant), or without the core one 
 RK4 (:func:`omnihinf.sim.plants.integrate`) through
 :class:`~omnihinf.model.equations.OmniModel`'s broadcasting; the rewards and
 observations are array expressions. With an estimator each copy's filter is updated in
-turn. The analytic
-plants (``plant="rigid"`` or ``"paper"``) only; faults and rendering are not offered here
+turn. With ``faults`` or an active ``latency`` each copy steps the single environment's
+:class:`~omnihinf.sim.stepper.Stepper` instead (its sensor, estimator, actuator stages and
+plant, one copy after the other), so copy ``i`` is still the single environment. The
+analytic plants (``plant="rigid"`` or ``"paper"``) only; rendering is not offered here
 (use the single environment).
 """
 
@@ -55,17 +57,6 @@ class OmniRobotVectorEnv(VectorEnv):
             raise ConfigError(
                 "render_mode: the vector environment does not render; render a single OmniRobotEnv"
             )
-        if kwargs.get("faults") is not None:
-            raise ConfigError(
-                "faults: not offered by the vector environment; use "
-                "OmniRobotEnv (gymnasium.make) for fault runs"
-            )
-        lat = kwargs.get("latency")
-        if lat is not None and getattr(lat, "active", True):
-            raise ConfigError(
-                "latency: not offered by the vector environment; use "
-                "OmniRobotEnv (gymnasium.make) for runs with latency"
-            )
         if kwargs.get("plant", "rigid") not in ("rigid", "paper"):
             raise ConfigError(
                 "plant: the vector environment runs the analytic plants; use 'rigid' or 'paper'"
@@ -73,6 +64,9 @@ class OmniRobotVectorEnv(VectorEnv):
         self.max_episode_steps = max_episode_steps
         # one template environment: validation, configuration and the per-copy recipe
         self.template = OmniRobotEnv(**kwargs)
+        lat = kwargs.get("latency")
+        # faults or latency: each copy runs the single environment's stepper
+        self.staged = kwargs.get("faults") is not None or bool(lat is not None and lat.active)
         self.num_envs = int(num_envs)
         self.render_mode = None
         self.single_observation_space = self.template.observation_space
@@ -105,18 +99,25 @@ class OmniRobotVectorEnv(VectorEnv):
         self._models[i] = OmniModel(pp, tpl._opts["plant"])
         if self._mblocks is not None:
             self._mblocks[i] = _c.model_block(self._models[i])
-        sensor, est = build_estimator(tpl.run_config(ep, pp))
-        if sensor is not None:
-            sensor.reset()
-            est.reset(tpl.reference.initial_state())
-        self._sensors[i], self._ests[i] = sensor, est
-        self.X[i] = tpl.reference.initial_state()
+        if self.staged:
+            st = self._steppers[i] = tpl.make_stepper(ep, pp)
+            self._sensors[i], self._ests[i] = st.sensor, st.estimator
+            self.X[i] = st.reset(tpl.reference.initial_state())
+        else:
+            sensor, est = build_estimator(tpl.run_config(ep, pp))
+            if sensor is not None:
+                sensor.reset()
+                est.reset(tpl.reference.initial_state())
+            self._sensors[i], self._ests[i] = sensor, est
+            self.X[i] = tpl.reference.initial_state()
         self.k[i] = 0
         self.A_prev[i] = 0.0
 
     def _observe(self, idx) -> np.ndarray:
         for i in idx:
-            if self._ests[i] is not None:
+            if self.staged:
+                self.X_hat[i] = self._steppers[i].observe(int(self.k[i]), self.X[i])[0]
+            elif self._ests[i] is not None:
                 self.X_hat[i] = self._ests[i].update(self._sensors[i].measure(self.X[i]))
         if self._ests[0] is None:
             self.X_hat[idx] = self.X[idx]
@@ -149,6 +150,7 @@ class OmniRobotVectorEnv(VectorEnv):
         self._mblocks = _c.new("model", N) if _c.HAVE_CORE else None
         self._sensors: list = [None] * N
         self._ests: list = [None] * N
+        self._steppers: list = [None] * N
         for i in range(N):
             self._reset_copy(i, seeds[i])
         self._shared = tpl.spread == 0.0
@@ -181,26 +183,11 @@ class OmniRobotVectorEnv(VectorEnv):
                 * (np.einsum("ni,ij,nj->n", E, self.Q, E) + self.r * np.einsum("ni,ni->n", U, U))
                 * self.dt
             )
-            if self._ests[0] is not None:
+            if self.staged:  # the single environment's stages, copy by copy
                 for j, i in enumerate(run):
-                    self._ests[i].predict(U[j])
-            sub = tpl._opts["substeps"]
-            if self._mblocks is not None:  # the core's RK4, row by row (as AnalyticPlant)
-                Xn = np.empty((len(U), 6))
-                _c._core.rk4_batch(
-                    np.ascontiguousarray(self._mblocks[sel]),
-                    np.ascontiguousarray(self.X[sel]),
-                    np.ascontiguousarray(U),
-                    self.dt,
-                    sub,
-                    Xn,
-                )
-                self.X[sel] = Xn
-            elif self._shared:
-                self.X[sel] = integrate(self._models[0], self.X[sel], U, self.dt, sub)
+                    self.X[i] = self._steppers[i].actuate(int(self.k[i]), U[j])[1]
             else:
-                for j, i in enumerate(run):
-                    self.X[i] = integrate(self._models[i], self.X[i], U[j], self.dt, sub)
+                self._advance(sel, run, U)
             self.k[sel] += 1
             self.A_prev[sel] = a[sel]
             Xr = self.X[sel]
@@ -225,6 +212,29 @@ class OmniRobotVectorEnv(VectorEnv):
         infos = self._infos(np.arange(N))
         infos["diverged"], infos["_diverged"] = diverged, np.ones(N, dtype=bool)
         return obs, rew, term, trunc, infos
+
+    def _advance(self, sel, run, U) -> None:
+        """Filter predictions and the plants' RK4 of the running copies (no faults/latency)."""
+        if self._ests[0] is not None:
+            for j, i in enumerate(run):
+                self._ests[i].predict(U[j])
+        sub = self.template._opts["substeps"]
+        if self._mblocks is not None:  # the core's RK4, row by row (as AnalyticPlant)
+            Xn = np.empty((len(U), 6))
+            _c._core.rk4_batch(
+                np.ascontiguousarray(self._mblocks[sel]),
+                np.ascontiguousarray(self.X[sel]),
+                np.ascontiguousarray(U),
+                self.dt,
+                sub,
+                Xn,
+            )
+            self.X[sel] = Xn
+        elif self._shared:
+            self.X[sel] = integrate(self._models[0], self.X[sel], U, self.dt, sub)
+        else:
+            for j, i in enumerate(run):
+                self.X[i] = integrate(self._models[i], self.X[i], U[j], self.dt, sub)
 
     def _infos(self, idx) -> dict:
         k = self.k[idx]

@@ -2,8 +2,11 @@ r"""Faults during a run: bad measurements, failed solves, saturation, a dead whe
 
 A :class:`FaultConfig` (frozen, validated) describes the faults of one run; given to
 :func:`omnihinf.sim.simulate.simulate` (``faults=``) or :class:`omnihinf.sim.experiment.
-RunConfig` (``faults=``) it inserts three stages into the loop, all seeded from the
-run's seed (:func:`fault_rngs`, ``numpy.random.SeedSequence``):
+RunConfig` (``faults=``) it wraps the parts of the loop's
+:class:`~omnihinf.sim.stepper.Stepper` (as Gymnasium's wrappers wrap an environment):
+the sensor (:class:`FaultySensor`), the estimator, the controller (and
+:class:`WheelNotice` for a fault-aware one) and the actuators (:class:`FaultyActuators`),
+all seeded from the run's seed (:func:`fault_rngs`, ``numpy.random.SeedSequence``):
 
 measurement stage (sensor -> estimator), :class:`MeasurementFaults`
     ``delay`` k samples (the estimator sees ``y_{k-delay}``; nothing before),
@@ -271,7 +274,50 @@ class MeasurementFaults:
         return y
 
 
+class FaultySensor:
+    """Sensor wrapper: the measurement stage (:class:`MeasurementFaults`) after ``sensor``."""
+
+    def __init__(self, sensor, faults: MeasurementFaults) -> None:
+        self.inner, self.faults = sensor, faults
+
+    def __getattr__(self, item):
+        return getattr(self.__dict__["inner"], item)
+
+    def reset(self) -> None:
+        """Reset the sensor (its noise stream)."""
+        self.inner.reset()
+
+    def measure(self, x: np.ndarray) -> np.ndarray:
+        """The measurement the estimator receives (NaN: missing; may be non-finite)."""
+        return self.faults.apply(self.inner.measure(x))
+
+
 # --------------------------------------------------------------------------- controller
+class WheelNotice:
+    """Controller wrapper: tells a fault-aware controller when its wheel fails.
+
+    Before each ``step`` at ``t``, every wheel failed by ``t`` is reported once through
+    ``set_wheel_mask`` of the runtime's controller (:meth:`FaultRuntime.before_control`).
+    """
+
+    def __init__(self, controller, runtime: FaultRuntime) -> None:
+        self.inner, self.runtime = controller, runtime
+
+    def __getattr__(self, item):
+        return getattr(self.__dict__["inner"], item)
+
+    def reset(self) -> None:
+        """Reset the wrapped controller."""
+        self.inner.reset()
+
+    def applied(self, u) -> None:
+        """Forward what the actuators applied."""
+        self.inner.applied(u)
+
+    def step(self, t, x_hat, x_ref, dx_ref=None) -> np.ndarray:
+        """Report failed wheels, then the wrapped controller's step."""
+        self.runtime.before_control(t)
+        return self.inner.step(t, x_hat, x_ref, dx_ref)
 
 
 # --------------------------------------------------------------------------- actuators
@@ -307,6 +353,32 @@ class ActuatorFaults:
         return u
 
 
+class FaultyActuators:
+    """Actuator wrapper: the fault's limit mode and wheel failures (:class:`ActuatorFaults`).
+
+    ``actuators`` gives the limit (:class:`omnihinf.sim.stepper.Actuators`);
+    ``fault_aware``: the estimator predicts with the delivered torque (the controller
+    knows the failed wheel), else with the limited command.
+    """
+
+    def __init__(self, actuators, faults: ActuatorFaults) -> None:
+        self.inner, self.faults = actuators, faults
+        self.fault_aware = faults.cfg.fault_aware
+
+    @property
+    def limit(self) -> float | None:
+        """The motors' torque limit, N m."""
+        return self.inner.limit
+
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """The torque after the limit (``clip`` or ``heading``), counted."""
+        return self.faults.limit(u, self.inner.limit)
+
+    def deliver(self, t: float, u: np.ndarray) -> np.ndarray:
+        """The torque the wheels get at ``t``: failed wheels give none."""
+        return self.faults.wheels(t, self.inner.deliver(t, u))
+
+
 def check_faults(cfg: FaultConfig, dt: float, has_estimator: bool) -> None:
     """Raise :class:`ConfigError` when ``cfg`` cannot run.
 
@@ -325,7 +397,11 @@ def check_faults(cfg: FaultConfig, dt: float, has_estimator: bool) -> None:
 
 
 class FaultRuntime:
-    """All fault stages of one run (built by :func:`omnihinf.sim.simulate.simulate`)."""
+    """All fault stages of one run and the wrappers that insert them.
+
+    Built by :class:`omnihinf.sim.stepper.Stepper`: :meth:`wrap` (controller, estimator),
+    :meth:`wrap_sensor`, :meth:`wrap_actuators`; :meth:`period` is the jittered period.
+    """
 
     def __init__(self, cfg: FaultConfig, seed: int, dt: float) -> None:
         check_faults(cfg, dt, True)
@@ -340,19 +416,34 @@ class FaultRuntime:
         self.notified = False
 
     def wrap(self, controller, estimator):
-        """Guarded controller and estimator (``estimator`` may be ``None``)."""
+        """Guarded controller and estimator (either may be ``None``: left out).
+
+        A fault-aware controller is wrapped once more in :class:`WheelNotice`.
+        """
         check_faults(self.cfg, self.dt, estimator is not None)
-        if self.cfg.fault_aware and not hasattr(controller, "set_wheel_mask"):
-            raise ConfigError(
-                f"faults.fault_aware: controller {getattr(controller, 'name', '?')!r} "
-                "cannot re-allocate; use the hinf controller"
-            )
-        self.controller = GuardedController(controller, self.r_ctrl, self.cfg.riccati_fail)
+        if controller is not None:
+            if self.cfg.fault_aware and not hasattr(controller, "set_wheel_mask"):
+                raise ConfigError(
+                    f"faults.fault_aware: controller {getattr(controller, 'name', '?')!r} "
+                    "cannot re-allocate; use the hinf controller"
+                )
+            self.controller = GuardedController(controller, self.r_ctrl, self.cfg.riccati_fail)
+            controller = self.controller
+            if self.cfg.fault_aware:
+                controller = WheelNotice(controller, self)
         if estimator is not None:
             self.estimator = GuardedEstimator(
                 estimator, self.cfg.gate, self.cfg.gate_alpha, self.cfg.gate_reset
             )
-        return self.controller, self.estimator
+        return controller, self.estimator
+
+    def wrap_sensor(self, sensor):
+        """The sensor followed by the measurement stage (``None`` stays ``None``)."""
+        return None if sensor is None else FaultySensor(sensor, self.meas)
+
+    def wrap_actuators(self, actuators) -> FaultyActuators:
+        """The actuators with the limit mode and wheel failures of the faults."""
+        return FaultyActuators(actuators, self.act)
 
     def measure(self, y: np.ndarray) -> np.ndarray:
         """Measurement stage."""
@@ -397,10 +488,13 @@ __all__ = [
     "ActuatorFaults",
     "FaultConfig",
     "FaultRuntime",
+    "FaultyActuators",
+    "FaultySensor",
     "GuardedController",
     "GuardedEstimator",
     "MeasurementFaults",
     "WheelFault",
+    "WheelNotice",
     "check_faults",
     "fault_rngs",
     "gate_threshold",

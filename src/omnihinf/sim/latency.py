@@ -307,7 +307,9 @@ def predict_ahead(model, x, actuator: Actuator, t: float, horizon: float, subste
 
 
 class LatencyRuntime:
-    """The latency stages of one run of the Python loop (built by ``simulate``).
+    """The latency stages of one run of the Python loop.
+
+    Built by :class:`omnihinf.sim.stepper.Stepper`.
 
     Parameters
     ----------
@@ -342,9 +344,14 @@ class LatencyRuntime:
         """The state the controller acts on: ``x_hat`` predicted ``horizon`` s ahead."""
         return predict_ahead(self.model, x_hat, self.actm, k * self.dt, self.cfg.horizon)
 
-    def commanded(self, k: int, u: np.ndarray) -> np.ndarray:
-        """Issue ``u`` to both drives; the torque the filter predicts with."""
-        self.act.command(self.T, u)
+    def commanded(self, k: int, u: np.ndarray, u_plant: np.ndarray | None = None) -> np.ndarray:
+        """Issue ``u`` to the assumed drive and ``u_plant`` (default ``u``) to the plant's.
+
+        ``u`` is the torque the controller believes applied, ``u_plant`` what the wheels
+        get (they differ after a wheel failure the controller is not told of); returns
+        the torque the filter predicts with.
+        """
+        self.act.command(self.T, u if u_plant is None else u_plant)
         tk = k * self.dt
         self.actm.command(tk, u)
         um = self.actm.advance(tk, self.dt)

@@ -8,7 +8,6 @@ the state ``x_k`` at ``t_k = k dt``, the reference, the state the controller use
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +18,7 @@ from omnihinf._validation import as_array, as_positive
 from omnihinf.errors import ConfigError, SimulationError
 from omnihinf.protocols import Controller, Estimator, Plant
 from omnihinf.sim.references import Reference
+from omnihinf.sim.stepper import Stepper, check_latency
 
 
 @dataclass
@@ -164,152 +164,115 @@ def simulate(
         raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
     if estimator is not None and sensor is None:
         raise ConfigError("estimator: needs a sensor (measurements of x, y, theta)")
+    if loop not in ("auto", "python", "compiled"):
+        raise ConfigError(f"loop: unknown {loop!r}; use 'auto', 'python' or 'compiled'")
     t = np.arange(K) * dt
     x_ref, dx_ref = reference.sample(t)
-    x = reference.initial_state() if x0 is None else as_array(x0, "x0", (6,))
-    rng = np.random.default_rng(seed)
-    dist = None if disturbance_std is None else as_array(disturbance_std, "disturbance_std", (3,))
-    if dist is not None and not callable(getattr(plant, "set_disturbance", None)):
-        raise ConfigError(
-            f"disturbance_std: plant {getattr(plant, 'name', type(plant).__name__)!r} cannot "
-            "take a disturbance force (no set_disturbance method); leave disturbance_std out "
-            "or use a plant that has one (omnihinf.protocols)"
-        )
+    x0 = reference.initial_state() if x0 is None else as_array(x0, "x0", (6,))
     limit = _limit(actuator_limit, plant)
-    lat = _latency(latency, dt, duration, estimator, faults)
-    rt = None
-    fr = None
-    if faults is not None:  # fault stages (omnihinf.sim.faults)
-        from omnihinf.sim.faults import FaultRuntime
+    stepper = Stepper(
+        plant,
+        dt,
+        controller,
+        sensor,
+        estimator,
+        limit=limit,
+        disturbance_std=disturbance_std,
+        seed=seed,
+        faults=faults,
+        latency=check_latency(latency, dt, duration, estimator, faults),
+    )
+    x = stepper.reset(x0)
+    xrc, dxrc = x_ref, dx_ref  # the reference the controller gets
+    if stepper.horizon > 0:
+        xrc, dxrc = reference.sample(t + stepper.horizon)
+    fast = None
+    if loop != "python" and faults is None:
+        fast = _compiled(reference, stepper, K, x_ref, x, xrc, progress)
+    if fast is None and loop == "compiled":
+        raise ConfigError(
+            "loop: 'compiled' needs the analytic plant and H-infinity "
+            "controller on the C core (see omnihinf.sim.loop.compiled_loop)"
+        )
+    if fast is None:
+        X, Xh, U, Uc, Y, T, x = _python_loop(stepper, K, x, xrc, dxrc, progress)
+    else:
+        X, Xh, U, Uc, Y, T, x = fast
+    info = _info(stepper, reference, duration, "python" if fast is None else "compiled")
+    rating = getattr(getattr(plant, "params", None), "u_max", np.inf)
+    u_max = limit if limit is not None else rating
+    return SimResult(t, X, x_ref, dx_ref, Xh, U, Uc, Y, T, x.copy(), dt, float(u_max), info)
 
-        fr = FaultRuntime(faults, seed, dt)
-        controller, estimator = fr.wrap(controller, estimator)
 
+def _python_loop(stepper: Stepper, K: int, x, xrc, dxrc, progress):
+    """The Python loop: ``K`` periods of ``stepper``; the logged arrays and final state."""
     X = np.empty((K, 6))
     Xh = np.empty((K, 6))
     U = np.empty((K, 4))
     Uc = np.empty((K, 4))
     Y = np.full((K, 3), np.nan)
     T = np.empty(K)
-    x = plant.reset(x)
-    controller.reset()
-    if sensor is not None:
-        sensor.reset()
-    if estimator is not None:
-        estimator.reset(x.copy())
-    perf = time.perf_counter
-    fast = None  # compiled whole loop (omnihinf.sim.batch), additive
-    if loop not in ("auto", "python", "compiled"):
-        raise ConfigError(f"loop: unknown {loop!r}; use 'auto', 'python' or 'compiled'")
-    xrc, dxrc = x_ref, dx_ref  # the reference the controller gets
-    if lat is not None:
-        from omnihinf.sim.latency import LatencyRuntime
-
-        model = getattr(controller, "lin_model", None) or getattr(controller, "model", None)
-        if model is None:
-            model = getattr(estimator, "model", None) or getattr(plant, "model", None)
-        rt = LatencyRuntime(lat, dt, model, seed)
-        if lat.horizon > 0:
-            xrc, dxrc = reference.sample(t + lat.horizon)
-    if loop != "python" and fr is None:
-        from omnihinf.sim.loop import compiled_loop
-
-        fast = compiled_loop(
-            reference,
-            controller,
-            plant,
-            dt,
-            K,
-            x_ref,
-            x,
-            sensor,
-            estimator,
-            limit,
-            dist,
-            rng,
-            progress,
-            latency=lat,
-            x_ref_ctrl=xrc,
-            jitter_rng=None if rt is None else rt.rng,
-        )
-        if fast is not None:
-            X, Xh, U, Uc, Y, T, x = fast
-    if fast is None and loop == "compiled":
-        raise ConfigError(
-            "loop: 'compiled' needs the analytic plant and H-infinity "
-            "controller on the C core (see omnihinf.sim.loop.compiled_loop)"
-        )
-    for k in range(K if fast is None else 0):
+    for k in range(K):
         X[k] = x
-        xs = x if rt is None else rt.sensed(k, x)
-        if sensor is not None:
-            Y[k] = y_k = sensor.measure(xs)
-            if fr is not None:
-                y_k = fr.measure(y_k)
-                Y[k] = np.where(np.isfinite(y_k), y_k, np.nan)
-        if estimator is None:
-            x_hat = x
-        elif rt is not None and lat.age > 0:
-            x_hat = estimator.update(Y[k], age=lat.age)  # type: ignore[call-arg]  # a filter of omnihinf.estimation
-        else:
-            x_hat = estimator.update(y_k if fr is not None else Y[k])
-        if fr is not None:
-            fr.before_control(t[k])
-        x_c = x_hat if rt is None or lat.horizon <= 0 else rt.ahead(k, x_hat)
-        t0 = perf()
-        u_cmd = controller.step(t[k], x_c, xrc[k], dxrc[k])
-        T[k] = perf() - t0
-        u = u_cmd
-        if fr is not None:
-            u = fr.act.limit(u_cmd, limit)
-            if np.any(u != u_cmd):
-                controller.applied(u)
-        elif limit is not None:
-            u = np.clip(u_cmd, -limit, limit)
-            if np.any(u != u_cmd):
-                controller.applied(u)
-        u_ctrl = u
-        if fr is not None:
-            u = fr.act.wheels(t[k], u)
-        Xh[k], Uc[k], U[k] = x_hat, u_cmd, u
-        u_f = u if fr is None or faults.fault_aware else u_ctrl
-        if rt is not None:
-            u_f = rt.commanded(k, u_f)
-        if estimator is not None:
-            estimator.predict(u_f)
-        if dist is not None:
-            plant.set_disturbance(dist * rng.standard_normal(3))  # type: ignore[attr-defined]  # checked above
-        h = dt if fr is None else fr.period()
-        if rt is None:
-            x = plant.advance(u, h)
-        else:
-            x = rt.advance(plant, h if lat.jitter == 0 else rt.period())
+        rec = stepper.step(k, x, xrc[k], dxrc[k])
+        if rec.y is not None:
+            Y[k] = np.where(np.isfinite(rec.y), rec.y, np.nan)
+        Xh[k], Uc[k], U[k], T[k] = rec.x_hat, rec.u_cmd, rec.u, rec.step_time
+        x = rec.x
         if not np.all(np.isfinite(x)):
-            raise SimulationError(
-                f"simulation diverged at t = {t[k]:.3f} s (state not finite)", t=float(t[k])
-            )
+            tk = k * stepper.dt
+            raise SimulationError(f"simulation diverged at t = {tk:.3f} s (state not finite)", t=tk)
         if progress is not None and (k % 1000 == 0 or k == K - 1):
             progress(k + 1, K)
+    return X, Xh, U, Uc, Y, T, x
+
+
+def _compiled(reference, st: Stepper, K: int, x_ref, x, xrc, progress):
+    """The compiled whole loop of ``st``'s set-up, or ``None`` where it cannot run it."""
+    from omnihinf.sim.loop import compiled_loop
+
+    rt = st.latency
+    return compiled_loop(
+        reference,
+        st.controller,
+        st.plant,
+        st.dt,
+        K,
+        x_ref,
+        x,
+        st.sensor,
+        st.estimator,
+        st.actuators.limit,
+        st.dist,
+        st.rng,
+        progress,
+        latency=None if rt is None else rt.cfg,
+        x_ref_ctrl=xrc,
+        jitter_rng=None if rt is None else rt.rng,
+    )
+
+
+def _info(st: Stepper, reference, duration: float, loop: str) -> dict:
+    """``SimResult.info`` of a run of ``st``."""
+    controller, estimator = st.controller, st.estimator
     info = {
         "reference": reference.name,
         "controller": getattr(controller, "name", type(controller).__name__),
-        "plant": getattr(plant, "name", type(plant).__name__),
+        "plant": getattr(st.plant, "name", type(st.plant).__name__),
         "estimator": getattr(estimator, "name", "none"),
-        "dt": dt,
+        "dt": st.dt,
         "duration": duration,
-        "seed": seed,
-        "loop": "python" if fast is None else "compiled",
+        "seed": st.seed,
+        "loop": loop,
     }
     stats = getattr(controller, "stats", None)
     if stats is not None:
         info["controller_fallbacks"] = int(getattr(stats, "fallbacks", 0))
-    if fr is not None:
-        info["faults"] = fr.counts()
-    if lat is not None:
-        info["latency"] = _latency_info(lat, estimator)
-    rating = getattr(getattr(plant, "params", None), "u_max", np.inf)
-    u_max = limit if limit is not None else rating
-    return SimResult(t, X, x_ref, dx_ref, Xh, U, Uc, Y, T, x.copy(), dt, float(u_max), info)
+    if st.faults is not None:
+        info["faults"] = st.faults.counts()
+    if st.latency is not None:
+        info["latency"] = _latency_info(st.latency.cfg, estimator)
+    return info
 
 
 def _limit(value, plant) -> float | None:
@@ -331,33 +294,6 @@ def _limit(value, plant) -> float | None:
     if not v > 0:
         raise ConfigError(f"actuator_limit: must be > 0 N m (False: no limit), got {v}")
     return None if np.isinf(v) else v
-
-
-def _latency(latency, dt: float, duration: float, estimator, faults):
-    """The active, checked latency of a run, or ``None`` (see :func:`simulate`)."""
-    if latency is None:
-        return None
-    from omnihinf.sim.latency import LatencyConfig
-
-    if not isinstance(latency, LatencyConfig):
-        raise ConfigError(f"latency: expected a LatencyConfig, got {type(latency).__name__}")
-    latency.check(dt, duration)
-    if not latency.active:
-        return None
-    if latency.measurement_delay > 0 and estimator is None:
-        raise ConfigError(
-            "latency.measurement_delay: acts on measurements and needs an estimator "
-            "(estimator 'hinf' or 'ekf')"
-        )
-    if faults is not None:
-        if latency.jitter and faults.jitter:
-            raise ConfigError("latency.jitter: faults.jitter is set too; give the jitter once")
-        if latency.age > 0:
-            raise ConfigError(
-                "latency.measurement_delay: the guarded estimator of a fault run takes no "
-                "measurement age; run the latency without faults, or compensate=False"
-            )
-    return latency
 
 
 def _latency_info(lat, estimator) -> dict:
