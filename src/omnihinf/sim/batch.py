@@ -32,6 +32,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -42,6 +43,9 @@ from omnihinf.errors import ConfigError, SimulationError
 from omnihinf.model.equations import OmniModel
 from omnihinf.sim.loop import _chunk_ends, _Diverged, _drive, _Loop, _nullpool, _threads
 from omnihinf.sim.references import Reference
+
+if TYPE_CHECKING:
+    from omnihinf.sim.experiment import RunConfig
 
 #: Robots from which the batch spreads over threads (below: one thread).
 PARALLEL_MIN = 4
@@ -150,8 +154,8 @@ class _Setup:
 
 
 def simulate_batch(
-    reference: Reference,
-    plant_models: Sequence[OmniModel] | OmniModel,
+    reference: Reference | Sequence[RunConfig],
+    plant_models: Sequence[OmniModel] | OmniModel | None = None,
     ctrl_models: Sequence[OmniModel] | OmniModel | None = None,
     n: int | None = None,
     dt: float = 1e-3,
@@ -174,12 +178,19 @@ def simulate_batch(
 ) -> BatchResult:
     """Run ``N`` closed loops together; robot ``n`` equals ``simulate`` of its set-up.
 
+    Robot ``n`` is set up either by the keyword arguments below or by its own
+    :class:`~omnihinf.sim.experiment.RunConfig`: ``simulate_batch([cfg_0, cfg_1, ...])``
+    runs robot ``n`` as :func:`omnihinf.sim.experiment.run` runs ``cfg_n`` (its models,
+    weights, actuator limit, seed and sensor seed, noise;
+    :func:`~omnihinf.sim.experiment.batch_arguments`), with only ``store``, ``threads``
+    and ``on_diverge`` given besides.
+
     Parameters
     ----------
-    reference : Reference
-        The path every robot follows.
+    reference : Reference or sequence of RunConfig
+        The path every robot follows, or one configuration per robot.
     plant_models : OmniModel or sequence of N
-        Plant of each robot (parameter samples go here).
+        Plant of each robot (parameter samples go here); needed without configurations.
     ctrl_models : OmniModel or sequence of N, optional
         Controller model of each robot (default: the nominal ``OmniModel()`` in the
         plant's form, i.e. a robust-control Monte-Carlo study). The filter, if any,
@@ -232,42 +243,20 @@ def simulate_batch(
     -------
     BatchResult
     """
-    if on_diverge not in ("raise", "record"):
-        raise ConfigError(f"on_diverge: unknown {on_diverge!r}; use 'raise' or 'record'")
-    if isinstance(plant_models, OmniModel):
-        if n is None:
-            raise ConfigError("simulate_batch: give n, or one plant model per robot")
-        plants = [plant_models] * n
-    else:
-        plants = list(plant_models)
-        n = len(plants)
-    if n < 1:
-        raise ConfigError("simulate_batch: need at least one robot")
-    if ctrl_models is None:
-        ctrl_models = [OmniModel(form=p.form) for p in plants]
-    ctrls = _per_robot(ctrl_models, n, "ctrl_models")
-    if dt <= 0:
-        raise ConfigError(f"dt: must be > 0, got {dt}")
-    if estimator not in (None, "none", "hinf"):
-        raise ConfigError(f"estimator: {estimator!r} is not batched; use None or 'hinf'")
-    use_filter = estimator == "hinf"
-    duration = reference.duration if duration is None else float(duration)
-    K = int(round(duration / dt))
-    if K < 1:
-        raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
+    if _are_configs(reference):
+        return _batch_of_configs(
+            reference, store=store, threads=threads, on_diverge=on_diverge, rest=locals()
+        )
+    reference = cast(Reference, reference)
+    plants, ctrls, n, use_filter, duration, K = _robots(
+        reference, plant_models, ctrl_models, n, dt, duration, estimator, on_diverge
+    )
     lat = _batch_latency(latency, dt, duration, use_filter)
     nthreads = _threads(threads)
     su = _Setup.of(
         n, x0, actuator_limit, disturbance_std, seeds, weights, noise, sensor_seeds, theta
     )
-    if su.weights is None:  # the default tuning of the design, once per distinct model
-        design = check_design(DEFAULT_DESIGN if design is None else design)
-        cache: dict = {}
-        for m in ctrls:
-            key = (m.params, m.form)
-            if key not in cache:
-                cache[key] = tune(m.params, dt, m.form, design=design)
-        su = dataclasses.replace(su, weights=[cache[(m.params, m.form)] for m in ctrls])
+    su = _default_weights(su, ctrls, dt, design)
     if not _c.HAVE_CORE:
         return _batch_numpy(
             reference,
@@ -297,6 +286,154 @@ def simulate_batch(
         substeps=substeps,
         dt=dt,
     )
+    chunk = int(max(1, min(1000, CHUNK_ROBOT_STEPS // n)))
+    draw = _setup_core(lp, su, reference, plants, ctrls, t, dt, use_filter, lat)
+    setup_s = time.perf_counter() - t_setup
+    parallel = n >= PARALLEL_MIN and nthreads > 1
+    t0 = time.perf_counter()
+    div_at = np.full(n, -1, dtype=np.int64) if on_diverge == "record" else None
+    try:
+        with ThreadPoolExecutor(nthreads) if parallel else _nullpool() as pool:
+            _drive(
+                lp, _chunk_ends(K, chunk), draw, pool, nthreads if parallel else 1, diverged=div_at
+            )
+    except _Diverged as d:
+        raise SimulationError(
+            f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
+            f"{d.robots[:5].tolist()} (state not finite)",
+            t=float(t[d.k]),
+        ) from None
+    wall = time.perf_counter() - t0
+    rmse = np.sqrt(lp.Sq / K)
+    if div_at is None:
+        div_at = np.full(n, -1, dtype=np.int64)
+    rmse[div_at >= 0] = np.nan
+    cnt = lp.Counters
+    return BatchResult(
+        t=t,
+        x=lp.Xs if store else None,
+        u=lp.Us if store else None,
+        x_final=lp.X.copy(),
+        rmse=rmse,
+        newton_iterations=lp.Iters.astype(np.int64),
+        newton_fallbacks=cnt[:, _c.CTRL_COUNTERS.index("cold_solves")].astype(np.int64),
+        fallbacks=cnt[:, _c.CTRL_COUNTERS.index("fallbacks")].astype(np.int64),
+        wall_s=wall,
+        robot_steps_per_s=n * K / wall if wall > 0 else float("inf"),
+        info={
+            "n": n,
+            "steps": K,
+            "dt": dt,
+            "setup_s": setup_s,
+            "reference": reference.name,
+            "threads": nthreads if parallel else 1,
+            "parallel": parallel,
+            "chunk": chunk,
+            "estimator": "hinf" if use_filter else "none",
+            "latency": None if lat is None else lat.as_dict(),
+        },
+        x_hat=lp.Xhs if (store and use_filter) else None,
+        diverged_at=div_at,
+    )
+
+
+def _are_configs(value) -> bool:
+    """Whether ``value`` is a sequence of run configurations (one per robot)."""
+    from omnihinf.sim.experiment import RunConfig
+
+    return (
+        isinstance(value, (list, tuple))
+        and len(value) > 0
+        and all(isinstance(c, RunConfig) for c in value)
+    )
+
+
+#: Arguments that the configurations give when simulate_batch gets one RunConfig per robot.
+_FROM_CONFIGS = (
+    "plant_models",
+    "ctrl_models",
+    "n",
+    "duration",
+    "x0",
+    "actuator_limit",
+    "disturbance_std",
+    "seeds",
+    "weights",
+    "noise",
+    "sensor_seeds",
+    "theta",
+    "latency",
+    "design",
+)
+
+
+def _batch_of_configs(configs, store: bool, threads, on_diverge: str, rest: dict) -> BatchResult:
+    """:func:`simulate_batch` of one :class:`~omnihinf.sim.experiment.RunConfig` per robot."""
+    from omnihinf.sim.experiment import batch_arguments
+
+    given = [k for k in _FROM_CONFIGS if rest[k] is not None]
+    if given:
+        raise ConfigError(
+            f"simulate_batch: {', '.join(given)} given with one RunConfig per robot; "
+            "set them in the configurations instead"
+        )
+    return simulate_batch(
+        **batch_arguments(configs), store=store, threads=threads, on_diverge=on_diverge
+    )
+
+
+def _robots(reference, plant_models, ctrl_models, n, dt, duration, estimator, on_diverge):
+    """Checked robots of a batch: ``(plants, ctrls, n, use_filter, duration, K)``."""
+    if on_diverge not in ("raise", "record"):
+        raise ConfigError(f"on_diverge: unknown {on_diverge!r}; use 'raise' or 'record'")
+    if plant_models is None:
+        raise ConfigError(
+            "plant_models: give the plant model(s), or one RunConfig per robot as reference"
+        )
+    if isinstance(plant_models, OmniModel):
+        if n is None:
+            raise ConfigError("simulate_batch: give n, or one plant model per robot")
+        plants = [plant_models] * n
+    else:
+        plants = list(plant_models)
+        n = len(plants)
+    if n < 1:
+        raise ConfigError("simulate_batch: need at least one robot")
+    if ctrl_models is None:
+        ctrl_models = [OmniModel(form=p.form) for p in plants]
+    ctrls = _per_robot(ctrl_models, n, "ctrl_models")
+    if dt <= 0:
+        raise ConfigError(f"dt: must be > 0, got {dt}")
+    if estimator not in (None, "none", "hinf"):
+        raise ConfigError(f"estimator: {estimator!r} is not batched; use None or 'hinf'")
+    use_filter = estimator == "hinf"
+    duration = reference.duration if duration is None else float(duration)
+    K = int(round(duration / dt))
+    if K < 1:
+        raise ConfigError(f"dt: {dt:g} s is longer than the run ({duration:g} s); reduce dt")
+    return plants, ctrls, n, use_filter, duration, K
+
+
+def _default_weights(su: _Setup, ctrls, dt: float, design) -> _Setup:
+    """``su`` with the default tuning of ``design`` where no weights were given."""
+    if su.weights is not None:
+        return su
+    design = check_design(DEFAULT_DESIGN if design is None else design)
+    cache: dict = {}
+    for m in ctrls:
+        key = (m.params, m.form)
+        if key not in cache:
+            cache[key] = tune(m.params, dt, m.form, design=design)
+    return dataclasses.replace(su, weights=[cache[(m.params, m.form)] for m in ctrls])
+
+
+def _setup_core(lp: _Loop, su: _Setup, reference, plants, ctrls, t, dt, use_filter, lat):
+    """Fill the compiled loop's robots (controller, plant, filter, latency); the noise drawer.
+
+    ``draw(k0, m)`` fills the loop's noise arrays for the next ``m`` steps from every
+    robot's generators, in the order ``simulate`` draws them.
+    """
+    n = su.n
     # ---------------------------------------------------------------- controller set-up
     ws = su.weights
     assert ws is not None  # the default tuning filled in above
@@ -317,7 +454,6 @@ def simulate_batch(
     if su.limits is not None:
         lp.Lim[:] = su.limits
     lp.X[:] = reference.initial_state() if su.x0 is None else su.x0
-    chunk = int(max(1, min(1000, CHUNK_ROBOT_STEPS // n)))
     rngs = srngs = None
     if su.dist is not None:
         lp.Dist[:] = su.dist
@@ -371,53 +507,7 @@ def simulate_batch(
                 np.stack([g.standard_normal((m, 3)) for g in srngs], axis=0)
             )
 
-    setup_s = time.perf_counter() - t_setup
-    parallel = n >= PARALLEL_MIN and nthreads > 1
-    t0 = time.perf_counter()
-    div_at = np.full(n, -1, dtype=np.int64) if on_diverge == "record" else None
-    try:
-        with ThreadPoolExecutor(nthreads) if parallel else _nullpool() as pool:
-            _drive(
-                lp, _chunk_ends(K, chunk), draw, pool, nthreads if parallel else 1, diverged=div_at
-            )
-    except _Diverged as d:
-        raise SimulationError(
-            f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
-            f"{d.robots[:5].tolist()} (state not finite)",
-            t=float(t[d.k]),
-        ) from None
-    wall = time.perf_counter() - t0
-    rmse = np.sqrt(lp.Sq / K)
-    if div_at is None:
-        div_at = np.full(n, -1, dtype=np.int64)
-    rmse[div_at >= 0] = np.nan
-    cnt = lp.Counters
-    return BatchResult(
-        t=t,
-        x=lp.Xs if store else None,
-        u=lp.Us if store else None,
-        x_final=lp.X.copy(),
-        rmse=rmse,
-        newton_iterations=lp.Iters.astype(np.int64),
-        newton_fallbacks=cnt[:, _c.CTRL_COUNTERS.index("cold_solves")].astype(np.int64),
-        fallbacks=cnt[:, _c.CTRL_COUNTERS.index("fallbacks")].astype(np.int64),
-        wall_s=wall,
-        robot_steps_per_s=n * K / wall if wall > 0 else float("inf"),
-        info={
-            "n": n,
-            "steps": K,
-            "dt": dt,
-            "setup_s": setup_s,
-            "reference": reference.name,
-            "threads": nthreads if parallel else 1,
-            "parallel": parallel,
-            "chunk": chunk,
-            "estimator": "hinf" if use_filter else "none",
-            "latency": None if lat is None else lat.as_dict(),
-        },
-        x_hat=lp.Xhs if (store and use_filter) else None,
-        diverged_at=div_at,
-    )
+    return draw
 
 
 def _batch_latency(latency, dt: float, duration: float, use_filter: bool):

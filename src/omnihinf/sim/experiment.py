@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 from omnihinf._validation import as_positive
 from omnihinf.control import HInfController
-from omnihinf.control.tuning import HInfWeights
+from omnihinf.control.tuning import HInfWeights, tune
 from omnihinf.errors import ConfigError
 from omnihinf.model.equations import OmniModel, check_form
 from omnihinf.model.params import RobotParams
@@ -162,14 +162,11 @@ def build_estimator(cfg: RunConfig):
     """
     if cfg.estimator == "none":
         return None, None
-    import numpy as np
-
     from omnihinf.estimation.filters import DEFAULT_THETA, make_estimator
     from omnihinf.sim.sensors import Sensor
 
     noise = cfg.noise_levels
-    sensor_seed = int(np.random.SeedSequence([cfg.seed, 3]).generate_state(1)[0])
-    sensor = Sensor(noise[0], noise[1], seed=sensor_seed)
+    sensor = Sensor(noise[0], noise[1], seed=_sensor_seed(cfg.seed))
     theta = DEFAULT_THETA if cfg.theta is None else cfg.theta
     est = make_estimator(
         cfg.estimator,
@@ -257,3 +254,79 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
         }
     )
     return res
+
+
+#: Settings that one batch shares (every robot's configuration must agree on them).
+BATCH_SHARED = ("path", "dt", "duration", "substeps", "estimator", "theta", "latency")
+
+
+def batch_arguments(configs) -> dict:
+    """The :func:`~omnihinf.sim.batch.simulate_batch` arguments of one RunConfig per robot.
+
+    Robot ``n`` is then the run :func:`run` makes of ``configs[n]``: its controller model
+    ``OmniModel(params, model)`` with ``weights`` (default: the tuning of its ``design``),
+    its plant ``OmniModel(plant_params, plant)`` with the actuator limit
+    ``plant_params.u_max``, its seed (jitter) and the sensor seed :func:`build_estimator`
+    derives from it, its noise. The settings in :data:`BATCH_SHARED` must agree; what the
+    compiled batch does not run (faults, feed-forward, saturation, other Riccati methods
+    or filter predictions, the EKF, MuJoCo) is refused.
+    """
+    cfgs = list(configs)
+    if not cfgs or not all(isinstance(c, RunConfig) for c in cfgs):
+        raise ConfigError("configs: expected a non-empty sequence of RunConfig, one per robot")
+    c0 = cfgs[0]
+    for name in BATCH_SHARED:
+        for i, c in enumerate(cfgs[1:], 1):
+            if getattr(c, name) != getattr(c0, name):
+                raise ConfigError(
+                    f"configs[{i}].{name}: {getattr(c, name)!r} differs from configs[0]'s "
+                    f"{getattr(c0, name)!r}; the robots of one batch share {name}"
+                )
+    for i, c in enumerate(cfgs):
+        _check_batchable(c, f"configs[{i}]")
+    pps = [c.plant_params if c.plant_params is not None else c.params for c in cfgs]
+    hinf = c0.estimator == "hinf"
+    return dict(
+        reference=get_reference(c0.path),
+        plant_models=[OmniModel(pp, c.plant) for pp, c in zip(pps, cfgs, strict=True)],
+        ctrl_models=[OmniModel(c.params, c.model) for c in cfgs],
+        dt=c0.dt,
+        duration=c0.duration,
+        substeps=c0.substeps,
+        actuator_limit=[pp.u_max for pp in pps],
+        seeds=[c.seed for c in cfgs],
+        weights=[
+            c.weights if c.weights is not None else tune(c.params, c.dt, c.model, design=c.design)
+            for c in cfgs
+        ],
+        estimator="hinf" if hinf else None,
+        noise=[c.noise_levels for c in cfgs] if hinf else None,
+        sensor_seeds=[_sensor_seed(c.seed) for c in cfgs] if hinf else None,
+        theta=c0.theta,
+        latency=c0.latency,
+    )
+
+
+def _sensor_seed(seed: int) -> int:
+    """The sensor's seed of a run with ``seed`` (its own stream, :func:`build_estimator`)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([seed, 3]).generate_state(1)[0])
+
+
+def _check_batchable(c: RunConfig, name: str) -> None:
+    """Raise :class:`ConfigError` where the compiled batch cannot run ``c`` as :func:`run`."""
+    refused = {
+        "plant": (c.plant == "mujoco", "'rigid' or 'paper' (the analytic plants)"),
+        "estimator": (c.estimator == "ekf", "'none' or 'hinf'"),
+        "faults": (c.faults is not None, "None (run fault studies one by one)"),
+        "feedforward": (c.feedforward, "False"),
+        "saturate": (c.saturate, "False"),
+        "method": (c.method != "newton", "'newton'"),
+        "filter_prediction": (c.filter_prediction != "linear", "'linear'"),
+    }
+    for field_name, (bad, fix) in refused.items():
+        if bad:
+            raise ConfigError(
+                f"{name}.{field_name}: {getattr(c, field_name)!r} is not batched; use {fix}"
+            )
