@@ -243,10 +243,11 @@ def simulate_batch(
     -------
     BatchResult
     """
-    if _are_configs(reference):
-        return _batch_of_configs(
-            reference, store=store, threads=threads, on_diverge=on_diverge, rest=locals()
-        )
+    if isinstance(reference, (list, tuple)):  # one RunConfig per robot
+        from omnihinf.sim.experiment import batch_arguments
+
+        kw = batch_arguments(reference, given=locals())
+        return simulate_batch(**kw, store=store, threads=threads, on_diverge=on_diverge)
     reference = cast(Reference, reference)
     plants, ctrls, n, use_filter, duration, K = _robots(
         reference, plant_models, ctrl_models, n, dt, duration, estimator, on_diverge
@@ -291,18 +292,7 @@ def simulate_batch(
     setup_s = time.perf_counter() - t_setup
     parallel = n >= PARALLEL_MIN and nthreads > 1
     t0 = time.perf_counter()
-    div_at = np.full(n, -1, dtype=np.int64) if on_diverge == "record" else None
-    try:
-        with ThreadPoolExecutor(nthreads) if parallel else _nullpool() as pool:
-            _drive(
-                lp, _chunk_ends(K, chunk), draw, pool, nthreads if parallel else 1, diverged=div_at
-            )
-    except _Diverged as d:
-        raise SimulationError(
-            f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
-            f"{d.robots[:5].tolist()} (state not finite)",
-            t=float(t[d.k]),
-        ) from None
+    div_at = _run_core(lp, t, chunk, draw, nthreads if parallel else 1, on_diverge)
     wall = time.perf_counter() - t0
     rmse = np.sqrt(lp.Sq / K)
     if div_at is None:
@@ -337,49 +327,23 @@ def simulate_batch(
     )
 
 
-def _are_configs(value) -> bool:
-    """Whether ``value`` is a sequence of run configurations (one per robot)."""
-    from omnihinf.sim.experiment import RunConfig
+def _run_core(lp: _Loop, t, chunk: int, draw, threads: int, on_diverge: str):
+    """Step every robot to the end (``threads`` > 1: over threads); where robots diverged.
 
-    return (
-        isinstance(value, (list, tuple))
-        and len(value) > 0
-        and all(isinstance(c, RunConfig) for c in value)
-    )
-
-
-#: Arguments that the configurations give when simulate_batch gets one RunConfig per robot.
-_FROM_CONFIGS = (
-    "plant_models",
-    "ctrl_models",
-    "n",
-    "duration",
-    "x0",
-    "actuator_limit",
-    "disturbance_std",
-    "seeds",
-    "weights",
-    "noise",
-    "sensor_seeds",
-    "theta",
-    "latency",
-    "design",
-)
-
-
-def _batch_of_configs(configs, store: bool, threads, on_diverge: str, rest: dict) -> BatchResult:
-    """:func:`simulate_batch` of one :class:`~omnihinf.sim.experiment.RunConfig` per robot."""
-    from omnihinf.sim.experiment import batch_arguments
-
-    given = [k for k in _FROM_CONFIGS if rest[k] is not None]
-    if given:
-        raise ConfigError(
-            f"simulate_batch: {', '.join(given)} given with one RunConfig per robot; "
-            "set them in the configurations instead"
-        )
-    return simulate_batch(
-        **batch_arguments(configs), store=store, threads=threads, on_diverge=on_diverge
-    )
+    Returns the divergence steps (``on_diverge="record"``) or ``None``; with ``"raise"`` a
+    diverged robot raises :class:`SimulationError`.
+    """
+    div_at = np.full(lp.n, -1, dtype=np.int64) if on_diverge == "record" else None
+    try:
+        with ThreadPoolExecutor(threads) if threads > 1 else _nullpool() as pool:
+            _drive(lp, _chunk_ends(len(t), chunk), draw, pool, threads, diverged=div_at)
+    except _Diverged as d:
+        raise SimulationError(
+            f"simulation diverged at t = {t[d.k]:.3f} s for robot(s) "
+            f"{d.robots[:5].tolist()} (state not finite)",
+            t=float(t[d.k]),
+        ) from None
+    return div_at
 
 
 def _robots(reference, plant_models, ctrl_models, n, dt, duration, estimator, on_diverge):

@@ -260,7 +260,26 @@ def run(cfg: RunConfig, progress=None, reference: Reference | None = None):
 BATCH_SHARED = ("path", "dt", "duration", "substeps", "estimator", "theta", "latency")
 
 
-def batch_arguments(configs) -> dict:
+#: simulate_batch's arguments that the configurations give (none may be given besides).
+BATCH_FROM_CONFIGS = (
+    "plant_models",
+    "ctrl_models",
+    "n",
+    "duration",
+    "x0",
+    "actuator_limit",
+    "disturbance_std",
+    "seeds",
+    "weights",
+    "noise",
+    "sensor_seeds",
+    "theta",
+    "latency",
+    "design",
+)
+
+
+def batch_arguments(configs, given: dict | None = None) -> dict:
     """The :func:`~omnihinf.sim.batch.simulate_batch` arguments of one RunConfig per robot.
 
     Robot ``n`` is then the run :func:`run` makes of ``configs[n]``: its controller model
@@ -269,11 +288,19 @@ def batch_arguments(configs) -> dict:
     ``plant_params.u_max``, its seed (jitter) and the sensor seed :func:`build_estimator`
     derives from it, its noise. The settings in :data:`BATCH_SHARED` must agree; what the
     compiled batch does not run (faults, feed-forward, saturation, other Riccati methods
-    or filter predictions, the EKF, MuJoCo) is refused.
+    or filter predictions, the EKF, MuJoCo) is refused, and so is any argument of
+    :data:`BATCH_FROM_CONFIGS` in ``given`` (simulate_batch's other arguments) that is
+    not ``None``.
     """
     cfgs = list(configs)
     if not cfgs or not all(isinstance(c, RunConfig) for c in cfgs):
         raise ConfigError("configs: expected a non-empty sequence of RunConfig, one per robot")
+    extra = [k for k in BATCH_FROM_CONFIGS if (given or {}).get(k) is not None]
+    if extra:
+        raise ConfigError(
+            f"simulate_batch: {', '.join(extra)} given with one RunConfig per robot; "
+            "set them in the configurations instead"
+        )
     c0 = cfgs[0]
     for name in BATCH_SHARED:
         for i, c in enumerate(cfgs[1:], 1):
