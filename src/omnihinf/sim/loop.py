@@ -231,6 +231,53 @@ class _nullpool:
 
 
 # ------------------------------------------------------------------ one robot
+def _core_parts(controller, plant, sensor, estimator, dist, rng):
+    """``(ctrl buffer, plant model block, filter or None)`` where all have a C form, else None."""
+    from omnihinf.sim.sensors import Sensor
+
+    if not _c.HAVE_CORE:
+        return None
+    cb = getattr(controller, "core_buffer", None)
+    pm = getattr(plant, "core_model", None)
+    if cb is None or pm is None:
+        return None
+    if sensor is not None and type(sensor) is not Sensor:
+        return None
+    fb = None
+    if estimator is not None:
+        get = getattr(estimator, "core_filter", None)
+        fb = get() if get is not None else None
+        if fb is None:
+            return None
+    if dist is not None and rng is None:
+        return None
+    return cb, pm, fb
+
+
+def _single_loop(plant, dt, K, x_ref, x0, sensor, limit, dist, timing, cb, pm, fb) -> _Loop:
+    """The compiled loop of one robot, set up from its parts (:func:`compiled_loop`)."""
+    lp = _Loop(
+        1, K, x_ref, store_x=True, store_all=True, timing=timing, substeps=plant.substeps, dt=dt
+    )
+    lp.set_ctrl(0, cb.buf)
+    lp.set_plant(0, pm)
+    if limit is not None:
+        lp.Lim[0] = limit
+    lp.X[0] = x0
+    if plant.disturbance is not None and dist is None:
+        lp.Ext0[0] = np.asarray(plant.disturbance, dtype=float)
+    if dist is not None:
+        lp.Dist[0] = dist
+        lp.opts[_c.OPT_DIST] = 1
+    if sensor is not None:
+        lp.SStd[0] = sensor.std
+        lp.opts[_c.OPT_SENSOR] = 1
+    if fb is not None:
+        lp.set_filter(0, fb.buf)
+        lp.opts[_c.OPT_FILTER] = 1
+    return lp
+
+
 def compiled_loop(
     reference: Reference,
     controller,
@@ -274,44 +321,12 @@ def compiled_loop(
         ``step_time[k]`` is the wall time of the core's controller step (monotonic
         clock read around the call inside the loop).
     """
-    from omnihinf.sim.sensors import Sensor
-
-    if not _c.HAVE_CORE:
+    parts = _core_parts(controller, plant, sensor, estimator, dist, rng)
+    if parts is None:
         return None
-    cb = getattr(controller, "core_buffer", None)
-    pm = getattr(plant, "core_model", None)
-    if cb is None or pm is None:
-        return None
-    if sensor is not None and type(sensor) is not Sensor:
-        return None
-    fb = None
-    if estimator is not None:
-        get = getattr(estimator, "core_filter", None)
-        fb = get() if get is not None else None
-        if fb is None:
-            return None
-    if dist is not None and rng is None:
-        return None
+    cb, pm, fb = parts
     c = controller
-    lp = _Loop(
-        1, K, x_ref, store_x=True, store_all=True, timing=timing, substeps=plant.substeps, dt=dt
-    )
-    lp.set_ctrl(0, cb.buf)
-    lp.set_plant(0, pm)
-    if actuator_limit is not None:
-        lp.Lim[0] = actuator_limit
-    lp.X[0] = x0
-    if plant.disturbance is not None and dist is None:
-        lp.Ext0[0] = np.asarray(plant.disturbance, dtype=float)
-    if dist is not None:
-        lp.Dist[0] = dist
-        lp.opts[_c.OPT_DIST] = 1
-    if sensor is not None:
-        lp.SStd[0] = sensor.std
-        lp.opts[_c.OPT_SENSOR] = 1
-    if fb is not None:
-        lp.set_filter(0, fb.buf)
-        lp.opts[_c.OPT_FILTER] = 1
+    lp = _single_loop(plant, dt, K, x_ref, x0, sensor, actuator_limit, dist, timing, cb, pm, fb)
     if latency is not None:
         lp.set_latency(0, latency, dt)
         if x_ref_ctrl is not None:
