@@ -1,10 +1,11 @@
 r"""``OmniRobotEnv``: the closed loop of :func:`omnihinf.simulate` with the controller cut out.
 
-One environment step is one control period ``dt``, in exactly the order of
-:func:`omnihinf.sim.simulate.simulate`: at ``t_k = k dt`` the sensor measures ``x_k``, the
-estimator updates (the observation is taken here), the agent returns the action, the
-torques are applied, the estimator predicts with them and the plant advances over
-``[t_k, t_k + dt)`` with the torques held (zero-order hold).
+One environment step is one control period ``dt`` of the loop stepper that
+:func:`omnihinf.sim.simulate.simulate` runs (:class:`~omnihinf.sim.stepper.Stepper`, see
+:meth:`OmniRobotEnv.make_stepper`), with the agent as the controller: at ``t_k = k dt``
+the sensor measures ``x_k``, the estimator updates (the observation is taken here), the
+agent returns the action, the torques are applied, the estimator predicts with them and
+the plant advances over ``[t_k, t_k + dt)`` with the torques held (zero-order hold).
 
 Observation (``float64``, shape ``(22,)``)
     ``[x_hat (6), x_ref (6), dx_ref (6), a_prev (4)]``: the state the controller may use
