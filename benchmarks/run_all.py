@@ -1,4 +1,4 @@
-"""Every benchmark of issue 5 in one process: ``python benchmarks/run_all.py [--json F]``.
+"""Every benchmark of the speed study in one process: ``python benchmarks/run_all.py [--json F]``.
 
 Same as ``omnihinf bench``; the thread-pool variables are set here before numpy loads.
 """

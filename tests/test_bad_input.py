@@ -1,5 +1,5 @@
 """Bad input at every public boundary: one line ``error: ...``, exit code 2, no traceback
-(issue 6, item 1). Each case names the field and the fix."""
+Each case names the field and the fix."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Faults during a run keep the robot under control (issue 6, item 2)."""
+"""Faults during a run keep the robot under control."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Long runs lose nothing: ``omnihinf reproduce`` killed with SIGKILL mid-run and rerun
-gives byte-identical tables, without redoing finished cases (issue 6, item 3)."""
+gives byte-identical tables, without redoing finished cases."""
 
 from __future__ import annotations
 

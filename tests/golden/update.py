@@ -94,7 +94,7 @@ def _run_record(m: dict) -> dict:
 
 def compute_reproduce(only: list[str] | None = None, jobs: int = 2) -> dict:
     """``omnihinf reproduce`` with the defaults; ``only``: a subset of the cases."""
-    from omnihinf.studies.reproduce import reproduce
+    from omnihinf.experiments.reproduce import reproduce
 
     with tempfile.TemporaryDirectory() as tmp:
         summary = reproduce(Path(tmp) / "r", plots=False, jobs=jobs, only=only)
@@ -127,7 +127,7 @@ def compute_acceptance(paths: list[str] | None = None) -> dict:
 
 def compute_compare() -> dict:
     """The small compare run (module docstring)."""
-    from omnihinf.studies.compare import CompareSettings, run_compare
+    from omnihinf.experiments.compare import CompareSettings, run_compare
 
     settings = CompareSettings(duration=COMPARE_DURATION, n_search=COMPARE_N_SEARCH)
     with tempfile.TemporaryDirectory() as tmp:

@@ -17,7 +17,7 @@ the Coulomb and viscous forces.
 Default gains place the three closed-loop poles of each axis (on the double integrator
 ``D_i pddot = w_i``) at ``-omega``: ``K_p = 3 omega^2``, ``K_i = omega^3``, ``K_d = 3
 omega``; :class:`PIDController` takes ``omega`` and the ratios ``alpha_i``, ``alpha_d``
-(``K_i = alpha_i omega^3``, ``K_d = 3 alpha_d omega``) that :mod:`omnihinf.studies.compare`
+(``K_i = alpha_i omega^3``, ``K_d = 3 alpha_d omega``) that :mod:`omnihinf.experiments.compare`
 tunes by a seeded search. Anti-windup: conditional integration, the integral of an axis
 is frozen while the last applied torques differed from the commanded ones
 (saturation).

@@ -21,7 +21,7 @@ with gains ``K_p = lambda k/phi``, ``K_d = lambda + k/phi``, so there is no chat
 and the steady error is bounded by ``phi_i / lambda`` times ``|Delta_i| / k_i``.
 
 Parameters ``lambda`` (1/s), ``eta = k / phi`` (1/s, the boundary-layer gain) and
-``k`` (per axis) are the tuning knobs; :mod:`omnihinf.studies.compare` sets them by a seeded
+``k`` (per axis) are the tuning knobs; :mod:`omnihinf.experiments.compare` sets them by a seeded
 search on a training path. Defaults: ``lambda = eta = omega_c / 2`` and ``k = [0.5,
 0.5, 2.0]`` (m/s^2, m/s^2, rad/s^2), about twice the default robot's Coulomb
 decelerations ``C_v/M = 0.2 m/s^2`` and ``C_w/J = 1.1 rad/s^2``, the largest model error
