@@ -571,6 +571,7 @@ static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nar
     P("ctrl.ulim", OFF(oh_ctrl, cfg.ulim));
     P("ctrl.mask", OFF(oh_ctrl, cfg.mask));
     P("ctrl.tol", OFF(oh_ctrl, cfg.tol));
+    P("ctrl.tol_d", OFF(oh_ctrl, cfg.tol_d));
     P("ctrl.rtol_res", OFF(oh_ctrl, cfg.rtol_res));
     P("ctrl.maxiter", OFF(oh_ctrl, cfg.maxiter));
     P("ctrl.sign_maxiter", OFF(oh_ctrl, cfg.sign_maxiter));

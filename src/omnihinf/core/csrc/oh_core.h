@@ -118,6 +118,7 @@ typedef struct {
     oh_real ulim;     /* |u_i| clip of the returned torque (a huge value: none) */
     oh_real mask[4];  /* wheel weights on the columns of B (1 works, 0 failed) */
     oh_real tol;      /* Newton acceptance: estimated relative error of P */
+    oh_real tol_d;    /* the same for the discrete design's Newton-Hewer solve */
     oh_real rtol_res; /* residual check tolerance */
     oh_real maxiter;  /* Newton iteration cap per solve */
     oh_real sign_maxiter; /* cold solve: sign-function (discrete: doubling) iteration cap */
@@ -148,6 +149,7 @@ typedef struct {
     oh_real E[36], Ec[36], PE[36]; /* F - I, Fc - I, P Ec (the O(dt) parts) */
     oh_real Pp[36];  /* the solution accepted the step before P (warm-start extrapolation) */
     oh_real Anz[36]; /* the nonzeros of A by rows (columns in Acol, row starts in Aat) */
+    oh_real lu_c;    /* largest contraction of a chord step seen with the kept LU */
     /* counters (reals: one array type) */
     oh_real steps, calls, iterations, factorisations, cold_solves, fallbacks;
     oh_real last_iters, last_status;

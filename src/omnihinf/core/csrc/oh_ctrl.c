@@ -26,10 +26,15 @@ void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg)
     int j;
 #ifdef OMNIHINF_FLOAT32
     cfg->tol = OH_R(2e-5);
+    cfg->tol_d = OH_R(2e-5);
     cfg->rtol_res = OH_R(1e-3);
     cfg->ulim = OH_R(1e30);
 #else
-    cfg->tol = 1e-11;
+    /* a bound on the estimate c/(1-c) |D_k| of oh_care_newton, which assumes linear
+     * (chord) convergence; the iteration converges faster than that, and the error
+     * left in the warm closed-loop steps is about 1e-11 |P| (docs/core.md) */
+    cfg->tol = 3e-10;
+    cfg->tol_d = 1e-11;
     cfg->rtol_res = 1e-8;
     cfg->ulim = 1e300;
 #endif
@@ -58,6 +63,7 @@ void oh_ctrl_reset(oh_ctrl *c)
     w->steps = w->calls = w->iterations = w->factorisations = 0;
     w->cold_solves = w->fallbacks = w->last_iters = w->last_status = 0;
     w->factored = -1;
+    w->lu_c = 0;
 }
 
 /* S = (2/r) B B' - (1/rho^2) I, skipping the rows of B that are zero (the position
@@ -176,6 +182,7 @@ static int refactor_at(oh_ctrl_ws *w)
         w->AC[i] = w->A[i] - w->SP[i];
     lyap_operator(w->AC, w->L);
     w->factorisations += 1;
+    w->lu_c = 0;
     w->factored = oh_lu_factor(w->L, OH_NSYM, w->piv) ? 1 : 0;
     if (w->factored)
         lu_inverse(w->L, w->piv, w->LiT, w->y);
@@ -220,7 +227,7 @@ int oh_care_newton(oh_ctrl *c)
     const oh_real tol = c->cfg.tol;
     int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
     int refactor = w->factored != 1;
-    oh_real prev = 0, ratio = 0;
+    oh_real prev = 0, ratio = 0, cmax = w->lu_c;
     w->last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
         oh_real res = care_residual(w->A, w->S, c->cfg.Q, w->P, w->R, w->SP, w->PSP, w->XT);
@@ -230,6 +237,8 @@ int oh_care_newton(oh_ctrl *c)
             w->last_iters = it;
             return OH_ERR_SINGULAR;
         }
+        if (refactor)
+            cmax = 0;
         for (i = 0; i < 6; i++)
             for (j = i; j < 6; j++)
                 w->b[SYM[i * 6 + j]] = -w->R[i * 6 + j];
@@ -247,11 +256,17 @@ int oh_care_newton(oh_ctrl *c)
             pmax = OH_TINY;
         step /= pmax;
         if (!first) {
-            /* chord (linear) convergence at the observed ratio: the error left after
-             * P_k + D_k is about ratio / (1 - ratio) |D_k| */
+            /* chord (linear) convergence: the error left after P_k + D_k is about
+             * c / (1 - c) |D_k| at the contraction c of the kept LU, estimated by the
+             * largest ratio of successive steps seen with it, this solve's and the
+             * earlier steps' (one ratio can be small by chance, in the direction of
+             * that step, while the next step contracts less) */
             ratio = step / prev;
-            done = ratio < OH_R(0.5) && step <= OH_R(1e3) * tol &&
-                   ratio * step <= (OH_R(1.0) - ratio) * tol;
+            if (ratio > cmax)
+                cmax = ratio;
+            w->lu_c = cmax;
+            done = cmax < OH_R(0.5) && step <= OH_R(1e3) * tol &&
+                   cmax * step <= (OH_R(1.0) - cmax) * tol;
         } else {
             ratio = 0;
             done = step <= tol;
@@ -273,7 +288,7 @@ int oh_care_newton(oh_ctrl *c)
             w->last_iters = it;
             return OH_ERR_MAXITER;
         }
-        refactor = (first && step > OH_R(1e-3)) || (!first && ratio > OH_R(0.2));
+        refactor = (first && step > OH_R(1e-3)) || (!first && cmax > OH_R(0.2));
         prev = step;
         first = 0;
     }

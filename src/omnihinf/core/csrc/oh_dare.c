@@ -554,7 +554,7 @@ static oh_real dot21(const oh_real *x, const oh_real *y)
 int oh_dare_newton(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    const oh_real tol = c->cfg.tol;
+    const oh_real tol = c->cfg.tol_d;
     int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
     int refactor = w->factored != 1;
     oh_real prev = 0, ratio = 0;
