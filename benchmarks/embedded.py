@@ -176,8 +176,13 @@ PIL_KEYS = (
 )
 
 
-def pil_report(duration: float, out: Path = PIL_OUT, fresh: bool = False) -> dict:
-    """Both emulated cores on the presets and :data:`PIL_PATHS` (``duration`` s each)."""
+def pil_report(
+    duration: float,
+    out: Path = PIL_OUT,
+    fresh: bool = False,
+    targets: tuple[str, ...] = ("cortex-m4f", "cortex-m7"),
+) -> dict:
+    """The emulated ``targets`` on the presets and :data:`PIL_PATHS` (``duration`` s each)."""
     from omnihinf.core.hostlib import ToolMissing
     from omnihinf.core.pil import run_pil
     from omnihinf.model.params import PRESETS
@@ -185,7 +190,7 @@ def pil_report(duration: float, out: Path = PIL_OUT, fresh: bool = False) -> dic
     doc = json.loads(out.read_text()) if out.exists() and not fresh else {}
     runs = doc.get("runs", {})
     cmd = f"python benchmarks/embedded.py --pil --duration {duration:g}"
-    for target in ("cortex-m4f", "cortex-m7"):
+    for target in targets:
         for robot in PIL_ROBOTS:
             for path in PIL_PATHS:
                 key = f"{target}/{robot}/{path}"
@@ -200,6 +205,19 @@ def pil_report(duration: float, out: Path = PIL_OUT, fresh: bool = False) -> dic
                 doc = {"command": cmd, "duration_s": duration, "runs": runs}
                 out.write_text(json.dumps(doc, indent=1) + "\n")
                 print(key, m["instructions_ctrl_step"]["warm_mean"], flush=True)
+    # stored in one order (the cores, then the robots and paths), whatever order ran
+    order = [
+        f"{t}/{r}/{p}" for t in ("cortex-m4f", "cortex-m7") for r in PIL_ROBOTS for p in PIL_PATHS
+    ]
+    runs = {
+        k: runs[k] for k in sorted(runs, key=lambda k: order.index(k) if k in order else len(order))
+    }
+    doc = {
+        "command": doc.get("command", cmd),
+        "duration_s": doc.get("duration_s", duration),
+        "runs": runs,
+    }
+    out.write_text(json.dumps(doc, indent=1) + "\n")
     return doc
 
 
@@ -209,9 +227,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pil", action="store_true", help="only the processor-in-the-loop runs")
     ap.add_argument("--duration", type=float, default=5.0, help="simulated s of each PIL run")
     ap.add_argument("--fresh", action="store_true")
+    ap.add_argument(
+        "--targets",
+        default="cortex-m4f,cortex-m7",
+        help="the cores to run, in this order (comma-separated)",
+    )
     a = ap.parse_args(argv)
     if a.pil:
-        doc = pil_report(a.duration, fresh=a.fresh)
+        doc = pil_report(a.duration, fresh=a.fresh, targets=tuple(a.targets.split(",")))
         print(json.dumps(doc.get("reason", "done")))
         return 0
     with tempfile.TemporaryDirectory() as tmp:
