@@ -5,6 +5,7 @@ installs without it and runs on the NumPy reference path (with one warning at im
 """
 
 import runpy
+from glob import glob
 
 from setuptools import Extension, setup
 
@@ -17,6 +18,7 @@ setup(
             "omnihinf._core",
             sources=[f"src/omnihinf/core/csrc/{name}" for name in CORE],
             include_dirs=["src/omnihinf/core/csrc"],
+            depends=sorted(glob("src/omnihinf/core/csrc/*.h")),
             optional=True,
         )
     ]

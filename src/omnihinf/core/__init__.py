@@ -9,7 +9,9 @@ stay the readable reference the tests check the core against.
 
 Every C object (controller, filter, robot of the closed loop) lives in a float64 array
 owned by Python; :data:`LAYOUT` gives its size and the byte offsets of its fields, read
-from the compiled structs (``offsetof``), so the layout has one source: ``oh_core.h``.
+from the compiled structs (``offsetof``): the field lists of ``csrc/oh_fields.h`` declare
+the structs and the binding reports every field's offset, size and type from the same
+lists (:data:`STRUCTS`), so the layout has one source.
 
 Without the extension (a platform where it could not be compiled, or
 ``OMNIHINF_NO_CORE=1`` in the environment) :data:`HAVE_CORE` is ``False``, one
@@ -21,7 +23,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -72,48 +74,81 @@ STATUS = {
     WARN_THETA: "theta reduced",
 }
 
-#: Sizes (bytes) and field offsets (bytes) of the C structs.
-LAYOUT: dict[str, int] = _core.layout() if HAVE_CORE else {}
-#: Order of the controller's counters at ``ctrl.counters``.
-CTRL_COUNTERS = (
-    "steps",
-    "calls",
-    "iterations",
-    "factorisations",
-    "cold_solves",
-    "fallbacks",
-    "last_iters",
-    "last_status",
+
+class Field(NamedTuple):
+    """One member of a C struct, as the binding reports it from ``oh_fields.h``."""
+
+    name: str
+    offset: int  # bytes from the start of the struct
+    size: int  # bytes
+    type: str  # "oh_real", "int" or the name of a nested struct
+    length: int  # elements (1 for a scalar or a nested struct)
+
+
+def _fields(raw: dict) -> dict[str, tuple[int, dict[str, Field]]]:
+    """Struct name -> (size, fields by name) from ``_core.layout()``."""
+    return {
+        k: (v[0], {f[0]: Field(*f) for f in v[1]}) for k, v in raw.items() if isinstance(v, tuple)
+    }
+
+
+def _flat(structs: dict[str, tuple[int, dict[str, Field]]], counters: dict) -> dict[str, int]:
+    """The flat table of :data:`LAYOUT`: ``"kind_size"`` and ``"kind.field"`` offsets.
+
+    A controller's and a filter's ``cfg`` and ``ws`` fields are listed under the object
+    (``"ctrl.P"`` is ``oh_ctrl.ws.P``); ``"kind.counters"`` is the first counter of the
+    group the binding names.
+    """
+    out: dict[str, int] = {}
+    for kind, struct, parts in (
+        ("model", "oh_model", None),
+        ("ctrl", "oh_ctrl", ("cfg", "ws")),
+        ("filter", "oh_filter", ("cfg", "ws")),
+        ("late", "oh_late", None),
+        ("actuator", "oh_actuator", None),
+        ("robot", "oh_robot", None),
+    ):
+        size, fields = structs[struct]
+        out[f"{kind}_size"] = size
+        for part in parts or ("",):
+            base, sub = (
+                (fields[part].offset, structs[fields[part].type][1]) if part else (0, fields)
+            )
+            for f in sub.values():
+                out[f"{kind}.{f.name}"] = base + f.offset
+        if kind in counters:
+            out[f"{kind}.counters"] = out[f"{kind}.{counters[kind][0]}"]
+    out["robot.filter"] = out["robot.filt"]
+    out["robot.lat"] = out["robot.lat_md"]  # md, age, horizon, jitter, comp, delta
+    return out
+
+
+_RAW: dict = _core.layout() if HAVE_CORE else {}
+#: Every C struct of ``oh_fields.h``: name -> (size in bytes, fields by name).
+STRUCTS: dict[str, tuple[int, dict[str, Field]]] = _fields(_RAW)
+_COUNTERS: dict[str, tuple[str, ...]] = _RAW.get("counters", {})
+#: Sizes (bytes) and field offsets (bytes) of the C structs, flat (``"ctrl.P"``,
+#: ``"robot_size"``), generated from :data:`STRUCTS`.
+LAYOUT: dict[str, int] = (
+    {"real_size": _RAW["real_size"], **_flat(STRUCTS, _COUNTERS)} if HAVE_CORE else {}
 )
+#: Order of the controller's counters at ``ctrl.counters``.
+CTRL_COUNTERS: tuple[str, ...] = _COUNTERS.get("ctrl", ())
+#: The filter's counters at ``filter.counters``.
+FILTER_COUNTERS: tuple[str, ...] = _COUNTERS.get("filter", ())
+#: Late-measurement counters of a robot's filter history (``late.counters``).
+LATE_COUNTERS: tuple[str, ...] = _COUNTERS.get("late", ())
 #: Loop options (``oh_loop.h``).
 OPT_DIST, OPT_SENSOR, OPT_FILTER, OPT_STORE_X, OPT_STORE_ALL, OPT_TIMING, OPT_SUBSTEPS = range(7)
 OPT_LATENCY = 7
 OPT_END = 8
-#: Late-measurement counters of a robot's filter history (``late.counters``).
-LATE_COUNTERS = ("late", "dropped_old", "dropped_order", "missing", "repredicts")
 #: Robot status in the closed loop.
 LOOP_RUN, LOOP_DIVERGED, LOOP_NO_GAIN = 0, 1, 2
-#: Model block: physical parameters, derived ones, eps, paper, smooth (reals).
-MODEL_FIELDS = (
-    "M",
-    "J",
-    "r",
-    "d",
-    "I",
-    "Bv",
-    "Bvn",
-    "Bw",
-    "Cv",
-    "Cvn",
-    "Cw",
-    "iM",
-    "iJ",
-    "k",
-    "kw",
-    "eps",
-    "paper",
-    "smooth",
-)
+#: Model block: physical parameters (in :class:`~omnihinf.model.params.RobotParams`'
+#: order), derived ones, eps, paper, smooth (reals), in the struct's order.
+MODEL_FIELDS: tuple[str, ...] = tuple(STRUCTS["oh_model"][1]) if HAVE_CORE else ()
+#: How many of :data:`MODEL_FIELDS` are physical parameters (``M`` .. ``Cw``).
+N_PHYSICAL = 11
 
 
 def new(kind: str, n: int | None = None) -> np.ndarray:
@@ -148,7 +183,7 @@ def model_block(model) -> np.ndarray:
     """
     p = model.params
     v = np.zeros(LAYOUT["model_size"] // 8)
-    values = {name: getattr(p, name) for name in MODEL_FIELDS[:11]}
+    values = {name: getattr(p, name) for name in MODEL_FIELDS[:N_PHYSICAL]}
     values.update(
         eps=float(model.eps),
         paper=1.0 if model.form == "paper" else 0.0,
@@ -246,7 +281,7 @@ class FilterBuffer:
         self.base = base
         self.v = {k: view(self.buf, "filter." + k, s, base) for k, s in FILTER_OUT.items()}
         self.theta_used = view(self.buf, "filter.theta_used", (1,), base)
-        self.counters = view(self.buf, "filter.counters", (3,), base)
+        self.counters = view(self.buf, "filter.counters", (len(FILTER_COUNTERS),), base)
 
     def configure(
         self,

@@ -17,7 +17,7 @@ LIBRARY = (
 )
 #: The core's headers (``oh_config.h`` is the build's configuration: the package ships a
 #: default one, an exported folder gets its own).
-HEADERS = ("oh_config.h", "oh_core.h", "oh_latency.h")
+HEADERS = ("oh_config.h", "oh_fields.h", "oh_core.h", "oh_latency.h")
 #: What only the Python binding compiles: the closed loop and the module itself.
 BINDING = ("oh_loop.c", "_coremodule.c")
 #: What only an exported folder compiles: the robot-level API around the core.

@@ -528,108 +528,122 @@ fail:
     return NULL;
 }
 
-#define OFF(type, field) PyLong_FromSsize_t((Py_ssize_t)offsetof(type, field))
-
-static int put(PyObject *d, const char *k, PyObject *v)
+/* Append (name, offset, size, type, count) to the list lst; -1 on failure. */
+static int field(PyObject *lst, const char *name, size_t off, size_t size, const char *type,
+                 long count)
 {
+    PyObject *t = Py_BuildValue("(snnsl)", name, (Py_ssize_t)off, (Py_ssize_t)size, type, count);
     int r;
-    if (!v)
+    if (!t)
         return -1;
-    r = PyDict_SetItemString(d, k, v);
-    Py_DECREF(v);
+    r = PyList_Append(lst, t);
+    Py_DECREF(t);
     return r;
 }
 
+/* The fields of struct OH_T, expanded from its list in oh_fields.h. */
+#define F_ADD(name, count, type)                                                            \
+    if (field(lst, #name, offsetof(OH_T, name), sizeof(((OH_T *)0)->name), #type,           \
+              (long)(count)) < 0)                                                           \
+        goto fail;
+#define F_S(type, name) F_ADD(name, 1, type)
+#define F_A(type, name, count) F_ADD(name, count, type)
+#define F_N(type, name) F_ADD(name, 1, type)
+#define STRUCT(T, LIST)                                                                    \
+    lst = PyList_New(0);                                                                    \
+    if (!lst)                                                                               \
+        goto fail;                                                                          \
+    LIST(F_S, F_A, F_N)                                                                     \
+    entry = Py_BuildValue("(nN)", (Py_ssize_t)sizeof(T), lst);                              \
+    lst = NULL;                                                                             \
+    if (!entry || PyDict_SetItemString(d, #T, entry) < 0)                                   \
+        goto fail;                                                                          \
+    Py_CLEAR(entry);
+
+/* {"real_size": sizeof(oh_real), "oh_model": (size, [(name, offset, size, type,
+ * count), ...]), ...} for every struct of oh_fields.h; the counters' names under
+ * "counters". */
 static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    PyObject *d = PyDict_New();
+    PyObject *d = PyDict_New(), *lst = NULL, *entry = NULL, *cnt = NULL;
     (void)self;
     (void)args;
     ARGC(0);
     if (!d)
         return NULL;
-#define P(k, v)                    \
-    if (put(d, k, v) < 0) {        \
-        Py_DECREF(d);              \
-        return NULL;               \
+    entry = PyLong_FromSize_t(sizeof(oh_real));
+    if (!entry || PyDict_SetItemString(d, "real_size", entry) < 0)
+        goto fail;
+    Py_CLEAR(entry);
+#define OH_T oh_model
+    STRUCT(oh_model, OH_MODEL_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_cfg
+    STRUCT(oh_ctrl_cfg, OH_CTRL_CFG_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_ws
+    STRUCT(oh_ctrl_ws, OH_CTRL_WS_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl
+    STRUCT(oh_ctrl, OH_CTRL_FIELDS)
+#undef OH_T
+#define OH_T oh_filter_cfg
+    STRUCT(oh_filter_cfg, OH_FILTER_CFG_FIELDS)
+#undef OH_T
+#define OH_T oh_filter_ws
+    STRUCT(oh_filter_ws, OH_FILTER_WS_FIELDS)
+#undef OH_T
+#define OH_T oh_filter
+    STRUCT(oh_filter, OH_FILTER_FIELDS)
+#undef OH_T
+#define OH_T oh_late
+    STRUCT(oh_late, OH_LATE_FIELDS)
+#undef OH_T
+#define OH_T oh_actuator
+    STRUCT(oh_actuator, OH_ACTUATOR_FIELDS)
+#undef OH_T
+#define OH_T oh_robot
+    STRUCT(oh_robot, OH_ROBOT_FIELDS)
+#undef OH_T
+    /* the counter groups: their names in order (each a run of fields of its struct) */
+    cnt = PyDict_New();
+    if (!cnt || PyDict_SetItemString(d, "counters", cnt) < 0)
+        goto fail;
+#define C_S(type, name) #name,
+#define COUNTERS(key, LIST)                                                                \
+    {                                                                                       \
+        static const char *names[] = {LIST(C_S, C_S, C_S) NULL};                           \
+        PyObject *t = PyTuple_New((Py_ssize_t)(sizeof names / sizeof names[0] - 1));        \
+        Py_ssize_t i;                                                                       \
+        if (!t)                                                                             \
+            goto fail;                                                                      \
+        for (i = 0; names[i]; i++)                                                          \
+            PyTuple_SET_ITEM(t, i, PyUnicode_FromString(names[i]));                         \
+        if (PyDict_SetItemString(cnt, key, t) < 0) {                                        \
+            Py_DECREF(t);                                                                   \
+            goto fail;                                                                      \
+        }                                                                                   \
+        Py_DECREF(t);                                                                       \
     }
-    P("real_size", PyLong_FromSize_t(sizeof(oh_real)));
-    P("model_size", PyLong_FromSize_t(sizeof(oh_model)));
-    P("ctrl_size", PyLong_FromSize_t(sizeof(oh_ctrl)));
-    P("filter_size", PyLong_FromSize_t(sizeof(oh_filter)));
-    P("robot_size", PyLong_FromSize_t(sizeof(oh_robot)));
-    /* model */
-    P("model.M", OFF(oh_model, M));
-    P("model.eps", OFF(oh_model, eps));
-    P("model.paper", OFF(oh_model, paper));
-    P("model.smooth", OFF(oh_model, smooth));
-    /* controller */
-    P("ctrl.model", OFF(oh_ctrl, cfg.model));
-    P("ctrl.Q", OFF(oh_ctrl, cfg.Q));
-    P("ctrl.r", OFF(oh_ctrl, cfg.r));
-    P("ctrl.rho", OFF(oh_ctrl, cfg.rho));
-    P("ctrl.ulim", OFF(oh_ctrl, cfg.ulim));
-    P("ctrl.mask", OFF(oh_ctrl, cfg.mask));
-    P("ctrl.tol", OFF(oh_ctrl, cfg.tol));
-    P("ctrl.tol_d", OFF(oh_ctrl, cfg.tol_d));
-    P("ctrl.rtol_res", OFF(oh_ctrl, cfg.rtol_res));
-    P("ctrl.maxiter", OFF(oh_ctrl, cfg.maxiter));
-    P("ctrl.sign_maxiter", OFF(oh_ctrl, cfg.sign_maxiter));
-    P("ctrl.dt", OFF(oh_ctrl, cfg.dt));
-    P("ctrl.design", OFF(oh_ctrl, cfg.design));
-    P("ctrl.F", OFF(oh_ctrl, ws.F));
-    P("ctrl.Gam", OFF(oh_ctrl, ws.Gam));
-    P("ctrl.Sd", OFF(oh_ctrl, ws.Sd));
-    P("ctrl.P", OFF(oh_ctrl, ws.P));
-    P("ctrl.K", OFF(oh_ctrl, ws.K));
-    P("ctrl.u", OFF(oh_ctrl, ws.u));
-    P("ctrl.u_last", OFF(oh_ctrl, ws.u_last));
-    P("ctrl.A", OFF(oh_ctrl, ws.A));
-    P("ctrl.B", OFF(oh_ctrl, ws.B));
-    P("ctrl.S", OFF(oh_ctrl, ws.S));
-    P("ctrl.counters", OFF(oh_ctrl, ws.steps)); /* steps, calls, iterations,
-                                                   factorisations, cold_solves,
-                                                   fallbacks, last_iters, last_status */
-    P("ctrl.factored", OFF(oh_ctrl, ws.factored));
-    /* filter */
-    P("filter.model", OFF(oh_filter, cfg.model));
-    P("filter.Q", OFF(oh_filter, cfg.Q));
-    P("filter.W", OFF(oh_filter, cfg.W));
-    P("filter.CtRiC", OFF(oh_filter, cfg.CtRiC));
-    P("filter.Rinv", OFF(oh_filter, cfg.Rinv));
-    P("filter.theta", OFF(oh_filter, cfg.theta)); /* theta, dt, zoh, extended, substeps */
-    P("filter.x", OFF(oh_filter, ws.x));
-    P("filter.P", OFF(oh_filter, ws.P));
-    P("filter.x_prior", OFF(oh_filter, ws.x_prior));
-    P("filter.P_prior", OFF(oh_filter, ws.P_prior));
-    P("filter.P_upd", OFF(oh_filter, ws.P_upd));
-    P("filter.x_post", OFF(oh_filter, ws.x_post));
-    P("filter.P_post", OFF(oh_filter, ws.P_post));
-    P("filter.F", OFF(oh_filter, ws.F));
-    P("filter.K", OFF(oh_filter, ws.K));
-    P("filter.nu", OFF(oh_filter, ws.nu));
-    P("filter.theta_used", OFF(oh_filter, ws.theta_used));
-    P("filter.counters", OFF(oh_filter, ws.updates)); /* updates, predicts, reductions */
-    /* robot */
-    P("robot.ctrl", OFF(oh_robot, ctrl));
-    P("robot.filter", OFF(oh_robot, filt));
-    P("robot.plant", OFF(oh_robot, plant));
-    P("robot.x", OFF(oh_robot, x));
-    P("robot.xh", OFF(oh_robot, xh));
-    P("robot.lim", OFF(oh_robot, lim));
-    P("robot.ext0", OFF(oh_robot, ext0));
-    P("robot.dist", OFF(oh_robot, dist));
-    P("robot.sstd", OFF(oh_robot, sstd));
-    P("robot.sq", OFF(oh_robot, sq));
-    P("robot.ext", OFF(oh_robot, ext));
-    P("robot.kpos", OFF(oh_robot, kpos)); /* kpos, status, iters */
-    P("robot.lat", OFF(oh_robot, lat_md)); /* md, age, horizon, jitter, comp, delta */
-    P("robot.late", OFF(oh_robot, late));
-    P("late.counters", OFF(oh_late, late)); /* late, dropped_old, dropped_order, missing,
-                                               repredicts */
-#undef P
+    COUNTERS("ctrl", OH_CTRL_COUNTERS)
+    COUNTERS("filter", OH_FILTER_COUNTERS)
+    COUNTERS("late", OH_LATE_COUNTERS)
+#undef COUNTERS
+#undef C_S
+    Py_DECREF(cnt);
     return d;
+fail:
+    Py_XDECREF(lst);
+    Py_XDECREF(entry);
+    Py_XDECREF(cnt);
+    Py_DECREF(d);
+    return NULL;
 }
+#undef STRUCT
+#undef F_ADD
+#undef F_S
+#undef F_A
+#undef F_N
 
 static PyMethodDef methods[] = {
     {"layout", (PyCFunction)(void (*)(void))py_layout, METH_FASTCALL, "Sizes and byte offsets."},

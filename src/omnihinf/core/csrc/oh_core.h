@@ -33,6 +33,7 @@
 #define OMNIHINF_OH_CORE_H
 
 #include "oh_config.h"
+#include "oh_fields.h"
 
 #include <stddef.h>
 
@@ -85,14 +86,9 @@ enum {
 };
 
 /* ------------------------------------------------------------------ model */
-/* The robot's parameters (SI units) and model form; set with oh_model_init. The flags
- * are reals so that every configuration block is one array of oh_real. */
+/* The robot's parameters and model form (fields: oh_fields.h). */
 typedef struct {
-    oh_real M, J, r, d, I, Bv, Bvn, Bw, Cv, Cvn, Cw; /* kg, kg m^2, m, m, -, ... */
-    oh_real iM, iJ, k, kw; /* derived: 1/M, 1/J, I/(M r), d I/(J r) */
-    oh_real eps;           /* velocity scale of the tanh friction law */
-    oh_real paper;         /* 1: the paper's form, 0: rigid body */
-    oh_real smooth;        /* 1: tanh(v/eps) Coulomb law, 0: sign(v) */
+    OH_DECLARE(OH_MODEL_FIELDS)
 } oh_model;
 
 /* Fill the derived entries of m from its physical ones. */
@@ -112,60 +108,15 @@ oh_real oh_wrap(oh_real a);
 
 /* ------------------------------------------------------------------ controller */
 typedef struct {
-    oh_model model;   /* internal (linearisation) model */
-    oh_real Q[36];    /* state weight */
-    oh_real r, rho;   /* input weight, attenuation level */
-    oh_real ulim;     /* |u_i| clip of the returned torque (a huge value: none) */
-    oh_real mask[4];  /* wheel weights on the columns of B (1 works, 0 failed) */
-    oh_real tol;      /* Newton acceptance: estimated relative error of P */
-    oh_real tol_d;    /* the same for the discrete design's Newton-Hewer solve */
-    oh_real rtol_res; /* residual check tolerance */
-    oh_real maxiter;  /* Newton iteration cap per solve */
-    oh_real sign_maxiter; /* cold solve: sign-function (discrete: doubling) iteration cap */
-    oh_real dt;       /* control period, s (the discrete design's hold) */
-    oh_real design;   /* 0: the paper's continuous-time law, 1: sampled-data (oh_dare.c) */
-    oh_real scale[6]; /* state scaling D of the continuous design's solve (x = D z; all 1:
-                       * none), see oh_ctrl_solve */
+    OH_DECLARE(OH_CTRL_CFG_FIELDS)
 } oh_ctrl_cfg;
 
 typedef struct {
-    /* outputs and state */
-    oh_real P[36];    /* last good Riccati solution */
-    oh_real K[24];    /* gain (1/r) B'P, row-major 4x6 */
-    oh_real u[4];     /* last returned torque */
-    oh_real u_last[4];/* linearisation input (the last applied torque) */
-    oh_real A[36], B[24], S[36];
-    /* scratch */
-    oh_real P0[36], R[36], SP[36], AC[36], W[36], X[36], LC[36], PSP[36], XT[36];
-    oh_real L[OH_NSYM * OH_NSYM], LiT[OH_NSYM * OH_NSYM]; /* LU factors, inverse */
-    oh_real b[OH_NSYM], b2[OH_NSYM], y[OH_NSYM], e[6];
-    oh_real H[OH_NH * OH_NH], Z[OH_NH * OH_NH], Zi[OH_NH * OH_NH], HT[OH_NH * OH_NH];
-    oh_real q12[OH_NH * 12];
-    /* discrete design: F = e^{A dt}, Gam = int_0^dt e^{As} ds, Sd = Gam S Gam'/dt, the
-     * game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P_k */
-    oh_real F[36], Gam[36], Sd[36], Fc[36], PF[36], Md[36];
-    oh_real Pk[36]; /* the last Newton iterate before its final correction */
-    oh_real GB[24]; /* Gamma B */
-    oh_real E[36], Ec[36], PE[36]; /* F - I, Fc - I, P Ec (the O(dt) parts) */
-    oh_real Pp[36];  /* the solution accepted the step before P (warm-start extrapolation) */
-    oh_real Anz[36]; /* the nonzeros of A by rows (columns in Acol, row starts in Aat) */
-    oh_real lu_c;    /* largest contraction of a chord step seen with the kept LU */
-    /* counters (reals: one array type) */
-    oh_real steps, calls, iterations, factorisations, cold_solves, fallbacks;
-    oh_real last_iters, last_status;
-    int piv[OH_NSYM];
-    int piv12[OH_NH];
-    int Acol[36], Aat[8];
-    int pp_ok; /* Pp holds the previous warm solution */
-    int pad2;
-    int factored; /* -1: no P yet, 0: P valid (no LU), 1: P and LU valid */
-    int pad;
-    oh_real Qphys[36]; /* cfg.Q kept here while a scaled solve runs */
+    OH_DECLARE(OH_CTRL_WS_FIELDS)
 } oh_ctrl_ws;
 
 typedef struct {
-    oh_ctrl_cfg cfg;
-    oh_ctrl_ws ws;
+    OH_DECLARE(OH_CTRL_FIELDS)
 } oh_ctrl;
 
 /* Defaults for the solver settings of cfg (tol, rtol_res, caps, mask, ulim). */
@@ -211,39 +162,15 @@ int oh_dare_cold(oh_ctrl *c);
 
 /* ------------------------------------------------------------------ filter */
 typedef struct {
-    oh_model model;   /* the filter's model */
-    oh_real Q[36];    /* process noise per period */
-    oh_real W[36];    /* H-infinity weight */
-    oh_real CtRiC[36];/* C' R^-1 C */
-    oh_real Rinv[9];  /* R^-1 */
-    oh_real theta;    /* attenuation parameter (>= 0) */
-    oh_real dt;       /* period, s */
-    oh_real zoh;      /* 1: exact ZOH discretisation, 0: Euler */
-    oh_real extended; /* 1: RK4 state prediction */
-    oh_real substeps; /* RK4 substeps of the extended prediction */
+    OH_DECLARE(OH_FILTER_CFG_FIELDS)
 } oh_filter_cfg;
 
 typedef struct {
-    oh_real x[6], P[36];            /* present estimate and covariance */
-    oh_real x_prior[6], P_prior[36];/* the latest prior (after an update: its prior) */
-    oh_real P_upd[36];              /* the last update's prior covariance */
-    oh_real x_post[6], P_post[36];  /* the last update's posterior */
-    oh_real F[36];                  /* the last prediction's transition matrix */
-    oh_real K[18];                  /* the last gain, row-major 6x3 */
-    oh_real nu[3];                  /* the last innovation (heading wrapped) */
-    oh_real theta_used;
-    /* scratch */
-    oh_real A[36], B[24], WP[36], CP[36], T[36], Mi[36], L[36], Mm[36], Z[36], FP[36];
-    oh_real X7[42], term[42], tmp[42], E[42];
-    oh_real xd[6], xn[6], rk[30], tb[258];
-    oh_real updates, predicts, reductions;
-    int piv[6];
-    int pad[2];
+    OH_DECLARE(OH_FILTER_WS_FIELDS)
 } oh_filter_ws;
 
 typedef struct {
-    oh_filter_cfg cfg;
-    oh_filter_ws ws;
+    OH_DECLARE(OH_FILTER_FIELDS)
 } oh_filter;
 
 /* Measurement update with y = [x, y, theta] (eqs. (64)-(65)); theta reduced to

@@ -23,21 +23,12 @@ enum { OH_LATE_DROPPED_OLD = 2, OH_LATE_DROPPED_ORDER = 3, OH_LATE_MISSING = 4 }
 /* The filter's input history and anchor (the estimate at the time of the last applied
  * measurement). Times are in s from the filter's reset; the present time is k dt. */
 typedef struct {
-    oh_real u[OH_LAT_N * 4]; /* input of period j at slot j % OH_LAT_N */
-    oh_real xa[6], Pa[36];   /* anchor estimate and covariance */
-    oh_real ta;              /* anchor time, s */
-    oh_real k;               /* periods predicted (present time k dt) */
-    oh_real k0;              /* oldest period in the history */
-    oh_real late, dropped_old, dropped_order, missing, repredicts; /* counters */
+    OH_DECLARE(OH_LATE_FIELDS)
 } oh_late;
 
 /* Dead time and first-order lag between command and torque (see oh_act_advance). */
 typedef struct {
-    oh_real delay, lag;        /* s */
-    oh_real ua[4], cur[4];     /* torque now (lag state), delayed command now */
-    oh_real tsw[OH_LAT_N];     /* switch times of the pending commands (ring) */
-    oh_real cmd[OH_LAT_N * 4]; /* pending commands */
-    oh_real head, count;       /* ring position, pending commands */
+    OH_DECLARE(OH_ACTUATOR_FIELDS)
 } oh_actuator;
 
 /* Time update over h s (part of a period or more) with u held: cfg->dt = h and Q h / dt

@@ -7,34 +7,7 @@
 #include "oh_latency.h"
 
 typedef struct {
-    oh_ctrl ctrl;
-    oh_filter filt;
-    oh_model plant;
-    oh_real x[6], xh[6];
-    oh_real lim;      /* actuator clip, N m */
-    oh_real ext0[6];  /* constant disturbance acceleration (no random disturbance) */
-    oh_real dist[3];  /* random force stds (Fx, Fy, Tz), N, N, N m */
-    oh_real sstd[3];  /* sensor stds (m, m, rad) */
-    oh_real sq[6];    /* sums of squared tracking errors (heading wrapped) */
-    oh_real y[3], ext[6], xn[6], rk[30];
-    oh_real kpos;     /* next step */
-    oh_real status;   /* OH_LOOP_* */
-    oh_real iters;    /* Newton iterations */
-    oh_real pad;
-    /* latency (OH_OPT_LATENCY): see omnihinf.sim.latency */
-    oh_real lat_md;      /* measurement delay, s */
-    oh_real lat_age;     /* age the filter is told, s (0: taken as current) */
-    oh_real lat_horizon; /* controller prediction horizon, s (0: none) */
-    oh_real lat_jitter;  /* sampling jitter half-width, s */
-    oh_real lat_comp;    /* 1: the filter predicts with the assumed drive's torque */
-    oh_real lat_delta;   /* jitter offset of the present sampling instant, s */
-    oh_real hist_n, hist_head;            /* state history: entries, oldest slot */
-    oh_real hT[OH_LAT_N], hX[OH_LAT_N * 6]; /* true instants and states */
-    oh_real xs[6], xc[6], um[4], rk2[30];
-    oh_late late;
-    oh_actuator act;  /* the plant's drive */
-    oh_actuator actm; /* the drive the compensation assumes */
-    oh_actuator actp; /* scratch copy for the prediction */
+    OH_DECLARE(OH_ROBOT_FIELDS)
 } oh_robot;
 
 enum { OH_LOOP_RUN = 0, OH_LOOP_DIVERGED = 1, OH_LOOP_NO_GAIN = 2 };
