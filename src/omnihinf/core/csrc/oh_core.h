@@ -94,15 +94,15 @@ typedef struct {
 /* Fill the derived entries of m from its physical ones. */
 void oh_model_derive(oh_model *m);
 /* xdot = f(x) + g(x) u + ext (ext may be NULL). */
-void oh_dynamics(const oh_model *m, const oh_real x[6], const oh_real u[4],
-                 const oh_real *ext, oh_real out[6]);
+void oh_dynamics(const oh_model *m, const oh_real x[OH_NX], const oh_real u[OH_NU],
+                 const oh_real *ext, oh_real out[OH_NX]);
 /* A = df/dx + sum_i dg_i/dx u_i (row-major 6x6), B = g(x) (row-major 6x4). */
-void oh_linearise(const oh_model *m, const oh_real x[6], const oh_real u[4],
-                  oh_real A[36], oh_real B[24]);
+void oh_linearise(const oh_model *m, const oh_real x[OH_NX], const oh_real u[OH_NU],
+                  oh_real A[OH_NX * OH_NX], oh_real B[OH_NX * OH_NU]);
 /* substeps classical RK4 steps of h = dt/substeps with u held; out may alias x;
  * ws: 30 reals of scratch. */
-void oh_rk4(const oh_model *m, const oh_real x[6], const oh_real u[4], const oh_real *ext,
-            oh_real dt, int substeps, oh_real out[6], oh_real ws[30]);
+void oh_rk4(const oh_model *m, const oh_real x[OH_NX], const oh_real u[OH_NU], const oh_real *ext,
+            oh_real dt, int substeps, oh_real out[OH_NX], oh_real ws[30]);
 /* Angle wrapped to (-pi, pi]. */
 oh_real oh_wrap(oh_real a);
 
@@ -134,11 +134,11 @@ int oh_ctrl_solve(oh_ctrl *c);
  * u = clip(-K e) with e = x_hat - x_ref (heading wrapped). Returns a status; u is
  * always finite (see the status table). */
 /* Linearise at (x_hat, u_last), solve, K = (1/r) B'P; u and u_last untouched. */
-int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6]);
-int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[6], const oh_real x_ref[6],
-                 oh_real u[4]);
+int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[OH_NX]);
+int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[OH_NX], const oh_real x_ref[OH_NX],
+                 oh_real u[OH_NU]);
 /* The torque the actuators applied (the next linearisation input). */
-void oh_ctrl_applied(oh_ctrl *c, const oh_real u[4]);
+void oh_ctrl_applied(oh_ctrl *c, const oh_real u[OH_NU]);
 
 /* Cold solve of A'P + PA + Q - P S P = 0 without a warm start: matrix sign function
  * of the Hamiltonian [[A, -S], [-Q, -A']] (determinant-scaled Newton iteration, at most
@@ -176,19 +176,20 @@ typedef struct {
 /* Measurement update with y = [x, y, theta] (eqs. (64)-(65)); theta reduced to
  * 0.1 theta_max where it would be infeasible. Returns OH_OK, OH_WARN_THETA or an
  * error (nothing updated on an error). */
-int oh_filter_update(oh_filter *f, const oh_real y[3]);
+int oh_filter_update(oh_filter *f, const oh_real y[OH_NY]);
 /* Time update over one period with u held. Returns OH_OK or OH_ERR_NONFINITE. */
-int oh_filter_predict(oh_filter *f, const oh_real u[4]);
+int oh_filter_predict(oh_filter *f, const oh_real u[OH_NU]);
 /* theta_max = 1 / lambda_max(W, inv(P) + C'R^-1C) (huge when lambda_max <= 0,
  * negative when P is singular or the information matrix not positive definite). */
-oh_real oh_filter_theta_bound(oh_filter *f, const oh_real P[36]);
+oh_real oh_filter_theta_bound(oh_filter *f, const oh_real P[OH_NX * OH_NX]);
 
 /* ------------------------------------------------------------------ linear algebra */
 int oh_lu_factor(oh_real *M, int n, int *piv);
 void oh_lu_solve(const oh_real *M, int n, const int *piv, oh_real *b);
 int oh_is_posdef(const oh_real *X, int n, oh_real *L);
 oh_real oh_maxabs(const oh_real *X, int n);
-void oh_matmul6(const oh_real X[36], const oh_real Y[36], oh_real Z[36]);
+void oh_matmul6(const oh_real X[OH_NX * OH_NX], const oh_real Y[OH_NX * OH_NX],
+                oh_real Z[OH_NX * OH_NX]);
 int oh_all_finite(const oh_real *v, int n);
 
 #endif

@@ -17,7 +17,7 @@
 
 #include "oh_core.h"
 
-static const int SYM[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
+static const int SYM[OH_NX * OH_NX] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
                             2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
                             4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
 
@@ -42,9 +42,9 @@ void oh_ctrl_cfg_defaults(oh_ctrl_cfg *cfg)
     cfg->sign_maxiter = 60;
     cfg->dt = OH_R(1e-3);
     cfg->design = 0;
-    for (j = 0; j < 4; j++)
+    for (j = 0; j < OH_NU; j++)
         cfg->mask[j] = 1;
-    for (j = 0; j < 6; j++)
+    for (j = 0; j < OH_NX; j++)
         cfg->scale[j] = 1;
 }
 
@@ -52,11 +52,11 @@ void oh_ctrl_reset(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
     int i;
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         w->P[i] = 0;
-    for (i = 0; i < 24; i++)
+    for (i = 0; i < OH_NX * OH_NU; i++)
         w->K[i] = 0;
-    for (i = 0; i < 4; i++) {
+    for (i = 0; i < OH_NU; i++) {
         w->u[i] = 0;
         w->u_last[i] = 0;
     }
@@ -68,21 +68,23 @@ void oh_ctrl_reset(oh_ctrl *c)
 
 /* S = (2/r) B B' - (1/rho^2) I, skipping the rows of B that are zero (the position
  * and heading rows, structurally) */
-static void riccati_S(const oh_real B[24], oh_real r, oh_real rho, oh_real S[36])
+static void riccati_S(const oh_real B[OH_NX * OH_NU], oh_real r, oh_real rho,
+                      oh_real S[OH_NX * OH_NX])
 {
-    int i, j, k, nz[6];
+    int i, j, k, nz[OH_NX];
     oh_real c = OH_R(2.0) / r;
-    for (i = 0; i < 6; i++)
-        nz[i] = B[i * 4] != 0 || B[i * 4 + 1] != 0 || B[i * 4 + 2] != 0 || B[i * 4 + 3] != 0;
-    for (i = 0; i < 6; i++) {
-        for (j = 0; j < 6; j++) {
+    for (i = 0; i < OH_NX; i++)
+        nz[i] = B[i * OH_NU] != 0 || B[i * OH_NU + 1] != 0 || B[i * OH_NU + 2] != 0 ||
+                B[i * OH_NU + 3] != 0;
+    for (i = 0; i < OH_NX; i++) {
+        for (j = 0; j < OH_NX; j++) {
             oh_real acc = 0;
             if (nz[i] && nz[j])
-                for (k = 0; k < 4; k++)
-                    acc += B[i * 4 + k] * B[j * 4 + k];
-            S[i * 6 + j] = c * acc;
+                for (k = 0; k < OH_NU; k++)
+                    acc += B[i * OH_NU + k] * B[j * OH_NU + k];
+            S[i * OH_NX + j] = c * acc;
         }
-        S[i * 6 + i] -= OH_R(1.0) / (rho * rho);
+        S[i * OH_NX + i] -= OH_R(1.0) / (rho * rho);
     }
 }
 
@@ -94,34 +96,34 @@ static oh_real care_residual(const oh_real *A, const oh_real *S, const oh_real *
 {
     int i, j, k;
     oh_real big = 0;
-    for (i = 0; i < 36; i++) {
+    for (i = 0; i < OH_NX * OH_NX; i++) {
         SP[i] = 0;
         X[i] = 0;
     }
-    for (i = 0; i < 6; i++)
-        for (k = 0; k < 6; k++) {
-            oh_real s = S[i * 6 + k];
+    for (i = 0; i < OH_NX; i++)
+        for (k = 0; k < OH_NX; k++) {
+            oh_real s = S[i * OH_NX + k];
             if (s != 0)
-                for (j = 0; j < 6; j++)
-                    SP[i * 6 + j] += s * P[k * 6 + j];
+                for (j = 0; j < OH_NX; j++)
+                    SP[i * OH_NX + j] += s * P[k * OH_NX + j];
         }
-    for (k = 0; k < 6; k++)
-        for (i = 0; i < 6; i++) {
-            oh_real a = A[k * 6 + i];
+    for (k = 0; k < OH_NX; k++)
+        for (i = 0; i < OH_NX; i++) {
+            oh_real a = A[k * OH_NX + i];
             if (a != 0)
-                for (j = 0; j < 6; j++)
-                    X[i * 6 + j] += a * P[k * 6 + j];
+                for (j = 0; j < OH_NX; j++)
+                    X[i * OH_NX + j] += a * P[k * OH_NX + j];
         }
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
+    for (i = 0; i < OH_NX; i++)
+        for (j = i; j < OH_NX; j++) {
             oh_real acc = 0, v;
-            for (k = 0; k < 6; k++)
-                acc += P[i * 6 + k] * SP[k * 6 + j];
-            PSP[i * 6 + j] = acc;
-            PSP[j * 6 + i] = acc;
-            v = ((Q[i * 6 + j] + X[i * 6 + j]) + X[j * 6 + i]) - acc;
-            R[i * 6 + j] = v;
-            R[j * 6 + i] = v;
+            for (k = 0; k < OH_NX; k++)
+                acc += P[i * OH_NX + k] * SP[k * OH_NX + j];
+            PSP[i * OH_NX + j] = acc;
+            PSP[j * OH_NX + i] = acc;
+            v = ((Q[i * OH_NX + j] + X[i * OH_NX + j]) + X[j * OH_NX + i]) - acc;
+            R[i * OH_NX + j] = v;
+            R[j * OH_NX + i] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
         }
@@ -134,12 +136,12 @@ static void lyap_operator(const oh_real *Ac, oh_real *L)
     int i, j, k;
     for (i = 0; i < OH_NSYM * OH_NSYM; i++)
         L[i] = 0;
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            int row = SYM[i * 6 + j];
-            for (k = 0; k < 6; k++) {
-                L[row * OH_NSYM + SYM[k * 6 + j]] += Ac[k * 6 + i];
-                L[row * OH_NSYM + SYM[i * 6 + k]] += Ac[k * 6 + j];
+    for (i = 0; i < OH_NX; i++)
+        for (j = i; j < OH_NX; j++) {
+            int row = SYM[i * OH_NX + j];
+            for (k = 0; k < OH_NX; k++) {
+                L[row * OH_NSYM + SYM[k * OH_NX + j]] += Ac[k * OH_NX + i];
+                L[row * OH_NSYM + SYM[i * OH_NX + k]] += Ac[k * OH_NX + j];
             }
         }
 }
@@ -178,7 +180,7 @@ static void apply_inv(const oh_real *Li, oh_real *b, oh_real *y)
 static int refactor_at(oh_ctrl_ws *w)
 {
     int i;
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         w->AC[i] = w->A[i] - w->SP[i];
     lyap_operator(w->AC, w->L);
     w->factorisations += 1;
@@ -194,31 +196,31 @@ static int accept(oh_ctrl *c, oh_real res, oh_real scale)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real *Q = c->cfg.Q;
-    oh_real ref = oh_maxabs(Q, 36) + OH_R(2.0) * oh_maxabs(w->A, 36) * scale +
-                  oh_maxabs(w->S, 36) * scale * scale;
+    oh_real ref = oh_maxabs(Q, OH_NX * OH_NX) + OH_R(2.0) * oh_maxabs(w->A, OH_NX * OH_NX) * scale +
+                  oh_maxabs(w->S, OH_NX * OH_NX) * scale * scale;
     int i, j;
     if (ref < OH_TINY)
         ref = OH_TINY;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!oh_is_posdef(w->P, 6, w->LC))
+    if (!oh_is_posdef(w->P, OH_NX, w->LC))
         return OH_ERR_NOT_POSDEF;
     /* (A - SP)'P + P(A - SP) = -(Q + PSP - R): W > 0 certifies A - SP Hurwitz */
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         w->W[i] = (Q[i] - w->R[i]) + w->PSP[i];
-    if (oh_is_posdef(w->W, 6, w->LC))
+    if (oh_is_posdef(w->W, OH_NX, w->LC))
         return OH_OK;
     if (!refactor_at(w))
         return OH_ERR_UNSTABLE;
     for (i = 0; i < OH_NSYM; i++)
         w->b2[i] = 0;
-    for (i = 0; i < 6; i++)
-        w->b2[SYM[i * 6 + i]] = -1;
+    for (i = 0; i < OH_NX; i++)
+        w->b2[SYM[i * OH_NX + i]] = -1;
     oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++)
-            w->X[i * 6 + j] = w->b2[SYM[i * 6 + j]];
-    return oh_is_posdef(w->X, 6, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++)
+            w->X[i * OH_NX + j] = w->b2[SYM[i * OH_NX + j]];
+    return oh_is_posdef(w->X, OH_NX, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
 int oh_care_newton(oh_ctrl *c)
@@ -239,9 +241,9 @@ int oh_care_newton(oh_ctrl *c)
         }
         if (refactor)
             cmax = 0;
-        for (i = 0; i < 6; i++)
-            for (j = i; j < 6; j++)
-                w->b[SYM[i * 6 + j]] = -w->R[i * 6 + j];
+        for (i = 0; i < OH_NX; i++)
+            for (j = i; j < OH_NX; j++)
+                w->b[SYM[i * OH_NX + j]] = -w->R[i * OH_NX + j];
         apply_inv(w->LiT, w->b, w->y);
         for (i = 0; i < OH_NSYM; i++)
             if (OH_FABS(w->b[i]) > step)
@@ -251,7 +253,7 @@ int oh_care_newton(oh_ctrl *c)
             w->last_iters = it;
             return OH_ERR_MAXITER;
         }
-        pmax = oh_maxabs(w->P, 36);
+        pmax = oh_maxabs(w->P, OH_NX * OH_NX);
         if (pmax < OH_TINY)
             pmax = OH_TINY;
         step /= pmax;
@@ -273,14 +275,14 @@ int oh_care_newton(oh_ctrl *c)
         }
         if (done)
             status = accept(c, res, pmax);
-        for (i = 0; i < 6; i++)
-            for (j = i; j < 6; j++) {
-                w->P[i * 6 + j] += w->b[SYM[i * 6 + j]];
-                w->P[j * 6 + i] = w->P[i * 6 + j];
+        for (i = 0; i < OH_NX; i++)
+            for (j = i; j < OH_NX; j++) {
+                w->P[i * OH_NX + j] += w->b[SYM[i * OH_NX + j]];
+                w->P[j * OH_NX + i] = w->P[i * OH_NX + j];
             }
         if (done) {
             w->last_iters = it;
-            if (status == OH_OK && !oh_is_posdef(w->P, 6, w->LC))
+            if (status == OH_OK && !oh_is_posdef(w->P, OH_NX, w->LC))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
@@ -302,7 +304,7 @@ int oh_care_newton(oh_ctrl *c)
 static int householder_ls(oh_real *G, oh_real *X)
 {
     int k, i, j;
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         oh_real nrm = 0, alpha, vtv = 0;
         for (i = k; i < 12; i++)
             nrm += G[i * 12 + k] * G[i * 12 + k];
@@ -326,13 +328,13 @@ static int householder_ls(oh_real *G, oh_real *X)
         }
         G[k * 12 + k] = alpha; /* R's diagonal; the rest of column k is not needed */
     }
-    for (j = 0; j < 6; j++)
+    for (j = 0; j < OH_NX; j++)
         for (i = 5; i >= 0; i--) {
             oh_real acc = G[i * 12 + 6 + j];
             int m;
-            for (m = i + 1; m < 6; m++)
-                acc -= G[i * 12 + m] * X[m * 6 + j];
-            X[i * 6 + j] = acc / G[i * 12 + i];
+            for (m = i + 1; m < OH_NX; m++)
+                acc -= G[i * 12 + m] * X[m * OH_NX + j];
+            X[i * OH_NX + j] = acc / G[i * 12 + i];
         }
     return 1;
 }
@@ -349,12 +351,12 @@ int oh_care_cold(oh_ctrl *c)
 #else
     const oh_real sign_tol = 1e-12;
 #endif
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++) {
-            Z[i * n + j] = A[i * 6 + j];
-            Z[i * n + 6 + j] = -S[i * 6 + j];
-            Z[(6 + i) * n + j] = -Q[i * 6 + j];
-            Z[(6 + i) * n + 6 + j] = -A[j * 6 + i];
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++) {
+            Z[i * n + j] = A[i * OH_NX + j];
+            Z[i * n + 6 + j] = -S[i * OH_NX + j];
+            Z[(6 + i) * n + j] = -Q[i * OH_NX + j];
+            Z[(6 + i) * n + 6 + j] = -A[j * OH_NX + i];
         }
     for (i = 0; i < n * n; i++)
         w->H[i] = Z[i];
@@ -401,16 +403,16 @@ int oh_care_cold(oh_ctrl *c)
         return OH_ERR_MAXITER;
     /* stable subspace [I; P]: [Z12; Z22 + I] P = -[Z11 + I; Z21] */
     for (i = 0; i < 12; i++)
-        for (j = 0; j < 6; j++) {
+        for (j = 0; j < OH_NX; j++) {
             w->q12[i * 12 + j] = Z[i * n + 6 + j] + (i == 6 + j ? OH_R(1.0) : OH_R(0.0));
             w->q12[i * 12 + 6 + j] = -(Z[i * n + j] + (i == j ? OH_R(1.0) : OH_R(0.0)));
         }
     if (!householder_ls(w->q12, w->X))
         return OH_ERR_SINGULAR;
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++)
-            w->P[i * 6 + j] = OH_R(0.5) * (w->X[i * 6 + j] + w->X[j * 6 + i]);
-    if (!oh_all_finite(w->P, 36))
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++)
+            w->P[i * OH_NX + j] = OH_R(0.5) * (w->X[i * OH_NX + j] + w->X[j * OH_NX + i]);
+    if (!oh_all_finite(w->P, OH_NX * OH_NX))
         return OH_ERR_MAXITER;
     w->factored = 0;
     return oh_care_newton(c);
@@ -422,7 +424,7 @@ static int solve_unscaled(oh_ctrl *c)
     int st, i, had = w->factored >= 0;
     w->calls += 1;
     if (had) {
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             w->P0[i] = w->P[i];
         st = oh_care_newton(c);
         w->last_status = st;
@@ -440,12 +442,12 @@ static int solve_unscaled(oh_ctrl *c)
         return OH_OK;
     }
     if (!had) {
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             w->P[i] = 0;
         w->factored = -1;
         return OH_ERR_NO_GAIN;
     }
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         w->P[i] = w->P0[i];
     w->factored = 0;
     w->fallbacks += 1;
@@ -456,7 +458,7 @@ static int solve_unscaled(oh_ctrl *c)
 static int scaling_on(const oh_ctrl_cfg *cfg)
 {
     int i, on = 0;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         if (!(cfg->scale[i] > 0))
             return 0;
         on |= cfg->scale[i] != 1;
@@ -468,14 +470,14 @@ static int scaling_on(const oh_ctrl_cfg *cfg)
 static void scale_both(oh_real *X, const oh_real *l, const oh_real *r, int invl, int invr)
 {
     int i, j;
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++) {
-            oh_real v = X[i * 6 + j];
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++) {
+            oh_real v = X[i * OH_NX + j];
             if (l)
                 v = invl ? v / l[i] : v * l[i];
             if (r)
                 v = invr ? v / r[j] : v * r[j];
-            X[i * 6 + j] = v;
+            X[i * OH_NX + j] = v;
         }
 }
 
@@ -487,11 +489,11 @@ static void scale_problem(oh_ctrl *c, int to)
     const oh_real *D = c->cfg.scale;
     int i;
     if (to) {
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             w->Qphys[i] = c->cfg.Q[i];
         scale_both(c->cfg.Q, D, D, 0, 0);
     } else {
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             c->cfg.Q[i] = w->Qphys[i];
     }
     scale_both(w->A, D, D, to, !to);
@@ -510,18 +512,18 @@ int oh_ctrl_solve(oh_ctrl *c)
     return st;
 }
 
-int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6])
+int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[OH_NX])
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
     int i, j, a, k, st;
-    if (!oh_all_finite(x_hat, 6))
+    if (!oh_all_finite(x_hat, OH_NX))
         return OH_ERR_NONFINITE;
     oh_linearise(&cfg->model, x_hat, w->u_last, w->A, w->B);
-    for (j = 0; j < 4; j++)
+    for (j = 0; j < OH_NU; j++)
         if (cfg->mask[j] != 1)
-            for (i = 0; i < 6; i++)
-                w->B[i * 4 + j] *= cfg->mask[j];
+            for (i = 0; i < OH_NX; i++)
+                w->B[i * OH_NU + j] *= cfg->mask[j];
     riccati_S(w->B, cfg->r, cfg->rho, w->S);
 #ifndef OMNIHINF_NO_DISCRETE
     if (cfg->design == 1)
@@ -531,44 +533,45 @@ int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[6])
     if (st == OH_ERR_NO_GAIN)
         return st;
     /* K = (1/r) B'P over the non-zero entries of B (rows 2, 4, 6) */
-    for (a = 0; a < 4; a++) {
-        oh_real acc[6] = {0, 0, 0, 0, 0, 0};
-        for (k = 0; k < 6; k++) {
-            oh_real bka = w->B[k * 4 + a];
+    for (a = 0; a < OH_NU; a++) {
+        oh_real acc[OH_NX] = {0, 0, 0, 0, 0, 0};
+        for (k = 0; k < OH_NX; k++) {
+            oh_real bka = w->B[k * OH_NU + a];
             if (bka != 0)
-                for (j = 0; j < 6; j++)
-                    acc[j] += bka * w->P[k * 6 + j];
+                for (j = 0; j < OH_NX; j++)
+                    acc[j] += bka * w->P[k * OH_NX + j];
         }
-        for (j = 0; j < 6; j++)
-            w->K[a * 6 + j] = acc[j] / cfg->r;
+        for (j = 0; j < OH_NX; j++)
+            w->K[a * OH_NX + j] = acc[j] / cfg->r;
     }
     return st;
 }
 
-int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[6], const oh_real x_ref[6], oh_real u[4])
+int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[OH_NX], const oh_real x_ref[OH_NX],
+                 oh_real u[OH_NU])
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
-    oh_real un[4];
+    oh_real un[OH_NU];
     int i, j, a, st;
-    if (!oh_all_finite(x_hat, 6) || !oh_all_finite(x_ref, 6)) {
-        for (a = 0; a < 4; a++)
+    if (!oh_all_finite(x_hat, OH_NX) || !oh_all_finite(x_ref, OH_NX)) {
+        for (a = 0; a < OH_NU; a++)
             u[a] = w->u[a];
         return OH_ERR_NONFINITE;
     }
     st = oh_ctrl_gain(c, x_hat);
     if (st == OH_ERR_NO_GAIN) {
-        for (a = 0; a < 4; a++)
+        for (a = 0; a < OH_NU; a++)
             u[a] = w->u[a];
         return st;
     }
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         w->e[i] = x_hat[i] - x_ref[i];
     w->e[4] = oh_wrap(w->e[4]);
-    for (a = 0; a < 4; a++) {
+    for (a = 0; a < OH_NU; a++) {
         oh_real acc_u = 0, ua;
-        for (j = 0; j < 6; j++)
-            acc_u += w->K[a * 6 + j] * w->e[j];
+        for (j = 0; j < OH_NX; j++)
+            acc_u += w->K[a * OH_NX + j] * w->e[j];
         ua = -acc_u;
         if (ua > cfg->ulim)
             ua = cfg->ulim;
@@ -576,12 +579,12 @@ int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[6], const oh_real x_ref[6], oh_
             ua = -cfg->ulim;
         un[a] = ua;
     }
-    if (!oh_all_finite(un, 4)) {
-        for (a = 0; a < 4; a++)
+    if (!oh_all_finite(un, OH_NU)) {
+        for (a = 0; a < OH_NU; a++)
             u[a] = w->u[a];
         return OH_ERR_NONFINITE;
     }
-    for (a = 0; a < 4; a++) {
+    for (a = 0; a < OH_NU; a++) {
         w->u[a] = un[a];
         w->u_last[a] = un[a];
         u[a] = un[a];
@@ -590,11 +593,11 @@ int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[6], const oh_real x_ref[6], oh_
     return st;
 }
 
-void oh_ctrl_applied(oh_ctrl *c, const oh_real u[4])
+void oh_ctrl_applied(oh_ctrl *c, const oh_real u[OH_NU])
 {
     int a;
-    if (!oh_all_finite(u, 4))
+    if (!oh_all_finite(u, OH_NU))
         return;
-    for (a = 0; a < 4; a++)
+    for (a = 0; a < OH_NU; a++)
         c->ws.u_last[a] = u[a];
 }

@@ -29,7 +29,7 @@
 
 #ifndef OMNIHINF_NO_DISCRETE /* an export generated with the continuous design omits it */
 
-static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
+static const int SYMD[OH_NX * OH_NX] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
                              2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
                              4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
 
@@ -37,10 +37,10 @@ static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
 static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
     int i, k;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
-        for (k = 0; k < 6; k++) {
-            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+        for (k = 0; k < OH_NX; k++) {
+            const oh_real x = X[i * OH_NX + k], *y = Y + k * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -48,12 +48,12 @@ static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * OH_NX] = z0;
+        Z[i * OH_NX + 1] = z1;
+        Z[i * OH_NX + 2] = z2;
+        Z[i * OH_NX + 3] = z3;
+        Z[i * OH_NX + 4] = z4;
+        Z[i * OH_NX + 5] = z5;
     }
 }
 
@@ -61,10 +61,10 @@ static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
     int i, k;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
-        for (k = 0; k < 6; k++) {
-            const oh_real x = X[k * 6 + i], *y = Y + k * 6;
+        for (k = 0; k < OH_NX; k++) {
+            const oh_real x = X[k * OH_NX + i], *y = Y + k * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -72,12 +72,12 @@ static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * OH_NX] = z0;
+        Z[i * OH_NX + 1] = z1;
+        Z[i * OH_NX + 2] = z2;
+        Z[i * OH_NX + 3] = z3;
+        Z[i * OH_NX + 4] = z4;
+        Z[i * OH_NX + 5] = z5;
     }
 }
 
@@ -86,11 +86,11 @@ static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void sparse6(const oh_real *X, oh_real *v, int *col, int *at)
 {
     int i, k, n = 0;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         at[i] = n;
-        for (k = 0; k < 6; k++)
-            if (X[i * 6 + k] != 0) {
-                v[n] = X[i * 6 + k];
+        for (k = 0; k < OH_NX; k++)
+            if (X[i * OH_NX + k] != 0) {
+                v[n] = X[i * OH_NX + k];
                 col[n++] = k;
             }
     }
@@ -102,10 +102,10 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
                    oh_real c, oh_real e, oh_real *Z)
 {
     int i, p;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
         for (p = at[i]; p < at[i + 1]; p++) {
-            const oh_real x = v[p], *y = Y + col[p] * 6;
+            const oh_real x = v[p], *y = Y + col[p] * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -113,12 +113,12 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = c * z0;
-        Z[i * 6 + 1] = c * z1;
-        Z[i * 6 + 2] = c * z2;
-        Z[i * 6 + 3] = c * z3;
-        Z[i * 6 + 4] = c * z4;
-        Z[i * 6 + 5] = c * z5;
+        Z[i * OH_NX] = c * z0;
+        Z[i * OH_NX + 1] = c * z1;
+        Z[i * OH_NX + 2] = c * z2;
+        Z[i * OH_NX + 3] = c * z3;
+        Z[i * OH_NX + 4] = c * z4;
+        Z[i * OH_NX + 5] = c * z5;
         Z[i * 7] += e;
     }
 }
@@ -127,9 +127,9 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
 static void symm6(oh_real *Z)
 {
     int i, j;
-    for (i = 0; i < 6; i++)
-        for (j = i + 1; j < 6; j++)
-            Z[j * 6 + i] = Z[i * 6 + j];
+    for (i = 0; i < OH_NX; i++)
+        for (j = i + 1; j < OH_NX; j++)
+            Z[j * OH_NX + i] = Z[i * OH_NX + j];
 }
 
 /* F = e^{A dt}, G = int_0^dt e^{As} ds: at h = dt / 2^s with |A h|_1 <= 0.5, the Taylor
@@ -143,10 +143,10 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
     oh_real *F = w->F, *E = w->E, *G = w->Gam, *cur = G, *nxt = U, *tmp;
     oh_real norm = 0, h, bound, c;
     int i, j, k, m, s = 0;
-    for (j = 0; j < 6; j++) {
+    for (j = 0; j < OH_NX; j++) {
         oh_real col = 0;
-        for (i = 0; i < 6; i++)
-            col += OH_FABS(A[i * 6 + j]);
+        for (i = 0; i < OH_NX; i++)
+            col += OH_FABS(A[i * OH_NX + j]);
         if (col > norm)
             norm = col;
     }
@@ -167,9 +167,9 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
     }
     /* G/h = I + (A h / 2)(I + (A h / 3)(... (I + A h / (m + 1)))) */
     c = h / (oh_real)(m + 1);
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         G[i] = c * A[i];
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         G[i * 7] += OH_R(1.0);
     for (k = m - 1; k >= 1; k--) { /* alternating between G and U */
         spmul6(w->Anz, w->Acol, w->Aat, cur, h / (oh_real)(k + 1), OH_R(1.0), nxt);
@@ -178,20 +178,20 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
         nxt = tmp;
     }
     spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(0.0), E);
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         G[i] = h * cur[i];
     /* doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E */
     for (k = 0; k < s; k++) {
         mul6(G, E, U);
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             G[i] = OH_R(2.0) * G[i] + U[i];
         mul6(E, E, U);
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             E[i] = OH_R(2.0) * E[i] + U[i];
     }
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         F[i] = E[i];
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         F[i * 7] += OH_R(1.0);
 }
 
@@ -199,37 +199,37 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
  * oh_lu_factor (a pivot below 1e-14 max|M|, float: 1e-6), rows carried in scalars. */
 static int lu6(oh_real *M, int *piv)
 {
-    oh_real small = oh_maxabs(M, 36);
+    oh_real small = oh_maxabs(M, OH_NX * OH_NX);
     int i, k;
 #ifdef OMNIHINF_FLOAT32
     small *= OH_R(1e-6);
 #else
     small *= 1e-14;
 #endif
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         int p = k;
         oh_real a = OH_FABS(M[k * 7]), inv;
-        for (i = k + 1; i < 6; i++)
-            if (OH_FABS(M[i * 6 + k]) > a) {
-                a = OH_FABS(M[i * 6 + k]);
+        for (i = k + 1; i < OH_NX; i++)
+            if (OH_FABS(M[i * OH_NX + k]) > a) {
+                a = OH_FABS(M[i * OH_NX + k]);
                 p = i;
             }
         piv[k] = p;
         if (!(a > small))
             return 0;
         if (p != k)
-            for (i = 0; i < 6; i++) {
-                oh_real t = M[k * 6 + i];
-                M[k * 6 + i] = M[p * 6 + i];
-                M[p * 6 + i] = t;
+            for (i = 0; i < OH_NX; i++) {
+                oh_real t = M[k * OH_NX + i];
+                M[k * OH_NX + i] = M[p * OH_NX + i];
+                M[p * OH_NX + i] = t;
             }
         inv = OH_R(1.0) / M[k * 7];
-        for (i = k + 1; i < 6; i++) {
-            oh_real *mi = M + i * 6;
-            const oh_real *mk = M + k * 6, f = mi[k] * inv;
+        for (i = k + 1; i < OH_NX; i++) {
+            oh_real *mi = M + i * OH_NX;
+            const oh_real *mk = M + k * OH_NX, f = mi[k] * inv;
             int j;
             mi[k] = f;
-            for (j = k + 1; j < 6; j++)
+            for (j = k + 1; j < OH_NX; j++)
                 mi[j] -= f * mk[j];
         }
     }
@@ -241,22 +241,22 @@ static int lu6(oh_real *M, int *piv)
 static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
 {
     int i, k;
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         X[i] = Y[i];
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         int p = piv[k];
         if (p != k)
-            for (i = 0; i < 6; i++) {
-                oh_real t = X[k * 6 + i];
-                X[k * 6 + i] = X[p * 6 + i];
-                X[p * 6 + i] = t;
+            for (i = 0; i < OH_NX; i++) {
+                oh_real t = X[k * OH_NX + i];
+                X[k * OH_NX + i] = X[p * OH_NX + i];
+                X[p * OH_NX + i] = t;
             }
     }
-    for (i = 1; i < 6; i++) {
-        oh_real *xi = X + i * 6;
+    for (i = 1; i < OH_NX; i++) {
+        oh_real *xi = X + i * OH_NX;
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3], r4 = xi[4], r5 = xi[5];
         for (k = 0; k < i; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 6;
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NX;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -267,10 +267,10 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
         xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3, xi[4] = r4, xi[5] = r5;
     }
     for (i = 5; i >= 0; i--) {
-        oh_real *xi = X + i * 6, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real *xi = X + i * OH_NX, inv = OH_R(1.0) / M[i * OH_NX + i];
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3], r4 = xi[4], r5 = xi[5];
-        for (k = i + 1; k < 6; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 6;
+        for (k = i + 1; k < OH_NX; k++) {
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NX;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -288,22 +288,22 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
 static void lu_solve64(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
 {
     int i, k;
-    for (i = 0; i < 24; i++)
+    for (i = 0; i < OH_NX * OH_NU; i++)
         X[i] = Y[i];
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         int p = piv[k];
         if (p != k)
-            for (i = 0; i < 4; i++) {
-                oh_real t = X[k * 4 + i];
-                X[k * 4 + i] = X[p * 4 + i];
-                X[p * 4 + i] = t;
+            for (i = 0; i < OH_NU; i++) {
+                oh_real t = X[k * OH_NU + i];
+                X[k * OH_NU + i] = X[p * OH_NU + i];
+                X[p * OH_NU + i] = t;
             }
     }
-    for (i = 1; i < 6; i++) {
-        oh_real *xi = X + i * 4;
+    for (i = 1; i < OH_NX; i++) {
+        oh_real *xi = X + i * OH_NU;
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
         for (k = 0; k < i; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NU;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -312,10 +312,10 @@ static void lu_solve64(const oh_real *M, const int *piv, const oh_real *Y, oh_re
         xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3;
     }
     for (i = 5; i >= 0; i--) {
-        oh_real *xi = X + i * 4, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real *xi = X + i * OH_NU, inv = OH_R(1.0) / M[i * OH_NX + i];
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
-        for (k = i + 1; k < 6; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+        for (k = i + 1; k < OH_NX; k++) {
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NU;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -337,26 +337,27 @@ static oh_real dare_residual(oh_ctrl *c, oh_real *pmax)
     /* in the deviations from I (F = I + E, Fc = I + Ec), which are O(dt): M Ec = E - Sd P,
      * R = Qd + P Ec + E' P Fc, no O(|P|) terms cancelling at a short period */
     mul6(w->Sd, w->P, w->Md);
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         w->X[i] = w->E[i] - w->Md[i];
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         w->Md[i * 7] += OH_R(1.0);
     if (!lu6(w->Md, w->piv12))
         return -1;
     lu_solve6(w->Md, w->piv12, w->X, w->Ec);
     mul6(w->P, w->Ec, w->PE);
-    for (i = 0; i < 36; i++) {
+    for (i = 0; i < OH_NX * OH_NX; i++) {
         w->Fc[i] = w->Ec[i];
         w->PF[i] = w->P[i] + w->PE[i];
     }
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         w->Fc[i * 7] += OH_R(1.0);
     tmul6(w->E, w->PF, w->X);
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            const oh_real p = w->P[i * 6 + j];
-            const oh_real v = (c->cfg.Q[i * 6 + j] * dt + w->PE[i * 6 + j]) + w->X[i * 6 + j];
-            w->b[SYMD[i * 6 + j]] = v;
+    for (i = 0; i < OH_NX; i++)
+        for (j = i; j < OH_NX; j++) {
+            const oh_real p = w->P[i * OH_NX + j];
+            const oh_real v =
+                (c->cfg.Q[i * OH_NX + j] * dt + w->PE[i * OH_NX + j]) + w->X[i * OH_NX + j];
+            w->b[SYMD[i * OH_NX + j]] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
             if (OH_FABS(p) > pbig)
@@ -372,13 +373,13 @@ static void stein_operator(const oh_real *Fc, oh_real *L)
     int i, j, k, l;
     for (i = 0; i < OH_NSYM * OH_NSYM; i++)
         L[i] = 0;
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            int row = SYMD[i * 6 + j];
+    for (i = 0; i < OH_NX; i++)
+        for (j = i; j < OH_NX; j++) {
+            int row = SYMD[i * OH_NX + j];
             L[row * OH_NSYM + row] += OH_R(1.0);
-            for (k = 0; k < 6; k++)
-                for (l = 0; l < 6; l++)
-                    L[row * OH_NSYM + SYMD[k * 6 + l]] -= Fc[k * 6 + i] * Fc[l * 6 + j];
+            for (k = 0; k < OH_NX; k++)
+                for (l = 0; l < OH_NX; l++)
+                    L[row * OH_NSYM + SYMD[k * OH_NX + l]] -= Fc[k * OH_NX + i] * Fc[l * OH_NX + j];
         }
 }
 
@@ -455,10 +456,10 @@ static oh_real norm_inf6(const oh_real *X)
 {
     oh_real big = 0;
     int i, j;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real row = 0;
-        for (j = 0; j < 6; j++)
-            row += OH_FABS(X[i * 6 + j]);
+        for (j = 0; j < OH_NX; j++)
+            row += OH_FABS(X[i * OH_NX + j]);
         if (row > big)
             big = row;
     }
@@ -469,10 +470,10 @@ static oh_real norm1_6(const oh_real *X)
 {
     oh_real big = 0;
     int i, j;
-    for (j = 0; j < 6; j++) {
+    for (j = 0; j < OH_NX; j++) {
         oh_real col = 0;
-        for (i = 0; i < 6; i++)
-            col += OH_FABS(X[i * 6 + j]);
+        for (i = 0; i < OH_NX; i++)
+            col += OH_FABS(X[i * OH_NX + j]);
         if (col > big)
             big = col;
     }
@@ -484,7 +485,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt, rho2dt = c->cfg.rho * c->cfg.rho * c->cfg.dt;
-    oh_real ref = oh_maxabs(c->cfg.Q, 36) * dt + pmax;
+    oh_real ref = oh_maxabs(c->cfg.Q, OH_NX * OH_NX) * dt + pmax;
     int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
@@ -498,9 +499,9 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     if (!(norm_inf6(w->P) * norm1_6(w->Gam) * norm_inf6(w->Gam) < OH_R(0.5) * rho2dt)) {
         mul6(w->P, w->Gam, w->X);
         tmul6(w->Gam, w->X, w->W);
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             w->W[i] = -w->W[i];
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             w->W[i * 7] += rho2dt;
         symm6(w->W);
         if (!posdef6(w->W))
@@ -508,7 +509,7 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     }
     /* P - Fc' P Fc = -(P Ec + Ec' P Fc) > 0 certifies Fc Schur stable */
     tmul6(w->Ec, w->PF, w->W);
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         w->W[i] = -(w->PE[i] + w->W[i]);
     symm6(w->W);
     if (posdef6(w->W))
@@ -517,12 +518,12 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
         return OH_ERR_UNSTABLE;
     for (i = 0; i < OH_NSYM; i++)
         w->b2[i] = 0;
-    for (i = 0; i < 6; i++)
-        w->b2[SYMD[i * 6 + i]] = 1;
+    for (i = 0; i < OH_NX; i++)
+        w->b2[SYMD[i * OH_NX + i]] = 1;
     oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++)
-            w->X[i * 6 + j] = w->b2[SYMD[i * 6 + j]];
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++)
+            w->X[i * OH_NX + j] = w->b2[SYMD[i * OH_NX + j]];
     return posdef6(w->X) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
@@ -592,13 +593,13 @@ int oh_dare_newton(oh_ctrl *c)
         }
         if (done) {
             status = dare_accept(c, res, pmax);
-            for (i = 0; i < 36; i++)
+            for (i = 0; i < OH_NX * OH_NX; i++)
                 w->Pk[i] = w->P[i];
         }
-        for (i = 0; i < 6; i++)
-            for (j = i; j < 6; j++) {
-                w->P[i * 6 + j] += w->y[SYMD[i * 6 + j]];
-                w->P[j * 6 + i] = w->P[i * 6 + j];
+        for (i = 0; i < OH_NX; i++)
+            for (j = i; j < OH_NX; j++) {
+                w->P[i * OH_NX + j] += w->y[SYMD[i * OH_NX + j]];
+                w->P[j * OH_NX + i] = w->P[i * OH_NX + j];
             }
         if (done) {
             w->last_iters = it;
@@ -630,7 +631,7 @@ int oh_dare_cold(oh_ctrl *c)
 #else
     const oh_real sda_tol = 1e-14;
 #endif
-    for (i = 0; i < 36; i++) {
+    for (i = 0; i < OH_NX * OH_NX; i++) {
         Ak[i] = w->F[i];
         Gk[i] = w->Sd[i];
         Hk[i] = c->cfg.Q[i] * c->cfg.dt;
@@ -638,7 +639,7 @@ int oh_dare_cold(oh_ctrl *c)
     for (it = 0; it < maxit; it++) {
         oh_real step = 0, hmax;
         mul6(Gk, Hk, w->Md);
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             w->Md[i * 7] += OH_R(1.0);
         if (!lu6(w->Md, w->piv12))
             return OH_ERR_SINGULAR;
@@ -647,37 +648,37 @@ int oh_dare_cold(oh_ctrl *c)
         /* H += A' H MA */
         mul6(Hk, MA, T);
         tmul6(Ak, T, w->R);
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             if (OH_FABS(w->R[i]) > step)
                 step = OH_FABS(w->R[i]);
         /* G += A MG A' */
         mul6(Ak, MG, T);
         {
             int r, s, k;
-            for (r = 0; r < 6; r++)
-                for (s = 0; s < 6; s++) {
+            for (r = 0; r < OH_NX; r++)
+                for (s = 0; s < OH_NX; s++) {
                     oh_real acc = 0;
-                    for (k = 0; k < 6; k++)
-                        acc += T[r * 6 + k] * Ak[s * 6 + k];
-                    w->LC[r * 6 + s] = acc;
+                    for (k = 0; k < OH_NX; k++)
+                        acc += T[r * OH_NX + k] * Ak[s * OH_NX + k];
+                    w->LC[r * OH_NX + s] = acc;
                 }
         }
         /* A <- A MA */
         mul6(Ak, MA, T);
-        for (i = 0; i < 36; i++) {
+        for (i = 0; i < OH_NX * OH_NX; i++) {
             int r = i / 6, s = i % 6;
             Ak[i] = T[i];
-            Gk[i] += OH_R(0.5) * (w->LC[i] + w->LC[s * 6 + r]);
+            Gk[i] += OH_R(0.5) * (w->LC[i] + w->LC[s * OH_NX + r]);
         }
-        for (i = 0; i < 36; i++) {
+        for (i = 0; i < OH_NX * OH_NX; i++) {
             int r = i / 6, s = i % 6;
-            T[i] = OH_R(0.5) * (w->R[i] + w->R[s * 6 + r]);
+            T[i] = OH_R(0.5) * (w->R[i] + w->R[s * OH_NX + r]);
         }
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             Hk[i] += T[i];
-        if (!oh_all_finite(Hk, 36))
+        if (!oh_all_finite(Hk, OH_NX * OH_NX))
             return OH_ERR_MAXITER;
-        hmax = oh_maxabs(Hk, 36);
+        hmax = oh_maxabs(Hk, OH_NX * OH_NX);
         if (step <= sda_tol * hmax) {
             w->factored = 0;
             return oh_dare_newton(c);
@@ -690,10 +691,10 @@ int oh_dare_cold(oh_ctrl *c)
 static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
     int i, k;
-    for (i = 0; i < 4; i++) {
+    for (i = 0; i < OH_NU; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
-        for (k = 0; k < 6; k++) {
-            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+        for (k = 0; k < OH_NX; k++) {
+            const oh_real x = X[i * OH_NX + k], *y = Y + k * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -701,12 +702,12 @@ static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * OH_NX] = z0;
+        Z[i * OH_NX + 1] = z1;
+        Z[i * OH_NX + 2] = z2;
+        Z[i * OH_NX + 3] = z3;
+        Z[i * OH_NX + 4] = z4;
+        Z[i * OH_NX + 5] = z5;
     }
 }
 
@@ -722,17 +723,17 @@ static void dare_gain_rows(oh_ctrl *c)
     const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
     int a, i;
     lu_solve64(w->Md, w->piv12, GB, Y);
-    for (a = 0; a < 4; a++)
-        for (i = 0; i < 6; i++) {
-            GBt[a * 6 + i] = GB[i * 4 + a];
-            T[a * 6 + i] = Y[i * 4 + a];
+    for (a = 0; a < OH_NU; a++)
+        for (i = 0; i < OH_NX; i++) {
+            GBt[a * OH_NX + i] = GB[i * OH_NU + a];
+            T[a * OH_NX + i] = Y[i * OH_NU + a];
         }
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         D[i] = w->P[i] - w->Pk[i];
     mul46(T, D, Y);
     mul46(Y, w->Fc, T);
     mul46(GBt, w->PF, Y);
-    for (i = 0; i < 24; i++)
+    for (i = 0; i < OH_NX * OH_NU; i++)
         w->K[i] = kscale * (Y[i] + T[i]);
 }
 
@@ -746,24 +747,24 @@ static void sampled_inputs(oh_ctrl *c)
     const oh_real cw = OH_R(1.0) / (c->cfg.rho * c->cfg.rho * dt);
     oh_real *GB = w->GB;
     int i, j, k;
-    for (i = 0; i < 24; i++)
+    for (i = 0; i < OH_NX * OH_NU; i++)
         GB[i] = 0;
-    for (k = 0; k < 6; k++) {
-        const oh_real *bk = w->B + k * 4;
+    for (k = 0; k < OH_NX; k++) {
+        const oh_real *bk = w->B + k * OH_NU;
         if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
             continue;
-        for (i = 0; i < 6; i++) {
-            const oh_real g = w->Gam[i * 6 + k];
-            GB[i * 4] += g * bk[0];
-            GB[i * 4 + 1] += g * bk[1];
-            GB[i * 4 + 2] += g * bk[2];
-            GB[i * 4 + 3] += g * bk[3];
+        for (i = 0; i < OH_NX; i++) {
+            const oh_real g = w->Gam[i * OH_NX + k];
+            GB[i * OH_NU] += g * bk[0];
+            GB[i * OH_NU + 1] += g * bk[1];
+            GB[i * OH_NU + 2] += g * bk[2];
+            GB[i * OH_NU + 3] += g * bk[3];
         }
     }
-    for (i = 0; i < 6; i++) {
-        const oh_real *ui = GB + i * 4, *gi = w->Gam + i * 6;
-        for (j = i; j < 6; j++) {
-            const oh_real *uj = GB + j * 4, *gj = w->Gam + j * 6;
+    for (i = 0; i < OH_NX; i++) {
+        const oh_real *ui = GB + i * OH_NU, *gi = w->Gam + i * OH_NX;
+        for (j = i; j < OH_NX; j++) {
+            const oh_real *uj = GB + j * OH_NU, *gj = w->Gam + j * OH_NX;
             oh_real su = ui[0] * uj[0], sw = gi[0] * gj[0];
             su += ui[1] * uj[1];
             su += ui[2] * uj[2];
@@ -773,7 +774,7 @@ static void sampled_inputs(oh_ctrl *c)
             sw += gi[3] * gj[3];
             sw += gi[4] * gj[4];
             sw += gi[5] * gj[5];
-            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = cu * su - cw * sw;
+            w->Sd[i * OH_NX + j] = w->Sd[j * OH_NX + i] = cu * su - cw * sw;
         }
     }
 }
@@ -800,14 +801,14 @@ int oh_dare_gain(oh_ctrl *c)
          * smoothly at the control rate, so the first Newton correction is then second
          * order in the step); the last good P is kept in P0 for the fallback */
         if (w->pp_ok)
-            for (i = 0; i < 36; i++) {
+            for (i = 0; i < OH_NX * OH_NX; i++) {
                 const oh_real p = w->P[i];
                 w->P0[i] = p;
                 w->P[i] = OH_R(2.0) * p - w->Pp[i];
                 w->Pp[i] = p;
             }
         else
-            for (i = 0; i < 36; i++)
+            for (i = 0; i < OH_NX * OH_NX; i++)
                 w->P0[i] = w->Pp[i] = w->P[i];
         st = oh_dare_newton(c);
         w->last_status = st;
@@ -815,7 +816,7 @@ int oh_dare_gain(oh_ctrl *c)
             w->iterations += w->last_iters;
         if (st != OH_OK && w->pp_ok) {
             /* retry from the last good P itself before the cold solve */
-            for (i = 0; i < 36; i++)
+            for (i = 0; i < OH_NX * OH_NX; i++)
                 w->P[i] = w->P0[i];
             st = oh_dare_newton(c);
             w->last_status = st;
@@ -831,12 +832,12 @@ int oh_dare_gain(oh_ctrl *c)
         w->last_iters = 0;
         if (st != OH_OK) {
             if (!had) {
-                for (i = 0; i < 36; i++)
+                for (i = 0; i < OH_NX * OH_NX; i++)
                     w->P[i] = 0;
                 w->factored = -1;
                 return OH_ERR_NO_GAIN;
             }
-            for (i = 0; i < 36; i++)
+            for (i = 0; i < OH_NX * OH_NX; i++)
                 w->P[i] = w->P0[i];
             w->factored = 0;
             w->fallbacks += 1;

@@ -176,7 +176,8 @@
     OHA(int, pad, 2)
 
 /* The filter's counters (omnihinf.core.FILTER_COUNTERS). */
-#define OH_FILTER_COUNTERS(OHS, OHA, OHN) OHS(oh_real, updates) OHS(oh_real, predicts) OHS(oh_real, reductions)
+#define OH_FILTER_COUNTERS(OHS, OHA, OHN)                                                  \
+    OHS(oh_real, updates) OHS(oh_real, predicts) OHS(oh_real, reductions)
 
 #define OH_FILTER_FIELDS(OHS, OHA, OHN) OHN(oh_filter_cfg, cfg) OHN(oh_filter_ws, ws)
 

@@ -7,23 +7,23 @@
 
 #define TOL OH_R(1e-9)
 
-int oh_filter_predict_h(oh_filter *f, const oh_real u[4], oh_real h)
+int oh_filter_predict_h(oh_filter *f, const oh_real u[OH_NU], oh_real h)
 {
-    oh_real dt = f->cfg.dt, Q[36], ratio = h / f->cfg.dt, n = f->ws.predicts;
+    oh_real dt = f->cfg.dt, Q[OH_NX * OH_NX], ratio = h / f->cfg.dt, n = f->ws.predicts;
     int i, st;
     if (OH_FABS(h - dt) <= TOL * dt) {
         st = oh_filter_predict(f, u);
         f->ws.predicts = n;
         return st;
     }
-    for (i = 0; i < 36; i++) {
+    for (i = 0; i < OH_NX * OH_NX; i++) {
         Q[i] = f->cfg.Q[i];
         f->cfg.Q[i] = Q[i] * ratio;
     }
     f->cfg.dt = h;
     st = oh_filter_predict(f, u);
     f->cfg.dt = dt;
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         f->cfg.Q[i] = Q[i];
     f->ws.predicts = n;
     return st;
@@ -39,7 +39,7 @@ static void copy(oh_real *dst, const oh_real *src, int n)
 void oh_late_reset(oh_late *L, const oh_filter *f)
 {
     int i;
-    for (i = 0; i < OH_LAT_N * 4; i++)
+    for (i = 0; i < OH_LAT_N * OH_NU; i++)
         L->u[i] = 0;
     copy(L->xa, f->ws.x, 6);
     copy(L->Pa, f->ws.P, 36);
@@ -65,7 +65,7 @@ static int propagate(oh_late *L, oh_filter *f, oh_real t0, oh_real t1)
     return st;
 }
 
-int oh_late_predict(oh_late *L, oh_filter *f, const oh_real u[4])
+int oh_late_predict(oh_late *L, oh_filter *f, const oh_real u[OH_NU])
 {
     oh_real dt = f->cfg.dt;
     long k = (long)L->k, k0 = (long)L->k0;
@@ -74,7 +74,7 @@ int oh_late_predict(oh_late *L, oh_filter *f, const oh_real u[4])
         oh_real end = (oh_real)(k0 + 1) * dt;
         if (L->ta < end - TOL * dt) { /* no measurement for the whole history */
             oh_filter_ws *w = &f->ws;
-            oh_real sx[6], sP[36], sxp[6], sPp[36], sF[36];
+            oh_real sx[OH_NX], sP[OH_NX * OH_NX], sxp[OH_NX], sPp[OH_NX * OH_NX], sF[OH_NX * OH_NX];
             copy(sx, w->x, 6);
             copy(sP, w->P, 36);
             copy(sxp, w->x_prior, 6);
@@ -95,13 +95,13 @@ int oh_late_predict(oh_late *L, oh_filter *f, const oh_real u[4])
         }
         L->k0 = (oh_real)(k0 + 1);
     }
-    for (a = 0; a < 4; a++)
+    for (a = 0; a < OH_NU; a++)
         L->u[4 * (k % OH_LAT_N) + a] = u[a];
     L->k = (oh_real)(k + 1);
     return st;
 }
 
-int oh_late_update(oh_late *L, oh_filter *f, const oh_real y[3], oh_real age)
+int oh_late_update(oh_late *L, oh_filter *f, const oh_real y[OH_NY], oh_real age)
 {
     oh_real dt = f->cfg.dt, tol = TOL * dt, tnow = L->k * dt, tm;
     int st;
@@ -114,7 +114,7 @@ int oh_late_update(oh_late *L, oh_filter *f, const oh_real y[3], oh_real age)
         }
         return st;
     }
-    if (!oh_all_finite(y, 3)) {
+    if (!oh_all_finite(y, OH_NY)) {
         L->missing += 1;
         return OH_LATE_MISSING;
     }
@@ -148,12 +148,12 @@ void oh_act_reset(oh_actuator *a, oh_real delay, oh_real lag)
     int i;
     a->delay = delay;
     a->lag = lag;
-    for (i = 0; i < 4; i++)
+    for (i = 0; i < OH_NU; i++)
         a->ua[i] = a->cur[i] = 0;
     a->head = a->count = 0;
 }
 
-int oh_act_command(oh_actuator *a, oh_real t, const oh_real u[4])
+int oh_act_command(oh_actuator *a, oh_real t, const oh_real u[OH_NU])
 {
     long n = (long)a->count, idx;
     int i;
@@ -161,7 +161,7 @@ int oh_act_command(oh_actuator *a, oh_real t, const oh_real u[4])
         return OH_ERR_NONFINITE;
     idx = ((long)a->head + n) % OH_LAT_N;
     a->tsw[idx] = t + a->delay;
-    for (i = 0; i < 4; i++)
+    for (i = 0; i < OH_NU; i++)
         a->cmd[4 * idx + i] = u[i];
     a->count = (oh_real)(n + 1);
     return OH_OK;
@@ -174,17 +174,17 @@ static void pop_due(oh_actuator *a, oh_real t, oh_real tol)
         int i;
         if (!(a->tsw[h] <= t + tol))
             break;
-        for (i = 0; i < 4; i++)
+        for (i = 0; i < OH_NU; i++)
             a->cur[i] = a->cmd[4 * h + i];
         a->head = (oh_real)((h + 1) % OH_LAT_N);
         a->count -= 1;
     }
 }
 
-static void piece(oh_actuator *a, oh_real length, const oh_model *m, oh_real x[6],
-                  const oh_real *ext, int substeps, oh_real rk[30], oh_real acc[4])
+static void piece(oh_actuator *a, oh_real length, const oh_model *m, oh_real x[OH_NX],
+                  const oh_real *ext, int substeps, oh_real rk[30], oh_real acc[OH_NU])
 {
-    oh_real tau = a->lag, ls, mt[4];
+    oh_real tau = a->lag, ls, mt[OH_NU];
     int n = 1, s, i;
     if (tau > 0) {
         oh_real q = OH_R(4.0) * length / tau - OH_R(1e-9);
@@ -200,27 +200,27 @@ static void piece(oh_actuator *a, oh_real length, const oh_model *m, oh_real x[6
     for (s = 0; s < n; s++) {
         if (tau > 0) {
             oh_real e = OH_EXP(-ls / tau), fm = tau * (OH_R(1.0) - e) / ls;
-            for (i = 0; i < 4; i++) {
+            for (i = 0; i < OH_NU; i++) {
                 oh_real c = a->cur[i];
                 mt[i] = c + (a->ua[i] - c) * fm;
                 a->ua[i] = c + (a->ua[i] - c) * e;
             }
         } else {
-            for (i = 0; i < 4; i++)
+            for (i = 0; i < OH_NU; i++)
                 mt[i] = a->ua[i] = a->cur[i];
         }
         if (m != 0)
             oh_rk4(m, x, mt, ext, ls, substeps, x, rk);
-        for (i = 0; i < 4; i++)
+        for (i = 0; i < OH_NU; i++)
             acc[i] += mt[i] * ls;
     }
 }
 
-void oh_act_advance(oh_actuator *a, oh_real t, oh_real h, const oh_model *m, oh_real x[6],
-                    const oh_real *ext, int substeps, oh_real rk[30], oh_real mean[4])
+void oh_act_advance(oh_actuator *a, oh_real t, oh_real h, const oh_model *m, oh_real x[OH_NX],
+                    const oh_real *ext, int substeps, oh_real rk[30], oh_real mean[OH_NU])
 {
     oh_real tol = TOL * (h > OH_R(1e-12) ? h : OH_R(1e-12)), s = t, end = t + h;
-    oh_real acc[4] = {0, 0, 0, 0};
+    oh_real acc[OH_NU] = {0, 0, 0, 0};
     int i, guard = 0;
     pop_due(a, t, tol);
     while (s < end - tol && guard <= OH_LAT_N) {
@@ -232,19 +232,19 @@ void oh_act_advance(oh_actuator *a, oh_real t, oh_real h, const oh_model *m, oh_
         pop_due(a, s, tol);
         guard++;
     }
-    for (i = 0; i < 4; i++)
+    for (i = 0; i < OH_NU; i++)
         mean[i] = acc[i] / h;
 }
 
-void oh_hermite(oh_real T0, const oh_real x0[6], oh_real T1, const oh_real x1[6], oh_real T,
-                oh_real out[6])
+void oh_hermite(oh_real T0, const oh_real x0[OH_NX], oh_real T1, const oh_real x1[OH_NX], oh_real T,
+                oh_real out[OH_NX])
 {
     oh_real h = T1 - T0, s = (T - T0) / h, s2 = s * s, s3 = s * s * s;
     oh_real h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2;
     oh_real h11 = s3 - s2;
     int i;
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         out[i] = x0[i] + s * (x1[i] - x0[i]);
-    for (i = 0; i < 6; i += 2)
+    for (i = 0; i < OH_NX; i += 2)
         out[i] = h00 * x0[i] + h10 * h * x0[i + 1] + h01 * x1[i] + h11 * h * x1[i + 1];
 }

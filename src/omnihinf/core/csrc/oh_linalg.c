@@ -116,14 +116,15 @@ int oh_is_posdef(const oh_real *X, int n, oh_real *L)
     return 1;
 }
 
-void oh_matmul6(const oh_real X[36], const oh_real Y[36], oh_real Z[36])
+void oh_matmul6(const oh_real X[OH_NX * OH_NX], const oh_real Y[OH_NX * OH_NX],
+                oh_real Z[OH_NX * OH_NX])
 {
     int i, j, k;
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++) {
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++) {
             oh_real acc = 0;
-            for (k = 0; k < 6; k++)
-                acc += X[i * 6 + k] * Y[k * 6 + j];
-            Z[i * 6 + j] = acc;
+            for (k = 0; k < OH_NX; k++)
+                acc += X[i * OH_NX + k] * Y[k * OH_NX + j];
+            Z[i * OH_NX + j] = acc;
         }
 }

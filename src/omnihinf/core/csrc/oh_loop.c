@@ -28,27 +28,27 @@ static double now_s(void)
 /* After a controller step: count its iterations, clip u to the actuator limit (the
  * command before the clip and the clipped torque stored where asked), tell the controller
  * the torque applied, store the estimate it acted on. Shared by both loop steps. */
-static void applied_step(oh_robot *rb, oh_real u[4], long n, long k, long K, int store_all,
+static void applied_step(oh_robot *rb, oh_real u[OH_NU], long n, long k, long K, int store_all,
                          int store_x, oh_real *Us, oh_real *Xhs, oh_real *Ucs)
 {
     int a, i;
     rb->iters += rb->ctrl.ws.last_iters;
-    for (a = 0; a < 4; a++) {
+    for (a = 0; a < OH_NU; a++) {
         oh_real ua = u[a];
         if (store_all)
-            Ucs[(n * K + k) * 4 + a] = ua;
+            Ucs[(n * K + k) * OH_NU + a] = ua;
         if (ua > rb->lim)
             ua = rb->lim;
         else if (ua < -rb->lim)
             ua = -rb->lim;
         u[a] = ua;
         if (store_x)
-            Us[(n * K + k) * 4 + a] = ua;
+            Us[(n * K + k) * OH_NU + a] = ua;
     }
     oh_ctrl_applied(&rb->ctrl, u);
     if (store_all)
-        for (i = 0; i < 6; i++)
-            Xhs[(n * K + k) * 6 + i] = rb->xh[i];
+        for (i = 0; i < OH_NX; i++)
+            Xhs[(n * K + k) * OH_NX + i] = rb->xh[i];
 }
 
 static void robot_steps(oh_robot *rb, long n, long k_end, long k_noise, long m_noise,
@@ -61,35 +61,35 @@ static void robot_steps(oh_robot *rb, long n, long k_end, long k_noise, long m_n
     int has_filter = opts[OH_OPT_FILTER] != 0, store_x = opts[OH_OPT_STORE_X] != 0;
     int store_all = opts[OH_OPT_STORE_ALL] != 0, timing = opts[OH_OPT_TIMING] != 0;
     int substeps = (int)opts[OH_OPT_SUBSTEPS], i, a;
-    oh_real u[4];
+    oh_real u[OH_NU];
     if (!has_dist)
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             rb->ext[i] = rb->ext0[i];
     for (; k < k_end; k++) {
         const oh_real *xr = xref + 6 * k;
         long j = k - k_noise;
         int st;
         if (store_x)
-            for (i = 0; i < 6; i++)
-                Xs[(n * K + k) * 6 + i] = rb->x[i];
+            for (i = 0; i < OH_NX; i++)
+                Xs[(n * K + k) * OH_NX + i] = rb->x[i];
         if (has_sensor) {
-            const oh_real *sn = snoise + (n * m_noise + j) * 3;
-            for (a = 0; a < 3; a++)
+            const oh_real *sn = snoise + (n * m_noise + j) * OH_NY;
+            for (a = 0; a < OH_NY; a++)
                 rb->y[a] = rb->x[2 * a] + rb->sstd[a] * sn[a];
             rb->y[2] = oh_wrap(rb->y[2]);
             if (store_all)
-                for (a = 0; a < 3; a++)
-                    Ys[(n * K + k) * 3 + a] = rb->y[a];
+                for (a = 0; a < OH_NY; a++)
+                    Ys[(n * K + k) * OH_NY + a] = rb->y[a];
         }
         if (has_filter) {
             oh_filter_update(&rb->filt, rb->y);
-            for (i = 0; i < 6; i++)
+            for (i = 0; i < OH_NX; i++)
                 rb->xh[i] = rb->filt.ws.x_post[i];
         } else {
-            for (i = 0; i < 6; i++)
+            for (i = 0; i < OH_NX; i++)
                 rb->xh[i] = rb->x[i];
         }
-        for (i = 0; i < 6; i++) {
+        for (i = 0; i < OH_NX; i++) {
             oh_real e = rb->x[i] - xr[i];
             if (i == 4)
                 e = oh_wrap(e);
@@ -120,9 +120,9 @@ static void robot_steps(oh_robot *rb, long n, long k_end, long k_noise, long m_n
             rb->ext[5] = (rb->dist[2] * dn[2]) / rb->plant.J;
         }
         oh_rk4(&rb->plant, rb->x, u, rb->ext, dt, substeps, rb->xn, rb->rk);
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             rb->x[i] = rb->xn[i];
-        if (!oh_all_finite(rb->xn, 6)) {
+        if (!oh_all_finite(rb->xn, OH_NX)) {
             rb->status = OH_LOOP_DIVERGED;
             rb->kpos = (oh_real)k;
             return;
@@ -142,19 +142,19 @@ void oh_robot_latency_reset(oh_robot *rb, oh_real act_delay, oh_real act_lag,
 }
 
 /* The state at the true instant T from the history (the oldest state before it). */
-static void history_at(const oh_robot *rb, oh_real T, oh_real out[6])
+static void history_at(const oh_robot *rb, oh_real T, oh_real out[OH_NX])
 {
     long n = (long)rb->hist_n, h0 = (long)rb->hist_head, j = n - 1, i;
     const oh_real *x0 = rb->hX + 6 * h0;
     if (T <= rb->hT[h0]) {
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             out[i] = x0[i];
         return;
     }
     while (j > 0 && rb->hT[(h0 + j - 1) % OH_LAT_N] > T)
         j--;
     if (j == 0) {
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             out[i] = x0[i];
         return;
     }
@@ -165,7 +165,7 @@ static void history_at(const oh_robot *rb, oh_real T, oh_real out[6])
     }
 }
 
-static void history_push(oh_robot *rb, oh_real T, const oh_real x[6])
+static void history_push(oh_robot *rb, oh_real T, const oh_real x[OH_NX])
 {
     long n = (long)rb->hist_n, slot;
     int i;
@@ -177,7 +177,7 @@ static void history_push(oh_robot *rb, oh_real T, const oh_real x[6])
         rb->hist_n = (oh_real)(n + 1);
     }
     rb->hT[slot] = T;
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         rb->hX[6 * slot + i] = x[i];
 }
 
@@ -192,40 +192,40 @@ static int latency_step(oh_robot *rb, long n, long k, long j, long m_noise,
     int has_filter = opts[OH_OPT_FILTER] != 0, store_x = opts[OH_OPT_STORE_X] != 0;
     int store_all = opts[OH_OPT_STORE_ALL] != 0, timing = opts[OH_OPT_TIMING] != 0;
     int substeps = (int)opts[OH_OPT_SUBSTEPS], i, a, st;
-    oh_real u[4], tk = (oh_real)k * dt, T = tk + rb->lat_delta, h = dt;
+    oh_real u[OH_NU], tk = (oh_real)k * dt, T = tk + rb->lat_delta, h = dt;
     if (store_x)
-        for (i = 0; i < 6; i++)
-            Xs[(n * K + k) * 6 + i] = rb->x[i];
+        for (i = 0; i < OH_NX; i++)
+            Xs[(n * K + k) * OH_NX + i] = rb->x[i];
     history_push(rb, T, rb->x);
     if (has_sensor) {
-        const oh_real *sn = snoise + (n * m_noise + j) * 3;
+        const oh_real *sn = snoise + (n * m_noise + j) * OH_NY;
         if (rb->lat_md > 0)
             history_at(rb, T - rb->lat_md, rb->xs);
         else
-            for (i = 0; i < 6; i++)
+            for (i = 0; i < OH_NX; i++)
                 rb->xs[i] = rb->x[i];
-        for (a = 0; a < 3; a++)
+        for (a = 0; a < OH_NY; a++)
             rb->y[a] = rb->xs[2 * a] + rb->sstd[a] * sn[a];
         rb->y[2] = oh_wrap(rb->y[2]);
         if (store_all)
-            for (a = 0; a < 3; a++)
-                Ys[(n * K + k) * 3 + a] = rb->y[a];
+            for (a = 0; a < OH_NY; a++)
+                Ys[(n * K + k) * OH_NY + a] = rb->y[a];
     }
     if (has_filter) {
         oh_late_update(&rb->late, &rb->filt, rb->y, rb->lat_age);
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             rb->xh[i] = rb->lat_age > 0 ? rb->filt.ws.x[i] : rb->filt.ws.x_post[i];
     } else {
-        for (i = 0; i < 6; i++)
+        for (i = 0; i < OH_NX; i++)
             rb->xh[i] = rb->x[i];
     }
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real e = rb->x[i] - xr[i];
         if (i == 4)
             e = oh_wrap(e);
         rb->sq[i] += e * e;
     }
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         rb->xc[i] = rb->xh[i];
     if (rb->lat_horizon > 0) {
         rb->actp = rb->actm;
@@ -264,7 +264,7 @@ static int latency_step(oh_robot *rb, long n, long k, long j, long m_noise,
         rb->lat_delta = d_next;
     }
     oh_act_advance(&rb->act, T, h, &rb->plant, rb->x, rb->ext, substeps, rb->rk, rb->um);
-    if (!oh_all_finite(rb->x, 6))
+    if (!oh_all_finite(rb->x, OH_NX))
         return OH_LOOP_DIVERGED;
     return OH_LOOP_RUN;
 }
@@ -284,7 +284,7 @@ void oh_loop(oh_robot *robots, long i0, long i1, long k_end, long k_noise, long 
             long k = (long)rb->kpos;
             int i, st = OH_LOOP_RUN;
             if (opts[OH_OPT_DIST] == 0)
-                for (i = 0; i < 6; i++)
+                for (i = 0; i < OH_NX; i++)
                     rb->ext[i] = rb->ext0[i];
             for (; k < k_end; k++) {
                 st = latency_step(rb, n, k, k - k_noise, m_noise, opts, dt, xref + 6 * k,
