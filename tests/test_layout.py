@@ -120,3 +120,22 @@ def test_model_fields_follow_robot_params():
     assert physical == params[: C.N_PHYSICAL]
     assert params[C.N_PHYSICAL] not in C.MODEL_FIELDS
     assert C.MODEL_FIELDS[C.N_PHYSICAL :] == ("iM", "iJ", "k", "kw", "eps", "paper", "smooth")
+
+
+def test_counters_are_integers_read_as_integers():
+    """Counters are C ints, and every counter view reads them as such."""
+    for names, struct in (
+        (C.CTRL_COUNTERS, "oh_ctrl_ws"),
+        (C.FILTER_COUNTERS, "oh_filter_ws"),
+        (C.LATE_COUNTERS, "oh_late"),
+    ):
+        assert {C.STRUCTS[struct][1][n].type for n in names} == {"int"}, struct
+    cb, fb = C.CtrlBuffer(), C.FilterBuffer()
+    for v, names in ((cb.counters, C.CTRL_COUNTERS), (fb.counters, C.FILTER_COUNTERS)):
+        assert v.dtype == np.intc and v.shape == (len(names),)
+    rows = C.new("robot", 3)
+    v = C.counters(rows, "ctrl", C.LAYOUT["robot.ctrl"])
+    v[1, C.CTRL_COUNTERS.index("fallbacks")] = 7
+    o = C.LAYOUT["robot.ctrl"] + C.LAYOUT["ctrl.fallbacks"]
+    assert rows[1].view(np.uint8)[o : o + C.INT_SIZE].view(np.intc)[0] == 7
+    assert C.CtrlBuffer().counter("steps") == 0

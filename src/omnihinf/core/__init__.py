@@ -132,6 +132,8 @@ _COUNTERS: dict[str, tuple[str, ...]] = _RAW.get("counters", {})
 LAYOUT: dict[str, int] = (
     {"real_size": _RAW["real_size"], **_flat(STRUCTS, _COUNTERS)} if HAVE_CORE else {}
 )
+#: Bytes of a C ``int`` (the counters' and flags' type).
+INT_SIZE = np.dtype(np.intc).itemsize
 #: Order of the controller's counters at ``ctrl.counters``.
 CTRL_COUNTERS: tuple[str, ...] = _COUNTERS.get("ctrl", ())
 #: The filter's counters at ``filter.counters``.
@@ -174,6 +176,22 @@ def view(buf: np.ndarray, key: str, shape=(), base: int = 0) -> np.ndarray:
     n = int(np.prod(shape)) if shape else 1
     v = buf.reshape(-1)[off // 8 : off // 8 + n]
     return v.reshape(shape) if shape else v
+
+
+def counters(buf: np.ndarray, kind: str, base: int = 0) -> np.ndarray:
+    """Integer view of the counters of the ``kind`` object at byte ``base`` of ``buf``.
+
+    ``kind``: ``"ctrl"``, ``"filter"`` or ``"late"`` (:data:`CTRL_COUNTERS`,
+    :data:`FILTER_COUNTERS`, :data:`LATE_COUNTERS`); a 2-D ``buf`` (one object per row)
+    gives one row of counters per object.
+    """
+    names = _COUNTERS[kind]
+    off = base + LAYOUT[f"{kind}.counters"]
+    if off % INT_SIZE:
+        raise RuntimeError(f"{kind}.counters: offset {off} is not int-aligned")
+    v = buf.view(np.intc)
+    o = off // INT_SIZE
+    return v[..., o : o + len(names)]
 
 
 def model_block(model) -> np.ndarray:
@@ -221,7 +239,7 @@ class CtrlBuffer:
         self.u = view(b, "ctrl.u", (4,))
         self.u_last = view(b, "ctrl.u_last", (4,))
         self.mask = view(b, "ctrl.mask", (4,))
-        self.counters = view(b, "ctrl.counters", (len(CTRL_COUNTERS),))
+        self.counters = counters(b, "ctrl")
         self.factored = np.ndarray((), dtype=np.int32, buffer=b, offset=LAYOUT["ctrl.factored"])
 
     def configure(
@@ -281,7 +299,7 @@ class FilterBuffer:
         self.base = base
         self.v = {k: view(self.buf, "filter." + k, s, base) for k, s in FILTER_OUT.items()}
         self.theta_used = view(self.buf, "filter.theta_used", (1,), base)
-        self.counters = view(self.buf, "filter.counters", (len(FILTER_COUNTERS),), base)
+        self.counters = counters(self.buf, "filter", base)
 
     def configure(
         self,

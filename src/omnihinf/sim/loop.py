@@ -52,8 +52,7 @@ class _Loop:
         self.Sq = self._col("robot.sq", 6)
         kpos = self._col("robot.kpos", 3)
         self.Kpos, self.Status, self.Iters = kpos[:, 0], kpos[:, 1], kpos[:, 2]
-        co = _c.LAYOUT["robot.ctrl"] + _c.LAYOUT["ctrl.counters"]
-        self.Counters = self.R[:, co // 8 : co // 8 + len(_c.CTRL_COUNTERS)]
+        self.Counters = _c.counters(self.R, "ctrl", _c.LAYOUT["robot.ctrl"])
         self.Ulast = self._col("robot.ctrl", 4, _c.LAYOUT["ctrl.u_last"])
         ks, ka = (K if store_x else 0), (K if store_all else 0)
         self.Xs, self.Us = np.empty((n, ks, 6)), np.empty((n, ks, 4))
@@ -112,8 +111,7 @@ class _Loop:
 
     def late_counters(self, i: int) -> dict:
         """Robot ``i``'s late-measurement counters (:data:`omnihinf.core.LATE_COUNTERS`)."""
-        o = (_c.LAYOUT["robot.late"] + _c.LAYOUT["late.counters"]) // 8
-        vals = self.R[i, o : o + len(_c.LATE_COUNTERS)]
+        vals = _c.counters(self.R[i], "late", _c.LAYOUT["robot.late"])
         return {k: int(v) for k, v in zip(_c.LATE_COUNTERS, vals, strict=True)}
 
     def set_plant(self, i: int, model_block: np.ndarray) -> None:

@@ -90,12 +90,12 @@ static PyObject *py_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t n
     (void)self;
     ARGC(5);
     if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
-        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
-    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(6), 0, 'd', "ext")))
+    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(OH_NX), 0, 'd', "ext")))
         goto fail;
-    if (!(out = take(args[4], &b[4], NEED(6), 1, 'd', "out")))
+    if (!(out = take(args[4], &b[4], NEED(OH_NX), 1, 'd', "out")))
         goto fail;
     oh_dynamics(m, x, u, ext, out);
     release(b, 5);
@@ -114,10 +114,10 @@ static PyObject *py_linearise(PyObject *self, PyObject *const *args, Py_ssize_t 
     (void)self;
     ARGC(5);
     if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
-        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")) ||
-        !(A = take(args[3], &b[3], NEED(36), 1, 'd', "A")) ||
-        !(B = take(args[4], &b[4], NEED(24), 1, 'd', "B")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(OH_NU), 0, 'd', "u")) ||
+        !(A = take(args[3], &b[3], NEED(OH_NX * OH_NX), 1, 'd', "A")) ||
+        !(B = take(args[4], &b[4], NEED(OH_NX * OH_NU), 1, 'd', "B")))
         goto fail;
     oh_linearise(m, x, u, A, B);
     release(b, 5);
@@ -146,12 +146,12 @@ static PyObject *py_rk4(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     }
     if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
-        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
-    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(6), 0, 'd', "ext")))
+    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(OH_NX), 0, 'd', "ext")))
         goto fail;
-    if (!(out = take(args[6], &b[4], NEED(6), 1, 'd', "out")))
+    if (!(out = take(args[6], &b[4], NEED(OH_NX), 1, 'd', "out")))
         goto fail;
     oh_rk4(m, x, u, ext, (oh_real)dt, (int)sub, out, ws);
     release(b, 5);
@@ -183,10 +183,10 @@ static PyObject *py_rk4_batch(PyObject *self, PyObject *const *args, Py_ssize_t 
     }
     if (!(X = take(args[1], &b[1], 0, 0, 'd', "X")))
         goto fail;
-    n = b[1].view.len / (Py_ssize_t)(6 * sizeof(oh_real));
+    n = b[1].view.len / (Py_ssize_t)(OH_NX * sizeof(oh_real));
     if (!(M = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "models")) ||
-        !(U = take(args[2], &b[2], NEED(4 * n), 0, 'd', "U")) ||
-        !(out = take(args[5], &b[3], NEED(6 * n), 1, 'd', "out")))
+        !(U = take(args[2], &b[2], NEED(OH_NU * n), 0, 'd', "U")) ||
+        !(out = take(args[5], &b[3], NEED(OH_NX * n), 1, 'd', "out")))
         goto fail;
     nm = b[0].view.len / (Py_ssize_t)sizeof(oh_model);
     if (nm != 1 && nm < n) {
@@ -195,8 +195,8 @@ static PyObject *py_rk4_batch(PyObject *self, PyObject *const *args, Py_ssize_t 
     }
     Py_BEGIN_ALLOW_THREADS
     for (i = 0; i < n; i++)
-        oh_rk4((const oh_model *)(M + (nm == 1 ? 0 : i * msz)), X + 6 * i, U + 4 * i, 0,
-               (oh_real)dt, (int)sub, out + 6 * i, ws);
+        oh_rk4((const oh_model *)(M + (nm == 1 ? 0 : i * msz)), X + OH_NX * i, U + OH_NU * i, 0,
+               (oh_real)dt, (int)sub, out + OH_NX * i, ws);
     Py_END_ALLOW_THREADS
     release(b, 4);
     Py_RETURN_NONE;
@@ -249,9 +249,9 @@ static PyObject *py_ctrl_step(PyObject *self, PyObject *const *args, Py_ssize_t 
     (void)self;
     ARGC(4);
     if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x_hat")) ||
-        !(xr = take(args[2], &b[2], NEED(6), 0, 'd', "x_ref")) ||
-        !(u = take(args[3], &b[3], NEED(4), 1, 'd', "u")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x_hat")) ||
+        !(xr = take(args[2], &b[2], NEED(OH_NX), 0, 'd', "x_ref")) ||
+        !(u = take(args[3], &b[3], NEED(OH_NU), 1, 'd', "u")))
         goto fail;
     st = oh_ctrl_step(c, x, xr, u);
     release(b, 4);
@@ -271,7 +271,7 @@ static PyObject *py_ctrl_gain(PyObject *self, PyObject *const *args, Py_ssize_t 
     (void)self;
     ARGC(2);
     if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x_hat")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x_hat")))
         goto fail;
     st = oh_ctrl_gain(c, x);
     release(b, 2);
@@ -290,7 +290,7 @@ static PyObject *py_ctrl_applied(PyObject *self, PyObject *const *args, Py_ssize
     (void)self;
     ARGC(2);
     if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
-        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        !(u = take(args[1], &b[1], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
     oh_ctrl_applied(c, u);
     release(b, 2);
@@ -334,7 +334,7 @@ static PyObject *py_filter_update(PyObject *self, PyObject *const *args, Py_ssiz
     (void)self;
     ARGC(2);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(y = take(args[1], &b[1], NEED(3), 0, 'd', "y")))
+        !(y = take(args[1], &b[1], NEED(OH_NY), 0, 'd', "y")))
         goto fail;
     st = oh_filter_update(f, y);
     release(b, 2);
@@ -354,7 +354,7 @@ static PyObject *py_filter_predict(PyObject *self, PyObject *const *args, Py_ssi
     (void)self;
     ARGC(2);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        !(u = take(args[1], &b[1], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
     st = oh_filter_predict(f, u);
     release(b, 2);
@@ -374,7 +374,7 @@ static PyObject *py_filter_theta_bound(PyObject *self, PyObject *const *args,
     (void)self;
     ARGC(2);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(P = take(args[1], &b[1], NEED(36), 0, 'd', "P")))
+        !(P = take(args[1], &b[1], NEED(OH_NX * OH_NX), 0, 'd', "P")))
         goto fail;
     v = oh_filter_theta_bound(f, P);
     release(b, 2);
@@ -413,22 +413,23 @@ static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     if (!(rb = take(args[0], &b[0], (Py_ssize_t)(nt * sizeof(oh_robot)), 1, 'd', "robots")) ||
         !(opts = take(args[7], &b[1], (Py_ssize_t)(OH_OPT_END * 8), 0, 'q', "opts")) ||
-        !(xref = take(args[9], &b[2], NEED(K * 6), 0, 'd', "xref")))
+        !(xref = take(args[9], &b[2], NEED(K * OH_NX), 0, 'd', "xref")))
         goto fail;
     {
         int st_x = opts[OH_OPT_STORE_X] != 0, st_a = opts[OH_OPT_STORE_ALL] != 0;
         int tim = opts[OH_OPT_TIMING] != 0;
+        /* the noise arrays hold triples: forces (Fx, Fy, Tz) and measurements */
         Py_ssize_t nk = (Py_ssize_t)nt * K, nm = (Py_ssize_t)nt * m_noise * 3;
         Py_ssize_t need_n = (k_end > 0 && i1 > i0) ? nm : 0;
         if (!(dn = take(args[11], &b[3], opts[OH_OPT_DIST] ? NEED(need_n) : 0, 0, 'd',
                         "dnoise")) ||
             !(sn = take(args[12], &b[4], opts[OH_OPT_SENSOR] ? NEED(need_n) : 0, 0, 'd',
                         "snoise")) ||
-            !(Xs = take(args[13], &b[5], st_x ? NEED(nk * 6) : 0, 1, 'd', "Xs")) ||
-            !(Us = take(args[14], &b[6], st_x ? NEED(nk * 4) : 0, 1, 'd', "Us")) ||
-            !(Xhs = take(args[15], &b[7], st_a ? NEED(nk * 6) : 0, 1, 'd', "Xhs")) ||
-            !(Ucs = take(args[16], &b[8], st_a ? NEED(nk * 4) : 0, 1, 'd', "Ucs")) ||
-            !(Ys = take(args[17], &b[9], st_a ? NEED(nk * 3) : 0, 1, 'd', "Ys")))
+            !(Xs = take(args[13], &b[5], st_x ? NEED(nk * OH_NX) : 0, 1, 'd', "Xs")) ||
+            !(Us = take(args[14], &b[6], st_x ? NEED(nk * OH_NU) : 0, 1, 'd', "Us")) ||
+            !(Xhs = take(args[15], &b[7], st_a ? NEED(nk * OH_NX) : 0, 1, 'd', "Xhs")) ||
+            !(Ucs = take(args[16], &b[8], st_a ? NEED(nk * OH_NU) : 0, 1, 'd', "Ucs")) ||
+            !(Ys = take(args[17], &b[9], st_a ? NEED(nk * OH_NY) : 0, 1, 'd', "Ys")))
             goto fail;
         if (!(Ts = take(args[18], &b[10], tim ? NEED(nk) : 0, 1, 'd', "Ts")))
             goto fail;
@@ -436,7 +437,7 @@ static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs
             int lat = opts[OH_OPT_LATENCY] == 2; /* 2: with jitter draws */
             Py_ssize_t need_j = (k_end > 0 && i1 > i0) ? (Py_ssize_t)nt * m_noise : 0;
             if (!(jn = take(args[19], &b[11], lat ? NEED(need_j) : 0, 0, 'd', "jnoise")) ||
-                !(xrc = take(args[20], &b[12], NEED(K * 6), 0, 'd', "xref_ctrl")))
+                !(xrc = take(args[20], &b[12], NEED(K * OH_NX), 0, 'd', "xref_ctrl")))
                 goto fail;
         }
         Py_BEGIN_ALLOW_THREADS
@@ -466,7 +467,7 @@ static PyObject *py_filter_predict_h(PyObject *self, PyObject *const *args, Py_s
     if (PyErr_Occurred())
         return NULL;
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        !(u = take(args[1], &b[1], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
     st = oh_filter_predict_h(f, u, (oh_real)h);
     release(b, 2);
@@ -515,8 +516,8 @@ static PyObject *py_time_filter(PyObject *self, PyObject *const *args, Py_ssize_
         goto fail;
     n = b[3].view.len / (Py_ssize_t)sizeof(oh_real);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(Y = take(args[1], &b[1], NEED(3 * n), 0, 'd', "Y")) ||
-        !(U = take(args[2], &b[2], NEED(4 * n), 0, 'd', "U")))
+        !(Y = take(args[1], &b[1], NEED(OH_NY * n), 0, 'd', "Y")) ||
+        !(U = take(args[2], &b[2], NEED(OH_NU * n), 0, 'd', "U")))
         goto fail;
     Py_BEGIN_ALLOW_THREADS
     oh_time_filter(f, (long)n, Y, U, T);

@@ -102,7 +102,7 @@
     OHA(oh_real, Pp, OH_NX *OH_NX)  /* the solution accepted before P (extrapolation) */   \
     OHA(oh_real, Anz, OH_NX *OH_NX) /* the nonzeros of A by rows (Acol, Aat) */            \
     OHS(oh_real, lu_c) /* largest contraction of a chord step seen with the kept LU */     \
-    OH_CTRL_COUNTERS(OHS, OHA, OHN) /* counters (reals: one array type) */                   \
+    OH_CTRL_COUNTERS(OHS, OHA, OHN) /* counters (ints) */                                    \
     OHA(int, piv, OH_NSYM)                                                                 \
     OHA(int, piv12, OH_NH)                                                                 \
     OHA(int, Acol, OH_NX *OH_NX)                                                           \
@@ -115,14 +115,14 @@
 
 /* The controller's counters (omnihinf.core.CTRL_COUNTERS), part of its work area. */
 #define OH_CTRL_COUNTERS(OHS, OHA, OHN)                                                          \
-    OHS(oh_real, steps)                                                                    \
-    OHS(oh_real, calls)                                                                    \
-    OHS(oh_real, iterations)                                                               \
-    OHS(oh_real, factorisations)                                                           \
-    OHS(oh_real, cold_solves)                                                              \
-    OHS(oh_real, fallbacks)                                                                \
-    OHS(oh_real, last_iters)                                                               \
-    OHS(oh_real, last_status)
+    OHS(int, steps)                                                                        \
+    OHS(int, calls)                                                                        \
+    OHS(int, iterations)                                                                   \
+    OHS(int, factorisations)                                                               \
+    OHS(int, cold_solves)                                                                  \
+    OHS(int, fallbacks)                                                                    \
+    OHS(int, last_iters)                                                                   \
+    OHS(int, last_status)
 
 #define OH_CTRL_FIELDS(OHS, OHA, OHN) OHN(oh_ctrl_cfg, cfg) OHN(oh_ctrl_ws, ws)
 
@@ -177,14 +177,14 @@
 
 /* The filter's counters (omnihinf.core.FILTER_COUNTERS). */
 #define OH_FILTER_COUNTERS(OHS, OHA, OHN)                                                  \
-    OHS(oh_real, updates) OHS(oh_real, predicts) OHS(oh_real, reductions)
+    OHS(int, updates) OHS(int, predicts) OHS(int, reductions)
 
 #define OH_FILTER_FIELDS(OHS, OHA, OHN) OHN(oh_filter_cfg, cfg) OHN(oh_filter_ws, ws)
 
 /* Latency: the filter's input history and anchor (oh_latency.h). */
 #define OH_LATE_COUNTERS(OHS, OHA, OHN)                                                          \
-    OHS(oh_real, late) OHS(oh_real, dropped_old) OHS(oh_real, dropped_order) OHS(oh_real, missing) \
-        OHS(oh_real, repredicts)
+    OHS(int, late) OHS(int, dropped_old) OHS(int, dropped_order) OHS(int, missing)             \
+        OHS(int, repredicts)
 #define OH_LATE_FIELDS(OHS, OHA, OHN)                                                            \
     OHA(oh_real, u, OH_LAT_N *OH_NU) /* input of period j at slot j % OH_LAT_N */          \
     OHA(oh_real, xa, OH_NX)          /* anchor estimate */                                 \

@@ -9,8 +9,8 @@
 
 int oh_filter_predict_h(oh_filter *f, const oh_real u[OH_NU], oh_real h)
 {
-    oh_real dt = f->cfg.dt, Q[OH_NX * OH_NX], ratio = h / f->cfg.dt, n = f->ws.predicts;
-    int i, st;
+    oh_real dt = f->cfg.dt, Q[OH_NX * OH_NX], ratio = h / f->cfg.dt;
+    int i, st, n = f->ws.predicts;
     if (OH_FABS(h - dt) <= TOL * dt) {
         st = oh_filter_predict(f, u);
         f->ws.predicts = n;
