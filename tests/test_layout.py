@@ -74,11 +74,17 @@ def test_every_struct_of_the_field_lists_is_reported():
 
 
 def test_flat_layout_is_the_nested_one():
-    """``LAYOUT["ctrl.X"]`` is ``oh_ctrl.cfg.X`` or ``oh_ctrl.ws.X``; robot fields too."""
+    """``LAYOUT["ctrl.X"]`` is ``oh_ctrl.cfg.X`` or ``oh_ctrl.ws.<part>.X`` (state, cache,
+    scratch, stats); robot fields too."""
     ctrl = C.STRUCTS["oh_ctrl"][1]
     for part, struct in (("cfg", "oh_ctrl_cfg"), ("ws", "oh_ctrl_ws")):
         for f in C.STRUCTS[struct][1].values():
             assert C.LAYOUT[f"ctrl.{f.name}"] == ctrl[part].offset + f.offset
+    ws = ctrl["ws"].offset
+    for part in ("state", "cache", "scratch", "stats"):
+        base = ws + C.STRUCTS["oh_ctrl_ws"][1][part].offset
+        for f in C.STRUCTS[f"oh_ctrl_{part}"][1].values():
+            assert C.LAYOUT[f"ctrl.{f.name}"] == base + f.offset, f.name
     for f in C.STRUCTS["oh_robot"][1].values():
         assert C.LAYOUT[f"robot.{f.name}"] == f.offset
     for kind, struct in (("ctrl", "oh_ctrl"), ("filter", "oh_filter"), ("robot", "oh_robot")):
@@ -88,7 +94,7 @@ def test_flat_layout_is_the_nested_one():
 @pytest.mark.parametrize(
     "names,struct",
     [
-        (C.CTRL_COUNTERS, "oh_ctrl_ws"),
+        (C.CTRL_COUNTERS, "oh_ctrl_stats"),
         (C.FILTER_COUNTERS, "oh_filter_ws"),
         (C.LATE_COUNTERS, "oh_late"),
     ],
@@ -104,7 +110,7 @@ def test_counters_are_one_run_of_their_struct(names, struct):
 def test_views_read_the_fields_with_their_types():
     """The controller's views have the fields' sizes; ``factored`` is read as an int."""
     cb = C.CtrlBuffer()
-    ws = C.STRUCTS["oh_ctrl_ws"][1]
+    ws = {**C.STRUCTS["oh_ctrl_state"][1], **C.STRUCTS["oh_ctrl_cache"][1]}
     assert cb.factored.dtype.itemsize == ws["factored"].size and ws["factored"].type == "int"
     for name in ("P", "K", "u", "u_last", "A", "B", "S"):
         assert getattr(cb, name).nbytes == ws[name].size, name
@@ -125,7 +131,7 @@ def test_model_fields_follow_robot_params():
 def test_counters_are_integers_read_as_integers():
     """Counters are C ints, and every counter view reads them as such."""
     for names, struct in (
-        (C.CTRL_COUNTERS, "oh_ctrl_ws"),
+        (C.CTRL_COUNTERS, "oh_ctrl_stats"),
         (C.FILTER_COUNTERS, "oh_filter_ws"),
         (C.LATE_COUNTERS, "oh_late"),
     ):

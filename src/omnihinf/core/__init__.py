@@ -92,14 +92,26 @@ def _fields(raw: dict) -> dict[str, tuple[int, dict[str, Field]]]:
     }
 
 
+#: The structs whose fields :data:`LAYOUT` lists under their owner (the parts of an object).
+_PARTS = ("oh_ctrl_state", "oh_ctrl_cache", "oh_ctrl_scratch", "oh_ctrl_stats")
+
+
 def _flat(structs: dict[str, tuple[int, dict[str, Field]]], counters: dict) -> dict[str, int]:
     """The flat table of :data:`LAYOUT`: ``"kind_size"`` and ``"kind.field"`` offsets.
 
-    A controller's and a filter's ``cfg`` and ``ws`` fields are listed under the object
-    (``"ctrl.P"`` is ``oh_ctrl.ws.P``); ``"kind.counters"`` is the first counter of the
-    group the binding names.
+    A controller's and a filter's ``cfg`` and ``ws`` fields are listed under the object,
+    through the controller's ``state``, ``cache``, ``scratch`` and ``stats`` parts
+    (``"ctrl.P"`` is ``oh_ctrl.ws.state.P``); ``"kind.counters"`` is the first counter of
+    the group the binding names.
     """
     out: dict[str, int] = {}
+
+    def add(kind: str, base: int, fields: dict[str, Field]) -> None:
+        for f in fields.values():
+            out[f"{kind}.{f.name}"] = base + f.offset
+            if f.type in _PARTS:
+                add(kind, base + f.offset, structs[f.type][1])
+
     for kind, struct, parts in (
         ("model", "oh_model", None),
         ("ctrl", "oh_ctrl", ("cfg", "ws")),
@@ -110,12 +122,11 @@ def _flat(structs: dict[str, tuple[int, dict[str, Field]]], counters: dict) -> d
     ):
         size, fields = structs[struct]
         out[f"{kind}_size"] = size
-        for part in parts or ("",):
-            base, sub = (
-                (fields[part].offset, structs[fields[part].type][1]) if part else (0, fields)
-            )
-            for f in sub.values():
-                out[f"{kind}.{f.name}"] = base + f.offset
+        if parts:
+            for part in parts:
+                add(kind, fields[part].offset, structs[fields[part].type][1])
+        else:
+            add(kind, 0, fields)
         if kind in counters:
             out[f"{kind}.counters"] = out[f"{kind}.{counters[kind][0]}"]
     out["robot.filter"] = out["robot.filt"]

@@ -582,6 +582,18 @@ static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nar
 #define OH_T oh_ctrl_cfg
     STRUCT(oh_ctrl_cfg, OH_CTRL_CFG_FIELDS)
 #undef OH_T
+#define OH_T oh_ctrl_state
+    STRUCT(oh_ctrl_state, OH_CTRL_STATE_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_cache
+    STRUCT(oh_ctrl_cache, OH_CTRL_CACHE_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_scratch
+    STRUCT(oh_ctrl_scratch, OH_CTRL_SCRATCH_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_stats
+    STRUCT(oh_ctrl_stats, OH_CTRL_STATS_FIELDS)
+#undef OH_T
 #define OH_T oh_ctrl_ws
     STRUCT(oh_ctrl_ws, OH_CTRL_WS_FIELDS)
 #undef OH_T

@@ -112,6 +112,22 @@ typedef struct {
 } oh_ctrl_cfg;
 
 typedef struct {
+    OH_DECLARE(OH_CTRL_STATE_FIELDS)
+} oh_ctrl_state;
+
+typedef struct {
+    OH_DECLARE(OH_CTRL_CACHE_FIELDS)
+} oh_ctrl_cache;
+
+typedef struct {
+    OH_DECLARE(OH_CTRL_SCRATCH_FIELDS)
+} oh_ctrl_scratch;
+
+typedef struct {
+    OH_DECLARE(OH_CTRL_STATS_FIELDS)
+} oh_ctrl_stats;
+
+typedef struct {
     OH_DECLARE(OH_CTRL_WS_FIELDS)
 } oh_ctrl_ws;
 

@@ -53,17 +53,17 @@ void oh_ctrl_reset(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     int i;
     for (i = 0; i < OH_NX * OH_NX; i++)
-        w->P[i] = 0;
+        w->state.P[i] = 0;
     for (i = 0; i < OH_NX * OH_NU; i++)
-        w->K[i] = 0;
+        w->state.K[i] = 0;
     for (i = 0; i < OH_NU; i++) {
-        w->u[i] = 0;
-        w->u_last[i] = 0;
+        w->state.u[i] = 0;
+        w->state.u_last[i] = 0;
     }
-    w->steps = w->calls = w->iterations = w->factorisations = 0;
-    w->cold_solves = w->fallbacks = w->last_iters = w->last_status = 0;
-    w->factored = -1;
-    w->lu_c = 0;
+    w->stats.steps = w->stats.calls = w->stats.iterations = w->stats.factorisations = 0;
+    w->stats.cold_solves = w->stats.fallbacks = w->stats.last_iters = w->stats.last_status = 0;
+    w->state.factored = -1;
+    w->state.lu_c = 0;
 }
 
 /* S = (2/r) B B' - (1/rho^2) I, skipping the rows of B that are zero (the position
@@ -181,14 +181,14 @@ static int refactor_at(oh_ctrl_ws *w)
 {
     int i;
     for (i = 0; i < OH_NX * OH_NX; i++)
-        w->AC[i] = w->A[i] - w->SP[i];
-    lyap_operator(w->AC, w->L);
-    w->factorisations += 1;
-    w->lu_c = 0;
-    w->factored = oh_lu_factor(w->L, OH_NSYM, w->piv) ? 1 : 0;
-    if (w->factored)
-        lu_inverse(w->L, w->piv, w->LiT, w->y);
-    return w->factored;
+        w->scratch.AC[i] = w->cache.A[i] - w->scratch.SP[i];
+    lyap_operator(w->scratch.AC, w->state.L);
+    w->stats.factorisations += 1;
+    w->state.lu_c = 0;
+    w->state.factored = oh_lu_factor(w->state.L, OH_NSYM, w->state.piv) ? 1 : 0;
+    if (w->state.factored)
+        lu_inverse(w->state.L, w->state.piv, w->state.LiT, w->scratch.y);
+    return w->state.factored;
 }
 
 /* Residual, definiteness and stabilisation checks at P_k (R, SP, PSP of P_k). */
@@ -196,31 +196,32 @@ static int accept(oh_ctrl *c, oh_real res, oh_real scale)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real *Q = c->cfg.Q;
-    oh_real ref = oh_maxabs(Q, OH_NX * OH_NX) + OH_R(2.0) * oh_maxabs(w->A, OH_NX * OH_NX) * scale +
-                  oh_maxabs(w->S, OH_NX * OH_NX) * scale * scale;
+    oh_real ref = oh_maxabs(Q, OH_NX * OH_NX) +
+                  OH_R(2.0) * oh_maxabs(w->cache.A, OH_NX * OH_NX) * scale +
+                  oh_maxabs(w->cache.S, OH_NX * OH_NX) * scale * scale;
     int i, j;
     if (ref < OH_TINY)
         ref = OH_TINY;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!oh_is_posdef(w->P, OH_NX, w->LC))
+    if (!oh_is_posdef(w->state.P, OH_NX, w->scratch.LC))
         return OH_ERR_NOT_POSDEF;
     /* (A - SP)'P + P(A - SP) = -(Q + PSP - R): W > 0 certifies A - SP Hurwitz */
     for (i = 0; i < OH_NX * OH_NX; i++)
-        w->W[i] = (Q[i] - w->R[i]) + w->PSP[i];
-    if (oh_is_posdef(w->W, OH_NX, w->LC))
+        w->scratch.W[i] = (Q[i] - w->scratch.R[i]) + w->scratch.PSP[i];
+    if (oh_is_posdef(w->scratch.W, OH_NX, w->scratch.LC))
         return OH_OK;
     if (!refactor_at(w))
         return OH_ERR_UNSTABLE;
     for (i = 0; i < OH_NSYM; i++)
-        w->b2[i] = 0;
+        w->scratch.b2[i] = 0;
     for (i = 0; i < OH_NX; i++)
-        w->b2[SYM[i * OH_NX + i]] = -1;
-    oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+        w->scratch.b2[SYM[i * OH_NX + i]] = -1;
+    oh_lu_solve(w->state.L, OH_NSYM, w->state.piv, w->scratch.b2);
     for (i = 0; i < OH_NX; i++)
         for (j = 0; j < OH_NX; j++)
-            w->X[i * OH_NX + j] = w->b2[SYM[i * OH_NX + j]];
-    return oh_is_posdef(w->X, OH_NX, w->LC) ? OH_OK : OH_ERR_UNSTABLE;
+            w->scratch.X[i * OH_NX + j] = w->scratch.b2[SYM[i * OH_NX + j]];
+    return oh_is_posdef(w->scratch.X, OH_NX, w->scratch.LC) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
 int oh_care_newton(oh_ctrl *c)
@@ -228,32 +229,33 @@ int oh_care_newton(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_real tol = c->cfg.tol;
     int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
-    int refactor = w->factored != 1;
-    oh_real prev = 0, ratio = 0, cmax = w->lu_c;
-    w->last_iters = 0;
+    int refactor = w->state.factored != 1;
+    oh_real prev = 0, ratio = 0, cmax = w->state.lu_c;
+    w->stats.last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
-        oh_real res = care_residual(w->A, w->S, c->cfg.Q, w->P, w->R, w->SP, w->PSP, w->XT);
+        oh_real res = care_residual(w->cache.A, w->cache.S, c->cfg.Q, w->state.P, w->scratch.R,
+                                    w->scratch.SP, w->scratch.PSP, w->scratch.XT);
         oh_real step = 0, pmax;
         int done, status = OH_OK;
         if (refactor && !refactor_at(w)) {
-            w->last_iters = it;
+            w->stats.last_iters = it;
             return OH_ERR_SINGULAR;
         }
         if (refactor)
             cmax = 0;
         for (i = 0; i < OH_NX; i++)
             for (j = i; j < OH_NX; j++)
-                w->b[SYM[i * OH_NX + j]] = -w->R[i * OH_NX + j];
-        apply_inv(w->LiT, w->b, w->y);
+                w->scratch.b[SYM[i * OH_NX + j]] = -w->scratch.R[i * OH_NX + j];
+        apply_inv(w->state.LiT, w->scratch.b, w->scratch.y);
         for (i = 0; i < OH_NSYM; i++)
-            if (OH_FABS(w->b[i]) > step)
-                step = OH_FABS(w->b[i]);
-        if (!oh_all_finite(w->b, OH_NSYM)) {
-            w->factored = 0;
-            w->last_iters = it;
+            if (OH_FABS(w->scratch.b[i]) > step)
+                step = OH_FABS(w->scratch.b[i]);
+        if (!oh_all_finite(w->scratch.b, OH_NSYM)) {
+            w->state.factored = 0;
+            w->stats.last_iters = it;
             return OH_ERR_MAXITER;
         }
-        pmax = oh_maxabs(w->P, OH_NX * OH_NX);
+        pmax = oh_maxabs(w->state.P, OH_NX * OH_NX);
         if (pmax < OH_TINY)
             pmax = OH_TINY;
         step /= pmax;
@@ -266,7 +268,7 @@ int oh_care_newton(oh_ctrl *c)
             ratio = step / prev;
             if (ratio > cmax)
                 cmax = ratio;
-            w->lu_c = cmax;
+            w->state.lu_c = cmax;
             done = cmax < OH_R(0.5) && step <= OH_R(1e3) * tol &&
                    cmax * step <= (OH_R(1.0) - cmax) * tol;
         } else {
@@ -277,24 +279,24 @@ int oh_care_newton(oh_ctrl *c)
             status = accept(c, res, pmax);
         for (i = 0; i < OH_NX; i++)
             for (j = i; j < OH_NX; j++) {
-                w->P[i * OH_NX + j] += w->b[SYM[i * OH_NX + j]];
-                w->P[j * OH_NX + i] = w->P[i * OH_NX + j];
+                w->state.P[i * OH_NX + j] += w->scratch.b[SYM[i * OH_NX + j]];
+                w->state.P[j * OH_NX + i] = w->state.P[i * OH_NX + j];
             }
         if (done) {
-            w->last_iters = it;
-            if (status == OH_OK && !oh_is_posdef(w->P, OH_NX, w->LC))
+            w->stats.last_iters = it;
+            if (status == OH_OK && !oh_is_posdef(w->state.P, OH_NX, w->scratch.LC))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
         if (!first && step > OH_R(1e3)) {
-            w->last_iters = it;
+            w->stats.last_iters = it;
             return OH_ERR_MAXITER;
         }
         refactor = (first && step > OH_R(1e-3)) || (!first && cmax > OH_R(0.2));
         prev = step;
         first = 0;
     }
-    w->last_iters = maxiter;
+    w->stats.last_iters = maxiter;
     return OH_ERR_MAXITER;
 }
 
@@ -342,8 +344,8 @@ static int householder_ls(oh_real *G, oh_real *X)
 int oh_care_cold(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    const oh_real *A = w->A, *S = w->S, *Q = c->cfg.Q;
-    oh_real *Z = w->Z, *Zi = w->Zi, *T = w->HT, *col = w->b;
+    const oh_real *A = w->cache.A, *S = w->cache.S, *Q = c->cfg.Q;
+    oh_real *Z = w->scratch.Z, *Zi = w->scratch.Zi, *T = w->scratch.HT, *col = w->scratch.b;
     int n = OH_NH, i, j, it, maxit = (int)c->cfg.sign_maxiter, converged = 0;
     oh_real diff = 1;
 #ifdef OMNIHINF_FLOAT32
@@ -359,12 +361,12 @@ int oh_care_cold(oh_ctrl *c)
             Z[(6 + i) * n + 6 + j] = -A[j * OH_NX + i];
         }
     for (i = 0; i < n * n; i++)
-        w->H[i] = Z[i];
+        w->scratch.H[i] = Z[i];
     for (it = 0; it < maxit; it++) {
         oh_real logdet = 0, mu, nrm = 0;
         for (i = 0; i < n * n; i++)
             T[i] = Z[i];
-        if (!oh_lu_factor(T, n, w->piv12))
+        if (!oh_lu_factor(T, n, w->scratch.piv12))
             return OH_ERR_SINGULAR;
         for (i = 0; i < n; i++)
             logdet += OH_LOG(OH_FABS(T[i * n + i]));
@@ -373,7 +375,7 @@ int oh_care_cold(oh_ctrl *c)
         for (j = 0; j < n; j++) {
             for (i = 0; i < n; i++)
                 col[i] = i == j ? OH_R(1.0) : OH_R(0.0);
-            oh_lu_solve(T, n, w->piv12, col);
+            oh_lu_solve(T, n, w->scratch.piv12, col);
             for (i = 0; i < n; i++)
                 Zi[i * n + j] = col[i];
         }
@@ -404,53 +406,54 @@ int oh_care_cold(oh_ctrl *c)
     /* stable subspace [I; P]: [Z12; Z22 + I] P = -[Z11 + I; Z21] */
     for (i = 0; i < 12; i++)
         for (j = 0; j < OH_NX; j++) {
-            w->q12[i * 12 + j] = Z[i * n + 6 + j] + (i == 6 + j ? OH_R(1.0) : OH_R(0.0));
-            w->q12[i * 12 + 6 + j] = -(Z[i * n + j] + (i == j ? OH_R(1.0) : OH_R(0.0)));
+            w->scratch.q12[i * 12 + j] = Z[i * n + 6 + j] + (i == 6 + j ? OH_R(1.0) : OH_R(0.0));
+            w->scratch.q12[i * 12 + 6 + j] = -(Z[i * n + j] + (i == j ? OH_R(1.0) : OH_R(0.0)));
         }
-    if (!householder_ls(w->q12, w->X))
+    if (!householder_ls(w->scratch.q12, w->scratch.X))
         return OH_ERR_SINGULAR;
     for (i = 0; i < OH_NX; i++)
         for (j = 0; j < OH_NX; j++)
-            w->P[i * OH_NX + j] = OH_R(0.5) * (w->X[i * OH_NX + j] + w->X[j * OH_NX + i]);
-    if (!oh_all_finite(w->P, OH_NX * OH_NX))
+            w->state.P[i * OH_NX + j] =
+                OH_R(0.5) * (w->scratch.X[i * OH_NX + j] + w->scratch.X[j * OH_NX + i]);
+    if (!oh_all_finite(w->state.P, OH_NX * OH_NX))
         return OH_ERR_MAXITER;
-    w->factored = 0;
+    w->state.factored = 0;
     return oh_care_newton(c);
 }
 
 static int solve_unscaled(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    int st, i, had = w->factored >= 0;
-    w->calls += 1;
+    int st, i, had = w->state.factored >= 0;
+    w->stats.calls += 1;
     if (had) {
         for (i = 0; i < OH_NX * OH_NX; i++)
-            w->P0[i] = w->P[i];
+            w->scratch.P0[i] = w->state.P[i];
         st = oh_care_newton(c);
-        w->last_status = st;
+        w->stats.last_status = st;
         if (st == OH_OK) {
-            w->iterations += w->last_iters;
+            w->stats.iterations += w->stats.last_iters;
             return OH_OK;
         }
     }
-    w->cold_solves += 1;
+    w->stats.cold_solves += 1;
     st = oh_care_cold(c);
-    w->last_status = st;
-    w->last_iters = 0;
+    w->stats.last_status = st;
+    w->stats.last_iters = 0;
     if (st == OH_OK) {
-        w->factored = w->factored == 1 ? 1 : 0;
+        w->state.factored = w->state.factored == 1 ? 1 : 0;
         return OH_OK;
     }
     if (!had) {
         for (i = 0; i < OH_NX * OH_NX; i++)
-            w->P[i] = 0;
-        w->factored = -1;
+            w->state.P[i] = 0;
+        w->state.factored = -1;
         return OH_ERR_NO_GAIN;
     }
     for (i = 0; i < OH_NX * OH_NX; i++)
-        w->P[i] = w->P0[i];
-    w->factored = 0;
-    w->fallbacks += 1;
+        w->state.P[i] = w->scratch.P0[i];
+    w->state.factored = 0;
+    w->stats.fallbacks += 1;
     return st;
 }
 
@@ -490,15 +493,15 @@ static void scale_problem(oh_ctrl *c, int to)
     int i;
     if (to) {
         for (i = 0; i < OH_NX * OH_NX; i++)
-            w->Qphys[i] = c->cfg.Q[i];
+            w->scratch.Qphys[i] = c->cfg.Q[i];
         scale_both(c->cfg.Q, D, D, 0, 0);
     } else {
         for (i = 0; i < OH_NX * OH_NX; i++)
-            c->cfg.Q[i] = w->Qphys[i];
+            c->cfg.Q[i] = w->scratch.Qphys[i];
     }
-    scale_both(w->A, D, D, to, !to);
-    scale_both(w->S, D, D, to, to);
-    scale_both(w->P, D, D, !to, !to);
+    scale_both(w->cache.A, D, D, to, !to);
+    scale_both(w->cache.S, D, D, to, to);
+    scale_both(w->state.P, D, D, !to, !to);
 }
 
 int oh_ctrl_solve(oh_ctrl *c)
@@ -519,12 +522,12 @@ int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[OH_NX])
     int i, j, a, k, st;
     if (!oh_all_finite(x_hat, OH_NX))
         return OH_ERR_NONFINITE;
-    oh_linearise(&cfg->model, x_hat, w->u_last, w->A, w->B);
+    oh_linearise(&cfg->model, x_hat, w->state.u_last, w->cache.A, w->cache.B);
     for (j = 0; j < OH_NU; j++)
         if (cfg->mask[j] != 1)
             for (i = 0; i < OH_NX; i++)
-                w->B[i * OH_NU + j] *= cfg->mask[j];
-    riccati_S(w->B, cfg->r, cfg->rho, w->S);
+                w->cache.B[i * OH_NU + j] *= cfg->mask[j];
+    riccati_S(w->cache.B, cfg->r, cfg->rho, w->cache.S);
 #ifndef OMNIHINF_NO_DISCRETE
     if (cfg->design == 1)
         return oh_dare_gain(c);
@@ -536,13 +539,13 @@ int oh_ctrl_gain(oh_ctrl *c, const oh_real x_hat[OH_NX])
     for (a = 0; a < OH_NU; a++) {
         oh_real acc[OH_NX] = {0, 0, 0, 0, 0, 0};
         for (k = 0; k < OH_NX; k++) {
-            oh_real bka = w->B[k * OH_NU + a];
+            oh_real bka = w->cache.B[k * OH_NU + a];
             if (bka != 0)
                 for (j = 0; j < OH_NX; j++)
-                    acc[j] += bka * w->P[k * OH_NX + j];
+                    acc[j] += bka * w->state.P[k * OH_NX + j];
         }
         for (j = 0; j < OH_NX; j++)
-            w->K[a * OH_NX + j] = acc[j] / cfg->r;
+            w->state.K[a * OH_NX + j] = acc[j] / cfg->r;
     }
     return st;
 }
@@ -556,22 +559,22 @@ int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[OH_NX], const oh_real x_ref[OH_
     int i, j, a, st;
     if (!oh_all_finite(x_hat, OH_NX) || !oh_all_finite(x_ref, OH_NX)) {
         for (a = 0; a < OH_NU; a++)
-            u[a] = w->u[a];
+            u[a] = w->state.u[a];
         return OH_ERR_NONFINITE;
     }
     st = oh_ctrl_gain(c, x_hat);
     if (st == OH_ERR_NO_GAIN) {
         for (a = 0; a < OH_NU; a++)
-            u[a] = w->u[a];
+            u[a] = w->state.u[a];
         return st;
     }
     for (i = 0; i < OH_NX; i++)
-        w->e[i] = x_hat[i] - x_ref[i];
-    w->e[4] = oh_wrap(w->e[4]);
+        w->scratch.e[i] = x_hat[i] - x_ref[i];
+    w->scratch.e[4] = oh_wrap(w->scratch.e[4]);
     for (a = 0; a < OH_NU; a++) {
         oh_real acc_u = 0, ua;
         for (j = 0; j < OH_NX; j++)
-            acc_u += w->K[a * OH_NX + j] * w->e[j];
+            acc_u += w->state.K[a * OH_NX + j] * w->scratch.e[j];
         ua = -acc_u;
         if (ua > cfg->ulim)
             ua = cfg->ulim;
@@ -581,15 +584,15 @@ int oh_ctrl_step(oh_ctrl *c, const oh_real x_hat[OH_NX], const oh_real x_ref[OH_
     }
     if (!oh_all_finite(un, OH_NU)) {
         for (a = 0; a < OH_NU; a++)
-            u[a] = w->u[a];
+            u[a] = w->state.u[a];
         return OH_ERR_NONFINITE;
     }
     for (a = 0; a < OH_NU; a++) {
-        w->u[a] = un[a];
-        w->u_last[a] = un[a];
+        w->state.u[a] = un[a];
+        w->state.u_last[a] = un[a];
         u[a] = un[a];
     }
-    w->steps += 1;
+    w->stats.steps += 1;
     return st;
 }
 
@@ -599,5 +602,5 @@ void oh_ctrl_applied(oh_ctrl *c, const oh_real u[OH_NU])
     if (!oh_all_finite(u, OH_NU))
         return;
     for (a = 0; a < OH_NU; a++)
-        c->ws.u_last[a] = u[a];
+        c->ws.state.u_last[a] = u[a];
 }

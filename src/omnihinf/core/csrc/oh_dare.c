@@ -139,8 +139,8 @@ static void symm6(oh_real *Z)
  * for the residual). U: 36 reals of scratch. */
 static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
 {
-    const oh_real *A = w->A;
-    oh_real *F = w->F, *E = w->E, *G = w->Gam, *cur = G, *nxt = U, *tmp;
+    const oh_real *A = w->cache.A;
+    oh_real *F = w->cache.F, *E = w->cache.E, *G = w->cache.Gam, *cur = G, *nxt = U, *tmp;
     oh_real norm = 0, h, bound, c;
     int i, j, k, m, s = 0;
     for (j = 0; j < OH_NX; j++) {
@@ -158,7 +158,7 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
     h = dt;
     for (i = 0; i < s; i++)
         h *= OH_R(0.5);
-    sparse6(A, w->Anz, w->Acol, w->Aat);
+    sparse6(A, w->cache.Anz, w->cache.Acol, w->cache.Aat);
     bound = OH_R(1.0);
     for (m = 1; m < 16; m++) {
         bound *= norm / (oh_real)(m + 1);
@@ -172,12 +172,13 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
     for (i = 0; i < OH_NX; i++)
         G[i * 7] += OH_R(1.0);
     for (k = m - 1; k >= 1; k--) { /* alternating between G and U */
-        spmul6(w->Anz, w->Acol, w->Aat, cur, h / (oh_real)(k + 1), OH_R(1.0), nxt);
+        spmul6(w->cache.Anz, w->cache.Acol, w->cache.Aat, cur, h / (oh_real)(k + 1), OH_R(1.0),
+               nxt);
         tmp = cur;
         cur = nxt;
         nxt = tmp;
     }
-    spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(0.0), E);
+    spmul6(w->cache.Anz, w->cache.Acol, w->cache.Aat, cur, h, OH_R(0.0), E);
     for (i = 0; i < OH_NX * OH_NX; i++)
         G[i] = h * cur[i];
     /* doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E */
@@ -336,28 +337,29 @@ static oh_real dare_residual(oh_ctrl *c, oh_real *pmax)
     int i, j;
     /* in the deviations from I (F = I + E, Fc = I + Ec), which are O(dt): M Ec = E - Sd P,
      * R = Qd + P Ec + E' P Fc, no O(|P|) terms cancelling at a short period */
-    mul6(w->Sd, w->P, w->Md);
+    mul6(w->cache.Sd, w->state.P, w->cache.Md);
     for (i = 0; i < OH_NX * OH_NX; i++)
-        w->X[i] = w->E[i] - w->Md[i];
+        w->scratch.X[i] = w->cache.E[i] - w->cache.Md[i];
     for (i = 0; i < OH_NX; i++)
-        w->Md[i * 7] += OH_R(1.0);
-    if (!lu6(w->Md, w->piv12))
+        w->cache.Md[i * 7] += OH_R(1.0);
+    if (!lu6(w->cache.Md, w->scratch.piv12))
         return -1;
-    lu_solve6(w->Md, w->piv12, w->X, w->Ec);
-    mul6(w->P, w->Ec, w->PE);
+    lu_solve6(w->cache.Md, w->scratch.piv12, w->scratch.X, w->cache.Ec);
+    mul6(w->state.P, w->cache.Ec, w->cache.PE);
     for (i = 0; i < OH_NX * OH_NX; i++) {
-        w->Fc[i] = w->Ec[i];
-        w->PF[i] = w->P[i] + w->PE[i];
+        w->cache.Fc[i] = w->cache.Ec[i];
+        w->cache.PF[i] = w->state.P[i] + w->cache.PE[i];
     }
     for (i = 0; i < OH_NX; i++)
-        w->Fc[i * 7] += OH_R(1.0);
-    tmul6(w->E, w->PF, w->X);
+        w->cache.Fc[i * 7] += OH_R(1.0);
+    tmul6(w->cache.E, w->cache.PF, w->scratch.X);
     for (i = 0; i < OH_NX; i++)
         for (j = i; j < OH_NX; j++) {
-            const oh_real p = w->P[i * OH_NX + j];
+            const oh_real p = w->state.P[i * OH_NX + j];
             const oh_real v =
-                (c->cfg.Q[i * OH_NX + j] * dt + w->PE[i * OH_NX + j]) + w->X[i * OH_NX + j];
-            w->b[SYMD[i * OH_NX + j]] = v;
+                (c->cfg.Q[i * OH_NX + j] * dt + w->cache.PE[i * OH_NX + j]) +
+                w->scratch.X[i * OH_NX + j];
+            w->scratch.b[SYMD[i * OH_NX + j]] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
             if (OH_FABS(p) > pbig)
@@ -387,18 +389,18 @@ static void stein_operator(const oh_real *Fc, oh_real *L)
 static int stein_refactor(oh_ctrl_ws *w)
 {
     int i, j;
-    stein_operator(w->Fc, w->L);
-    w->factorisations += 1;
-    w->factored = oh_lu_factor(w->L, OH_NSYM, w->piv) ? 1 : 0;
-    if (!w->factored)
+    stein_operator(w->cache.Fc, w->state.L);
+    w->stats.factorisations += 1;
+    w->state.factored = oh_lu_factor(w->state.L, OH_NSYM, w->state.piv) ? 1 : 0;
+    if (!w->state.factored)
         return 0;
     for (j = 0; j < OH_NSYM; j++) {
         for (i = 0; i < OH_NSYM; i++)
-            w->b2[i] = 0;
-        w->b2[j] = 1;
-        oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+            w->scratch.b2[i] = 0;
+        w->scratch.b2[j] = 1;
+        oh_lu_solve(w->state.L, OH_NSYM, w->state.piv, w->scratch.b2);
         for (i = 0; i < OH_NSYM; i++)
-            w->LiT[i * OH_NSYM + j] = w->b2[i];
+            w->state.LiT[i * OH_NSYM + j] = w->scratch.b2[i];
     }
     return 1;
 }
@@ -489,42 +491,43 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
     int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!posdef6(w->P))
+    if (!posdef6(w->state.P))
         return OH_ERR_NOT_POSDEF;
     /* rho^2 dt I - Gamma' P Gamma > 0 */
     /* rho^2 dt I - Gamma' P Gamma > 0, certified without a factorisation where
      * lambda_max(Gamma' P Gamma) <= |P|_2 |Gamma|_2^2 <= |P|_inf |Gamma|_1 |Gamma|_inf
      * (P symmetric: |P|_2 <= |P|_inf; |X|_2^2 <= |X|_1 |X|_inf) lies below it with a margin
      * far above rounding; otherwise by its Cholesky factorisation */
-    if (!(norm_inf6(w->P) * norm1_6(w->Gam) * norm_inf6(w->Gam) < OH_R(0.5) * rho2dt)) {
-        mul6(w->P, w->Gam, w->X);
-        tmul6(w->Gam, w->X, w->W);
+    if (!(norm_inf6(w->state.P) * norm1_6(w->cache.Gam) * norm_inf6(w->cache.Gam) <
+          OH_R(0.5) * rho2dt)) {
+        mul6(w->state.P, w->cache.Gam, w->scratch.X);
+        tmul6(w->cache.Gam, w->scratch.X, w->scratch.W);
         for (i = 0; i < OH_NX * OH_NX; i++)
-            w->W[i] = -w->W[i];
+            w->scratch.W[i] = -w->scratch.W[i];
         for (i = 0; i < OH_NX; i++)
-            w->W[i * 7] += rho2dt;
-        symm6(w->W);
-        if (!posdef6(w->W))
+            w->scratch.W[i * 7] += rho2dt;
+        symm6(w->scratch.W);
+        if (!posdef6(w->scratch.W))
             return OH_ERR_CONCAVE;
     }
     /* P - Fc' P Fc = -(P Ec + Ec' P Fc) > 0 certifies Fc Schur stable */
-    tmul6(w->Ec, w->PF, w->W);
+    tmul6(w->cache.Ec, w->cache.PF, w->scratch.W);
     for (i = 0; i < OH_NX * OH_NX; i++)
-        w->W[i] = -(w->PE[i] + w->W[i]);
-    symm6(w->W);
-    if (posdef6(w->W))
+        w->scratch.W[i] = -(w->cache.PE[i] + w->scratch.W[i]);
+    symm6(w->scratch.W);
+    if (posdef6(w->scratch.W))
         return OH_OK;
     if (!stein_refactor(w))
         return OH_ERR_UNSTABLE;
     for (i = 0; i < OH_NSYM; i++)
-        w->b2[i] = 0;
+        w->scratch.b2[i] = 0;
     for (i = 0; i < OH_NX; i++)
-        w->b2[SYMD[i * OH_NX + i]] = 1;
-    oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+        w->scratch.b2[SYMD[i * OH_NX + i]] = 1;
+    oh_lu_solve(w->state.L, OH_NSYM, w->state.piv, w->scratch.b2);
     for (i = 0; i < OH_NX; i++)
         for (j = 0; j < OH_NX; j++)
-            w->X[i * OH_NX + j] = w->b2[SYMD[i * OH_NX + j]];
-    return posdef6(w->X) ? OH_OK : OH_ERR_UNSTABLE;
+            w->scratch.X[i * OH_NX + j] = w->scratch.b2[SYMD[i * OH_NX + j]];
+    return posdef6(w->scratch.X) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
 /* sum_j x_j y_j over 21 entries in three interleaved partial sums (fully unrolled). */
@@ -557,27 +560,27 @@ int oh_dare_newton(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_real tol = c->cfg.tol_d;
     int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
-    int refactor = w->factored != 1;
+    int refactor = w->state.factored != 1;
     oh_real prev = 0, ratio = 0;
-    w->last_iters = 0;
+    w->stats.last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
         oh_real pmax = 0, res = dare_residual(c, &pmax), step = 0, sum = 0;
         int done, status = OH_OK;
         if (res < 0 || (refactor && !stein_refactor(w))) {
-            w->factored = 0;
-            w->last_iters = it;
+            w->state.factored = 0;
+            w->stats.last_iters = it;
             return OH_ERR_SINGULAR;
         }
         for (i = 0; i < OH_NSYM; i++) /* y = L^{-1} b, the 21 products of a row unrolled */
-            w->y[i] = dot21(w->LiT + i * OH_NSYM, w->b);
+            w->scratch.y[i] = dot21(w->state.LiT + i * OH_NSYM, w->scratch.b);
         for (i = 0; i < OH_NSYM; i++) {
-            sum += w->y[i];
-            if (OH_FABS(w->y[i]) > step)
-                step = OH_FABS(w->y[i]);
+            sum += w->scratch.y[i];
+            if (OH_FABS(w->scratch.y[i]) > step)
+                step = OH_FABS(w->scratch.y[i]);
         }
         if (!(sum - sum == 0)) { /* a NaN or an infinity in y */
-            w->factored = 0;
-            w->last_iters = it;
+            w->state.factored = 0;
+            w->stats.last_iters = it;
             return OH_ERR_MAXITER;
         }
         if (pmax < OH_TINY)
@@ -594,28 +597,28 @@ int oh_dare_newton(oh_ctrl *c)
         if (done) {
             status = dare_accept(c, res, pmax);
             for (i = 0; i < OH_NX * OH_NX; i++)
-                w->Pk[i] = w->P[i];
+                w->state.Pk[i] = w->state.P[i];
         }
         for (i = 0; i < OH_NX; i++)
             for (j = i; j < OH_NX; j++) {
-                w->P[i * OH_NX + j] += w->y[SYMD[i * OH_NX + j]];
-                w->P[j * OH_NX + i] = w->P[i * OH_NX + j];
+                w->state.P[i * OH_NX + j] += w->scratch.y[SYMD[i * OH_NX + j]];
+                w->state.P[j * OH_NX + i] = w->state.P[i * OH_NX + j];
             }
         if (done) {
-            w->last_iters = it;
-            if (status == OH_OK && !posdef6(w->P))
+            w->stats.last_iters = it;
+            if (status == OH_OK && !posdef6(w->state.P))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
         if (!first && step > OH_R(1e3)) {
-            w->last_iters = it;
+            w->stats.last_iters = it;
             return OH_ERR_MAXITER;
         }
         refactor = (first && step > OH_R(1e-3)) || (!first && ratio > OH_R(0.2));
         prev = step;
         first = 0;
     }
-    w->last_iters = maxiter;
+    w->stats.last_iters = maxiter;
     return OH_ERR_MAXITER;
 }
 
@@ -624,7 +627,8 @@ int oh_dare_newton(oh_ctrl *c)
 int oh_dare_cold(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    oh_real *Ak = w->XT, *Gk = w->W, *Hk = w->P, *MA = w->Fc, *MG = w->PF, *T = w->X;
+    oh_real *Ak = w->scratch.XT, *Gk = w->scratch.W, *Hk = w->state.P, *MA = w->cache.Fc;
+    oh_real *MG = w->cache.PF, *T = w->scratch.X;
     int it, i, maxit = (int)c->cfg.sign_maxiter;
 #ifdef OMNIHINF_FLOAT32
     const oh_real sda_tol = OH_R(1e-6);
@@ -632,25 +636,25 @@ int oh_dare_cold(oh_ctrl *c)
     const oh_real sda_tol = 1e-14;
 #endif
     for (i = 0; i < OH_NX * OH_NX; i++) {
-        Ak[i] = w->F[i];
-        Gk[i] = w->Sd[i];
+        Ak[i] = w->cache.F[i];
+        Gk[i] = w->cache.Sd[i];
         Hk[i] = c->cfg.Q[i] * c->cfg.dt;
     }
     for (it = 0; it < maxit; it++) {
         oh_real step = 0, hmax;
-        mul6(Gk, Hk, w->Md);
+        mul6(Gk, Hk, w->cache.Md);
         for (i = 0; i < OH_NX; i++)
-            w->Md[i * 7] += OH_R(1.0);
-        if (!lu6(w->Md, w->piv12))
+            w->cache.Md[i * 7] += OH_R(1.0);
+        if (!lu6(w->cache.Md, w->scratch.piv12))
             return OH_ERR_SINGULAR;
-        lu_solve6(w->Md, w->piv12, Ak, MA);
-        lu_solve6(w->Md, w->piv12, Gk, MG);
+        lu_solve6(w->cache.Md, w->scratch.piv12, Ak, MA);
+        lu_solve6(w->cache.Md, w->scratch.piv12, Gk, MG);
         /* H += A' H MA */
         mul6(Hk, MA, T);
-        tmul6(Ak, T, w->R);
+        tmul6(Ak, T, w->scratch.R);
         for (i = 0; i < OH_NX * OH_NX; i++)
-            if (OH_FABS(w->R[i]) > step)
-                step = OH_FABS(w->R[i]);
+            if (OH_FABS(w->scratch.R[i]) > step)
+                step = OH_FABS(w->scratch.R[i]);
         /* G += A MG A' */
         mul6(Ak, MG, T);
         {
@@ -660,7 +664,7 @@ int oh_dare_cold(oh_ctrl *c)
                     oh_real acc = 0;
                     for (k = 0; k < OH_NX; k++)
                         acc += T[r * OH_NX + k] * Ak[s * OH_NX + k];
-                    w->LC[r * OH_NX + s] = acc;
+                    w->scratch.LC[r * OH_NX + s] = acc;
                 }
         }
         /* A <- A MA */
@@ -668,11 +672,11 @@ int oh_dare_cold(oh_ctrl *c)
         for (i = 0; i < OH_NX * OH_NX; i++) {
             int r = i / 6, s = i % 6;
             Ak[i] = T[i];
-            Gk[i] += OH_R(0.5) * (w->LC[i] + w->LC[s * OH_NX + r]);
+            Gk[i] += OH_R(0.5) * (w->scratch.LC[i] + w->scratch.LC[s * OH_NX + r]);
         }
         for (i = 0; i < OH_NX * OH_NX; i++) {
             int r = i / 6, s = i % 6;
-            T[i] = OH_R(0.5) * (w->R[i] + w->R[s * OH_NX + r]);
+            T[i] = OH_R(0.5) * (w->scratch.R[i] + w->scratch.R[s * OH_NX + r]);
         }
         for (i = 0; i < OH_NX * OH_NX; i++)
             Hk[i] += T[i];
@@ -680,7 +684,7 @@ int oh_dare_cold(oh_ctrl *c)
             return OH_ERR_MAXITER;
         hmax = oh_maxabs(Hk, OH_NX * OH_NX);
         if (step <= sda_tol * hmax) {
-            w->factored = 0;
+            w->state.factored = 0;
             return oh_dare_newton(c);
         }
     }
@@ -718,23 +722,23 @@ static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void dare_gain_rows(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    const oh_real *GB = w->GB;
-    oh_real *GBt = w->R, *Y = w->XT, *T = w->W, *D = w->LC;
+    const oh_real *GB = w->cache.GB;
+    oh_real *GBt = w->scratch.R, *Y = w->scratch.XT, *T = w->scratch.W, *D = w->scratch.LC;
     const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
     int a, i;
-    lu_solve64(w->Md, w->piv12, GB, Y);
+    lu_solve64(w->cache.Md, w->scratch.piv12, GB, Y);
     for (a = 0; a < OH_NU; a++)
         for (i = 0; i < OH_NX; i++) {
             GBt[a * OH_NX + i] = GB[i * OH_NU + a];
             T[a * OH_NX + i] = Y[i * OH_NU + a];
         }
     for (i = 0; i < OH_NX * OH_NX; i++)
-        D[i] = w->P[i] - w->Pk[i];
+        D[i] = w->state.P[i] - w->state.Pk[i];
     mul46(T, D, Y);
-    mul46(Y, w->Fc, T);
-    mul46(GBt, w->PF, Y);
+    mul46(Y, w->cache.Fc, T);
+    mul46(GBt, w->cache.PF, Y);
     for (i = 0; i < OH_NX * OH_NU; i++)
-        w->K[i] = kscale * (Y[i] + T[i]);
+        w->state.K[i] = kscale * (Y[i] + T[i]);
 }
 
 /* GB = Gamma B (6x4, ws->GB) skipping the zero rows of B, and
@@ -745,16 +749,16 @@ static void sampled_inputs(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt, cu = OH_R(2.0) / (c->cfg.r * dt);
     const oh_real cw = OH_R(1.0) / (c->cfg.rho * c->cfg.rho * dt);
-    oh_real *GB = w->GB;
+    oh_real *GB = w->cache.GB;
     int i, j, k;
     for (i = 0; i < OH_NX * OH_NU; i++)
         GB[i] = 0;
     for (k = 0; k < OH_NX; k++) {
-        const oh_real *bk = w->B + k * OH_NU;
+        const oh_real *bk = w->cache.B + k * OH_NU;
         if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
             continue;
         for (i = 0; i < OH_NX; i++) {
-            const oh_real g = w->Gam[i * OH_NX + k];
+            const oh_real g = w->cache.Gam[i * OH_NX + k];
             GB[i * OH_NU] += g * bk[0];
             GB[i * OH_NU + 1] += g * bk[1];
             GB[i * OH_NU + 2] += g * bk[2];
@@ -762,9 +766,9 @@ static void sampled_inputs(oh_ctrl *c)
         }
     }
     for (i = 0; i < OH_NX; i++) {
-        const oh_real *ui = GB + i * OH_NU, *gi = w->Gam + i * OH_NX;
+        const oh_real *ui = GB + i * OH_NU, *gi = w->cache.Gam + i * OH_NX;
         for (j = i; j < OH_NX; j++) {
-            const oh_real *uj = GB + j * OH_NU, *gj = w->Gam + j * OH_NX;
+            const oh_real *uj = GB + j * OH_NU, *gj = w->cache.Gam + j * OH_NX;
             oh_real su = ui[0] * uj[0], sw = gi[0] * gj[0];
             su += ui[1] * uj[1];
             su += ui[2] * uj[2];
@@ -774,7 +778,7 @@ static void sampled_inputs(oh_ctrl *c)
             sw += gi[3] * gj[3];
             sw += gi[4] * gj[4];
             sw += gi[5] * gj[5];
-            w->Sd[i * OH_NX + j] = w->Sd[j * OH_NX + i] = cu * su - cw * sw;
+            w->cache.Sd[i * OH_NX + j] = w->cache.Sd[j * OH_NX + i] = cu * su - cw * sw;
         }
     }
 }
@@ -788,59 +792,59 @@ int oh_dare_gain(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
     const oh_real dt = cfg->dt;
-    int i, st, had = w->factored >= 0;
-    zoh6(w, dt, w->XT);
+    int i, st, had = w->state.factored >= 0;
+    zoh6(w, dt, w->scratch.XT);
     sampled_inputs(c);
-    w->calls += 1;
+    w->stats.calls += 1;
     st = OH_ERR_NO_GAIN;
     if (!had)
-        w->pp_ok = 0;
+        w->state.pp_ok = 0;
     if (had) {
         /* warm start: the last solution, extrapolated linearly along the last two
          * accepted ones where both came from warm solves (the linearisation point moves
          * smoothly at the control rate, so the first Newton correction is then second
          * order in the step); the last good P is kept in P0 for the fallback */
-        if (w->pp_ok)
+        if (w->state.pp_ok)
             for (i = 0; i < OH_NX * OH_NX; i++) {
-                const oh_real p = w->P[i];
-                w->P0[i] = p;
-                w->P[i] = OH_R(2.0) * p - w->Pp[i];
-                w->Pp[i] = p;
+                const oh_real p = w->state.P[i];
+                w->scratch.P0[i] = p;
+                w->state.P[i] = OH_R(2.0) * p - w->state.Pp[i];
+                w->state.Pp[i] = p;
             }
         else
             for (i = 0; i < OH_NX * OH_NX; i++)
-                w->P0[i] = w->Pp[i] = w->P[i];
+                w->scratch.P0[i] = w->state.Pp[i] = w->state.P[i];
         st = oh_dare_newton(c);
-        w->last_status = st;
+        w->stats.last_status = st;
         if (st == OH_OK)
-            w->iterations += w->last_iters;
-        if (st != OH_OK && w->pp_ok) {
+            w->stats.iterations += w->stats.last_iters;
+        if (st != OH_OK && w->state.pp_ok) {
             /* retry from the last good P itself before the cold solve */
             for (i = 0; i < OH_NX * OH_NX; i++)
-                w->P[i] = w->P0[i];
+                w->state.P[i] = w->scratch.P0[i];
             st = oh_dare_newton(c);
-            w->last_status = st;
+            w->stats.last_status = st;
             if (st == OH_OK)
-                w->iterations += w->last_iters;
+                w->stats.iterations += w->stats.last_iters;
         }
-        w->pp_ok = st == OH_OK;
+        w->state.pp_ok = st == OH_OK;
     }
     if (st != OH_OK) {
-        w->cold_solves += 1;
+        w->stats.cold_solves += 1;
         st = oh_dare_cold(c);
-        w->last_status = st;
-        w->last_iters = 0;
+        w->stats.last_status = st;
+        w->stats.last_iters = 0;
         if (st != OH_OK) {
             if (!had) {
                 for (i = 0; i < OH_NX * OH_NX; i++)
-                    w->P[i] = 0;
-                w->factored = -1;
+                    w->state.P[i] = 0;
+                w->state.factored = -1;
                 return OH_ERR_NO_GAIN;
             }
             for (i = 0; i < OH_NX * OH_NX; i++)
-                w->P[i] = w->P0[i];
-            w->factored = 0;
-            w->fallbacks += 1;
+                w->state.P[i] = w->scratch.P0[i];
+            w->state.factored = 0;
+            w->stats.fallbacks += 1;
             return st; /* the last good K is kept */
         }
     }

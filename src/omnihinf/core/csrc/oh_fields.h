@@ -57,63 +57,74 @@
     OHA(oh_real, scale, OH_NX)   /* state scaling D of the continuous solve (x = D z; all  \
                                 * 1: none), see oh_ctrl_solve */
 
-/* Controller work area: outputs and state, then scratch, counters, flags. */
-#define OH_CTRL_WS_FIELDS(OHS, OHA, OHN)                                                         \
-    OHA(oh_real, P, OH_NX *OH_NX)      /* last good Riccati solution */                    \
-    OHA(oh_real, K, OH_NU *OH_NX)      /* gain (1/r) B'P, row-major 4x6 */                 \
-    OHA(oh_real, u, OH_NU)             /* last returned torque */                          \
-    OHA(oh_real, u_last, OH_NU)        /* linearisation input (the last applied torque) */ \
-    OHA(oh_real, A, OH_NX *OH_NX)      /* linearisation */                                 \
-    OHA(oh_real, B, OH_NX *OH_NU)                                                          \
-    OHA(oh_real, S, OH_NX *OH_NX)      /* (2/r) B B' - (1/rho^2) I */                      \
-    OHA(oh_real, P0, OH_NX *OH_NX)     /* scratch */                                       \
-    OHA(oh_real, R, OH_NX *OH_NX)                                                          \
-    OHA(oh_real, SP, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, AC, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, W, OH_NX *OH_NX)                                                          \
-    OHA(oh_real, X, OH_NX *OH_NX)                                                          \
-    OHA(oh_real, LC, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, PSP, OH_NX *OH_NX)                                                        \
-    OHA(oh_real, XT, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, L, OH_NSYM *OH_NSYM)   /* LU factors */                                   \
-    OHA(oh_real, LiT, OH_NSYM *OH_NSYM) /* inverse */                                      \
-    OHA(oh_real, b, OH_NSYM)                                                               \
-    OHA(oh_real, b2, OH_NSYM)                                                              \
-    OHA(oh_real, y, OH_NSYM)                                                               \
-    OHA(oh_real, e, OH_NX)                                                                 \
-    OHA(oh_real, H, OH_NH *OH_NH)                                                          \
-    OHA(oh_real, Z, OH_NH *OH_NH)                                                          \
-    OHA(oh_real, Zi, OH_NH *OH_NH)                                                         \
-    OHA(oh_real, HT, OH_NH *OH_NH)                                                         \
-    OHA(oh_real, q12, OH_NH * 12)                                                          \
-    /* discrete design: F = e^{A dt}, Gam = int_0^dt e^{As} ds, Sd = Gam S Gam'/dt,      \
-     * the game's closed loop Fc = (I + Sd P)^{-1} F, PF = P Fc, Md: LU of I + Sd P_k */ \
-    OHA(oh_real, F, OH_NX *OH_NX)                                                          \
-    OHA(oh_real, Gam, OH_NX *OH_NX)                                                        \
-    OHA(oh_real, Sd, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, Fc, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, PF, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, Md, OH_NX *OH_NX)                                                         \
-    OHA(oh_real, Pk, OH_NX *OH_NX)  /* the last Newton iterate before its correction */    \
-    OHA(oh_real, GB, OH_NX *OH_NU)  /* Gamma B */                                          \
-    OHA(oh_real, E, OH_NX *OH_NX)   /* F - I */                                            \
-    OHA(oh_real, Ec, OH_NX *OH_NX)  /* Fc - I */                                           \
-    OHA(oh_real, PE, OH_NX *OH_NX)  /* P Ec (the O(dt) parts) */                           \
-    OHA(oh_real, Pp, OH_NX *OH_NX)  /* the solution accepted before P (extrapolation) */   \
-    OHA(oh_real, Anz, OH_NX *OH_NX) /* the nonzeros of A by rows (Acol, Aat) */            \
-    OHS(oh_real, lu_c) /* largest contraction of a chord step seen with the kept LU */     \
-    OH_CTRL_COUNTERS(OHS, OHA, OHN) /* counters (ints) */                                    \
-    OHA(int, piv, OH_NSYM)                                                                 \
-    OHA(int, piv12, OH_NH)                                                                 \
-    OHA(int, Acol, OH_NX *OH_NX)                                                           \
-    OHA(int, Aat, OH_NX + 2)                                                               \
-    OHS(int, pp_ok) /* Pp holds the previous warm solution */                              \
-    OHS(int, pad2)                                                                         \
-    OHS(int, factored) /* -1: no P yet, 0: P valid (no LU), 1: P and LU valid */           \
-    OHS(int, pad)                                                                          \
-    OHA(oh_real, Qphys, OH_NX *OH_NX) /* cfg.Q kept here while a scaled solve runs */
+/* Controller state: what persists between steps (the solution, the warm start and its
+ * kept LU, the last torque). */
+#define OH_CTRL_STATE_FIELDS(OHS, OHA, OHN)                                                 \
+    OHA(oh_real, P, OH_NX *OH_NX)      /* last good Riccati solution */                      \
+    OHA(oh_real, K, OH_NU *OH_NX)      /* gain (1/r) B'P, row-major 4x6 */                   \
+    OHA(oh_real, u, OH_NU)             /* last returned torque */                            \
+    OHA(oh_real, u_last, OH_NU)        /* linearisation input (the last applied torque) */   \
+    OHA(oh_real, Pp, OH_NX *OH_NX)  /* the solution accepted before P (extrapolation) */     \
+    OHA(oh_real, Pk, OH_NX *OH_NX)  /* the last Newton iterate before its correction */      \
+    OHA(oh_real, L, OH_NSYM *OH_NSYM)   /* LU factors */                                     \
+    OHA(oh_real, LiT, OH_NSYM *OH_NSYM) /* inverse */                                        \
+    OHS(oh_real, lu_c) /* largest contraction of a chord step seen with the kept LU */       \
+    OHA(int, piv, OH_NSYM)                                                                   \
+    OHS(int, pp_ok) /* Pp holds the previous warm solution */                                \
+    OHS(int, factored) /* -1: no P yet, 0: P valid (no LU), 1: P and LU valid */             \
+    OHS(int, pad2)
 
-/* The controller's counters (omnihinf.core.CTRL_COUNTERS), part of its work area. */
+/* Controller cache: what a step derives once from the linearisation (A, B, S; the
+ * discrete design's sampled matrices). */
+#define OH_CTRL_CACHE_FIELDS(OHS, OHA, OHN)                                                 \
+    OHA(oh_real, A, OH_NX *OH_NX)      /* linearisation */                                   \
+    OHA(oh_real, B, OH_NX *OH_NU)                                                            \
+    OHA(oh_real, S, OH_NX *OH_NX)      /* (2/r) B B' - (1/rho^2) I */                        \
+    OHA(oh_real, F, OH_NX *OH_NX)                                                            \
+    OHA(oh_real, Gam, OH_NX *OH_NX)                                                          \
+    OHA(oh_real, Sd, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, GB, OH_NX *OH_NU)  /* Gamma B */                                            \
+    OHA(oh_real, E, OH_NX *OH_NX)   /* F - I */                                              \
+    OHA(oh_real, Fc, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, Ec, OH_NX *OH_NX)  /* Fc - I */                                             \
+    OHA(oh_real, PF, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, PE, OH_NX *OH_NX)  /* P Ec (the O(dt) parts) */                             \
+    OHA(oh_real, Md, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, Anz, OH_NX *OH_NX) /* the nonzeros of A by rows (Acol, Aat) */              \
+    OHA(int, Acol, OH_NX *OH_NX)                                                             \
+    OHA(int, Aat, OH_NX + 2)
+
+/* Controller scratch: temporaries of one solve. */
+#define OH_CTRL_SCRATCH_FIELDS(OHS, OHA, OHN)                                               \
+    OHA(oh_real, P0, OH_NX *OH_NX)     /* scratch */                                         \
+    OHA(oh_real, R, OH_NX *OH_NX)                                                            \
+    OHA(oh_real, SP, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, AC, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, W, OH_NX *OH_NX)                                                            \
+    OHA(oh_real, X, OH_NX *OH_NX)                                                            \
+    OHA(oh_real, LC, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, PSP, OH_NX *OH_NX)                                                          \
+    OHA(oh_real, XT, OH_NX *OH_NX)                                                           \
+    OHA(oh_real, b, OH_NSYM)                                                                 \
+    OHA(oh_real, b2, OH_NSYM)                                                                \
+    OHA(oh_real, y, OH_NSYM)                                                                 \
+    OHA(oh_real, e, OH_NX)                                                                   \
+    OHA(oh_real, H, OH_NH *OH_NH)                                                            \
+    OHA(oh_real, Z, OH_NH *OH_NH)                                                            \
+    OHA(oh_real, Zi, OH_NH *OH_NH)                                                           \
+    OHA(oh_real, HT, OH_NH *OH_NH)                                                           \
+    OHA(oh_real, q12, OH_NH * 12)                                                            \
+    OHA(oh_real, Qphys, OH_NX *OH_NX) /* cfg.Q kept here while a scaled solve runs */        \
+    OHA(int, piv12, OH_NH)                                                                   \
+    OHS(int, pad)
+
+/* Controller work area: state, cache, scratch and counters (TinyMPC's solution, cache and
+ * workspace split). */
+#define OH_CTRL_WS_FIELDS(OHS, OHA, OHN)                                                   \
+    OHN(oh_ctrl_state, state) OHN(oh_ctrl_cache, cache) OHN(oh_ctrl_scratch, scratch)      \
+        OHN(oh_ctrl_stats, stats)
+
+/* The controller's counters (omnihinf.core.CTRL_COUNTERS): its stats. */
 #define OH_CTRL_COUNTERS(OHS, OHA, OHN)                                                          \
     OHS(int, steps)                                                                        \
     OHS(int, calls)                                                                        \
@@ -123,6 +134,8 @@
     OHS(int, fallbacks)                                                                    \
     OHS(int, last_iters)                                                                   \
     OHS(int, last_status)
+
+#define OH_CTRL_STATS_FIELDS(OHS, OHA, OHN) OH_CTRL_COUNTERS(OHS, OHA, OHN)
 
 #define OH_CTRL_FIELDS(OHS, OHA, OHN) OHN(oh_ctrl_cfg, cfg) OHN(oh_ctrl_ws, ws)
 

@@ -32,7 +32,7 @@ static void applied_step(oh_robot *rb, oh_real u[OH_NU], long n, long k, long K,
                          int store_x, oh_real *Us, oh_real *Xhs, oh_real *Ucs)
 {
     int a, i;
-    rb->iters += rb->ctrl.ws.last_iters;
+    rb->iters += rb->ctrl.ws.stats.last_iters;
     for (a = 0; a < OH_NU; a++) {
         oh_real ua = u[a];
         if (store_all)
