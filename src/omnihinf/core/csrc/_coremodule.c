@@ -90,12 +90,12 @@ static PyObject *py_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t n
     (void)self;
     ARGC(5);
     if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
-        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
-    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(6), 0, 'd', "ext")))
+    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(OH_NX), 0, 'd', "ext")))
         goto fail;
-    if (!(out = take(args[4], &b[4], NEED(6), 1, 'd', "out")))
+    if (!(out = take(args[4], &b[4], NEED(OH_NX), 1, 'd', "out")))
         goto fail;
     oh_dynamics(m, x, u, ext, out);
     release(b, 5);
@@ -114,10 +114,10 @@ static PyObject *py_linearise(PyObject *self, PyObject *const *args, Py_ssize_t 
     (void)self;
     ARGC(5);
     if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
-        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")) ||
-        !(A = take(args[3], &b[3], NEED(36), 1, 'd', "A")) ||
-        !(B = take(args[4], &b[4], NEED(24), 1, 'd', "B")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(OH_NU), 0, 'd', "u")) ||
+        !(A = take(args[3], &b[3], NEED(OH_NX * OH_NX), 1, 'd', "A")) ||
+        !(B = take(args[4], &b[4], NEED(OH_NX * OH_NU), 1, 'd', "B")))
         goto fail;
     oh_linearise(m, x, u, A, B);
     release(b, 5);
@@ -146,12 +146,12 @@ static PyObject *py_rk4(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     }
     if (!(m = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "model")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x")) ||
-        !(u = take(args[2], &b[2], NEED(4), 0, 'd', "u")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x")) ||
+        !(u = take(args[2], &b[2], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
-    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(6), 0, 'd', "ext")))
+    if (args[3] != Py_None && !(ext = take(args[3], &b[3], NEED(OH_NX), 0, 'd', "ext")))
         goto fail;
-    if (!(out = take(args[6], &b[4], NEED(6), 1, 'd', "out")))
+    if (!(out = take(args[6], &b[4], NEED(OH_NX), 1, 'd', "out")))
         goto fail;
     oh_rk4(m, x, u, ext, (oh_real)dt, (int)sub, out, ws);
     release(b, 5);
@@ -183,10 +183,10 @@ static PyObject *py_rk4_batch(PyObject *self, PyObject *const *args, Py_ssize_t 
     }
     if (!(X = take(args[1], &b[1], 0, 0, 'd', "X")))
         goto fail;
-    n = b[1].view.len / (Py_ssize_t)(6 * sizeof(oh_real));
+    n = b[1].view.len / (Py_ssize_t)(OH_NX * sizeof(oh_real));
     if (!(M = take(args[0], &b[0], sizeof(oh_model), 0, 'd', "models")) ||
-        !(U = take(args[2], &b[2], NEED(4 * n), 0, 'd', "U")) ||
-        !(out = take(args[5], &b[3], NEED(6 * n), 1, 'd', "out")))
+        !(U = take(args[2], &b[2], NEED(OH_NU * n), 0, 'd', "U")) ||
+        !(out = take(args[5], &b[3], NEED(OH_NX * n), 1, 'd', "out")))
         goto fail;
     nm = b[0].view.len / (Py_ssize_t)sizeof(oh_model);
     if (nm != 1 && nm < n) {
@@ -195,8 +195,8 @@ static PyObject *py_rk4_batch(PyObject *self, PyObject *const *args, Py_ssize_t 
     }
     Py_BEGIN_ALLOW_THREADS
     for (i = 0; i < n; i++)
-        oh_rk4((const oh_model *)(M + (nm == 1 ? 0 : i * msz)), X + 6 * i, U + 4 * i, 0,
-               (oh_real)dt, (int)sub, out + 6 * i, ws);
+        oh_rk4((const oh_model *)(M + (nm == 1 ? 0 : i * msz)), X + OH_NX * i, U + OH_NU * i, 0,
+               (oh_real)dt, (int)sub, out + OH_NX * i, ws);
     Py_END_ALLOW_THREADS
     release(b, 4);
     Py_RETURN_NONE;
@@ -249,9 +249,9 @@ static PyObject *py_ctrl_step(PyObject *self, PyObject *const *args, Py_ssize_t 
     (void)self;
     ARGC(4);
     if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x_hat")) ||
-        !(xr = take(args[2], &b[2], NEED(6), 0, 'd', "x_ref")) ||
-        !(u = take(args[3], &b[3], NEED(4), 1, 'd', "u")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x_hat")) ||
+        !(xr = take(args[2], &b[2], NEED(OH_NX), 0, 'd', "x_ref")) ||
+        !(u = take(args[3], &b[3], NEED(OH_NU), 1, 'd', "u")))
         goto fail;
     st = oh_ctrl_step(c, x, xr, u);
     release(b, 4);
@@ -271,7 +271,7 @@ static PyObject *py_ctrl_gain(PyObject *self, PyObject *const *args, Py_ssize_t 
     (void)self;
     ARGC(2);
     if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
-        !(x = take(args[1], &b[1], NEED(6), 0, 'd', "x_hat")))
+        !(x = take(args[1], &b[1], NEED(OH_NX), 0, 'd', "x_hat")))
         goto fail;
     st = oh_ctrl_gain(c, x);
     release(b, 2);
@@ -290,7 +290,7 @@ static PyObject *py_ctrl_applied(PyObject *self, PyObject *const *args, Py_ssize
     (void)self;
     ARGC(2);
     if (!(c = take(args[0], &b[0], sizeof(oh_ctrl), 1, 'd', "ctrl")) ||
-        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        !(u = take(args[1], &b[1], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
     oh_ctrl_applied(c, u);
     release(b, 2);
@@ -334,7 +334,7 @@ static PyObject *py_filter_update(PyObject *self, PyObject *const *args, Py_ssiz
     (void)self;
     ARGC(2);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(y = take(args[1], &b[1], NEED(3), 0, 'd', "y")))
+        !(y = take(args[1], &b[1], NEED(OH_NY), 0, 'd', "y")))
         goto fail;
     st = oh_filter_update(f, y);
     release(b, 2);
@@ -354,7 +354,7 @@ static PyObject *py_filter_predict(PyObject *self, PyObject *const *args, Py_ssi
     (void)self;
     ARGC(2);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        !(u = take(args[1], &b[1], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
     st = oh_filter_predict(f, u);
     release(b, 2);
@@ -374,7 +374,7 @@ static PyObject *py_filter_theta_bound(PyObject *self, PyObject *const *args,
     (void)self;
     ARGC(2);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(P = take(args[1], &b[1], NEED(36), 0, 'd', "P")))
+        !(P = take(args[1], &b[1], NEED(OH_NX * OH_NX), 0, 'd', "P")))
         goto fail;
     v = oh_filter_theta_bound(f, P);
     release(b, 2);
@@ -413,22 +413,23 @@ static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     if (!(rb = take(args[0], &b[0], (Py_ssize_t)(nt * sizeof(oh_robot)), 1, 'd', "robots")) ||
         !(opts = take(args[7], &b[1], (Py_ssize_t)(OH_OPT_END * 8), 0, 'q', "opts")) ||
-        !(xref = take(args[9], &b[2], NEED(K * 6), 0, 'd', "xref")))
+        !(xref = take(args[9], &b[2], NEED(K * OH_NX), 0, 'd', "xref")))
         goto fail;
     {
         int st_x = opts[OH_OPT_STORE_X] != 0, st_a = opts[OH_OPT_STORE_ALL] != 0;
         int tim = opts[OH_OPT_TIMING] != 0;
+        /* the noise arrays hold triples: forces (Fx, Fy, Tz) and measurements */
         Py_ssize_t nk = (Py_ssize_t)nt * K, nm = (Py_ssize_t)nt * m_noise * 3;
         Py_ssize_t need_n = (k_end > 0 && i1 > i0) ? nm : 0;
         if (!(dn = take(args[11], &b[3], opts[OH_OPT_DIST] ? NEED(need_n) : 0, 0, 'd',
                         "dnoise")) ||
             !(sn = take(args[12], &b[4], opts[OH_OPT_SENSOR] ? NEED(need_n) : 0, 0, 'd',
                         "snoise")) ||
-            !(Xs = take(args[13], &b[5], st_x ? NEED(nk * 6) : 0, 1, 'd', "Xs")) ||
-            !(Us = take(args[14], &b[6], st_x ? NEED(nk * 4) : 0, 1, 'd', "Us")) ||
-            !(Xhs = take(args[15], &b[7], st_a ? NEED(nk * 6) : 0, 1, 'd', "Xhs")) ||
-            !(Ucs = take(args[16], &b[8], st_a ? NEED(nk * 4) : 0, 1, 'd', "Ucs")) ||
-            !(Ys = take(args[17], &b[9], st_a ? NEED(nk * 3) : 0, 1, 'd', "Ys")))
+            !(Xs = take(args[13], &b[5], st_x ? NEED(nk * OH_NX) : 0, 1, 'd', "Xs")) ||
+            !(Us = take(args[14], &b[6], st_x ? NEED(nk * OH_NU) : 0, 1, 'd', "Us")) ||
+            !(Xhs = take(args[15], &b[7], st_a ? NEED(nk * OH_NX) : 0, 1, 'd', "Xhs")) ||
+            !(Ucs = take(args[16], &b[8], st_a ? NEED(nk * OH_NU) : 0, 1, 'd', "Ucs")) ||
+            !(Ys = take(args[17], &b[9], st_a ? NEED(nk * OH_NY) : 0, 1, 'd', "Ys")))
             goto fail;
         if (!(Ts = take(args[18], &b[10], tim ? NEED(nk) : 0, 1, 'd', "Ts")))
             goto fail;
@@ -436,7 +437,7 @@ static PyObject *py_loop(PyObject *self, PyObject *const *args, Py_ssize_t nargs
             int lat = opts[OH_OPT_LATENCY] == 2; /* 2: with jitter draws */
             Py_ssize_t need_j = (k_end > 0 && i1 > i0) ? (Py_ssize_t)nt * m_noise : 0;
             if (!(jn = take(args[19], &b[11], lat ? NEED(need_j) : 0, 0, 'd', "jnoise")) ||
-                !(xrc = take(args[20], &b[12], NEED(K * 6), 0, 'd', "xref_ctrl")))
+                !(xrc = take(args[20], &b[12], NEED(K * OH_NX), 0, 'd', "xref_ctrl")))
                 goto fail;
         }
         Py_BEGIN_ALLOW_THREADS
@@ -466,7 +467,7 @@ static PyObject *py_filter_predict_h(PyObject *self, PyObject *const *args, Py_s
     if (PyErr_Occurred())
         return NULL;
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(u = take(args[1], &b[1], NEED(4), 0, 'd', "u")))
+        !(u = take(args[1], &b[1], NEED(OH_NU), 0, 'd', "u")))
         goto fail;
     st = oh_filter_predict_h(f, u, (oh_real)h);
     release(b, 2);
@@ -515,8 +516,8 @@ static PyObject *py_time_filter(PyObject *self, PyObject *const *args, Py_ssize_
         goto fail;
     n = b[3].view.len / (Py_ssize_t)sizeof(oh_real);
     if (!(f = take(args[0], &b[0], sizeof(oh_filter), 1, 'd', "filter")) ||
-        !(Y = take(args[1], &b[1], NEED(3 * n), 0, 'd', "Y")) ||
-        !(U = take(args[2], &b[2], NEED(4 * n), 0, 'd', "U")))
+        !(Y = take(args[1], &b[1], NEED(OH_NY * n), 0, 'd', "Y")) ||
+        !(U = take(args[2], &b[2], NEED(OH_NU * n), 0, 'd', "U")))
         goto fail;
     Py_BEGIN_ALLOW_THREADS
     oh_time_filter(f, (long)n, Y, U, T);
@@ -528,107 +529,134 @@ fail:
     return NULL;
 }
 
-#define OFF(type, field) PyLong_FromSsize_t((Py_ssize_t)offsetof(type, field))
-
-static int put(PyObject *d, const char *k, PyObject *v)
+/* Append (name, offset, size, type, count) to the list lst; -1 on failure. */
+static int field(PyObject *lst, const char *name, size_t off, size_t size, const char *type,
+                 long count)
 {
+    PyObject *t = Py_BuildValue("(snnsl)", name, (Py_ssize_t)off, (Py_ssize_t)size, type, count);
     int r;
-    if (!v)
+    if (!t)
         return -1;
-    r = PyDict_SetItemString(d, k, v);
-    Py_DECREF(v);
+    r = PyList_Append(lst, t);
+    Py_DECREF(t);
     return r;
 }
 
+/* The fields of struct OH_T, expanded from its list in oh_fields.h. */
+#define F_ADD(name, count, type)                                                            \
+    if (field(lst, #name, offsetof(OH_T, name), sizeof(((OH_T *)0)->name), #type,           \
+              (long)(count)) < 0)                                                           \
+        goto fail;
+#define F_S(type, name) F_ADD(name, 1, type)
+#define F_A(type, name, count) F_ADD(name, count, type)
+#define F_N(type, name) F_ADD(name, 1, type)
+#define STRUCT(T, LIST)                                                                    \
+    lst = PyList_New(0);                                                                    \
+    if (!lst)                                                                               \
+        goto fail;                                                                          \
+    LIST(F_S, F_A, F_N)                                                                     \
+    entry = Py_BuildValue("(nN)", (Py_ssize_t)sizeof(T), lst);                              \
+    lst = NULL;                                                                             \
+    if (!entry || PyDict_SetItemString(d, #T, entry) < 0)                                   \
+        goto fail;                                                                          \
+    Py_CLEAR(entry);
+
+/* {"real_size": sizeof(oh_real), "oh_model": (size, [(name, offset, size, type,
+ * count), ...]), ...} for every struct of oh_fields.h; the counters' names under
+ * "counters". */
 static PyObject *py_layout(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    PyObject *d = PyDict_New();
+    PyObject *d = PyDict_New(), *lst = NULL, *entry = NULL, *cnt = NULL;
     (void)self;
     (void)args;
     ARGC(0);
     if (!d)
         return NULL;
-#define P(k, v)                    \
-    if (put(d, k, v) < 0) {        \
-        Py_DECREF(d);              \
-        return NULL;               \
+    entry = PyLong_FromSize_t(sizeof(oh_real));
+    if (!entry || PyDict_SetItemString(d, "real_size", entry) < 0)
+        goto fail;
+    Py_CLEAR(entry);
+#define OH_T oh_model
+    STRUCT(oh_model, OH_MODEL_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_cfg
+    STRUCT(oh_ctrl_cfg, OH_CTRL_CFG_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_state
+    STRUCT(oh_ctrl_state, OH_CTRL_STATE_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_cache
+    STRUCT(oh_ctrl_cache, OH_CTRL_CACHE_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_scratch
+    STRUCT(oh_ctrl_scratch, OH_CTRL_SCRATCH_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_stats
+    STRUCT(oh_ctrl_stats, OH_CTRL_STATS_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl_ws
+    STRUCT(oh_ctrl_ws, OH_CTRL_WS_FIELDS)
+#undef OH_T
+#define OH_T oh_ctrl
+    STRUCT(oh_ctrl, OH_CTRL_FIELDS)
+#undef OH_T
+#define OH_T oh_filter_cfg
+    STRUCT(oh_filter_cfg, OH_FILTER_CFG_FIELDS)
+#undef OH_T
+#define OH_T oh_filter_ws
+    STRUCT(oh_filter_ws, OH_FILTER_WS_FIELDS)
+#undef OH_T
+#define OH_T oh_filter
+    STRUCT(oh_filter, OH_FILTER_FIELDS)
+#undef OH_T
+#define OH_T oh_late
+    STRUCT(oh_late, OH_LATE_FIELDS)
+#undef OH_T
+#define OH_T oh_actuator
+    STRUCT(oh_actuator, OH_ACTUATOR_FIELDS)
+#undef OH_T
+#define OH_T oh_robot
+    STRUCT(oh_robot, OH_ROBOT_FIELDS)
+#undef OH_T
+    /* the counter groups: their names in order (each a run of fields of its struct) */
+    cnt = PyDict_New();
+    if (!cnt || PyDict_SetItemString(d, "counters", cnt) < 0)
+        goto fail;
+#define C_S(type, name) #name,
+#define COUNTERS(key, LIST)                                                                \
+    {                                                                                       \
+        static const char *names[] = {LIST(C_S, C_S, C_S) NULL};                           \
+        PyObject *t = PyTuple_New((Py_ssize_t)(sizeof names / sizeof names[0] - 1));        \
+        Py_ssize_t i;                                                                       \
+        if (!t)                                                                             \
+            goto fail;                                                                      \
+        for (i = 0; names[i]; i++)                                                          \
+            PyTuple_SET_ITEM(t, i, PyUnicode_FromString(names[i]));                         \
+        if (PyDict_SetItemString(cnt, key, t) < 0) {                                        \
+            Py_DECREF(t);                                                                   \
+            goto fail;                                                                      \
+        }                                                                                   \
+        Py_DECREF(t);                                                                       \
     }
-    P("real_size", PyLong_FromSize_t(sizeof(oh_real)));
-    P("model_size", PyLong_FromSize_t(sizeof(oh_model)));
-    P("ctrl_size", PyLong_FromSize_t(sizeof(oh_ctrl)));
-    P("filter_size", PyLong_FromSize_t(sizeof(oh_filter)));
-    P("robot_size", PyLong_FromSize_t(sizeof(oh_robot)));
-    /* model */
-    P("model.M", OFF(oh_model, M));
-    P("model.eps", OFF(oh_model, eps));
-    P("model.paper", OFF(oh_model, paper));
-    P("model.smooth", OFF(oh_model, smooth));
-    /* controller */
-    P("ctrl.model", OFF(oh_ctrl, cfg.model));
-    P("ctrl.Q", OFF(oh_ctrl, cfg.Q));
-    P("ctrl.r", OFF(oh_ctrl, cfg.r));
-    P("ctrl.rho", OFF(oh_ctrl, cfg.rho));
-    P("ctrl.ulim", OFF(oh_ctrl, cfg.ulim));
-    P("ctrl.mask", OFF(oh_ctrl, cfg.mask));
-    P("ctrl.tol", OFF(oh_ctrl, cfg.tol));
-    P("ctrl.rtol_res", OFF(oh_ctrl, cfg.rtol_res));
-    P("ctrl.maxiter", OFF(oh_ctrl, cfg.maxiter));
-    P("ctrl.sign_maxiter", OFF(oh_ctrl, cfg.sign_maxiter));
-    P("ctrl.dt", OFF(oh_ctrl, cfg.dt));
-    P("ctrl.design", OFF(oh_ctrl, cfg.design));
-    P("ctrl.F", OFF(oh_ctrl, ws.F));
-    P("ctrl.Gam", OFF(oh_ctrl, ws.Gam));
-    P("ctrl.Sd", OFF(oh_ctrl, ws.Sd));
-    P("ctrl.P", OFF(oh_ctrl, ws.P));
-    P("ctrl.K", OFF(oh_ctrl, ws.K));
-    P("ctrl.u", OFF(oh_ctrl, ws.u));
-    P("ctrl.u_last", OFF(oh_ctrl, ws.u_last));
-    P("ctrl.A", OFF(oh_ctrl, ws.A));
-    P("ctrl.B", OFF(oh_ctrl, ws.B));
-    P("ctrl.S", OFF(oh_ctrl, ws.S));
-    P("ctrl.counters", OFF(oh_ctrl, ws.steps)); /* steps, calls, iterations,
-                                                   factorisations, cold_solves,
-                                                   fallbacks, last_iters, last_status */
-    P("ctrl.factored", OFF(oh_ctrl, ws.factored));
-    /* filter */
-    P("filter.model", OFF(oh_filter, cfg.model));
-    P("filter.Q", OFF(oh_filter, cfg.Q));
-    P("filter.W", OFF(oh_filter, cfg.W));
-    P("filter.CtRiC", OFF(oh_filter, cfg.CtRiC));
-    P("filter.Rinv", OFF(oh_filter, cfg.Rinv));
-    P("filter.theta", OFF(oh_filter, cfg.theta)); /* theta, dt, zoh, extended, substeps */
-    P("filter.x", OFF(oh_filter, ws.x));
-    P("filter.P", OFF(oh_filter, ws.P));
-    P("filter.x_prior", OFF(oh_filter, ws.x_prior));
-    P("filter.P_prior", OFF(oh_filter, ws.P_prior));
-    P("filter.P_upd", OFF(oh_filter, ws.P_upd));
-    P("filter.x_post", OFF(oh_filter, ws.x_post));
-    P("filter.P_post", OFF(oh_filter, ws.P_post));
-    P("filter.F", OFF(oh_filter, ws.F));
-    P("filter.K", OFF(oh_filter, ws.K));
-    P("filter.nu", OFF(oh_filter, ws.nu));
-    P("filter.theta_used", OFF(oh_filter, ws.theta_used));
-    P("filter.counters", OFF(oh_filter, ws.updates)); /* updates, predicts, reductions */
-    /* robot */
-    P("robot.ctrl", OFF(oh_robot, ctrl));
-    P("robot.filter", OFF(oh_robot, filt));
-    P("robot.plant", OFF(oh_robot, plant));
-    P("robot.x", OFF(oh_robot, x));
-    P("robot.xh", OFF(oh_robot, xh));
-    P("robot.lim", OFF(oh_robot, lim));
-    P("robot.ext0", OFF(oh_robot, ext0));
-    P("robot.dist", OFF(oh_robot, dist));
-    P("robot.sstd", OFF(oh_robot, sstd));
-    P("robot.sq", OFF(oh_robot, sq));
-    P("robot.ext", OFF(oh_robot, ext));
-    P("robot.kpos", OFF(oh_robot, kpos)); /* kpos, status, iters */
-    P("robot.lat", OFF(oh_robot, lat_md)); /* md, age, horizon, jitter, comp, delta */
-    P("robot.late", OFF(oh_robot, late));
-    P("late.counters", OFF(oh_late, late)); /* late, dropped_old, dropped_order, missing,
-                                               repredicts */
-#undef P
+    COUNTERS("ctrl", OH_CTRL_COUNTERS)
+    COUNTERS("filter", OH_FILTER_COUNTERS)
+    COUNTERS("late", OH_LATE_COUNTERS)
+#undef COUNTERS
+#undef C_S
+    Py_DECREF(cnt);
     return d;
+fail:
+    Py_XDECREF(lst);
+    Py_XDECREF(entry);
+    Py_XDECREF(cnt);
+    Py_DECREF(d);
+    return NULL;
 }
+#undef STRUCT
+#undef F_ADD
+#undef F_S
+#undef F_A
+#undef F_N
 
 static PyMethodDef methods[] = {
     {"layout", (PyCFunction)(void (*)(void))py_layout, METH_FASTCALL, "Sizes and byte offsets."},

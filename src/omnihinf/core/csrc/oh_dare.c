@@ -29,7 +29,7 @@
 
 #ifndef OMNIHINF_NO_DISCRETE /* an export generated with the continuous design omits it */
 
-static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
+static const int SYMD[OH_NX * OH_NX] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
                              2, 7, 11, 12, 13, 14, 3, 8,  12, 15, 16, 17,
                              4, 9, 13, 16, 18, 19, 5, 10, 14, 17, 19, 20};
 
@@ -37,10 +37,10 @@ static const int SYMD[36] = {0, 1, 2,  3,  4,  5,  1, 6,  7,  8,  9,  10,
 static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
     int i, k;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
-        for (k = 0; k < 6; k++) {
-            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+        for (k = 0; k < OH_NX; k++) {
+            const oh_real x = X[i * OH_NX + k], *y = Y + k * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -48,12 +48,12 @@ static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * OH_NX] = z0;
+        Z[i * OH_NX + 1] = z1;
+        Z[i * OH_NX + 2] = z2;
+        Z[i * OH_NX + 3] = z3;
+        Z[i * OH_NX + 4] = z4;
+        Z[i * OH_NX + 5] = z5;
     }
 }
 
@@ -61,10 +61,10 @@ static void mul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
     int i, k;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
-        for (k = 0; k < 6; k++) {
-            const oh_real x = X[k * 6 + i], *y = Y + k * 6;
+        for (k = 0; k < OH_NX; k++) {
+            const oh_real x = X[k * OH_NX + i], *y = Y + k * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -72,12 +72,12 @@ static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * OH_NX] = z0;
+        Z[i * OH_NX + 1] = z1;
+        Z[i * OH_NX + 2] = z2;
+        Z[i * OH_NX + 3] = z3;
+        Z[i * OH_NX + 4] = z4;
+        Z[i * OH_NX + 5] = z5;
     }
 }
 
@@ -86,11 +86,11 @@ static void tmul6(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void sparse6(const oh_real *X, oh_real *v, int *col, int *at)
 {
     int i, k, n = 0;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         at[i] = n;
-        for (k = 0; k < 6; k++)
-            if (X[i * 6 + k] != 0) {
-                v[n] = X[i * 6 + k];
+        for (k = 0; k < OH_NX; k++)
+            if (X[i * OH_NX + k] != 0) {
+                v[n] = X[i * OH_NX + k];
                 col[n++] = k;
             }
     }
@@ -102,10 +102,10 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
                    oh_real c, oh_real e, oh_real *Z)
 {
     int i, p;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
         for (p = at[i]; p < at[i + 1]; p++) {
-            const oh_real x = v[p], *y = Y + col[p] * 6;
+            const oh_real x = v[p], *y = Y + col[p] * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -113,12 +113,12 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = c * z0;
-        Z[i * 6 + 1] = c * z1;
-        Z[i * 6 + 2] = c * z2;
-        Z[i * 6 + 3] = c * z3;
-        Z[i * 6 + 4] = c * z4;
-        Z[i * 6 + 5] = c * z5;
+        Z[i * OH_NX] = c * z0;
+        Z[i * OH_NX + 1] = c * z1;
+        Z[i * OH_NX + 2] = c * z2;
+        Z[i * OH_NX + 3] = c * z3;
+        Z[i * OH_NX + 4] = c * z4;
+        Z[i * OH_NX + 5] = c * z5;
         Z[i * 7] += e;
     }
 }
@@ -127,9 +127,9 @@ static void spmul6(const oh_real *v, const int *col, const int *at, const oh_rea
 static void symm6(oh_real *Z)
 {
     int i, j;
-    for (i = 0; i < 6; i++)
-        for (j = i + 1; j < 6; j++)
-            Z[j * 6 + i] = Z[i * 6 + j];
+    for (i = 0; i < OH_NX; i++)
+        for (j = i + 1; j < OH_NX; j++)
+            Z[j * OH_NX + i] = Z[i * OH_NX + j];
 }
 
 /* F = e^{A dt}, G = int_0^dt e^{As} ds: at h = dt / 2^s with |A h|_1 <= 0.5, the Taylor
@@ -139,14 +139,14 @@ static void symm6(oh_real *Z)
  * for the residual). U: 36 reals of scratch. */
 static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
 {
-    const oh_real *A = w->A;
-    oh_real *F = w->F, *E = w->E, *G = w->Gam, *cur = G, *nxt = U, *tmp;
+    const oh_real *A = w->cache.A;
+    oh_real *F = w->cache.F, *E = w->cache.E, *G = w->cache.Gam, *cur = G, *nxt = U, *tmp;
     oh_real norm = 0, h, bound, c;
     int i, j, k, m, s = 0;
-    for (j = 0; j < 6; j++) {
+    for (j = 0; j < OH_NX; j++) {
         oh_real col = 0;
-        for (i = 0; i < 6; i++)
-            col += OH_FABS(A[i * 6 + j]);
+        for (i = 0; i < OH_NX; i++)
+            col += OH_FABS(A[i * OH_NX + j]);
         if (col > norm)
             norm = col;
     }
@@ -158,7 +158,7 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
     h = dt;
     for (i = 0; i < s; i++)
         h *= OH_R(0.5);
-    sparse6(A, w->Anz, w->Acol, w->Aat);
+    sparse6(A, w->cache.Anz, w->cache.Acol, w->cache.Aat);
     bound = OH_R(1.0);
     for (m = 1; m < 16; m++) {
         bound *= norm / (oh_real)(m + 1);
@@ -167,31 +167,32 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
     }
     /* G/h = I + (A h / 2)(I + (A h / 3)(... (I + A h / (m + 1)))) */
     c = h / (oh_real)(m + 1);
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         G[i] = c * A[i];
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         G[i * 7] += OH_R(1.0);
     for (k = m - 1; k >= 1; k--) { /* alternating between G and U */
-        spmul6(w->Anz, w->Acol, w->Aat, cur, h / (oh_real)(k + 1), OH_R(1.0), nxt);
+        spmul6(w->cache.Anz, w->cache.Acol, w->cache.Aat, cur, h / (oh_real)(k + 1), OH_R(1.0),
+               nxt);
         tmp = cur;
         cur = nxt;
         nxt = tmp;
     }
-    spmul6(w->Anz, w->Acol, w->Aat, cur, h, OH_R(0.0), E);
-    for (i = 0; i < 36; i++)
+    spmul6(w->cache.Anz, w->cache.Acol, w->cache.Aat, cur, h, OH_R(0.0), E);
+    for (i = 0; i < OH_NX * OH_NX; i++)
         G[i] = h * cur[i];
     /* doublings in E = F - I: G(2h) = 2 G + G E, E(2h) = 2 E + E E */
     for (k = 0; k < s; k++) {
         mul6(G, E, U);
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             G[i] = OH_R(2.0) * G[i] + U[i];
         mul6(E, E, U);
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             E[i] = OH_R(2.0) * E[i] + U[i];
     }
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         F[i] = E[i];
-    for (i = 0; i < 6; i++)
+    for (i = 0; i < OH_NX; i++)
         F[i * 7] += OH_R(1.0);
 }
 
@@ -199,37 +200,37 @@ static void zoh6(oh_ctrl_ws *w, oh_real dt, oh_real *U)
  * oh_lu_factor (a pivot below 1e-14 max|M|, float: 1e-6), rows carried in scalars. */
 static int lu6(oh_real *M, int *piv)
 {
-    oh_real small = oh_maxabs(M, 36);
+    oh_real small = oh_maxabs(M, OH_NX * OH_NX);
     int i, k;
 #ifdef OMNIHINF_FLOAT32
     small *= OH_R(1e-6);
 #else
     small *= 1e-14;
 #endif
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         int p = k;
         oh_real a = OH_FABS(M[k * 7]), inv;
-        for (i = k + 1; i < 6; i++)
-            if (OH_FABS(M[i * 6 + k]) > a) {
-                a = OH_FABS(M[i * 6 + k]);
+        for (i = k + 1; i < OH_NX; i++)
+            if (OH_FABS(M[i * OH_NX + k]) > a) {
+                a = OH_FABS(M[i * OH_NX + k]);
                 p = i;
             }
         piv[k] = p;
         if (!(a > small))
             return 0;
         if (p != k)
-            for (i = 0; i < 6; i++) {
-                oh_real t = M[k * 6 + i];
-                M[k * 6 + i] = M[p * 6 + i];
-                M[p * 6 + i] = t;
+            for (i = 0; i < OH_NX; i++) {
+                oh_real t = M[k * OH_NX + i];
+                M[k * OH_NX + i] = M[p * OH_NX + i];
+                M[p * OH_NX + i] = t;
             }
         inv = OH_R(1.0) / M[k * 7];
-        for (i = k + 1; i < 6; i++) {
-            oh_real *mi = M + i * 6;
-            const oh_real *mk = M + k * 6, f = mi[k] * inv;
+        for (i = k + 1; i < OH_NX; i++) {
+            oh_real *mi = M + i * OH_NX;
+            const oh_real *mk = M + k * OH_NX, f = mi[k] * inv;
             int j;
             mi[k] = f;
-            for (j = k + 1; j < 6; j++)
+            for (j = k + 1; j < OH_NX; j++)
                 mi[j] -= f * mk[j];
         }
     }
@@ -241,22 +242,22 @@ static int lu6(oh_real *M, int *piv)
 static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
 {
     int i, k;
-    for (i = 0; i < 36; i++)
+    for (i = 0; i < OH_NX * OH_NX; i++)
         X[i] = Y[i];
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         int p = piv[k];
         if (p != k)
-            for (i = 0; i < 6; i++) {
-                oh_real t = X[k * 6 + i];
-                X[k * 6 + i] = X[p * 6 + i];
-                X[p * 6 + i] = t;
+            for (i = 0; i < OH_NX; i++) {
+                oh_real t = X[k * OH_NX + i];
+                X[k * OH_NX + i] = X[p * OH_NX + i];
+                X[p * OH_NX + i] = t;
             }
     }
-    for (i = 1; i < 6; i++) {
-        oh_real *xi = X + i * 6;
+    for (i = 1; i < OH_NX; i++) {
+        oh_real *xi = X + i * OH_NX;
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3], r4 = xi[4], r5 = xi[5];
         for (k = 0; k < i; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 6;
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NX;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -267,10 +268,10 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
         xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3, xi[4] = r4, xi[5] = r5;
     }
     for (i = 5; i >= 0; i--) {
-        oh_real *xi = X + i * 6, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real *xi = X + i * OH_NX, inv = OH_R(1.0) / M[i * OH_NX + i];
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3], r4 = xi[4], r5 = xi[5];
-        for (k = i + 1; k < 6; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 6;
+        for (k = i + 1; k < OH_NX; k++) {
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NX;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -288,22 +289,22 @@ static void lu_solve6(const oh_real *M, const int *piv, const oh_real *Y, oh_rea
 static void lu_solve64(const oh_real *M, const int *piv, const oh_real *Y, oh_real *X)
 {
     int i, k;
-    for (i = 0; i < 24; i++)
+    for (i = 0; i < OH_NX * OH_NU; i++)
         X[i] = Y[i];
-    for (k = 0; k < 6; k++) {
+    for (k = 0; k < OH_NX; k++) {
         int p = piv[k];
         if (p != k)
-            for (i = 0; i < 4; i++) {
-                oh_real t = X[k * 4 + i];
-                X[k * 4 + i] = X[p * 4 + i];
-                X[p * 4 + i] = t;
+            for (i = 0; i < OH_NU; i++) {
+                oh_real t = X[k * OH_NU + i];
+                X[k * OH_NU + i] = X[p * OH_NU + i];
+                X[p * OH_NU + i] = t;
             }
     }
-    for (i = 1; i < 6; i++) {
-        oh_real *xi = X + i * 4;
+    for (i = 1; i < OH_NX; i++) {
+        oh_real *xi = X + i * OH_NU;
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
         for (k = 0; k < i; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NU;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -312,10 +313,10 @@ static void lu_solve64(const oh_real *M, const int *piv, const oh_real *Y, oh_re
         xi[0] = r0, xi[1] = r1, xi[2] = r2, xi[3] = r3;
     }
     for (i = 5; i >= 0; i--) {
-        oh_real *xi = X + i * 4, inv = OH_R(1.0) / M[i * 6 + i];
+        oh_real *xi = X + i * OH_NU, inv = OH_R(1.0) / M[i * OH_NX + i];
         oh_real r0 = xi[0], r1 = xi[1], r2 = xi[2], r3 = xi[3];
-        for (k = i + 1; k < 6; k++) {
-            const oh_real m = M[i * 6 + k], *xk = X + k * 4;
+        for (k = i + 1; k < OH_NX; k++) {
+            const oh_real m = M[i * OH_NX + k], *xk = X + k * OH_NU;
             r0 -= m * xk[0];
             r1 -= m * xk[1];
             r2 -= m * xk[2];
@@ -336,27 +337,29 @@ static oh_real dare_residual(oh_ctrl *c, oh_real *pmax)
     int i, j;
     /* in the deviations from I (F = I + E, Fc = I + Ec), which are O(dt): M Ec = E - Sd P,
      * R = Qd + P Ec + E' P Fc, no O(|P|) terms cancelling at a short period */
-    mul6(w->Sd, w->P, w->Md);
-    for (i = 0; i < 36; i++)
-        w->X[i] = w->E[i] - w->Md[i];
-    for (i = 0; i < 6; i++)
-        w->Md[i * 7] += OH_R(1.0);
-    if (!lu6(w->Md, w->piv12))
+    mul6(w->cache.Sd, w->state.P, w->cache.Md);
+    for (i = 0; i < OH_NX * OH_NX; i++)
+        w->scratch.X[i] = w->cache.E[i] - w->cache.Md[i];
+    for (i = 0; i < OH_NX; i++)
+        w->cache.Md[i * 7] += OH_R(1.0);
+    if (!lu6(w->cache.Md, w->scratch.piv12))
         return -1;
-    lu_solve6(w->Md, w->piv12, w->X, w->Ec);
-    mul6(w->P, w->Ec, w->PE);
-    for (i = 0; i < 36; i++) {
-        w->Fc[i] = w->Ec[i];
-        w->PF[i] = w->P[i] + w->PE[i];
+    lu_solve6(w->cache.Md, w->scratch.piv12, w->scratch.X, w->cache.Ec);
+    mul6(w->state.P, w->cache.Ec, w->cache.PE);
+    for (i = 0; i < OH_NX * OH_NX; i++) {
+        w->cache.Fc[i] = w->cache.Ec[i];
+        w->cache.PF[i] = w->state.P[i] + w->cache.PE[i];
     }
-    for (i = 0; i < 6; i++)
-        w->Fc[i * 7] += OH_R(1.0);
-    tmul6(w->E, w->PF, w->X);
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            const oh_real p = w->P[i * 6 + j];
-            const oh_real v = (c->cfg.Q[i * 6 + j] * dt + w->PE[i * 6 + j]) + w->X[i * 6 + j];
-            w->b[SYMD[i * 6 + j]] = v;
+    for (i = 0; i < OH_NX; i++)
+        w->cache.Fc[i * 7] += OH_R(1.0);
+    tmul6(w->cache.E, w->cache.PF, w->scratch.X);
+    for (i = 0; i < OH_NX; i++)
+        for (j = i; j < OH_NX; j++) {
+            const oh_real p = w->state.P[i * OH_NX + j];
+            const oh_real v =
+                (c->cfg.Q[i * OH_NX + j] * dt + w->cache.PE[i * OH_NX + j]) +
+                w->scratch.X[i * OH_NX + j];
+            w->scratch.b[SYMD[i * OH_NX + j]] = v;
             if (OH_FABS(v) > big)
                 big = OH_FABS(v);
             if (OH_FABS(p) > pbig)
@@ -372,13 +375,13 @@ static void stein_operator(const oh_real *Fc, oh_real *L)
     int i, j, k, l;
     for (i = 0; i < OH_NSYM * OH_NSYM; i++)
         L[i] = 0;
-    for (i = 0; i < 6; i++)
-        for (j = i; j < 6; j++) {
-            int row = SYMD[i * 6 + j];
+    for (i = 0; i < OH_NX; i++)
+        for (j = i; j < OH_NX; j++) {
+            int row = SYMD[i * OH_NX + j];
             L[row * OH_NSYM + row] += OH_R(1.0);
-            for (k = 0; k < 6; k++)
-                for (l = 0; l < 6; l++)
-                    L[row * OH_NSYM + SYMD[k * 6 + l]] -= Fc[k * 6 + i] * Fc[l * 6 + j];
+            for (k = 0; k < OH_NX; k++)
+                for (l = 0; l < OH_NX; l++)
+                    L[row * OH_NSYM + SYMD[k * OH_NX + l]] -= Fc[k * OH_NX + i] * Fc[l * OH_NX + j];
         }
 }
 
@@ -386,18 +389,18 @@ static void stein_operator(const oh_real *Fc, oh_real *L)
 static int stein_refactor(oh_ctrl_ws *w)
 {
     int i, j;
-    stein_operator(w->Fc, w->L);
-    w->factorisations += 1;
-    w->factored = oh_lu_factor(w->L, OH_NSYM, w->piv) ? 1 : 0;
-    if (!w->factored)
+    stein_operator(w->cache.Fc, w->state.L);
+    w->stats.factorisations += 1;
+    w->state.factored = oh_lu_factor(w->state.L, OH_NSYM, w->state.piv) ? 1 : 0;
+    if (!w->state.factored)
         return 0;
     for (j = 0; j < OH_NSYM; j++) {
         for (i = 0; i < OH_NSYM; i++)
-            w->b2[i] = 0;
-        w->b2[j] = 1;
-        oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
+            w->scratch.b2[i] = 0;
+        w->scratch.b2[j] = 1;
+        oh_lu_solve(w->state.L, OH_NSYM, w->state.piv, w->scratch.b2);
         for (i = 0; i < OH_NSYM; i++)
-            w->LiT[i * OH_NSYM + j] = w->b2[i];
+            w->state.LiT[i * OH_NSYM + j] = w->scratch.b2[i];
     }
     return 1;
 }
@@ -455,10 +458,10 @@ static oh_real norm_inf6(const oh_real *X)
 {
     oh_real big = 0;
     int i, j;
-    for (i = 0; i < 6; i++) {
+    for (i = 0; i < OH_NX; i++) {
         oh_real row = 0;
-        for (j = 0; j < 6; j++)
-            row += OH_FABS(X[i * 6 + j]);
+        for (j = 0; j < OH_NX; j++)
+            row += OH_FABS(X[i * OH_NX + j]);
         if (row > big)
             big = row;
     }
@@ -469,10 +472,10 @@ static oh_real norm1_6(const oh_real *X)
 {
     oh_real big = 0;
     int i, j;
-    for (j = 0; j < 6; j++) {
+    for (j = 0; j < OH_NX; j++) {
         oh_real col = 0;
-        for (i = 0; i < 6; i++)
-            col += OH_FABS(X[i * 6 + j]);
+        for (i = 0; i < OH_NX; i++)
+            col += OH_FABS(X[i * OH_NX + j]);
         if (col > big)
             big = col;
     }
@@ -484,46 +487,47 @@ static int dare_accept(oh_ctrl *c, oh_real res, oh_real pmax)
 {
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt, rho2dt = c->cfg.rho * c->cfg.rho * c->cfg.dt;
-    oh_real ref = oh_maxabs(c->cfg.Q, 36) * dt + pmax;
+    oh_real ref = oh_maxabs(c->cfg.Q, OH_NX * OH_NX) * dt + pmax;
     int i, j;
     if (!(res <= c->cfg.rtol_res * ref * OH_R(6.0)))
         return OH_ERR_RESIDUAL;
-    if (!posdef6(w->P))
+    if (!posdef6(w->state.P))
         return OH_ERR_NOT_POSDEF;
     /* rho^2 dt I - Gamma' P Gamma > 0 */
     /* rho^2 dt I - Gamma' P Gamma > 0, certified without a factorisation where
      * lambda_max(Gamma' P Gamma) <= |P|_2 |Gamma|_2^2 <= |P|_inf |Gamma|_1 |Gamma|_inf
      * (P symmetric: |P|_2 <= |P|_inf; |X|_2^2 <= |X|_1 |X|_inf) lies below it with a margin
      * far above rounding; otherwise by its Cholesky factorisation */
-    if (!(norm_inf6(w->P) * norm1_6(w->Gam) * norm_inf6(w->Gam) < OH_R(0.5) * rho2dt)) {
-        mul6(w->P, w->Gam, w->X);
-        tmul6(w->Gam, w->X, w->W);
-        for (i = 0; i < 36; i++)
-            w->W[i] = -w->W[i];
-        for (i = 0; i < 6; i++)
-            w->W[i * 7] += rho2dt;
-        symm6(w->W);
-        if (!posdef6(w->W))
+    if (!(norm_inf6(w->state.P) * norm1_6(w->cache.Gam) * norm_inf6(w->cache.Gam) <
+          OH_R(0.5) * rho2dt)) {
+        mul6(w->state.P, w->cache.Gam, w->scratch.X);
+        tmul6(w->cache.Gam, w->scratch.X, w->scratch.W);
+        for (i = 0; i < OH_NX * OH_NX; i++)
+            w->scratch.W[i] = -w->scratch.W[i];
+        for (i = 0; i < OH_NX; i++)
+            w->scratch.W[i * 7] += rho2dt;
+        symm6(w->scratch.W);
+        if (!posdef6(w->scratch.W))
             return OH_ERR_CONCAVE;
     }
     /* P - Fc' P Fc = -(P Ec + Ec' P Fc) > 0 certifies Fc Schur stable */
-    tmul6(w->Ec, w->PF, w->W);
-    for (i = 0; i < 36; i++)
-        w->W[i] = -(w->PE[i] + w->W[i]);
-    symm6(w->W);
-    if (posdef6(w->W))
+    tmul6(w->cache.Ec, w->cache.PF, w->scratch.W);
+    for (i = 0; i < OH_NX * OH_NX; i++)
+        w->scratch.W[i] = -(w->cache.PE[i] + w->scratch.W[i]);
+    symm6(w->scratch.W);
+    if (posdef6(w->scratch.W))
         return OH_OK;
     if (!stein_refactor(w))
         return OH_ERR_UNSTABLE;
     for (i = 0; i < OH_NSYM; i++)
-        w->b2[i] = 0;
-    for (i = 0; i < 6; i++)
-        w->b2[SYMD[i * 6 + i]] = 1;
-    oh_lu_solve(w->L, OH_NSYM, w->piv, w->b2);
-    for (i = 0; i < 6; i++)
-        for (j = 0; j < 6; j++)
-            w->X[i * 6 + j] = w->b2[SYMD[i * 6 + j]];
-    return posdef6(w->X) ? OH_OK : OH_ERR_UNSTABLE;
+        w->scratch.b2[i] = 0;
+    for (i = 0; i < OH_NX; i++)
+        w->scratch.b2[SYMD[i * OH_NX + i]] = 1;
+    oh_lu_solve(w->state.L, OH_NSYM, w->state.piv, w->scratch.b2);
+    for (i = 0; i < OH_NX; i++)
+        for (j = 0; j < OH_NX; j++)
+            w->scratch.X[i * OH_NX + j] = w->scratch.b2[SYMD[i * OH_NX + j]];
+    return posdef6(w->scratch.X) ? OH_OK : OH_ERR_UNSTABLE;
 }
 
 /* sum_j x_j y_j over 21 entries in three interleaved partial sums (fully unrolled). */
@@ -554,29 +558,29 @@ static oh_real dot21(const oh_real *x, const oh_real *y)
 int oh_dare_newton(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    const oh_real tol = c->cfg.tol;
+    const oh_real tol = c->cfg.tol_d;
     int maxiter = (int)c->cfg.maxiter, it, i, j, first = 1;
-    int refactor = w->factored != 1;
+    int refactor = w->state.factored != 1;
     oh_real prev = 0, ratio = 0;
-    w->last_iters = 0;
+    w->stats.last_iters = 0;
     for (it = 1; it <= maxiter; it++) {
         oh_real pmax = 0, res = dare_residual(c, &pmax), step = 0, sum = 0;
         int done, status = OH_OK;
         if (res < 0 || (refactor && !stein_refactor(w))) {
-            w->factored = 0;
-            w->last_iters = it;
+            w->state.factored = 0;
+            w->stats.last_iters = it;
             return OH_ERR_SINGULAR;
         }
         for (i = 0; i < OH_NSYM; i++) /* y = L^{-1} b, the 21 products of a row unrolled */
-            w->y[i] = dot21(w->LiT + i * OH_NSYM, w->b);
+            w->scratch.y[i] = dot21(w->state.LiT + i * OH_NSYM, w->scratch.b);
         for (i = 0; i < OH_NSYM; i++) {
-            sum += w->y[i];
-            if (OH_FABS(w->y[i]) > step)
-                step = OH_FABS(w->y[i]);
+            sum += w->scratch.y[i];
+            if (OH_FABS(w->scratch.y[i]) > step)
+                step = OH_FABS(w->scratch.y[i]);
         }
         if (!(sum - sum == 0)) { /* a NaN or an infinity in y */
-            w->factored = 0;
-            w->last_iters = it;
+            w->state.factored = 0;
+            w->stats.last_iters = it;
             return OH_ERR_MAXITER;
         }
         if (pmax < OH_TINY)
@@ -592,29 +596,29 @@ int oh_dare_newton(oh_ctrl *c)
         }
         if (done) {
             status = dare_accept(c, res, pmax);
-            for (i = 0; i < 36; i++)
-                w->Pk[i] = w->P[i];
+            for (i = 0; i < OH_NX * OH_NX; i++)
+                w->state.Pk[i] = w->state.P[i];
         }
-        for (i = 0; i < 6; i++)
-            for (j = i; j < 6; j++) {
-                w->P[i * 6 + j] += w->y[SYMD[i * 6 + j]];
-                w->P[j * 6 + i] = w->P[i * 6 + j];
+        for (i = 0; i < OH_NX; i++)
+            for (j = i; j < OH_NX; j++) {
+                w->state.P[i * OH_NX + j] += w->scratch.y[SYMD[i * OH_NX + j]];
+                w->state.P[j * OH_NX + i] = w->state.P[i * OH_NX + j];
             }
         if (done) {
-            w->last_iters = it;
-            if (status == OH_OK && !posdef6(w->P))
+            w->stats.last_iters = it;
+            if (status == OH_OK && !posdef6(w->state.P))
                 status = OH_ERR_NOT_POSDEF;
             return status;
         }
         if (!first && step > OH_R(1e3)) {
-            w->last_iters = it;
+            w->stats.last_iters = it;
             return OH_ERR_MAXITER;
         }
         refactor = (first && step > OH_R(1e-3)) || (!first && ratio > OH_R(0.2));
         prev = step;
         first = 0;
     }
-    w->last_iters = maxiter;
+    w->stats.last_iters = maxiter;
     return OH_ERR_MAXITER;
 }
 
@@ -623,63 +627,64 @@ int oh_dare_newton(oh_ctrl *c)
 int oh_dare_cold(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    oh_real *Ak = w->XT, *Gk = w->W, *Hk = w->P, *MA = w->Fc, *MG = w->PF, *T = w->X;
+    oh_real *Ak = w->scratch.XT, *Gk = w->scratch.W, *Hk = w->state.P, *MA = w->cache.Fc;
+    oh_real *MG = w->cache.PF, *T = w->scratch.X;
     int it, i, maxit = (int)c->cfg.sign_maxiter;
 #ifdef OMNIHINF_FLOAT32
     const oh_real sda_tol = OH_R(1e-6);
 #else
     const oh_real sda_tol = 1e-14;
 #endif
-    for (i = 0; i < 36; i++) {
-        Ak[i] = w->F[i];
-        Gk[i] = w->Sd[i];
+    for (i = 0; i < OH_NX * OH_NX; i++) {
+        Ak[i] = w->cache.F[i];
+        Gk[i] = w->cache.Sd[i];
         Hk[i] = c->cfg.Q[i] * c->cfg.dt;
     }
     for (it = 0; it < maxit; it++) {
         oh_real step = 0, hmax;
-        mul6(Gk, Hk, w->Md);
-        for (i = 0; i < 6; i++)
-            w->Md[i * 7] += OH_R(1.0);
-        if (!lu6(w->Md, w->piv12))
+        mul6(Gk, Hk, w->cache.Md);
+        for (i = 0; i < OH_NX; i++)
+            w->cache.Md[i * 7] += OH_R(1.0);
+        if (!lu6(w->cache.Md, w->scratch.piv12))
             return OH_ERR_SINGULAR;
-        lu_solve6(w->Md, w->piv12, Ak, MA);
-        lu_solve6(w->Md, w->piv12, Gk, MG);
+        lu_solve6(w->cache.Md, w->scratch.piv12, Ak, MA);
+        lu_solve6(w->cache.Md, w->scratch.piv12, Gk, MG);
         /* H += A' H MA */
         mul6(Hk, MA, T);
-        tmul6(Ak, T, w->R);
-        for (i = 0; i < 36; i++)
-            if (OH_FABS(w->R[i]) > step)
-                step = OH_FABS(w->R[i]);
+        tmul6(Ak, T, w->scratch.R);
+        for (i = 0; i < OH_NX * OH_NX; i++)
+            if (OH_FABS(w->scratch.R[i]) > step)
+                step = OH_FABS(w->scratch.R[i]);
         /* G += A MG A' */
         mul6(Ak, MG, T);
         {
             int r, s, k;
-            for (r = 0; r < 6; r++)
-                for (s = 0; s < 6; s++) {
+            for (r = 0; r < OH_NX; r++)
+                for (s = 0; s < OH_NX; s++) {
                     oh_real acc = 0;
-                    for (k = 0; k < 6; k++)
-                        acc += T[r * 6 + k] * Ak[s * 6 + k];
-                    w->LC[r * 6 + s] = acc;
+                    for (k = 0; k < OH_NX; k++)
+                        acc += T[r * OH_NX + k] * Ak[s * OH_NX + k];
+                    w->scratch.LC[r * OH_NX + s] = acc;
                 }
         }
         /* A <- A MA */
         mul6(Ak, MA, T);
-        for (i = 0; i < 36; i++) {
+        for (i = 0; i < OH_NX * OH_NX; i++) {
             int r = i / 6, s = i % 6;
             Ak[i] = T[i];
-            Gk[i] += OH_R(0.5) * (w->LC[i] + w->LC[s * 6 + r]);
+            Gk[i] += OH_R(0.5) * (w->scratch.LC[i] + w->scratch.LC[s * OH_NX + r]);
         }
-        for (i = 0; i < 36; i++) {
+        for (i = 0; i < OH_NX * OH_NX; i++) {
             int r = i / 6, s = i % 6;
-            T[i] = OH_R(0.5) * (w->R[i] + w->R[s * 6 + r]);
+            T[i] = OH_R(0.5) * (w->scratch.R[i] + w->scratch.R[s * OH_NX + r]);
         }
-        for (i = 0; i < 36; i++)
+        for (i = 0; i < OH_NX * OH_NX; i++)
             Hk[i] += T[i];
-        if (!oh_all_finite(Hk, 36))
+        if (!oh_all_finite(Hk, OH_NX * OH_NX))
             return OH_ERR_MAXITER;
-        hmax = oh_maxabs(Hk, 36);
+        hmax = oh_maxabs(Hk, OH_NX * OH_NX);
         if (step <= sda_tol * hmax) {
-            w->factored = 0;
+            w->state.factored = 0;
             return oh_dare_newton(c);
         }
     }
@@ -690,10 +695,10 @@ int oh_dare_cold(oh_ctrl *c)
 static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
 {
     int i, k;
-    for (i = 0; i < 4; i++) {
+    for (i = 0; i < OH_NU; i++) {
         oh_real z0 = 0, z1 = 0, z2 = 0, z3 = 0, z4 = 0, z5 = 0;
-        for (k = 0; k < 6; k++) {
-            const oh_real x = X[i * 6 + k], *y = Y + k * 6;
+        for (k = 0; k < OH_NX; k++) {
+            const oh_real x = X[i * OH_NX + k], *y = Y + k * OH_NX;
             z0 += x * y[0];
             z1 += x * y[1];
             z2 += x * y[2];
@@ -701,12 +706,12 @@ static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
             z4 += x * y[4];
             z5 += x * y[5];
         }
-        Z[i * 6] = z0;
-        Z[i * 6 + 1] = z1;
-        Z[i * 6 + 2] = z2;
-        Z[i * 6 + 3] = z3;
-        Z[i * 6 + 4] = z4;
-        Z[i * 6 + 5] = z5;
+        Z[i * OH_NX] = z0;
+        Z[i * OH_NX + 1] = z1;
+        Z[i * OH_NX + 2] = z2;
+        Z[i * OH_NX + 3] = z3;
+        Z[i * OH_NX + 4] = z4;
+        Z[i * OH_NX + 5] = z5;
     }
 }
 
@@ -717,23 +722,23 @@ static void mul46(const oh_real *X, const oh_real *Y, oh_real *Z)
 static void dare_gain_rows(oh_ctrl *c)
 {
     oh_ctrl_ws *w = &c->ws;
-    const oh_real *GB = w->GB;
-    oh_real *GBt = w->R, *Y = w->XT, *T = w->W, *D = w->LC;
+    const oh_real *GB = w->cache.GB;
+    oh_real *GBt = w->scratch.R, *Y = w->scratch.XT, *T = w->scratch.W, *D = w->scratch.LC;
     const oh_real kscale = OH_R(2.0) / (c->cfg.r * c->cfg.dt);
     int a, i;
-    lu_solve64(w->Md, w->piv12, GB, Y);
-    for (a = 0; a < 4; a++)
-        for (i = 0; i < 6; i++) {
-            GBt[a * 6 + i] = GB[i * 4 + a];
-            T[a * 6 + i] = Y[i * 4 + a];
+    lu_solve64(w->cache.Md, w->scratch.piv12, GB, Y);
+    for (a = 0; a < OH_NU; a++)
+        for (i = 0; i < OH_NX; i++) {
+            GBt[a * OH_NX + i] = GB[i * OH_NU + a];
+            T[a * OH_NX + i] = Y[i * OH_NU + a];
         }
-    for (i = 0; i < 36; i++)
-        D[i] = w->P[i] - w->Pk[i];
+    for (i = 0; i < OH_NX * OH_NX; i++)
+        D[i] = w->state.P[i] - w->state.Pk[i];
     mul46(T, D, Y);
-    mul46(Y, w->Fc, T);
-    mul46(GBt, w->PF, Y);
-    for (i = 0; i < 24; i++)
-        w->K[i] = kscale * (Y[i] + T[i]);
+    mul46(Y, w->cache.Fc, T);
+    mul46(GBt, w->cache.PF, Y);
+    for (i = 0; i < OH_NX * OH_NU; i++)
+        w->state.K[i] = kscale * (Y[i] + T[i]);
 }
 
 /* GB = Gamma B (6x4, ws->GB) skipping the zero rows of B, and
@@ -744,26 +749,26 @@ static void sampled_inputs(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_real dt = c->cfg.dt, cu = OH_R(2.0) / (c->cfg.r * dt);
     const oh_real cw = OH_R(1.0) / (c->cfg.rho * c->cfg.rho * dt);
-    oh_real *GB = w->GB;
+    oh_real *GB = w->cache.GB;
     int i, j, k;
-    for (i = 0; i < 24; i++)
+    for (i = 0; i < OH_NX * OH_NU; i++)
         GB[i] = 0;
-    for (k = 0; k < 6; k++) {
-        const oh_real *bk = w->B + k * 4;
+    for (k = 0; k < OH_NX; k++) {
+        const oh_real *bk = w->cache.B + k * OH_NU;
         if (bk[0] == 0 && bk[1] == 0 && bk[2] == 0 && bk[3] == 0)
             continue;
-        for (i = 0; i < 6; i++) {
-            const oh_real g = w->Gam[i * 6 + k];
-            GB[i * 4] += g * bk[0];
-            GB[i * 4 + 1] += g * bk[1];
-            GB[i * 4 + 2] += g * bk[2];
-            GB[i * 4 + 3] += g * bk[3];
+        for (i = 0; i < OH_NX; i++) {
+            const oh_real g = w->cache.Gam[i * OH_NX + k];
+            GB[i * OH_NU] += g * bk[0];
+            GB[i * OH_NU + 1] += g * bk[1];
+            GB[i * OH_NU + 2] += g * bk[2];
+            GB[i * OH_NU + 3] += g * bk[3];
         }
     }
-    for (i = 0; i < 6; i++) {
-        const oh_real *ui = GB + i * 4, *gi = w->Gam + i * 6;
-        for (j = i; j < 6; j++) {
-            const oh_real *uj = GB + j * 4, *gj = w->Gam + j * 6;
+    for (i = 0; i < OH_NX; i++) {
+        const oh_real *ui = GB + i * OH_NU, *gi = w->cache.Gam + i * OH_NX;
+        for (j = i; j < OH_NX; j++) {
+            const oh_real *uj = GB + j * OH_NU, *gj = w->cache.Gam + j * OH_NX;
             oh_real su = ui[0] * uj[0], sw = gi[0] * gj[0];
             su += ui[1] * uj[1];
             su += ui[2] * uj[2];
@@ -773,7 +778,7 @@ static void sampled_inputs(oh_ctrl *c)
             sw += gi[3] * gj[3];
             sw += gi[4] * gj[4];
             sw += gi[5] * gj[5];
-            w->Sd[i * 6 + j] = w->Sd[j * 6 + i] = cu * su - cw * sw;
+            w->cache.Sd[i * OH_NX + j] = w->cache.Sd[j * OH_NX + i] = cu * su - cw * sw;
         }
     }
 }
@@ -787,59 +792,59 @@ int oh_dare_gain(oh_ctrl *c)
     oh_ctrl_ws *w = &c->ws;
     const oh_ctrl_cfg *cfg = &c->cfg;
     const oh_real dt = cfg->dt;
-    int i, st, had = w->factored >= 0;
-    zoh6(w, dt, w->XT);
+    int i, st, had = w->state.factored >= 0;
+    zoh6(w, dt, w->scratch.XT);
     sampled_inputs(c);
-    w->calls += 1;
+    w->stats.calls += 1;
     st = OH_ERR_NO_GAIN;
     if (!had)
-        w->pp_ok = 0;
+        w->state.pp_ok = 0;
     if (had) {
         /* warm start: the last solution, extrapolated linearly along the last two
          * accepted ones where both came from warm solves (the linearisation point moves
          * smoothly at the control rate, so the first Newton correction is then second
          * order in the step); the last good P is kept in P0 for the fallback */
-        if (w->pp_ok)
-            for (i = 0; i < 36; i++) {
-                const oh_real p = w->P[i];
-                w->P0[i] = p;
-                w->P[i] = OH_R(2.0) * p - w->Pp[i];
-                w->Pp[i] = p;
+        if (w->state.pp_ok)
+            for (i = 0; i < OH_NX * OH_NX; i++) {
+                const oh_real p = w->state.P[i];
+                w->scratch.P0[i] = p;
+                w->state.P[i] = OH_R(2.0) * p - w->state.Pp[i];
+                w->state.Pp[i] = p;
             }
         else
-            for (i = 0; i < 36; i++)
-                w->P0[i] = w->Pp[i] = w->P[i];
+            for (i = 0; i < OH_NX * OH_NX; i++)
+                w->scratch.P0[i] = w->state.Pp[i] = w->state.P[i];
         st = oh_dare_newton(c);
-        w->last_status = st;
+        w->stats.last_status = st;
         if (st == OH_OK)
-            w->iterations += w->last_iters;
-        if (st != OH_OK && w->pp_ok) {
+            w->stats.iterations += w->stats.last_iters;
+        if (st != OH_OK && w->state.pp_ok) {
             /* retry from the last good P itself before the cold solve */
-            for (i = 0; i < 36; i++)
-                w->P[i] = w->P0[i];
+            for (i = 0; i < OH_NX * OH_NX; i++)
+                w->state.P[i] = w->scratch.P0[i];
             st = oh_dare_newton(c);
-            w->last_status = st;
+            w->stats.last_status = st;
             if (st == OH_OK)
-                w->iterations += w->last_iters;
+                w->stats.iterations += w->stats.last_iters;
         }
-        w->pp_ok = st == OH_OK;
+        w->state.pp_ok = st == OH_OK;
     }
     if (st != OH_OK) {
-        w->cold_solves += 1;
+        w->stats.cold_solves += 1;
         st = oh_dare_cold(c);
-        w->last_status = st;
-        w->last_iters = 0;
+        w->stats.last_status = st;
+        w->stats.last_iters = 0;
         if (st != OH_OK) {
             if (!had) {
-                for (i = 0; i < 36; i++)
-                    w->P[i] = 0;
-                w->factored = -1;
+                for (i = 0; i < OH_NX * OH_NX; i++)
+                    w->state.P[i] = 0;
+                w->state.factored = -1;
                 return OH_ERR_NO_GAIN;
             }
-            for (i = 0; i < 36; i++)
-                w->P[i] = w->P0[i];
-            w->factored = 0;
-            w->fallbacks += 1;
+            for (i = 0; i < OH_NX * OH_NX; i++)
+                w->state.P[i] = w->scratch.P0[i];
+            w->state.factored = 0;
+            w->stats.fallbacks += 1;
             return st; /* the last good K is kept */
         }
     }
