@@ -45,6 +45,7 @@ ahead for it; the observation is the estimate at ``t_k``.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -192,7 +193,7 @@ class OmniRobotEnv(gym.Env):
         hi = np.full(OBS_DIM, OBS_BOUND)
         self.observation_space = gym.spaces.Box(-hi, hi, dtype=np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        self._renderer = None
+        self._renderer: Any = None  # a gym.render.TopView once render() is first called
         self._k: int | None = None
 
     # ------------------------------------------------------------ configuration

@@ -28,6 +28,9 @@ def split_observation(obs):
 class HInfPolicy:
     """``policy(obs) -> action`` of the paper's controller for an ``OmniRobotEnv``.
 
+    Call :meth:`reset` at the start of each episode (it rebuilds the controller when
+    ``reset(options=...)`` changed the robot).
+
     Parameters
     ----------
     env : gymnasium.Env
@@ -36,9 +39,6 @@ class HInfPolicy:
     **controller_kw
         Passed to :class:`~omnihinf.control.HInfController` (``weights``,
         ``method``, ``feedforward``, ``saturate``, ``backend``, ...).
-
-    Call :meth:`reset` at the start of each episode (it rebuilds the controller when
-    ``reset(options=...)`` changed the robot).
     """
 
     def __init__(self, env, **controller_kw) -> None:

@@ -205,7 +205,7 @@ class OmniRobotVectorEnv(VectorEnv):
             trunc[sel] = ~term[sel] & (self.k[sel] >= self.n_steps)
         reset_idx = np.flatnonzero(done)
         for i in reset_idx:
-            self._reset_copy(i, None)
+            self._reset_copy(int(i), None)
         if reset_idx.size:
             obs[reset_idx] = self._observe(reset_idx)
         self._autoreset = term | trunc

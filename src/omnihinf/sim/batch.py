@@ -231,7 +231,7 @@ def simulate_batch(
     on_diverge : {"raise", "record"}
         A robot whose state stops being finite: raise :class:`SimulationError`, or record
         it (``BatchResult.diverged_at``, its ``rmse`` row NaN) and go on with the others
-        (Monte-Carlo studies, :mod:`omnihinf.studies.montecarlo`).
+        (Monte-Carlo studies, :mod:`omnihinf.experiments.montecarlo`).
     latency : omnihinf.sim.latency.LatencyConfig, optional
         The same latency for every robot (:mod:`omnihinf.sim.latency`), in the compiled
         loop; robot ``n``'s jitter is drawn from its seed ``seeds[n]`` as in ``simulate``.

@@ -95,7 +95,7 @@ class RunConfig:
         for name in ("params", "plant_params"):
             object.__setattr__(self, name, _as_params(getattr(self, name), name))
         check_form(self.model, "model")
-        if self.plant != "mujoco":  # "mujoco": the physics-engine plant (mujoco_plant.py)
+        if self.plant != "mujoco":  # "mujoco": the physics-engine plant (omnihinf.mujoco.plant)
             check_form(self.plant, "plant")
         as_positive(self.dt, "dt")
         if self.duration is not None:

@@ -7,7 +7,7 @@
  * Prediction: F = e^{A dt} and the ZOH increment Gamma c from the 7x7 exponential of
  * [[A, c], [0, 0]] dt (scaling and squaring of the degree-12 Taylor series), or Euler;
  * x <- x + Gamma c (or RK4 of the model), P <- F P F' + Q.
- * The readable reference is omnihinf.estimators.HInfKalmanFilter (NumPy). */
+ * The readable reference is omnihinf.estimation.hinf_kf.NumpyHInfKalmanFilter. */
 #include <math.h>
 
 #include "oh_core.h"

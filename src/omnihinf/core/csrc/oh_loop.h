@@ -17,7 +17,7 @@ enum {
 };
 
 /* Advance robots i0..i1-1 from their kpos to k_end. Per step k (the order of
- * omnihinf.simulation.simulate): log x_k; y = [x1, x3, x5] + sstd * snoise (heading
+ * omnihinf.sim.simulate.simulate): log x_k; y = [x1, x3, x5] + sstd * snoise (heading
  * wrapped); filter update; squared error; controller step on the estimate; clip to
  * lim (the clipped torque is the controller's next linearisation input); filter
  * prediction; disturbance acceleration [0, Fx/M, 0, Fy/M, 0, Tz/J] with
