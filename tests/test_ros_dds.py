@@ -35,7 +35,8 @@ def loopback_env(monkeypatch):
 
 
 def _start(args, log):
-    cmd = [sys.executable, "-m", "omnihinf", "ros", *args, "--loopback"]
+    # SCHED_FIFO where the machine grants it (a warning and the normal policy elsewhere)
+    cmd = [sys.executable, "-m", "omnihinf", "ros", *args, "--loopback", "--rt-priority", "50"]
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ.copy())
 
 
@@ -112,16 +113,17 @@ def test_each_output_mode_closes_the_loop_over_dds(tmp_path, mode):
     assert rc == 0, (tmp_path / "node.log").read_text()
     s = _node_summary(tmp_path)
     assert s["accepted"] > 100 and s["output"] == mode
-    # path1 moves 0.26 m RMS from its start in these 3 s: an idle robot's error. Runs
-    # without an odometry timeout measured 2.3e-4 m (effort) and 6.5e-4 m (twist) over
-    # these 3 s on 2 loaded cores (load average about 7, the node missing 10-40 of its
-    # periods), as on the simulated clock (2.3e-4 and 4.6e-4 m); the bounds leave a
-    # factor of 9 (effort: the 2e-3 m) and 15 (a velocity drive, whose held
-    # speed the node's torque model predicts less well when it misses periods). A run
-    # whose node or robot was starved of the CPU for more than the odometry timeout (it
-    # reports the timeouts) holds zero commands meanwhile (measured up to 1.4e-2 m with
-    # two timeouts); then only the loop closing is checked, against the idle 0.26 m.
-    if s["timeouts"]:
+    # path1 moves 0.26 m RMS from its start in these 3 s: an idle robot's error. On the
+    # simulated clock the loop gives 2.3e-4 m (effort) and 4.6e-4 m (a velocity drive)
+    # over these 3 s, and with nine whole-machine stalls of 0.18 s over 20 s 3.4e-4 and
+    # 7.0e-4 m (tests/test_ros_node.py). The bounds leave a factor of 9 (effort: the
+    # issue's 2e-3 m) and 20 (a velocity drive, whose held speed drifts from the path
+    # while the node is starved). A machine so loaded that the node missed more than a
+    # tenth of its periods, or that timed the odometry out, is no measurement of the
+    # loop (on 2 cores at load 11, normal policy: 63 % missed, 2.7e-2 m): then only the
+    # loop closing is checked, against the idle 0.26 m.
+    starved = s["timeouts"] or s["missed_periods"] > 0.1 * s["ticks"]
+    if starved:
         limit = 0.2
     else:
         limit = 2e-3 if mode == "effort" else 1e-2

@@ -144,6 +144,7 @@ def test_wheel_kinematics_round_trip():
         (["robot", "--input", "torque"], "'torque' is not one of"),
         (["robot", "--plant", "mujoco", "--input", "twist"], "efforts"),
         (["robot", "--odom-latency", "-0.1"], "--odom-latency: must be >= 0"),
+        (["robot", "--rt-priority", "0"], "--rt-priority"),
     ],
 )
 def test_bad_options_exit_2(args, match):
@@ -168,7 +169,8 @@ def test_node_resumes_after_a_timeout():
     node = HInfNode(P, get_reference("path1"), dt=0.01)
     node.on_odometry(OdomSample(0.0, np.zeros(3), np.zeros(3)), 0.001)
     assert node.tick(0.005)[1] == "running"
-    assert node.tick(0.2)[1] == "timeout"
+    states = [node.tick(0.005 + 0.01 * k)[1] for k in range(1, 21)]  # to 0.205 s
+    assert states.index("timeout") == 9  # the tick at 0.105 s: 0.1 s after the last odometry
     node.on_odometry(OdomSample(0.3, np.array([0.5, 0.1, 0.2]), np.zeros(3)), 0.301)
     cmd, state = node.tick(0.305)
     assert state == "running" and np.all(np.isfinite(cmd))
@@ -203,3 +205,65 @@ def test_the_command_delay_is_the_time_to_the_robots_next_sample():
     assert node._delay(0.0435, 0.043) == pytest.approx(0.01)
     assert node._delay(0.0435, 0.045) == pytest.approx(0.008)
     assert HInfNode(P, get_reference("path1"), command_delay=0.004)._delay(0.0, 0.0) == 0.004
+
+
+def test_a_starved_node_waits_a_little_for_the_odometry_before_a_timeout():
+    """A tick that finds the node starved of the CPU gives the odometry two periods."""
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    node.on_odometry(OdomSample(0.0, np.zeros(3), np.zeros(3)), 0.001)
+    assert node.tick(0.005)[1] == "running"
+    assert node.tick(0.185)[1] == "running"  # starved for 0.18 s: no odometry seen yet
+    assert node.tick(0.195)[1] == "running"
+    assert node.tick(0.205)[1] == "timeout"  # two periods awake without odometry
+    assert node.stats.starved == 1 and node.stats.timeouts == 1
+    # the odometry of the starved time arrives: running again, no timeout counted
+    node2 = HInfNode(P, get_reference("path1"), dt=0.01)
+    node2.on_odometry(OdomSample(0.0, np.zeros(3), np.zeros(3)), 0.001)
+    node2.tick(0.005)
+    node2.tick(0.185)
+    node2.on_odometry(OdomSample(0.17, np.zeros(3), np.zeros(3)), 0.19)
+    assert node2.tick(0.195)[1] == "running" and node2.stats.timeouts == 0
+
+
+def test_starved_machine_keeps_the_loop_without_timeouts():
+    """Whole-machine stalls of 0.15 s (node and robot starved): no timeout, the loop holds."""
+    stalls = [(1.0 + 1.3 * i, 0.15) for i in range(4)]
+    for mode in ("effort", "wheel-velocity"):
+        node, rob, _ = simulated_loop(get_reference("path1"), mode, P, duration=6.0, stalls=stalls)
+        s = node.summary()
+        assert s["timeouts"] == 0 and s["starved_ticks"] == 4, s
+        assert s["missed_periods"] >= 4 * 14
+        # measured 3.4e-4 m (effort) and 7.0e-4 m (a held speed) with nine 0.18 s stalls
+        # over 20 s; 2e-3 m is the issue's target
+        assert s["tracking"]["rmse_position"] < 2e-3, s
+
+
+def test_the_robot_applies_a_command_from_when_it_was_sent():
+    """A robot that catches up holds each command over the steps it held it in real time."""
+    rob = SimRobot(P, input="effort")
+    rob.on_command([0.1, 0.2, 0.3, 0.4], 0.015)
+    rob.step(0.0, 0.01)
+    rob.step(0.01, 0.01)
+    assert not rob.u.any()
+    rob.step(0.02, 0.01)
+    assert np.allclose(rob.u, np.array([0.1, 0.2, 0.3, 0.4]) / P.I)
+    rob.on_command([0.0, 0.0, 0.0, 0.0], 0.035)
+    rob.step(0.03, 0.01)  # still the first: the second was sent after this step
+    assert rob.u.any()
+
+
+def test_realtime_priority_is_validated():
+    from omnihinf.ros.live import set_realtime
+
+    assert set_realtime(None) is None
+    with pytest.raises(ConfigError, match="rt_priority: must be in 1..99"):
+        set_realtime(100)
+
+
+def test_the_timer_keeps_its_grid_and_skips_missed_deadlines():
+    from omnihinf.ros.live import next_deadline
+
+    assert next_deadline(0, 10.0, 0.01, 10.0034) == 1  # on time: the next period
+    assert next_deadline(1, 10.0, 0.01, 10.0191) == 2
+    # starved to 10.0351 s: the deadlines at 10.02 and 10.03 s are skipped, 10.04 s kept
+    assert next_deadline(2, 10.0, 0.01, 10.0351) == 4

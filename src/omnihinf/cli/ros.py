@@ -12,6 +12,10 @@ from omnihinf.cli.app import console, err_console, friendly_errors, main
 from omnihinf.cli.options import file_weights, load_params, params_option
 from omnihinf.errors import ConfigError
 
+RT_HELP = (
+    "Run the loop under SCHED_FIFO at priority N, as ros2_control's controller manager "
+    "(50 there); needs CAP_SYS_NICE or an rtprio limit, else a warning and the normal policy."
+)
 LOOPBACK_HELP = (
     "Cyclone DDS on the loopback interface only (no multicast, peer 127.0.0.1): "
     "for a node and a robot on this machine; nothing leaves it."
@@ -22,13 +26,24 @@ def _say(text: str) -> None:
     err_console.print(text, markup=False, highlight=False, soft_wrap=True)
 
 
-def _dds_setup(loopback: bool) -> None:
+def _dds_setup(loopback: bool, rt_priority: int | None = None) -> None:
     from omnihinf.errors import require
     from omnihinf.ros import dds
 
     require("cyclonedds", "ros", "the ROS 2 node over DDS")
     if loopback:
         dds.use_loopback()
+    from omnihinf.ros.live import set_realtime
+
+    warning = set_realtime(rt_priority)  # before the participant: its threads inherit it
+    if warning:
+        _say(warning)
+
+
+def _rt_option(f):
+    return click.option(
+        "--rt-priority", type=click.IntRange(1, 99), default=None, metavar="N", help=RT_HELP
+    )(f)
 
 
 def _triple(text: str, flag: str) -> tuple[float, float, float]:
@@ -170,6 +185,7 @@ def import_(
     "--domain-id", type=click.IntRange(0, 232), default=0, show_default=True, help="ROS_DOMAIN_ID."
 )
 @click.option("--loopback", is_flag=True, help=LOOPBACK_HELP)
+@_rt_option
 @click.option(
     "--out",
     default=None,
@@ -192,6 +208,7 @@ def node(
     design,
     domain_id,
     loopback,
+    rt_priority,
     out,
 ) -> None:
     """Run the H-infinity controller as a ROS 2 node over DDS (/odom in, commands out)."""
@@ -240,7 +257,7 @@ def node(
     )
     if not nd.aged_update:
         _say("note: the estimator takes no measurement age; odometry latency is not compensated")
-    _dds_setup(loopback)
+    _dds_setup(loopback, rt_priority)
     from omnihinf.ros.live import run_node, stop_on_sigterm
 
     stop_on_sigterm()
@@ -301,6 +318,7 @@ def _write_node(nd, summary: dict, out: Path) -> None:
     "--domain-id", type=click.IntRange(0, 232), default=0, show_default=True, help="ROS_DOMAIN_ID."
 )
 @click.option("--loopback", is_flag=True, help=LOOPBACK_HELP)
+@_rt_option
 @click.option("--out", default=None, type=click.Path(file_okay=False), help="Write robot.json.")
 @friendly_errors
 def robot(
@@ -314,6 +332,7 @@ def robot(
     x0,
     domain_id,
     loopback,
+    rt_priority,
     out,
 ) -> None:
     """A simulated robot over DDS: /odom and /joint_states out, commands in, in real time."""
@@ -328,7 +347,7 @@ def robot(
     rb = SimRobot(
         params, plant=plant, input=input_, odom_latency=odom_latency, x0=_triple(x0, "--x0")
     )
-    _dds_setup(loopback)
+    _dds_setup(loopback, rt_priority)
     from omnihinf.ros.live import run_robot, stop_on_sigterm
 
     stop_on_sigterm()

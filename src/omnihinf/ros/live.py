@@ -15,6 +15,7 @@ command before it returns. Stamps are the system clock (``time.time``), as ROS 2
 
 from __future__ import annotations
 
+import os
 import signal
 import time
 from collections.abc import Callable
@@ -28,16 +29,43 @@ from omnihinf.ros import dds
 from omnihinf.ros.node import HInfNode, OdomSample
 from omnihinf.ros.robot import SimRobot
 
-#: After a tick of a starved node that found no odometry, wait this long (s) for DDS
-#: to deliver what arrived meanwhile before the odometry counts as missing.
-LATE_GRACE = 2e-3
-
 
 def _msgs() -> Any:
     """:mod:`omnihinf.ros.msgs` (imported on use: it needs cyclonedds)."""
     from omnihinf.ros import msgs
 
     return msgs
+
+
+#: The SCHED_FIFO priority ros2_control's controller manager asks for by default.
+RT_PRIORITY = 50
+
+
+def set_realtime(priority: int | None) -> str | None:
+    """Run this process under SCHED_FIFO at ``priority`` (1..99), as ros2_control does.
+
+    Call it before the DDS participant is made: Cyclone's threads, started then,
+    inherit the policy. Returns ``None`` when it took effect (or ``priority`` is
+    ``None``), else a one-line warning: the process then keeps the normal policy.
+    """
+    if priority is None:
+        return None
+    p = int(priority)
+    if not 1 <= p <= 99:
+        from omnihinf.errors import ConfigError
+
+        raise ConfigError(f"rt_priority: must be in 1..99, got {priority}")
+    setter = getattr(os, "sched_setscheduler", None)
+    if setter is None:
+        return "warning: no SCHED_FIFO on this system; running at the normal policy"
+    try:
+        setter(0, os.SCHED_FIFO, os.sched_param(p))
+    except OSError as exc:
+        return (
+            f"warning: could not enable SCHED_FIFO priority {p} ({exc.strerror}); running "
+            "at the normal policy (grant an rtprio limit or CAP_SYS_NICE)"
+        )
+    return None
 
 
 def stop_on_sigterm() -> None:
@@ -109,6 +137,27 @@ def _sleep_until(deadline: float) -> None:
         time.sleep(dt)
 
 
+def next_deadline(k: int, origin: float, period: float, now: float) -> int:
+    """The index of the next period's deadline ``origin + k period`` after tick ``k``.
+
+    An absolute timer, as rclcpp's wall timer: the deadlines stay on the grid whatever
+    the tick took; deadlines already past (the process was starved) are skipped, not
+    run in a burst, and the grid's phase is kept.
+    """
+    nxt = k + 1
+    late = int(np.floor((now - origin) / period)) + 1
+    return max(nxt, late)
+
+
+def write_time(sample, now: float) -> float:
+    """When a received DDS sample was written (its source timestamp), at most ``now``, s."""
+    info = getattr(sample, "sample_info", None)
+    ts = getattr(info, "source_timestamp", None)
+    if not ts or ts <= 0:
+        return now
+    return min(now, ts * 1e-9)
+
+
 def run_node(
     node: HInfNode,
     domain_id: int = 0,
@@ -131,29 +180,14 @@ def run_node(
     est_w = part.writer(dds.ESTIMATE_TOPIC, m.Odometry)
     say = report or (lambda s: None)
     start, state = time.time(), ""
-    deadline = time.monotonic()
-    prev = start
-
-    def take(now: float) -> int:
-        got = 0
-        for s in reader.take(N=100):
-            if isinstance(s, m.Odometry):
-                got += node.on_odometry(odom_sample(s), now)
-        return got
+    origin, k = time.monotonic(), 0
 
     try:
         while True:
             now = time.time()
-            got = take(now)
-            late = now - prev > 2 * node.dt
-            if late and not got and node.last_rx is not None:
-                # this process was starved: let DDS deliver what arrived meanwhile before
-                # a missing odometry counts as a timeout
-                time.sleep(LATE_GRACE)
-                now = time.time()
-                take(now)
-                node.stats.late_takes += 1
-            prev = now
+            for s in reader.take(N=100):
+                if isinstance(s, m.Odometry):
+                    node.on_odometry(odom_sample(s), now)
             cmd, new = node.tick(now)
             writer.write(command_msg(node.output, cmd))
             if new == "running" and node.x_hat is not None:
@@ -171,10 +205,8 @@ def run_node(
                 raise SimulationError(f"odom: no odometry on {dds.ODOM_TOPIC} within {wait:g} s")
             if node.t0 is not None and duration is not None and now - node.t0 >= duration:
                 break
-            deadline += node.dt
-            if deadline < time.monotonic():  # behind: skip the missed periods
-                deadline = time.monotonic()
-            _sleep_until(deadline)
+            k = next_deadline(k, origin, node.dt, time.monotonic())
+            _sleep_until(origin + k * node.dt)
     except KeyboardInterrupt:
         say("stopped")
     finally:
@@ -208,7 +240,9 @@ def run_robot(
             now = time.time()
             for s in reader.take(N=100):
                 if isinstance(s, (m.Twist, m.Float64MultiArray)):
-                    robot.on_command(command_values(robot.input, s), now)
+                    # applied from when it was written: a robot process that was starved
+                    # and catches up holds each command over the periods it held it in
+                    robot.on_command(command_values(robot.input, s), write_time(s, now))
             if time.monotonic() >= mono0 + k * h:
                 # the sample's time is its place on the grid, also when this process was
                 # late (the state then is of that time, not of when it was computed)

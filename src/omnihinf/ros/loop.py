@@ -26,6 +26,7 @@ def simulated_loop(
     odom_latency: float = 0.01,
     duration: float = 20.0,
     odom_stop: float | None = None,
+    stalls=(),
     **node_kw,
 ):
     """Run node and robot for ``duration`` s; returns ``(node, robot, commands)``.
@@ -44,6 +45,12 @@ def simulated_loop(
         Length of the run, s.
     odom_stop : float, optional
         No odometry stamped after this time, s.
+    stalls : sequence of (float, float)
+        ``(start, length)`` windows (s) in which the machine is starved of the CPU
+        (a host that takes its virtual CPUs away): the node neither ticks nor
+        receives, and the odometry due meanwhile arrives only after the node's first
+        tick after the window (the simulated robot catches up later than the node).
+        The robot's motion is that of a real-time robot holding the last command.
     **node_kw
         Further arguments of :class:`HInfNode`.
 
@@ -58,14 +65,23 @@ def simulated_loop(
     rob = SimRobot(params, input=output, odom_latency=odom_latency)
     h = dt / 2
     cmds = []
+    windows = [(float(a), float(a) + float(b)) for a, b in stalls]
+    inbox: list = []
+    held = False  # odometry held back by a stall until the node's next tick
     for k in range(int(round(duration / h))):
         now = k * h
-        for st, x in rob.due_odometry(now):
-            if odom_stop is None or st < odom_stop:
-                node.on_odometry(OdomSample(st, x[[0, 2, 4]], cv.body_twist(x)), now)
+        starved = any(a <= now < b for a, b in windows)
+        inbox.extend(rob.due_odometry(now))
+        held = (held or starved) and bool(inbox)
+        if not starved and not held:
+            for st, x in inbox:
+                if odom_stop is None or st < odom_stop:
+                    node.on_odometry(OdomSample(st, x[[0, 2, 4]], cv.body_twist(x)), now)
+            inbox.clear()
         if k % 2 == 0:
             rob.step(now, dt)
-        else:
+        elif not starved:
+            held = False
             cmd, state = node.tick(now)
             cmds.append((now, np.asarray(cmd), state))
             rob.on_command(cmd, now)

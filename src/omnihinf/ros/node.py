@@ -25,9 +25,11 @@ Each period ``dt`` of its own timer (:meth:`HInfNode.tick`) the node
 
 Safety: before the first odometry and when none arrived for ``odom_timeout`` s the
 command is zero (zero efforts, zero speeds) and the filter is predicted with zero
-torque; at the first pose after a timeout the filter restarts at that pose (with the
-velocities it predicted for an effort-driven robot, zero for a velocity drive, which the
-zero command stopped). Odometry with a non-finite pose, an out-of-order stamp, or older
+torque (a node that finds itself starved of the CPU first gives the odometry of that
+time :attr:`HInfNode.resume_grace` periods to arrive: :meth:`HInfNode.odometry_lost`);
+at the first pose after a timeout the filter restarts at that pose (with the velocities
+it predicted for an effort-driven robot, zero for a velocity drive, which the zero
+command stopped). Odometry with a non-finite pose, an out-of-order stamp, or older
 than ``odom_timeout`` is dropped and counted (:attr:`HInfNode.dropped`).
 """
 
@@ -78,7 +80,7 @@ class NodeStats:
     zero_ticks: int = 0
     timeouts: int = 0
     missed: int = 0
-    late_takes: int = 0
+    starved: int = 0
     ages: list = field(default_factory=list)
     errors: list = field(default_factory=list)
 
@@ -199,6 +201,8 @@ class HInfNode:
         self._tg: float | None = None
         self._fresh = True
         self._held = np.zeros(4)
+        self._prev_tick: float | None = None
+        self._resumed: float | None = None  # the tick that ended a starvation
 
     # ------------------------------------------------------------ odometry in
     def on_odometry(self, sample: OdomSample, now: float) -> bool:
@@ -219,6 +223,7 @@ class HInfNode:
         st.accepted += 1
         st.ages.append(age)
         self.last_stamp, self.last_rx = sample.stamp, now
+        self._resumed = None
         self.pending = sample
         self._stamps.append(sample.stamp)
         if self.t0 is None:
@@ -294,11 +299,12 @@ class HInfNode:
         """
         st = self.stats
         st.ticks += 1
+        self._note_starvation(now)
         if self.t0 is None or self.last_rx is None:
             st.zero_ticks += 1
             return self.zero_command(), "waiting"
         tg = self._advance_clock(now)
-        if now - self.last_rx > self.odom_timeout:
+        if self.odometry_lost(now):
             if not self.timed_out:
                 st.timeouts += 1
             self.timed_out = True
@@ -330,6 +336,28 @@ class HInfNode:
         self.log.append(np.r_[t, self._x_meas, xr, x_hat, uc])
         return self._command(x_act, uc), "running"
 
+    #: After a tick that found the node itself starved of the CPU, periods the odometry
+    #: is waited for before its absence counts as a timeout.
+    resume_grace = 2
+
+    def odometry_lost(self, now: float) -> bool:
+        """No odometry for ``odom_timeout`` s at ``now``, as far as the node could see.
+
+        A tick more than two periods after the one before found the node itself starved
+        of the CPU (on a loaded machine the robot, and DDS, were likely starved with it):
+        then the odometry is given :attr:`resume_grace` periods of the node's own time
+        to arrive before its absence counts. A node that runs is never given more.
+        """
+        if self.last_rx is None or now - self.last_rx <= self.odom_timeout:
+            return False
+        return self._resumed is None or now - self._resumed >= self.resume_grace * self.dt - 1e-9
+
+    def _note_starvation(self, now: float) -> None:
+        prev, self._prev_tick = self._prev_tick, now
+        if prev is not None and self.last_rx is not None and now - prev > 2 * self.dt:
+            self.stats.starved += 1
+            self._resumed = now
+
     def _advance_clock(self, now: float) -> float:
         """The node's grid time of this tick; predicts the filter over missed periods.
 
@@ -343,12 +371,31 @@ class HInfNode:
         # the nearest grid point; a tick half-way between two takes the later one
         n = max(1, int(np.floor((now - self._tg) / self.dt + 0.5 + 1e-6)))
         for _ in range(n - 1):
-            self.estimator.predict(self._held)
+            self.estimator.predict(self._missed_torque())
         if not self._fresh:  # the first tick after a (re)start catches up from the pose
             self.stats.missed += n - 1
         self._fresh = False
         self._tg += n * self.dt
         return self._tg
+
+    def _missed_torque(self) -> np.ndarray:
+        r"""The torque the robot held over a missed period.
+
+        ``effort``: the last torque. A velocity drive holds the last commanded body
+        twist instead: the minimum-norm torque that keeps the model's body twist
+        constant at the estimate, :math:`g_\nu u = \dot\nu_{hold} - f_\nu` over the
+        velocity rows (the world velocity turning with the heading).
+        """
+        if self.output == "effort":
+            return self._held
+        x = np.asarray(self.estimator.x, dtype=float)
+        w = x[5]
+        a_hold = np.array([-w * x[3], w * x[1], 0.0])  # d/dt of R(theta) nu, nu held
+        rows = [1, 3, 5]
+        G = self.model.g(x)[rows]
+        rhs = a_hold - self.model.f(x)[rows]
+        u = np.linalg.lstsq(G, rhs, rcond=None)[0]
+        return np.clip(u, -self.params.u_max, self.params.u_max)
 
     def _measure(self, s: OdomSample, tg: float) -> np.ndarray:
         """The filter's update with the odometry ``s`` at grid time ``tg``."""
@@ -406,7 +453,7 @@ class HInfNode:
             "zero_ticks": st.zero_ticks,
             "timeouts": st.timeouts,
             "missed_periods": st.missed,
-            "late_takes": st.late_takes,
+            "starved_ticks": st.starved,
             "controller": getattr(self.controller, "name", "?"),
         }
         if ages.size:

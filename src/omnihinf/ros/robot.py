@@ -11,6 +11,10 @@ odometry and joint states:
   :math:`\nu \leftarrow \nu_c + (\nu - \nu_c) e^{-h/\tau}`) and integrates the pose
   (midpoint rule); the joint efforts are then not known and left empty.
 
+A command takes effect at the first step at or after its time (when it was written):
+like ros2_control's forward command controllers, the robot holds the last command
+until the next one comes, also when commands come late, and a robot process that was
+itself starved and catches up applies each command over the steps it would have held it.
 A command with the wrong number of values or a non-finite one is dropped and counted;
 without a valid command for ``cmd_timeout`` s the input is zero (a driver's watchdog).
 The odometry of the state at ``t`` is stamped ``t`` and released ``odom_latency`` s
@@ -91,22 +95,28 @@ class SimRobot:
             self.x = self.plant.reset(self.x)
         self.command = np.zeros(3 if input == "twist" else 4)
         self.last_cmd: float | None = None
+        self._pending: deque = deque()
         self.u = np.zeros(4)
         self.angles = np.zeros(4)
         self.queue: deque = deque()
         self.counts = {"commands": 0, "dropped_commands": 0, "steps": 0, "odometry": 0}
 
     def on_command(self, values, now: float) -> bool:
-        """Take a command (efforts, wheel speeds or twist) received at ``now``."""
+        """Take a command (efforts, wheel speeds or twist) sent at ``now`` (s).
+
+        It takes effect at the first :meth:`step` at or after ``now``.
+        """
         v = np.asarray(values, dtype=float).ravel()
         if v.shape != self.command.shape or not np.all(np.isfinite(v)):
             self.counts["dropped_commands"] += 1
             return False
         self.counts["commands"] += 1
-        self.command, self.last_cmd = v, now
+        self._pending.append((float(now), v))
         return True
 
     def _input(self, now: float) -> np.ndarray:
+        while self._pending and self._pending[0][0] <= now + 1e-9:
+            self.last_cmd, self.command = self._pending.popleft()
         if self.last_cmd is None or now - self.last_cmd > self.cmd_timeout:
             return np.zeros_like(self.command)
         return self.command
