@@ -45,7 +45,7 @@ def test_each_output_mode_closes_the_loop(mode):
 
 def test_zero_command_after_odometry_stops():
     node, _, cmds = _loop("effort", duration=3.0, stop_odom=2.0)
-    last_odom = max(t for t, *_ in node.stats.errors) + node.t0  # the last accepted stamp
+    last_odom = max(t for t, *_ in node.stats.poses) + node.t0  # the last accepted stamp
     after = [(t, c, s) for t, c, s in cmds if t > last_odom]
     first_zero = next(t for t, c, s in after if s == "timeout")
     assert np.all(np.array([c for t, c, s in after if t >= first_zero]) == 0)

@@ -82,7 +82,8 @@ class NodeStats:
     missed: int = 0
     starved: int = 0
     ages: list = field(default_factory=list)
-    errors: list = field(default_factory=list)
+    #: ``(t, x, y, theta)`` of every accepted odometry after the first (t from ``t0``).
+    poses: list = field(default_factory=list)
 
 
 def _accepts(fn, name: str) -> bool:
@@ -231,7 +232,7 @@ class HInfNode:
         else:
             if self.timed_out:  # restart the filter at this pose
                 self._reset_estimate(sample, keep_velocity=self.output == "effort")
-            self._record_error(sample)
+            self.stats.poses.append((sample.stamp - self.t0, *sample.pose))
         return True
 
     def _reset_estimate(self, s: OdomSample, keep_velocity: bool = False) -> None:
@@ -279,12 +280,23 @@ class HInfNode:
         dout[[1, 3]] = Rm @ dxr[[1, 3]]
         return out, dout
 
-    def _record_error(self, s: OdomSample) -> None:
-        assert self.t0 is not None
-        xr, _ = self.reference_at(s.stamp - self.t0)
-        e = s.pose - xr[[0, 2, 4]]
-        e[2] = wrap(e[2])
-        self.stats.errors.append((s.stamp - self.t0, *e))
+    def tracking_errors(self) -> np.ndarray:
+        """``(t, e_x, e_y, e_theta)`` rows: each accepted odometry pose minus the reference.
+
+        Computed on request from the stored poses (no reference sampling in the loop).
+        """
+        rows = np.asarray(self.stats.poses, dtype=float).reshape(-1, 4)
+        if not rows.shape[0]:
+            return rows
+        xr, _ = self.reference.sample(rows[:, 0])
+        xr = np.asarray(xr, dtype=float)
+        shift, rot = self.offset
+        c, sn = np.cos(rot), np.sin(rot)
+        ref = np.c_[
+            c * xr[:, 0] - sn * xr[:, 2] + shift[0], sn * xr[:, 0] + c * xr[:, 2] + shift[1]
+        ]
+        e = np.c_[rows[:, 0], rows[:, 1:3] - ref, wrap(rows[:, 3] - xr[:, 4] - rot)]
+        return e
 
     # ------------------------------------------------------------ the timer
     def zero_command(self) -> np.ndarray:
@@ -441,7 +453,7 @@ class HInfNode:
         """Counts, odometry ages (p50/p99, s) and the tracking error of the odometry."""
         st = self.stats
         ages = np.asarray(st.ages)
-        err = np.asarray(st.errors).reshape(-1, 4)
+        err = self.tracking_errors()
         out = {
             "output": self.output,
             "dt": self.dt,
