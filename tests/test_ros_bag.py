@@ -359,3 +359,46 @@ def test_identify_reads_a_driver_bag_like_the_csv(ts, tmp_path):
         a, b = getattr(fitted["csv"], k), getattr(fitted["bag"], k)
         assert b == pytest.approx(a, rel=1e-6), k
     assert fitted["bag"].M == pytest.approx(true.M, rel=0.02)
+
+
+def test_export_recursive_writes_a_bag_beside_every_run_and_resumes(res, tmp_path):
+    """A study's output tree: a bag beside every trajectory.csv; a second pass keeps them."""
+    from omnihinf.ros.bag import read_bag
+    from omnihinf.sim.trajlog import read_trajectory
+
+    study = tmp_path / "study"
+    runs = [study / "runs" / "0001", study / "runs" / "0002", study / "extra" / "a" / "run"]
+    for d in runs:  # the same run in each
+        d.mkdir(parents=True)
+        res.to_csv(d / "trajectory.csv")
+    (study / "summary.csv").write_text("no run here\n")
+    r = CliRunner().invoke(main, ["ros", "export", str(study), "--recursive", "--epoch", "5"])
+    assert r.exit_code == 0, r.output
+    assert "3 runs: bags written 3, kept 0" in r.output
+    csv = read_trajectory(runs[0] / "trajectory.csv")
+    for d in runs:
+        b = read_bag(d / "bag")
+        assert len(b.t) == len(csv.t) and b.info["epoch"] == pytest.approx(5.0)
+        assert np.allclose(b.x[:, [0, 2, 4]], csv.x[:, [0, 2, 4]], rtol=1e-8, atol=1e-12)
+    # interrupted: one bag missing; the next pass writes it and keeps the others
+    import shutil
+
+    shutil.rmtree(runs[1] / "bag")
+    mtime = (runs[0] / "bag" / "metadata.yaml").stat().st_mtime_ns
+    r = CliRunner().invoke(main, ["ros", "export", str(study), "--recursive"])
+    assert r.exit_code == 0 and "3 runs: bags written 1, kept 2" in r.output, r.output
+    assert (runs[0] / "bag" / "metadata.yaml").stat().st_mtime_ns == mtime
+    assert (runs[1] / "bag" / "metadata.yaml").is_file()
+    r = CliRunner().invoke(main, ["ros", "export", str(study), "--recursive", "--overwrite"])
+    assert r.exit_code == 0 and "3 runs: bags written 3, kept 0" in r.output, r.output
+
+
+def test_export_recursive_bad_input(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    r = CliRunner().invoke(main, ["ros", "export", str(empty), "--recursive"])
+    assert r.exit_code == 2 and "no trajectory.csv under" in r.output, r.output
+    r = CliRunner().invoke(main, ["ros", "export", str(empty), "--recursive", "--out", "x"])
+    assert r.exit_code == 2 and "--out: not with --recursive" in r.output, r.output
+    r = CliRunner().invoke(main, ["ros", "export", str(empty), "--overwrite"])
+    assert r.exit_code == 2 and "--overwrite: only with --recursive" in r.output, r.output

@@ -68,13 +68,37 @@ def ros() -> None:
 )
 @params_option("TOML with the robot (r, d, I for the joint states), as for simulate.")
 @click.option("--epoch", type=float, default=0.0, show_default=True, help="Stamp of t = 0, s.")
+@click.option(
+    "--recursive",
+    is_flag=True,
+    help="A bag beside every run's trajectory.csv under RUN_DIR (a study's output); "
+    "runs that have one are kept.",
+)
+@click.option("--overwrite", is_flag=True, help="With --recursive: rewrite existing bags.")
 @friendly_errors
-def export(run_dir, out, params_file, epoch) -> None:
-    """Write the ROS 2 bag (MCAP) of a simulate --out folder."""
-    from omnihinf.ros.bag import export_run
+def export(run_dir, out, params_file, epoch, recursive, overwrite) -> None:
+    """Write the ROS 2 bag (MCAP) of a simulate --out folder (or of every run under it)."""
+    if not recursive:
+        if overwrite:
+            raise ConfigError("--overwrite: only with --recursive")
+        from omnihinf.ros.bag import export_run
 
-    path = export_run(run_dir, out, load_params(params_file), epoch)
-    console.print(f"wrote {path}", markup=False, highlight=False)
+        path = export_run(run_dir, out, load_params(params_file), epoch)
+        console.print(f"wrote {path}", markup=False, highlight=False)
+        return
+    if out is not None:
+        raise ConfigError("--out: not with --recursive (each run's bag is RUN/bag)")
+    from omnihinf.ros.bagwrite import export_tree
+
+    def say(path, state):
+        console.print(f"{state} {path}", markup=False, highlight=False)
+
+    c = export_tree(run_dir, load_params(params_file), epoch, overwrite, report=say)
+    console.print(
+        f"{c['runs']} runs: bags written {c['wrote']}, kept {c['kept']}",
+        markup=False,
+        highlight=False,
+    )
 
 
 @ros.command("import")

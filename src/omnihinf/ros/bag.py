@@ -3,7 +3,8 @@
 Bags out
 --------
 :func:`write_bag` and :func:`export_run` (from :mod:`omnihinf.ros.bagwrite`) write a
-rosbag2 folder of a run with the topics of :data:`TOPICS`.
+rosbag2 folder of a run with the topics of :data:`TOPICS`; :func:`export_tree` one
+beside every run's ``trajectory.csv`` under a study's output folder.
 
 Bags in
 -------
@@ -26,12 +27,13 @@ import numpy as np
 from omnihinf.errors import ConfigError, require
 from omnihinf.model.params import RobotParams
 from omnihinf.ros import convert as cv
-from omnihinf.ros.bagwrite import TOPICS, _typestore, export_run, write_bag
+from omnihinf.ros.bagwrite import TOPICS, _typestore, export_run, export_tree, write_bag
 
 __all__ = [
     "TOPICS",
     "BagTopics",
     "export_run",
+    "export_tree",
     "import_bag",
     "is_bag",
     "read_bag",

@@ -234,3 +234,62 @@ def export_run(run_dir: str | Path, out: str | Path | None = None, params=None, 
     run_dir = Path(run_dir)
     res = read_trajectory(run_dir / "trajectory.csv")
     return write_bag(res, Path(out) if out is not None else run_dir / "bag", params, epoch)
+
+
+def find_runs(root: str | Path) -> list[Path]:
+    """Every run folder under ``root`` (one holding a ``trajectory.csv``), sorted.
+
+    Bag folders (with a ``metadata.yaml``) and hidden folders are not searched.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise ConfigError(f"run_dir: {root} is not a folder")
+    runs = []
+    for csv in sorted(root.rglob("trajectory.csv")):
+        rel = csv.parent.relative_to(root).parts
+        if any(p.startswith(".") for p in rel):
+            continue
+        if any((root.joinpath(*rel[: i + 1]) / "metadata.yaml").is_file() for i in range(len(rel))):
+            continue
+        runs.append(csv.parent)
+    return runs
+
+
+def export_tree(
+    root: str | Path,
+    params=None,
+    epoch: float = 0.0,
+    overwrite: bool = False,
+    report=None,
+) -> dict:
+    """Write a bag beside every run's ``trajectory.csv`` under ``root`` (a study's output).
+
+    Each run's bag is ``RUN/bag`` (:func:`export_run`). A run whose bag already exists
+    is kept (an interrupted export resumes) unless ``overwrite``. ``report(path, state)``
+    is called per run with state ``"wrote"`` or ``"kept"``. Returns the counts
+    ``{"runs", "wrote", "kept"}``.
+
+    Raises
+    ------
+    ConfigError
+        ``root`` is not a folder or holds no ``trajectory.csv``.
+    """
+    runs = find_runs(root)
+    if not runs:
+        raise ConfigError(f"run_dir: no trajectory.csv under {root}")
+    counts = {"runs": len(runs), "wrote": 0, "kept": 0}
+    for run in runs:
+        bag = run / "bag"
+        if (bag / "metadata.yaml").is_file() and not overwrite:
+            counts["kept"] += 1
+            state = "kept"
+        else:
+            from omnihinf.sim.trajlog import read_trajectory
+
+            res = read_trajectory(run / "trajectory.csv")
+            write_bag(res, bag, params, epoch, overwrite=overwrite)
+            counts["wrote"] += 1
+            state = "wrote"
+        if report is not None:
+            report(bag, state)
+    return counts
