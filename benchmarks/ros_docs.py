@@ -3,11 +3,17 @@
 ``--run`` measures, on this machine, and stores ``docs/ros2_data/closed_loop.json``:
 
 * the node and the simulated robot on a simulated clock (:func:`omnihinf.ros.loop.
-  simulated_loop`: deterministic; the control design and the 10 ms latency only),
+  simulated_loop`: deterministic; the control design and the 10 ms latency only), and
+  again with :data:`STALLS` (the whole machine starved, as a loaded host does) and with
+  :data:`ODOM_STALLS` (the robot's process alone starved: odometry timeouts),
 * the node and the robot as two processes over Cyclone DDS on loopback, each output
-  mode, 100 Hz, 10 ms odometry latency, 20 s of path1: position RMSE of the odometry
-  against the reference and the odometry's age at the node (p50/p99), the node's
-  missed periods and odometry timeouts (the effort loop :data:`REPEATS` times more),
+  mode, 100 Hz, 10 ms odometry latency, 20 s of path1, at the normal scheduling policy
+  and with ``--rt-priority 50`` (SCHED_FIFO, where the machine grants it): position
+  RMSE of the odometry against the reference and the odometry's age at the node
+  (p50/p99), the node's missed periods and odometry timeouts (the effort loop
+  :data:`REPEATS` times more under each policy),
+* the machine's own stalls over :data:`PROBE_S` s: the gaps a 1 ms sleeper sees at each
+  policy and the CPU time the hypervisor took (steal), to read the figures against,
 * the delay from the publication of the last odometry to the first zero effort command
   received by a third participant (three runs whose robot stops its odometry after 3 s).
 
@@ -17,7 +23,7 @@ exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
 ``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
 ``--zero`` only the delay of the zero command.
 
-    python benchmarks/ros_docs.py --run      # about 4 minutes
+    python benchmarks/ros_docs.py --run      # about 6 minutes
     python benchmarks/ros_docs.py            # the page from the stored file
 """
 
@@ -39,8 +45,16 @@ DOC = ROOT / "docs" / "ros2.md"
 MARK = re.compile(r"(<!-- ros-loop -->\n)(.*?)(<!-- /ros-loop -->)", re.S)
 MODES = ("effort", "wheel-velocity", "twist")
 DURATION = 20.0
-#: Further runs of the effort loop over DDS (the spread under the machine's load).
-REPEATS = 3
+#: Further runs of the effort loop over DDS per policy (the spread under the load).
+REPEATS = 2
+#: Whole-machine stalls of the simulated clock's second set of rows: (start s, length s).
+STALLS = tuple((1.0 + 2.0 * i + 0.37 * (i % 3), 0.18) for i in range(9))
+#: The robot's process alone starved (its odometry held back past the 0.1 s timeout).
+ODOM_STALLS = tuple((a, 0.13) for a, _ in STALLS)
+#: The SCHED_FIFO priority of the real-time runs (ros2_control's default).
+RT_PRIORITY = 50
+#: Seconds of the machine's stall probe.
+PROBE_S = 10.0
 #: The ``omnihinf simulate`` run the simulated clock is compared with.
 SIMULATE = (
     "omnihinf simulate --path path1 --dt 0.01 --duration 20 --design discrete "
@@ -58,6 +72,14 @@ def simulated() -> dict:
     for mode in MODES:
         node, _, _ = simulated_loop(get_reference("path1"), mode, duration=DURATION)
         out[mode] = node.summary()
+        node, _, _ = simulated_loop(get_reference("path1"), mode, duration=DURATION, stalls=STALLS)
+        out[f"{mode}_stalls"] = node.summary()
+        node, _, _ = simulated_loop(
+            get_reference("path1"), mode, duration=DURATION, odom_stalls=ODOM_STALLS
+        )
+        out[f"{mode}_odom_stalls"] = node.summary()
+    out["stalls"] = [list(w) for w in STALLS]
+    out["odom_stalls"] = [list(w) for w in ODOM_STALLS]
     from omnihinf.sim.latency import LatencyConfig
 
     # the same information as the node's: odometry of the state 10 ms old, the command
@@ -90,8 +112,10 @@ def _env(domain: int) -> dict:
     return env
 
 
-def _start(args, env, log):
+def _start(args, env, log, rt: bool = False):
     cmd = [sys.executable, "-m", "omnihinf", "ros", *args, "--loopback"]
+    if rt:
+        cmd += ["--rt-priority", str(RT_PRIORITY)]
     return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
 
 
@@ -106,10 +130,11 @@ def _stop(*procs) -> None:
             p.kill()
 
 
-def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
+def dds_loop(mode: str, domain: int, tmp: Path, rt: bool = False) -> dict:
     env = _env(domain)
     d = str(domain)
-    log = open(tmp / f"{mode}.log", "w")
+    tag = f"{mode}-{domain}"
+    log = open(tmp / f"{tag}.log", "w")
     robot = _start(
         [
             "robot",
@@ -124,10 +149,11 @@ def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
             "--domain-id",
             d,
             "--out",
-            str(tmp / f"r-{mode}"),
+            str(tmp / f"r-{tag}"),
         ],
         env,
         log,
+        rt,
     )
     node = _start(
         [
@@ -145,18 +171,73 @@ def dds_loop(mode: str, domain: int, tmp: Path) -> dict:
             "--domain-id",
             d,
             "--out",
-            str(tmp / f"n-{mode}"),
+            str(tmp / f"n-{tag}"),
         ],
         env,
         log,
+        rt,
     )
     try:
         node.wait(timeout=DURATION + 60)
     finally:
         _stop(node, robot)
-    s = json.loads((tmp / f"n-{mode}" / "node.json").read_text())
-    s["robot"] = json.loads((tmp / f"r-{mode}" / "robot.json").read_text())
+    s = json.loads((tmp / f"n-{tag}" / "node.json").read_text())
+    s["robot"] = json.loads((tmp / f"r-{tag}" / "robot.json").read_text())
+    s["rt_priority"] = RT_PRIORITY if rt else None
+    s["rt_granted"] = bool(rt) and "could not enable" not in (tmp / f"{tag}.log").read_text()
     return s
+
+
+#: The stall probe: a 1 ms sleeper's gaps (ms) and the steal time over its run.
+PROBE = """
+import os, sys, time
+if sys.argv[1] == "fifo":
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[3])))
+def steal():
+    return int(open("/proc/stat").readline().split()[8])
+s0, t0 = steal(), time.monotonic()
+gaps, prev, end = [], t0, t0 + float(sys.argv[2])
+while prev < end:
+    time.sleep(0.001)
+    now = time.monotonic()
+    gaps.append(now - prev)
+    prev = now
+gaps.sort()
+ticks = os.sysconf("SC_CLK_TCK") * (prev - t0) * os.cpu_count()
+print(len(gaps), 1e3 * gaps[len(gaps) // 2], 1e3 * gaps[int(0.999 * len(gaps))],
+      1e3 * gaps[-1], sum(g > 0.02 for g in gaps), sum(g > 0.05 for g in gaps),
+      (steal() - s0) / ticks)
+"""
+
+
+def machine_stalls() -> dict:
+    """The gaps of a 1 ms sleeper at each policy (run side by side) and the steal share."""
+    procs = {
+        pol: subprocess.Popen(
+            [sys.executable, "-c", PROBE, pol, str(PROBE_S), str(RT_PRIORITY)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for pol in ("normal", "fifo")
+    }
+    out: dict = {"seconds": PROBE_S}
+    for pol, p in procs.items():
+        so, se = p.communicate(timeout=PROBE_S + 30)
+        if p.returncode != 0:
+            out[pol] = {"error": (se.strip().splitlines() or ["?"])[-1]}
+            continue
+        n, p50, p999, mx, g20, g50, steal = so.split()
+        out[pol] = {
+            "wakeups": int(n),
+            "gap_p50_ms": float(p50),
+            "gap_p999_ms": float(p999),
+            "gap_max_ms": float(mx),
+            "gaps_over_20ms": int(g20),
+            "gaps_over_50ms": int(g50),
+            "steal_share": float(steal),
+        }
+    return out
 
 
 def _brief(s: dict) -> dict:
@@ -239,10 +320,17 @@ def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
     if not only_simulated:
         load0 = os.getloadavg()
         with tempfile.TemporaryDirectory() as tmp:
+            res["machine"] = machine_stalls()
             res["dds"] = {m: dds_loop(m, 200 + i, Path(tmp)) for i, m in enumerate(MODES)}
+            res["dds_rt"] = {
+                m: dds_loop(m, 220 + i, Path(tmp), rt=True) for i, m in enumerate(MODES)
+            }
             # the effort loop again: how much the load moves it
             res["dds_effort_repeats"] = [
                 _brief(dds_loop("effort", 204 + i, Path(tmp))) for i in range(REPEATS)
+            ]
+            res["dds_rt_effort_repeats"] = [
+                _brief(dds_loop("effort", 224 + i, Path(tmp), rt=True)) for i in range(REPEATS)
             ]
             res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
         res["meta"] = {
@@ -271,6 +359,14 @@ def _row(kind: str, mode: str, s: dict) -> str:
     )
 
 
+def _rt_label(res: dict) -> str:
+    runs = list(res.get("dds_rt", {}).values())
+    if not runs:
+        return f"--rt-priority {RT_PRIORITY}"
+    granted = all(r.get("rt_granted") for r in runs)
+    return f"`--rt-priority {RT_PRIORITY}`" + ("" if granted else " (not granted: normal policy)")
+
+
 def render(res: dict) -> str:
     lines = [
         "| loop | output | position RMSE (m) | heading RMSE (rad) | odometry age p50 / p99 (ms)"
@@ -286,18 +382,55 @@ def render(res: dict) -> str:
         )
     for mode in MODES:
         lines.append(_row("simulated clock", mode, res["simulated"][mode]))
+    stalls = res["simulated"].get("stalls")
     for mode in MODES:
-        if mode in res.get("dds", {}):
-            lines.append(_row("two processes, DDS", mode, res["dds"][mode]))
+        if stalls and f"{mode}_stalls" in res["simulated"]:
+            kind = f"simulated clock, {len(stalls)} machine stalls of {stalls[0][1]:g} s"
+            lines.append(_row(kind, mode, res["simulated"][f"{mode}_stalls"]))
+    ostalls = res["simulated"].get("odom_stalls")
+    for mode in MODES:
+        if ostalls and f"{mode}_odom_stalls" in res["simulated"]:
+            kind = f"simulated clock, {len(ostalls)} robot stalls of {ostalls[0][1]:g} s"
+            lines.append(_row(kind, mode, res["simulated"][f"{mode}_odom_stalls"]))
+    rt = _rt_label(res)
+    for key, kind in (("dds", "two processes, DDS"), ("dds_rt", f"two processes, DDS, {rt}")):
+        for mode in MODES:
+            if mode in res.get(key, {}):
+                lines.append(_row(kind, mode, res[key][mode]))
     lines.append("")
-    reps = res.get("dds_effort_repeats")
-    if reps:
+    for key, kind in (("dds_effort_repeats", "normal policy"), ("dds_rt_effort_repeats", rt)):
+        reps = res.get(key)
+        if not reps:
+            continue
         runs = "; ".join(
             f"{r['rmse_position']:.2e} m ({r['timeouts']} timeouts, {r['missed_periods']} "
             f"missed periods)"
             for r in reps
         )
-        lines.append(f"The effort loop over DDS {len(reps)} times more, position RMSE: {runs}.")
+        lines.append(
+            f"The effort loop over DDS ({kind}) {len(reps)} times more, position RMSE: {runs}."
+        )
+        lines.append("")
+    mach = res.get("machine")
+    if mach:
+        parts = []
+        for pol, name in (("normal", "normal policy"), ("fifo", "SCHED_FIFO")):
+            g = mach.get(pol, {})
+            if "gap_max_ms" in g:
+                parts.append(
+                    f"{name}: {g['gaps_over_20ms']} gaps over 20 ms, {g['gaps_over_50ms']} over "
+                    f"50 ms, longest {g['gap_max_ms']:.0f} ms"
+                )
+            elif g:
+                parts.append(f"{name}: not measured ({g.get('error', '?')})")
+        steal = mach.get("normal", {}).get("steal_share")
+        st = f"; the hypervisor took {100 * steal:.1f} % of the CPU time (steal)" if steal else ""
+        lines.append(
+            f"The machine over {mach['seconds']:g} s before the runs, a 1 ms sleeper's wake-ups: "
+            + "; ".join(parts)
+            + st
+            + "."
+        )
         lines.append("")
     if "zero_delay_s" in res:
         z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])

@@ -31,6 +31,14 @@ def test_stored_results_have_every_figure():
             assert s["tracking"]["rmse_position"] > 0
         age = res["dds"][mode]["odom_age_s"]
         assert 0.01 <= age["p50"] <= age["p99"]
+        for kind in ("stalls", "odom_stalls"):  # the simulated clock with starvation
+            s = res["simulated"][f"{mode}_{kind}"]
+            assert s["tracking"]["duration"] > 19.0 and s["missed_periods"] >= 0, (kind, mode)
+        # the machine stalls cost no timeout; the robot's odometry stalls one each
+        assert res["simulated"][f"{mode}_stalls"]["timeouts"] == 0
+        assert res["simulated"][f"{mode}_odom_stalls"]["timeouts"] == len(
+            res["simulated"]["odom_stalls"]
+        )
     assert len(res["zero_delay_s"]) == 3
 
 

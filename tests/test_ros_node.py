@@ -267,3 +267,22 @@ def test_the_timer_keeps_its_grid_and_skips_missed_deadlines():
     assert next_deadline(1, 10.0, 0.01, 10.0191) == 2
     # starved to 10.0351 s: the deadlines at 10.02 and 10.03 s are skipped, 10.04 s kept
     assert next_deadline(2, 10.0, 0.01, 10.0351) == 4
+
+
+def test_a_starved_robot_times_the_odometry_out_and_a_velocity_drive_pays_more():
+    """Odometry held back 0.13 s (the robot's process starved): a timeout each time.
+
+    Zero efforts let the robot coast; zero speeds brake it, so the velocity drive loses
+    more per timeout (measured over 20 s with nine: 2.3e-4 m effort, 3.2e-3 m speeds).
+    """
+    stalls = [(1.0, 0.13), (2.3, 0.13)]
+    out = {}
+    for mode in ("effort", "wheel-velocity"):
+        node, _, cmds = simulated_loop(
+            get_reference("path1"), mode, P, duration=3.5, odom_stalls=stalls
+        )
+        s = node.summary()
+        assert s["timeouts"] == 2, s
+        assert any(t > 1.1 and st == "timeout" and not c.any() for t, c, st in cmds)
+        out[mode] = s["tracking"]["rmse_position"]
+    assert out["effort"] < 2e-3 and out["effort"] < out["wheel-velocity"] < 0.05

@@ -27,6 +27,7 @@ def simulated_loop(
     duration: float = 20.0,
     odom_stop: float | None = None,
     stalls=(),
+    odom_stalls=(),
     **node_kw,
 ):
     """Run node and robot for ``duration`` s; returns ``(node, robot, commands)``.
@@ -51,6 +52,10 @@ def simulated_loop(
         receives, and the odometry due meanwhile arrives only after the node's first
         tick after the window (the simulated robot catches up later than the node).
         The robot's motion is that of a real-time robot holding the last command.
+    odom_stalls : sequence of (float, float)
+        ``(start, length)`` windows (s) in which only the robot's process is starved:
+        its odometry is released at the window's end while the node runs on (a timeout
+        when longer than the node's ``odom_timeout``).
     **node_kw
         Further arguments of :class:`HInfNode`.
 
@@ -66,12 +71,14 @@ def simulated_loop(
     h = dt / 2
     cmds = []
     windows = [(float(a), float(a) + float(b)) for a, b in stalls]
+    quiet = [(float(a), float(a) + float(b)) for a, b in odom_stalls]
     inbox: list = []
     held = False  # odometry held back by a stall until the node's next tick
     for k in range(int(round(duration / h))):
         now = k * h
         starved = any(a <= now < b for a, b in windows)
-        inbox.extend(rob.due_odometry(now))
+        if not any(a <= now < b for a, b in quiet):
+            inbox.extend(rob.due_odometry(now))
         held = (held or starved) and bool(inbox)
         if not starved and not held:
             for st, x in inbox:
