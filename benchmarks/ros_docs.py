@@ -15,7 +15,7 @@
 * the machine's own stalls over :data:`PROBE_S` s: the gaps a 1 ms sleeper sees at each
   policy and the CPU time the hypervisor took (steal), to read the figures against,
 * the delay from the publication of the last odometry to the first zero effort command
-  received by a third participant (three runs whose robot stops its odometry after 3 s).
+  received by a third participant (three runs whose robot stops its odometry after 10 s).
 
 Without ``--run`` it rewrites the section of ``docs/ros2.md`` between
 ``<!-- ros-loop -->`` and ``<!-- /ros-loop -->`` from the stored file; ``--check``
@@ -251,13 +251,28 @@ def _brief(s: dict) -> dict:
     }
 
 
-def zero_delay(domain: int, tmp: Path) -> float:
+def zero_delay(domain: int, tmp: Path, rt: bool = False) -> float:
     """Seconds from the publication of the last odometry to the first zero effort command seen.
 
-    The last odometry is published at its stamp plus the robot's latency (10 ms; the
-    same system clock), the zero command is when this process receives it.
+    Both times are the DDS source timestamps (when the robot wrote its last odometry,
+    when the node wrote its first zero command after it; one system clock), so that
+    this observer's own stalls do not count. ``rt``: node,
+    robot and this observer under SCHED_FIFO (where granted; the policy is restored).
     """
     import numpy as np
+
+    if rt:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+        except (AttributeError, OSError):
+            pass
+        try:
+            return zero_delay(domain, tmp)
+        finally:
+            try:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            except (AttributeError, OSError):
+                pass
 
     env = _env(domain)
     os.environ["CYCLONEDDS_URI"] = env["CYCLONEDDS_URI"]
@@ -266,19 +281,20 @@ def zero_delay(domain: int, tmp: Path) -> float:
 
     d = str(domain)
     log = open(tmp / f"stop{domain}.log", "w")
-    robot = _start(["robot", "--duration", "30", "--odom-stop", "3", "--domain-id", d], env, log)
-    node = _start(["node", "--path", "path1", "--duration", "30", "--domain-id", d], env, log)
+    robot = _start(["robot", "--duration", "45", "--odom-stop", "10", "--domain-id", d], env, log)
+    node = _start(["node", "--path", "path1", "--duration", "45", "--domain-id", d], env, log)
+    # (under SCHED_FIFO the children inherit this process's policy)
     try:
         part = dds.Participant(domain)
         odom_in = part.reader(dds.ODOM_TOPIC, m.Odometry)
         cmd_in = part.reader(dds.EFFORT_TOPIC, m.Float64MultiArray)
         last, running, found = None, False, None
-        t_end = time.time() + 30
+        t_end = time.time() + 40
         while time.time() < t_end:
             now = time.time()
             for s in odom_in.take(N=100):
                 if isinstance(s, m.Odometry):
-                    last = s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec + 0.01
+                    last = 1e-9 * s.sample_info.source_timestamp  # when the robot wrote it
                     found = None  # odometry again: that zero was a transient timeout
             for s in cmd_in.take(N=100):
                 if not isinstance(s, m.Float64MultiArray):
@@ -286,7 +302,8 @@ def zero_delay(domain: int, tmp: Path) -> float:
                 if any(s.data):
                     running, found = True, None
                 elif running and found is None and last is not None and not np.any(s.data):
-                    found = (now - last, now)
+                    # when the node wrote it: this observer's own stalls do not count
+                    found = (1e-9 * s.sample_info.source_timestamp - last, now)
             if found is not None and now - found[1] > 1.0:  # no odometry for 1 s more
                 return found[0]
             time.sleep(0.001)
@@ -312,7 +329,9 @@ def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
     if only_zero:
         with tempfile.TemporaryDirectory() as tmp:
             res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
+            res["zero_delay_rt_s"] = [zero_delay(214 + i, Path(tmp), rt=True) for i in range(3)]
         res["meta"]["zero_delay_commit"] = commit
+        res["meta"]["zero_delay_load_1min"] = round(os.getloadavg()[0], 2)
         STORE.write_text(json.dumps(res, indent=1) + "\n")
         return res
     res["simulated"] = simulated()
@@ -333,6 +352,7 @@ def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
                 _brief(dds_loop("effort", 224 + i, Path(tmp), rt=True)) for i in range(REPEATS)
             ]
             res["zero_delay_s"] = [zero_delay(210 + i, Path(tmp)) for i in range(3)]
+            res["zero_delay_rt_s"] = [zero_delay(214 + i, Path(tmp), rt=True) for i in range(3)]
         res["meta"] = {
             "commit": commit,
             "date": time.strftime("%Y-%m-%d", time.gmtime()),
@@ -436,9 +456,19 @@ def render(res: dict) -> str:
         z = ", ".join(f"{1e3 * v:.0f}" for v in res["zero_delay_s"])
         zc = res.get("meta", {}).get("zero_delay_commit")
         on = f", commit {zc}" if zc else ""
+        zr = res.get("zero_delay_rt_s")
+        rt_s = (
+            f"; all three processes under SCHED_FIFO: {', '.join(f'{1e3 * v:.0f}' for v in zr)} ms"
+            if zr
+            else ""
+        )
+        zl = res.get("meta", {}).get("zero_delay_load_1min")
+        ld = f", load average {zl}" if zl is not None else ""
         lines.append(
-            f"Last odometry published to the first zero effort command received by a third "
-            f"participant: {z} ms (three runs{on}; odometry timeout 100 ms, period 10 ms)."
+            f"Last odometry written by the robot to the first zero effort command written by "
+            f"the node (DDS source timestamps, seen by a third participant): {z} ms at the "
+            f"normal policy{rt_s} (three runs each{on}{ld}; "
+            f"odometry timeout 100 ms, period 10 ms)."
         )
         lines.append("")
     meta = res.get("meta")

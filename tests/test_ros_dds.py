@@ -141,7 +141,7 @@ def test_bad_messages_are_dropped_and_zero_efforts_follow_lost_odometry(tmp_path
     from omnihinf.ros.live import odometry_msg
 
     robot, node, d = _pair(
-        tmp_path, "effort", node_s=30, extra_robot=["--odom-stop", "3.0"], extra_node=[]
+        tmp_path, "effort", node_s=30, extra_robot=["--odom-stop", "8.0"], extra_node=[]
     )
     try:
         part = dds.Participant(int(d))

@@ -225,6 +225,20 @@ def test_a_starved_node_waits_a_little_for_the_odometry_before_a_timeout():
     assert node2.tick(0.195)[1] == "running" and node2.stats.timeouts == 0
 
 
+def test_a_node_starved_again_and_again_still_times_out():
+    """The grace is once per silence: ticks 30 ms apart still zero the command in time."""
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    node.on_odometry(OdomSample(0.0, np.zeros(3), np.zeros(3)), 0.001)
+    node.tick(0.005)
+    t, state = 0.005, "running"
+    for _ in range(100):  # 3 s at most
+        t += 0.03  # every tick finds the node starved
+        state = node.tick(t)[1]
+        if state != "running":
+            break
+    assert state == "timeout" and t - 0.001 <= 0.1 + 0.03 + 1e-9, t
+
+
 def test_starved_machine_keeps_the_loop_without_timeouts():
     """Whole-machine stalls of 0.15 s (node and robot starved): no timeout, the loop holds."""
     stalls = [(1.0 + 1.3 * i, 0.15) for i in range(4)]
@@ -286,3 +300,15 @@ def test_a_starved_robot_times_the_odometry_out_and_a_velocity_drive_pays_more()
         assert any(t > 1.1 and st == "timeout" and not c.any() for t, c, st in cmds)
         out[mode] = s["tracking"]["rmse_position"]
     assert out["effort"] < 2e-3 and out["effort"] < out["wheel-velocity"] < 0.05
+
+
+def test_the_silence_counts_from_when_the_odometry_should_have_arrived():
+    """A node that took the last odometry late does not hold its command longer for it."""
+    node = HInfNode(P, get_reference("path1"), dt=0.01)
+    for k in range(20):  # stamped k 10 ms, taken 10 ms later
+        node.on_odometry(OdomSample(0.01 * k, np.zeros(3), np.zeros(3)), 0.01 * k + 0.01)
+        node.tick(0.01 * k + 0.011)
+    node.on_odometry(OdomSample(0.2, np.zeros(3), np.zeros(3)), 0.28)  # taken 70 ms late
+    assert node.last_rx == pytest.approx(0.21)
+    states = [node.tick(0.281 + 0.01 * k)[1] for k in range(7)]  # 0.281 .. 0.341 s
+    assert states[:3] == ["running"] * 3 and states[3] == "timeout"  # 0.311 > 0.21 + 0.1 s

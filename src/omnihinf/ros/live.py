@@ -1,12 +1,14 @@
 """The node and the simulated robot on DDS in real time (extra ``ros``).
 
-:func:`run_node` runs an :class:`~omnihinf.ros.node.HInfNode` at its timer period:
+:func:`run_node` runs an :class:`~omnihinf.ros.node.HInfNode` at its timer period (an
+absolute timer, :func:`next_deadline`; ``--rt-priority``: :func:`set_realtime`):
 it takes the ``/odom`` messages that arrived, ticks the node, publishes its command
 on the output mode's topic (:data:`omnihinf.ros.dds.OUTPUT_TOPICS`) and, while running,
 its filter's estimate on ``/estimate`` (``nav_msgs/Odometry``), and reports
 changes of its state (waiting, running, odometry timed out) through ``report``.
 :func:`run_robot` runs a :class:`~omnihinf.ros.robot.SimRobot` at ``rate`` Hz:
-it applies the newest valid command, publishes ``/joint_states`` at once and ``/odom``
+it applies each valid command from when it was written (:func:`write_time`), publishes
+``/joint_states`` at once and ``/odom``
 ``odom_latency`` s after the state it describes. Both stop after ``duration`` s
 (the node: of running, from the first odometry) or on :class:`KeyboardInterrupt`
 (SIGINT, or SIGTERM through :func:`stop_on_sigterm`); the node then publishes a zero

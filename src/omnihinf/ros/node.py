@@ -204,6 +204,8 @@ class HInfNode:
         self._held = np.zeros(4)
         self._prev_tick: float | None = None
         self._resumed: float | None = None  # the tick that ended a starvation
+        self._graced = False  # the grace of this silence was given
+        self._recent_ages: deque[float] = deque(maxlen=50)
 
     # ------------------------------------------------------------ odometry in
     def on_odometry(self, sample: OdomSample, now: float) -> bool:
@@ -223,8 +225,12 @@ class HInfNode:
             return False
         st.accepted += 1
         st.ages.append(age)
-        self.last_stamp, self.last_rx = sample.stamp, now
-        self._resumed = None
+        self._recent_ages.append(age)
+        # when it would have arrived on time: a node starved when it came (it took it
+        # late) counts the silence from then, not from when it got round to taking it
+        on_time = sample.stamp + float(np.median(self._recent_ages))
+        self.last_stamp, self.last_rx = sample.stamp, min(now, on_time)
+        self._resumed, self._graced = None, False
         self.pending = sample
         self._stamps.append(sample.stamp)
         if self.t0 is None:
@@ -355,10 +361,14 @@ class HInfNode:
     def odometry_lost(self, now: float) -> bool:
         """No odometry for ``odom_timeout`` s at ``now``, as far as the node could see.
 
+        The silence counts from when the newest odometry would have arrived on time (its
+        stamp plus the median age of the last 50), or from when it arrived if sooner.
+
         A tick more than two periods after the one before found the node itself starved
         of the CPU (on a loaded machine the robot, and DDS, were likely starved with it):
         then the odometry is given :attr:`resume_grace` periods of the node's own time
-        to arrive before its absence counts. A node that runs is never given more.
+        to arrive before its absence counts, once per silence (a node starved again and
+        again gets no more). A node that runs is never given more.
         """
         if self.last_rx is None or now - self.last_rx <= self.odom_timeout:
             return False
@@ -368,7 +378,8 @@ class HInfNode:
         prev, self._prev_tick = self._prev_tick, now
         if prev is not None and self.last_rx is not None and now - prev > 2 * self.dt:
             self.stats.starved += 1
-            self._resumed = now
+            if not self._graced:  # once per silence: a node starved again gets none
+                self._resumed, self._graced = now, True
 
     def _advance_clock(self, now: float) -> float:
         """The node's grid time of this tick; predicts the filter over missed periods.
