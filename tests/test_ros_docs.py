@@ -39,7 +39,11 @@ def test_stored_results_have_every_figure():
         assert res["simulated"][f"{mode}_odom_stalls"]["timeouts"] == len(
             res["simulated"]["odom_stalls"]
         )
-    assert len(res["zero_delay_s"]) == 3
+    for mode in ("effort", "wheel-velocity", "twist"):  # the loop at SCHED_FIFO too
+        s = res["dds_rt"][mode]
+        assert s["tracking"]["duration"] > 19.0 and s["rt_priority"] == 50, mode
+    assert res["machine"]["normal"]["wakeups"] > 0
+    assert len(res["zero_delay_s"]) == 3 and len(res["zero_delay_rt_s"]) == 3
 
 
 @pytest.mark.slow
