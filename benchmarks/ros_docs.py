@@ -23,7 +23,7 @@ exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
 ``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
 ``--zero`` only the delay of the zero command.
 
-    python benchmarks/ros_docs.py --run      # about 6 minutes
+    python benchmarks/ros_docs.py --run      # about 9 minutes
     python benchmarks/ros_docs.py            # the page from the stored file
 """
 
