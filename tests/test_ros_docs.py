@@ -31,7 +31,19 @@ def test_stored_results_have_every_figure():
             assert s["tracking"]["rmse_position"] > 0
         age = res["dds"][mode]["odom_age_s"]
         assert 0.01 <= age["p50"] <= age["p99"]
-    assert len(res["zero_delay_s"]) == 3
+        for kind in ("stalls", "odom_stalls"):  # the simulated clock with starvation
+            s = res["simulated"][f"{mode}_{kind}"]
+            assert s["tracking"]["duration"] > 19.0 and s["missed_periods"] >= 0, (kind, mode)
+        # the machine stalls cost no timeout; the robot's odometry stalls one each
+        assert res["simulated"][f"{mode}_stalls"]["timeouts"] == 0
+        assert res["simulated"][f"{mode}_odom_stalls"]["timeouts"] == len(
+            res["simulated"]["odom_stalls"]
+        )
+    for mode in ("effort", "wheel-velocity", "twist"):  # the loop at SCHED_FIFO too
+        s = res["dds_rt"][mode]
+        assert s["tracking"]["duration"] > 19.0 and s["rt_priority"] == 50, mode
+    assert res["machine"]["normal"]["wakeups"] > 0
+    assert len(res["zero_delay_s"]) == 3 and len(res["zero_delay_rt_s"]) == 3
 
 
 @pytest.mark.slow

@@ -25,9 +25,11 @@ Each period ``dt`` of its own timer (:meth:`HInfNode.tick`) the node
 
 Safety: before the first odometry and when none arrived for ``odom_timeout`` s the
 command is zero (zero efforts, zero speeds) and the filter is predicted with zero
-torque; at the first pose after a timeout the filter restarts at that pose (with the
-velocities it predicted for an effort-driven robot, zero for a velocity drive, which the
-zero command stopped). Odometry with a non-finite pose, an out-of-order stamp, or older
+torque (a node that finds itself starved of the CPU first gives the odometry of that
+time :attr:`HInfNode.resume_grace` periods to arrive: :meth:`HInfNode.odometry_lost`);
+at the first pose after a timeout the filter restarts at that pose (with the velocities
+it predicted for an effort-driven robot, zero for a velocity drive, which the zero
+command stopped). Odometry with a non-finite pose, an out-of-order stamp, or older
 than ``odom_timeout`` is dropped and counted (:attr:`HInfNode.dropped`).
 """
 
@@ -78,9 +80,10 @@ class NodeStats:
     zero_ticks: int = 0
     timeouts: int = 0
     missed: int = 0
-    late_takes: int = 0
+    starved: int = 0
     ages: list = field(default_factory=list)
-    errors: list = field(default_factory=list)
+    #: ``(t, x, y, theta)`` of every accepted odometry after the first (t from ``t0``).
+    poses: list = field(default_factory=list)
 
 
 def _accepts(fn, name: str) -> bool:
@@ -199,6 +202,10 @@ class HInfNode:
         self._tg: float | None = None
         self._fresh = True
         self._held = np.zeros(4)
+        self._prev_tick: float | None = None
+        self._resumed: float | None = None  # the tick that ended a starvation
+        self._graced = False  # the grace of this silence was given
+        self._recent_ages: deque[float] = deque(maxlen=50)
 
     # ------------------------------------------------------------ odometry in
     def on_odometry(self, sample: OdomSample, now: float) -> bool:
@@ -218,7 +225,12 @@ class HInfNode:
             return False
         st.accepted += 1
         st.ages.append(age)
-        self.last_stamp, self.last_rx = sample.stamp, now
+        self._recent_ages.append(age)
+        # when it would have arrived on time: a node starved when it came (it took it
+        # late) counts the silence from then, not from when it got round to taking it
+        on_time = sample.stamp + float(np.median(self._recent_ages))
+        self.last_stamp, self.last_rx = sample.stamp, min(now, on_time)
+        self._resumed, self._graced = None, False
         self.pending = sample
         self._stamps.append(sample.stamp)
         if self.t0 is None:
@@ -226,7 +238,7 @@ class HInfNode:
         else:
             if self.timed_out:  # restart the filter at this pose
                 self._reset_estimate(sample, keep_velocity=self.output == "effort")
-            self._record_error(sample)
+            self.stats.poses.append((sample.stamp - self.t0, *sample.pose))
         return True
 
     def _reset_estimate(self, s: OdomSample, keep_velocity: bool = False) -> None:
@@ -274,12 +286,23 @@ class HInfNode:
         dout[[1, 3]] = Rm @ dxr[[1, 3]]
         return out, dout
 
-    def _record_error(self, s: OdomSample) -> None:
-        assert self.t0 is not None
-        xr, _ = self.reference_at(s.stamp - self.t0)
-        e = s.pose - xr[[0, 2, 4]]
-        e[2] = wrap(e[2])
-        self.stats.errors.append((s.stamp - self.t0, *e))
+    def tracking_errors(self) -> np.ndarray:
+        """``(t, e_x, e_y, e_theta)`` rows: each accepted odometry pose minus the reference.
+
+        Computed on request from the stored poses (no reference sampling in the loop).
+        """
+        rows = np.asarray(self.stats.poses, dtype=float).reshape(-1, 4)
+        if not rows.shape[0]:
+            return rows
+        xr, _ = self.reference.sample(rows[:, 0])
+        xr = np.asarray(xr, dtype=float)
+        shift, rot = self.offset
+        c, sn = np.cos(rot), np.sin(rot)
+        ref = np.c_[
+            c * xr[:, 0] - sn * xr[:, 2] + shift[0], sn * xr[:, 0] + c * xr[:, 2] + shift[1]
+        ]
+        e = np.c_[rows[:, 0], rows[:, 1:3] - ref, wrap(rows[:, 3] - xr[:, 4] - rot)]
+        return e
 
     # ------------------------------------------------------------ the timer
     def zero_command(self) -> np.ndarray:
@@ -294,11 +317,12 @@ class HInfNode:
         """
         st = self.stats
         st.ticks += 1
+        self._note_starvation(now)
         if self.t0 is None or self.last_rx is None:
             st.zero_ticks += 1
             return self.zero_command(), "waiting"
         tg = self._advance_clock(now)
-        if now - self.last_rx > self.odom_timeout:
+        if self.odometry_lost(now):
             if not self.timed_out:
                 st.timeouts += 1
             self.timed_out = True
@@ -330,6 +354,33 @@ class HInfNode:
         self.log.append(np.r_[t, self._x_meas, xr, x_hat, uc])
         return self._command(x_act, uc), "running"
 
+    #: After a tick that found the node itself starved of the CPU, periods the odometry
+    #: is waited for before its absence counts as a timeout.
+    resume_grace = 2
+
+    def odometry_lost(self, now: float) -> bool:
+        """No odometry for ``odom_timeout`` s at ``now``, as far as the node could see.
+
+        The silence counts from when the newest odometry would have arrived on time (its
+        stamp plus the median age of the last 50), or from when it arrived if sooner.
+
+        A tick more than two periods after the one before found the node itself starved
+        of the CPU (on a loaded machine the robot, and DDS, were likely starved with it):
+        then the odometry is given :attr:`resume_grace` periods of the node's own time
+        to arrive before its absence counts, once per silence (a node starved again and
+        again gets no more). A node that runs is never given more.
+        """
+        if self.last_rx is None or now - self.last_rx <= self.odom_timeout:
+            return False
+        return self._resumed is None or now - self._resumed >= self.resume_grace * self.dt - 1e-9
+
+    def _note_starvation(self, now: float) -> None:
+        prev, self._prev_tick = self._prev_tick, now
+        if prev is not None and self.last_rx is not None and now - prev > 2 * self.dt:
+            self.stats.starved += 1
+            if not self._graced:  # once per silence: a node starved again gets none
+                self._resumed, self._graced = now, True
+
     def _advance_clock(self, now: float) -> float:
         """The node's grid time of this tick; predicts the filter over missed periods.
 
@@ -343,12 +394,31 @@ class HInfNode:
         # the nearest grid point; a tick half-way between two takes the later one
         n = max(1, int(np.floor((now - self._tg) / self.dt + 0.5 + 1e-6)))
         for _ in range(n - 1):
-            self.estimator.predict(self._held)
+            self.estimator.predict(self._missed_torque())
         if not self._fresh:  # the first tick after a (re)start catches up from the pose
             self.stats.missed += n - 1
         self._fresh = False
         self._tg += n * self.dt
         return self._tg
+
+    def _missed_torque(self) -> np.ndarray:
+        r"""The torque the robot held over a missed period.
+
+        ``effort``: the last torque. A velocity drive holds the last commanded body
+        twist instead: the minimum-norm torque that keeps the model's body twist
+        constant at the estimate, :math:`g_\nu u = \dot\nu_{hold} - f_\nu` over the
+        velocity rows (the world velocity turning with the heading).
+        """
+        if self.output == "effort":
+            return self._held
+        x = np.asarray(self.estimator.x, dtype=float)
+        w = x[5]
+        a_hold = np.array([-w * x[3], w * x[1], 0.0])  # d/dt of R(theta) nu, nu held
+        rows = [1, 3, 5]
+        G = self.model.g(x)[rows]
+        rhs = a_hold - self.model.f(x)[rows]
+        u = np.linalg.lstsq(G, rhs, rcond=None)[0]
+        return np.clip(u, -self.params.u_max, self.params.u_max)
 
     def _measure(self, s: OdomSample, tg: float) -> np.ndarray:
         """The filter's update with the odometry ``s`` at grid time ``tg``."""
@@ -394,7 +464,7 @@ class HInfNode:
         """Counts, odometry ages (p50/p99, s) and the tracking error of the odometry."""
         st = self.stats
         ages = np.asarray(st.ages)
-        err = np.asarray(st.errors).reshape(-1, 4)
+        err = self.tracking_errors()
         out = {
             "output": self.output,
             "dt": self.dt,
@@ -406,7 +476,7 @@ class HInfNode:
             "zero_ticks": st.zero_ticks,
             "timeouts": st.timeouts,
             "missed_periods": st.missed,
-            "late_takes": st.late_takes,
+            "starved_ticks": st.starved,
             "controller": getattr(self.controller, "name", "?"),
         }
         if ages.size:
