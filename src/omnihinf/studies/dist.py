@@ -10,9 +10,10 @@ so the caller writes it to disk at once.
 
 Dask reschedules the tasks of a worker that dies (its process killed) on the others,
 so a lost worker costs a rerun of its chunks only; the ``LocalCluster``'s nanny
-restarts the worker. The local workers end with the command: when the command dies
-(``SIGKILL`` included) their nannies lose the scheduler, which ran in the command, and
-stop (``death_timeout``). Dask is the extra ``dist`` (``pip install 'omnihinf[dist]'``).
+restarts the worker. The local workers end with the command: the scheduler and the
+nannies run in the command, and a worker process exits as soon as its pipe to the
+command closes (``SIGKILL`` included). Dask is the extra ``dist``
+(``pip install 'omnihinf[dist]'``).
 """
 
 from __future__ import annotations
@@ -28,8 +29,11 @@ from omnihinf.errors import ConfigError
 
 #: Seconds to reach a scheduler before giving up.
 CONNECT_TIMEOUT = 5.0
-#: Seconds a local worker waits for a lost scheduler before it stops.
-DEATH_TIMEOUT = 5.0
+#: Seconds a local worker may take to start (spawn, imports, registering with the
+#: scheduler) or wait for a lost scheduler: Dask's ``death_timeout`` bounds both. Loose,
+#: so that a start on a loaded machine does not fail the cluster; the workers of a
+#: killed command do not wait for it (they exit when their parent's pipe closes).
+DEATH_TIMEOUT = 60.0
 #: Environment of the local workers: one BLAS / OpenMP thread per worker.
 WORKER_ENV = {
     "OMP_NUM_THREADS": "1",
