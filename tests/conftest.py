@@ -1,4 +1,6 @@
+import contextlib
 import importlib.util
+import os
 
 import pytest
 
@@ -19,9 +21,64 @@ OPTIONAL = {
 }
 
 
+#: Tests that start clusters, signal their own subprocesses or run real-time loops over
+#: DDS: under pytest-xdist they share one worker (one xdist_group), so that no two of
+#: them starve each other of the CPU (two LocalClusters, two DDS node/robot pairs).
+STARVATION_SENSITIVE = {"test_dist.py", "test_workers.py", "test_resume.py", "test_ros_dds.py"}
+
+
+def _xdist_group(item) -> str | None:
+    """The xdist_group of a test under ``--dist loadgroup``: the starvation-sensitive
+    tests share one; a test using a module-scoped fixture of its own module runs on the
+    worker of the module's other such tests, so the fixture is built once, not per worker."""
+    if item.path.name in STARVATION_SENSITIVE:
+        return "starvation-sensitive"
+    info = getattr(item, "_fixtureinfo", None)
+    for defs in getattr(info, "name2fixturedefs", {}).values():
+        fd = defs[-1]
+        if fd.scope in ("module", "package") and str(fd.baseid).endswith(".py"):
+            return str(fd.baseid)
+    return None
+
+
+#: Tests that run real-time loops (a 100 Hz node and robot over DDS on the wall clock):
+#: under pytest-xdist they run alone, the other workers waiting between their tests.
+REALTIME = {"test_ros_dds.py"}
+
+
+@pytest.fixture(autouse=True)
+def _cpu_for_realtime_tests(request, tmp_path_factory):
+    """Under pytest-xdist, a :data:`REALTIME` test takes the workers' shared lock
+    exclusively (the other workers finish the test they are in, then wait); every other
+    test holds it shared. A turnstile lock in front lets the exclusive one in without
+    being overtaken. In one process (``-n 0``) nothing is locked."""
+    fcntl = None
+    if "PYTEST_XDIST_WORKER" in os.environ:
+        with contextlib.suppress(ImportError):  # not on Windows
+            import fcntl
+    if fcntl is None:
+        yield
+        return
+    root = tmp_path_factory.getbasetemp().parent
+    exclusive = request.node.path.name in REALTIME
+    with contextlib.ExitStack() as stack:
+        gate = stack.enter_context(open(root / "omnihinf-realtime.gate", "a"))
+        main = stack.enter_context(open(root / "omnihinf-realtime.lock", "a"))
+        fcntl.flock(gate, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        fcntl.flock(main, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        if not exclusive:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        yield
+
+
 def pytest_collection_modifyitems(config, items):
-    """Skip tests whose optional dependency is missing, with the reason shown (-ra)."""
+    """Skip tests whose optional dependency is missing, with the reason shown (-ra); put
+    tests into xdist groups (see :func:`_xdist_group`) when pytest-xdist is running."""
+    xdist = config.pluginmanager.hasplugin("xdist")
     for item in items:
+        group = _xdist_group(item) if xdist else None
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
         for marker, mod in OPTIONAL.items():
             if marker in item.keywords and not _has(mod):
                 item.add_marker(

@@ -69,7 +69,7 @@ def test_sigkill_and_resume_gives_identical_tables(tmp_path):
     a, b = tmp_path / "interrupted", tmp_path / "straight"
     p = subprocess.Popen(_cmd(a), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 45:
+    while time.monotonic() - t0 < 120:
         if p.poll() is not None or len(_cases(a)) >= 3:
             break
         time.sleep(0.02)

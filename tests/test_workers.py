@@ -49,7 +49,7 @@ def _group(pgid: int) -> list[int]:
     return pids
 
 
-def _wait_gone(pgid: int, limit: float = 15.0) -> list[int]:
+def _wait_gone(pgid: int, limit: float = 45.0) -> list[int]:
     end = time.monotonic() + limit
     while time.monotonic() < end:
         left = _group(pgid)
@@ -120,7 +120,7 @@ def test_stop_signal_keeps_finished_cases(tmp_path, sig):
         _wait_for(p, lambda: len(_cases(out)) >= 1)
         before = _cases(out)
         os.kill(p.pid, sig)
-        _, err = p.communicate(timeout=60)
+        _, err = p.communicate(timeout=180)
         assert p.returncode == 128 + sig, err
         assert "interrupted" in err.decode()
         assert _wait_gone(p.pid) == []
@@ -156,7 +156,7 @@ def test_compare_sigterm_stops_with_status(tmp_path):
     try:
         _wait_for(p, lambda: len(list((out / "cases").glob("*.json"))) >= 1)
         os.kill(p.pid, signal.SIGTERM)
-        _, err = p.communicate(timeout=60)
+        _, err = p.communicate(timeout=180)
         assert p.returncode == 128 + signal.SIGTERM, err
         assert _wait_gone(p.pid) == []
         assert not list(out.rglob("*.tmp"))
@@ -187,7 +187,7 @@ def test_pool_workers_exit_when_parent_is_killed(tmp_path):
         start_new_session=True,
     )
     try:
-        line, _ = p.communicate(timeout=60)
+        line, _ = p.communicate(timeout=180)
         assert p.returncode == -signal.SIGKILL
         assert len(line.split()) == 2  # two workers were running sleep(60)
         assert _wait_gone(p.pid) == []
