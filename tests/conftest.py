@@ -1,6 +1,8 @@
 import contextlib
 import importlib.util
 import os
+import threading
+import time
 
 import pytest
 
@@ -102,13 +104,58 @@ def pytest_collection_modifyitems(config, items):
             )
 
 
+class _Heartbeat:
+    """When no test has reported for :attr:`EVERY` s, a line naming the tests still
+    running and for how long, so that a slow stretch is never silent."""
+
+    EVERY = 15.0
+
+    def __init__(self, reporter):
+        self.reporter = reporter
+        self.running: dict[str, float] = {}
+        self.last = time.monotonic()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._beat, name="heartbeat", daemon=True)
+        self.thread.start()
+
+    def pytest_runtest_logstart(self, nodeid, location):
+        self.running[nodeid] = time.monotonic()
+
+    def pytest_runtest_logreport(self, report):
+        self.last = time.monotonic()
+        if report.when == "teardown":
+            self.running.pop(report.nodeid, None)
+
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_sessionfinish(self, session):
+        self.stop.set()
+
+    def pytest_unconfigure(self, config):
+        self.stop.set()
+
+    def _beat(self):
+        while not self.stop.wait(1.0):
+            now = time.monotonic()
+            if now - self.last < self.EVERY:
+                continue
+            self.last = now
+            names = ", ".join(f"{n} ({now - t:.0f} s)" for n, t in list(self.running.items()))
+            self.reporter.write_line(f"... still running: {names or 'collecting, starting'}")
+
+
 def pytest_configure(config):
     """``OMNIHINF_REQUIRE_CORE=1`` (CI, wheel tests): a missing C core is an error, not a
     skip, so a failed extension build cannot pass as a green run."""
-    import os
-
     if os.environ.get("OMNIHINF_REQUIRE_CORE") == "1" and not _core_built():
         raise pytest.UsageError("OMNIHINF_REQUIRE_CORE=1 but omnihinf._core is not built")
+
+
+def pytest_sessionstart(session):
+    """In the main process (not an xdist worker), register the :class:`_Heartbeat`."""
+    config = session.config
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if reporter is not None and not hasattr(config, "workerinput"):
+        config.pluginmanager.register(_Heartbeat(reporter), "omnihinf-heartbeat")
 
 
 def _core_built() -> bool:
