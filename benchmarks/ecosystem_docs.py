@@ -4,7 +4,7 @@
 ``docs/ecosystem_data/certify/<path>/`` and, with ``--bench``, run ``gym_vector.py`` into
 ``docs/ecosystem_data/gym_vector.json``. Always: rewrite the tables of ``docs/ecosystem.md``
 between its ``<!-- certify-table -->`` / ``<!-- bench-table -->`` markers from the stored
-files (``tests/test_certify.py`` checks the stored certificates against the code).
+files (``tests/experiments/test_certify.py`` checks the stored certificates against the code).
 
     python benchmarks/ecosystem_docs.py --run --bench
     python benchmarks/ecosystem_docs.py            # tables only, from the stored files

@@ -16,7 +16,7 @@ applied torques; only ``r, d, I, u_max`` given):
 Each case is written to ``docs/identify_data/results.json`` as it finishes (a rerun
 skips stored cases; ``--fresh`` recomputes). Without ``--run`` the script renders the
 ``<!-- fig:identify-* -->`` sections of ``docs/identify.md`` from the stored file;
-``--check`` exits 1 when the page differs (``tests/test_identify_docs.py``).
+``--check`` exits 1 when the page differs (``tests/identification/test_identify_docs.py``).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@
 
 Without ``--run`` it rewrites the section of ``docs/ros2.md`` between
 ``<!-- ros-loop -->`` and ``<!-- /ros-loop -->`` from the stored file; ``--check``
-exits 1 when the page differs (``tests/test_ros_docs.py`` runs the same check).
+exits 1 when the page differs (``tests/ros/test_ros_docs.py`` runs the same check).
 ``--simulated`` re-measures only the simulated-clock rows (seconds, deterministic),
 ``--zero`` only the delay of the zero command.
 

@@ -11,7 +11,7 @@ torque, ``omega_c`` and ``rho`` of the default tuning, the controller fallbacks.
 Writes ``benchmarks/runs/sampled_rates.json`` (``--json F`` elsewhere; ``--paths``,
 ``--presets``, ``--dts`` restrict it). ``--render`` only rewrites the table of
 ``docs/sampled.md`` (between the ``sampled-figures`` markers) from the stored file;
-``--check`` exits 1 when the page differs from it. ``tests/test_sampled.py`` recomputes
+``--check`` exits 1 when the page differs from it. ``tests/control/test_sampled.py`` recomputes
 one case against the file, checks the ratios of the targets on every stored case and
 runs ``--check``.
 """

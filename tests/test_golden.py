@@ -4,7 +4,7 @@ What is recomputed here, and what is only read:
 
 - ``reproduce.json``: all 18 cases of ``omnihinf reproduce`` (full length, two worker
   processes), then Tables 1-3 built by ``write_tables`` from the stored cases;
-- ``acceptance.json``: recomputed by ``tests/test_acceptance.py`` (its runs, compared
+- ``acceptance.json``: recomputed by ``tests/experiments/test_acceptance.py`` (its runs, compared
   there, so they are not run twice);
 - ``compare_nominal.json``: the small compare run, in full;
 - ``mujoco_short.json``: 0.5 s MuJoCo runs of the six paths (``mujoco`` extra);

@@ -16,7 +16,7 @@ Groups (file, what, tolerance and why)
     arithmetic); the compiled core and the NumPy path agree to about 1e-9 relative,
     so ``rtol = 1e-6``.
 ``acceptance`` (``acceptance.json``)
-    The state-feedback runs of ``tests/test_acceptance.py``: the faithful law and the
+    The state-feedback runs of ``tests/experiments/test_acceptance.py``: the faithful law and the
     law with feed-forward on path1..path6, full length, no noise. Deterministic:
     ``rtol = 1e-6`` (the feed-forward RMSEs are only 1e-8..1e-6 m, but the NumPy path,
     ``OMNIHINF_NO_CORE=1``, gave the same digits on path3).

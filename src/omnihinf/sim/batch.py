@@ -22,7 +22,7 @@ only draws the random numbers (in chunks of steps, from the same generators and 
 same order as ``simulate``); the Riccati cold solves (the first step, a failed warm
 solve) run in C. Each robot runs the same code as one robot alone, so the results are
 identical, bit for bit, to running the robots one by one through ``simulate`` (which
-takes the same compiled loop, :func:`compiled_loop`; ``tests/test_batch.py``).
+takes the same compiled loop, :func:`compiled_loop`; ``tests/sim/test_batch.py``).
 """
 
 from __future__ import annotations

@@ -153,7 +153,7 @@ def simulate(
         when the set-up allows it (analytic RK4 plant and H-infinity controller on the
         C backends, no feedforward, no faults, no estimator or the H-infinity KF on its
         C path), else this Python loop; ``"compiled"`` requires the core.
-        Both give the same results (``tests/test_batch.py``); ``info["loop"]`` says
+        Both give the same results (``tests/sim/test_batch.py``); ``info["loop"]`` says
         which ran, and in the compiled loop ``step_time`` is read from the monotonic
         counter around the controller call (see ``compiled_loop``).
     """

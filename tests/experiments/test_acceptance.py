@@ -12,7 +12,7 @@ import pytest
 from omnihinf import PATHS, PRESETS, CSVPath, RunConfig, run
 from omnihinf.sim.metrics import compute_metrics
 
-_GOLDEN = json.loads((Path(__file__).parent / "golden" / "acceptance.json").read_text())
+_GOLDEN = json.loads((Path(__file__).parents[1] / "golden" / "acceptance.json").read_text())
 
 
 def _matches_golden(law: str, name: str, m: dict) -> None:

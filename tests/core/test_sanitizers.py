@@ -16,7 +16,7 @@ pytestmark = [
     pytest.mark.skipif(CC is None, reason="no C compiler (gcc/cc) on PATH"),
 ]
 LIB_SRC = list(LIBRARY_SOURCES)
-FUZZ = Path(__file__).parent / "c" / "fuzz_main.c"
+FUZZ = Path(__file__).parents[1] / "c" / "fuzz_main.c"
 
 
 def _sanitizer_build(folder, float32=False, **kw):

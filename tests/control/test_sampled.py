@@ -34,7 +34,7 @@ from omnihinf.riccati import (
     solve_hinf_dare,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DTS = (1e-3, 1e-2, 2e-2)
 core = pytest.mark.skipif(not C.HAVE_CORE, reason="compiled core not built")
 

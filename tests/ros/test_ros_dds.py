@@ -116,7 +116,7 @@ def test_each_output_mode_closes_the_loop_over_dds(tmp_path, mode):
     # path1 moves 0.26 m RMS from its start in these 3 s: an idle robot's error. On the
     # simulated clock the loop gives 2.3e-4 m (effort) and 4.6e-4 m (a velocity drive)
     # over these 3 s, and with nine whole-machine stalls of 0.18 s over 20 s 3.4e-4 and
-    # 7.0e-4 m (tests/test_ros_node.py). The bounds leave a factor of 9 (effort: the
+    # 7.0e-4 m (tests/ros/test_ros_node.py). The bounds leave a factor of 9 (effort: the
     # issue's 2e-3 m) and 20 (a velocity drive, whose held speed drifts from the path
     # while the node is starved). A machine so loaded that the node missed more than a
     # tenth of its periods, or that timed the odometry out, is no measurement of the

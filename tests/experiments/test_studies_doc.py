@@ -11,7 +11,7 @@ import pytest
 
 pytestmark = pytest.mark.dist  # pandas comes with the 'dist' extra
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _study():

@@ -1,11 +1,11 @@
 """Every ``omnihinf ... --help`` text stays byte-identical to the stored snapshot.
 
-``tests/cli_help.txt`` holds the help text of the group and of every command and
+``tests/cli/cli_help.txt`` holds the help text of the group and of every command and
 sub-command (hidden ones included), at a fixed 80-column terminal. A change of an
 option's name, default or help shows here as a diff. When a change is deliberate (a new
 option), rewrite the snapshot and review its diff::
 
-    python tests/test_cli_help.py --write
+    python tests/cli/test_cli_help.py --write
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def test_help_texts_are_unchanged():
             )
         )
         raise AssertionError(
-            "an omnihinf --help text changed (python tests/test_cli_help.py --write "
+            "an omnihinf --help text changed (python tests/cli/test_cli_help.py --write "
             "if on purpose):\n" + diff[:4000]
         )
 

@@ -18,7 +18,7 @@ from omnihinf.model.params import RobotParams  # noqa: E402
 from omnihinf.sim.experiment import RunConfig  # noqa: E402
 
 pytestmark = pytest.mark.control
-STORED = Path(__file__).resolve().parents[1] / "docs" / "ecosystem_data" / "certify"
+STORED = Path(__file__).resolve().parents[2] / "docs" / "ecosystem_data" / "certify"
 
 
 def test_claim_holds_on_a_nominal_run_and_files_are_written(tmp_path):

@@ -15,7 +15,7 @@ import pytest
 
 pytestmark = pytest.mark.gym
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "ecosystem.md"
 #: A constant action that drives the robot off path3 (it leaves the 0.5 m bound in < 1 s).
 PUSH = np.array([1.0, -1.0, -1.0, 1.0])

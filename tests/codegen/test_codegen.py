@@ -183,7 +183,7 @@ ARM = shutil.which("arm-none-eabi-gcc")
 def test_float32_build_compiles_for_cortex_m4(tmp_path):
     """The --float32 library compiles warning-free for a Cortex-M4F; the code size and
     the worst-case stack of one controller step are reported (benchmarks/embedded.py)."""
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "benchmarks"))
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[2] / "benchmarks"))
     from embedded import arm_report
 
     rep = arm_report(tmp_path)
@@ -289,7 +289,7 @@ def test_float32_filter_follows_python_filter(tmp_path):
 
 
 def _sweep_module():
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[1] / "benchmarks"))
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parents[2] / "benchmarks"))
     import float32_sweep
 
     return float32_sweep
