@@ -360,7 +360,8 @@ def run(only_simulated: bool = False, only_zero: bool = False) -> dict:
             "load_average_1min": [round(load0[0], 2), round(os.getloadavg()[0], 2)],
             "python": platform.python_version(),
             "latency_compensation": "age" in inspect.signature(HInfKalmanFilter.update).parameters,
-            "controller_design_option": "design" in inspect.signature(HInfController.__init__).parameters,
+            "controller_design_option": "design"
+            in inspect.signature(HInfController.__init__).parameters,
         }
     STORE.parent.mkdir(parents=True, exist_ok=True)
     STORE.write_text(json.dumps(res, indent=1) + "\n")
