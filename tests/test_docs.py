@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from omnihinf.errors import DependencyNotInstalled
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PKG = ROOT / "src" / "omnihinf"
@@ -74,8 +76,13 @@ def test_api_pages_name_importable_modules():
     for page in (DOCS / "api").glob("*.md"):
         mods += re.findall(r"^::: ([\w.]+)", page.read_text(encoding="utf-8"), re.M)
     assert "omnihinf" in mods and "omnihinf.protocols" in mods
+    missing = []
     for m in mods:
-        importlib.import_module(m)
+        try:
+            importlib.import_module(m)
+        except DependencyNotInstalled:  # a page of an optional extra that is not installed
+            missing.append(m)
+    assert len(missing) < len(mods), "no API module imported"
 
 
 def test_no_issue_numbers_in_docs():
